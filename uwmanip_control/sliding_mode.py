@@ -1,0 +1,281 @@
+"""SMC, NRLSMC, TDE-SMC and TDE-NRLSMC (paper Eq. 5-11) for n joints.  Pure Python.
+
+The controller sees only what the real arm gives: measured q [rad] and qd [rad/s], the sample
+time t [s] and its own past torques.  Each law computes
+
+    tau = Mbar (qdd_r + c e_dot + reaching(s)) [+ H_hat]          (Eq. 8 and 11)
+
+with e = q_r - q, e_dot = qd_r - qd (Eq. 3), s = c e + e_dot (Eq. 4), H_hat from time-delay
+estimation (Eq. 7, ``tde.py``) for the TDE laws, and reaching(s) from ``reaching_law.py``:
+
+    smc, tde_smc:       epsilon sgn(s) + k3 s                         (Eq. 8, k = k3)
+    nrlsmc, tde_nrlsmc: k1 fin(s, alpha, delta) + k2 tanh(s) + k3 s   (Eq. 9-11)
+
+The command is saturated per joint to ``torque_limits`` and the *applied* torque is what the
+TDE buffers remember.  The sample period comes from the time stamps, so the same code runs at
+1 kHz and at the ~60 Hz of a 9600 bps link.
+
+Bumpless changes: when the law or any gain changes, the first new command is offset to equal
+the last applied torque, and the offset decays as exp(-(t - t_switch) / blend_time).  The
+torque step at a switch is then no larger than an ordinary sample-to-sample change.  The TDE
+buffers are kept up to date under every law, so a switch into a TDE law starts from a current
+estimate.
+"""
+
+from dataclasses import dataclass, field, replace
+import enum
+import math
+from typing import List, Optional, Sequence, Tuple
+
+from uwmanip_control import reaching_law
+from uwmanip_control.tde import TimeDelayEstimator
+from uwmanip_control.validation import in_range, ParameterError, per_joint
+
+PEAK_TORQUE_NM = (28.0, 11.0)  # FHA-14C-100 shoulder, FHA-11C-100 elbow (datasheet peaks)
+
+
+class Law(str, enum.Enum):
+    """Control laws, by their parameter value."""
+
+    SMC = 'smc'
+    NRLSMC = 'nrlsmc'
+    TDE_SMC = 'tde_smc'
+    TDE_NRLSMC = 'tde_nrlsmc'
+
+    @property
+    def uses_tde(self) -> bool:
+        return self in (Law.TDE_SMC, Law.TDE_NRLSMC)
+
+    @property
+    def uses_nrl(self) -> bool:
+        return self in (Law.NRLSMC, Law.TDE_NRLSMC)
+
+    @property
+    def label(self) -> str:
+        """Name as printed in the paper's tables."""
+        return {'smc': 'SMC', 'nrlsmc': 'NRLSMC', 'tde_smc': 'TDE-SMC',
+                'tde_nrlsmc': 'TDE-NRLSMC'}[self.value]
+
+    @staticmethod
+    def parse(value: str) -> 'Law':
+        try:
+            return Law(value)
+        except ValueError:
+            raise ParameterError('law', value, 'one of ' + ', '.join(x.value for x in Law)) \
+                from None
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Gains and limits, per joint.  Defaults are the paper's Table 3 (epsilon = 5).
+
+    c: sliding-surface slope [1/s], > 0.
+    k1, k2: NRL gains [rad/s^2], > 0.  k3: linear gain [1/s^2], >= 0 (the paper's k).
+    alpha: exponent of fin [-], > 0.  delta: boundary layer of fin [rad/s], in (0, 1).
+    epsilon: sign-law gain [rad/s^2], >= 0.
+    mbar: TDE inertia Mbar [kg m^2], > 0.
+    torque_limits: saturation [N m], > 0 (datasheet peaks 28 / 11 N m).
+    delay_samples: TDE delay lambda [samples], integer >= 1.
+    accel_cutoff_hz: low-pass cutoff of the acceleration estimate [Hz], >= 0, 0 = off.
+    max_gap: a sample interval longer than this [s] restarts the TDE, > 0.
+    blend_time: time constant of the bumpless transfer [s], >= 0 (0 = no blending).
+    """
+
+    law: Law = Law.TDE_NRLSMC
+    c: Tuple[float, ...] = (5.0, 5.0)
+    k1: Tuple[float, ...] = (3.0, 3.0)
+    k2: Tuple[float, ...] = (6.0, 6.0)
+    k3: Tuple[float, ...] = (0.0, 0.0)
+    alpha: Tuple[float, ...] = (0.5, 0.5)
+    delta: Tuple[float, ...] = (0.01, 0.01)
+    epsilon: Tuple[float, ...] = (5.0, 5.0)
+    mbar: Tuple[float, ...] = (0.1, 0.1)
+    torque_limits: Tuple[float, ...] = PEAK_TORQUE_NM
+    delay_samples: int = 1
+    accel_cutoff_hz: float = 0.0
+    max_gap: float = 0.1
+    blend_time: float = 0.2
+    n_joints: int = field(default=2)
+
+    @staticmethod
+    def create(n_joints: int = 2, **values) -> 'ControllerConfig':
+        """Build and validate a config; scalars broadcast to every joint."""
+        base = ControllerConfig(n_joints=n_joints)
+        if n_joints != 2:
+            defaults = {name: (getattr(base, name)[0],) * n_joints for name in PER_JOINT}
+            defaults['torque_limits'] = (PEAK_TORQUE_NM[1],) * n_joints
+            base = replace(base, **defaults)
+        return base.updated(**values)
+
+    def updated(self, **values) -> 'ControllerConfig':
+        """A validated copy with some fields changed."""
+        clean = {}
+        for name, value in values.items():
+            if name not in _FIELDS:
+                raise ParameterError(name, value, 'a known controller parameter: '
+                                                  + ', '.join(sorted(_FIELDS)))
+            clean[name] = value
+        cfg = replace(self, **clean)
+        return cfg.validated()
+
+    def validated(self) -> 'ControllerConfig':
+        """Check every field; return a copy with canonical types."""
+        n = self.n_joints
+        if not (isinstance(n, int) and n >= 1):
+            raise ParameterError('n_joints', n, 'an integer >= 1')
+        law = self.law if isinstance(self.law, Law) else Law.parse(self.law)
+        vals = {
+            'c': per_joint('c', self.c, n, 0.0, low_open=True),
+            'k1': per_joint('k1', self.k1, n, 0.0, low_open=True),
+            'k2': per_joint('k2', self.k2, n, 0.0, low_open=True),
+            'k3': per_joint('k3', self.k3, n, 0.0),
+            'alpha': per_joint('alpha', self.alpha, n, 0.0, low_open=True),
+            'delta': per_joint('delta', self.delta, n, 0.0, 1.0, low_open=True,
+                               high_open=True),
+            'epsilon': per_joint('epsilon', self.epsilon, n, 0.0),
+            'mbar': per_joint('mbar', self.mbar, n, 0.0, low_open=True),
+            'torque_limits': per_joint('torque_limits', self.torque_limits, n, 0.0,
+                                       low_open=True),
+        }
+        if isinstance(self.delay_samples, bool) or not isinstance(self.delay_samples, int) \
+                or not 1 <= self.delay_samples <= 1000:
+            raise ParameterError('delay_samples', self.delay_samples, 'an integer in [1, 1000]')
+        in_range('accel_cutoff_hz', self.accel_cutoff_hz, 0.0, math.inf)
+        in_range('max_gap', self.max_gap, 0.0, math.inf, low_open=True)
+        in_range('blend_time', self.blend_time, 0.0, math.inf)
+        return replace(self, law=law, accel_cutoff_hz=float(self.accel_cutoff_hz),
+                       max_gap=float(self.max_gap), blend_time=float(self.blend_time), **vals)
+
+
+PER_JOINT = ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'torque_limits')
+_FIELDS = set(PER_JOINT) | {'law', 'delay_samples', 'accel_cutoff_hz', 'max_gap',
+                            'blend_time'}
+
+
+class SampleRejected(ValueError):
+    """A feedback sample that the controller cannot use (time not increasing, wrong size)."""
+
+
+@dataclass
+class ControlOutput:
+    """One control step.  All lists are per joint.
+
+    tau_command: unsaturated law output [N m]; tau: applied (saturated) torque [N m];
+    e [rad], e_dot [rad/s], s [rad/s]; h_hat: TDE estimate [N m] (computed under every law);
+    saturated: per-joint flag; restarted: True when this sample restarted the TDE.
+    """
+
+    t: float
+    tau_command: List[float]
+    tau: List[float]
+    e: List[float]
+    e_dot: List[float]
+    s: List[float]
+    h_hat: List[float]
+    saturated: List[bool]
+    restarted: bool
+
+
+class SlidingModeController:
+    """Event-driven controller: call ``step`` once per feedback sample."""
+
+    def __init__(self, config: ControllerConfig = ControllerConfig()) -> None:
+        self.config = config.validated()
+        self.n = self.config.n_joints
+        self.tde = TimeDelayEstimator(self.n, self.config.delay_samples,
+                                      self.config.accel_cutoff_hz)
+        self._t_prev: Optional[float] = None
+        self._tau_applied: List[float] = [0.0] * self.n
+        self._blend_pending = False
+        self._offset: List[float] = [0.0] * self.n
+        self._t_switch = 0.0
+        self.restarts = 0
+
+    @property
+    def last_applied(self) -> List[float]:
+        """Torque applied since the last step [N m]."""
+        return list(self._tau_applied)
+
+    def reset(self, tau0: Optional[Sequence[float]] = None) -> None:
+        """Forget the past; the next sample restarts TDE from tau0 [N m] (default: last)."""
+        tau = self._tau_applied if tau0 is None else [float(x) for x in tau0]
+        if len(tau) != self.n:
+            raise SampleRejected(f'tau0 has {len(tau)} values, expected {self.n}')
+        self._tau_applied = list(tau)
+        self.tde.reset(tau)
+        self._t_prev = None
+        self._offset = [0.0] * self.n
+        self._blend_pending = False
+
+    def set_config(self, config: ControllerConfig) -> None:
+        """Apply a validated config at the next sample, bumplessly."""
+        config = config.validated()
+        if config.n_joints != self.n:
+            raise ParameterError('n_joints', config.n_joints, f'{self.n} (fixed at start)')
+        if config.delay_samples != self.config.delay_samples:
+            self.tde.set_delay(config.delay_samples)
+        self.tde.accel_cutoff_hz = config.accel_cutoff_hz
+        if config != self.config:
+            self._blend_pending = self._t_prev is not None
+        self.config = config
+
+    def step(self, t: float, q: Sequence[float], qd: Sequence[float],
+             q_r: Sequence[float], qd_r: Sequence[float],
+             qdd_r: Sequence[float]) -> ControlOutput:
+        """Compute the torque to apply from time t [s] until the next sample."""
+        n = self.n
+        if len(q) != n or len(qd) != n or len(q_r) != n or len(qd_r) != n or len(qdd_r) != n:
+            raise SampleRejected(f'expected {n} values in q, qd, q_r, qd_r, qdd_r')
+        cfg = self.config
+        restarted = False
+        if self._t_prev is None:
+            dt = 0.0
+            restarted = True
+            self.tde.reset(self._tau_applied)
+        else:
+            dt = t - self._t_prev
+            if not dt > 0.0:
+                raise SampleRejected(f'sample time {t!r} does not follow {self._t_prev!r}')
+            if dt > cfg.max_gap:
+                restarted = True
+                self.restarts += 1
+                self.tde.reset(self._tau_applied)
+                self._offset = [0.0] * n
+        if restarted:
+            self.tde.update(0.0, qd)
+        else:
+            self.tde.update(dt, qd)
+        self._t_prev = t
+        mbar = cfg.mbar
+        h_hat = self.tde.estimate(mbar)
+        law = cfg.law
+        use_tde = law.uses_tde
+        nrl = law.uses_nrl
+        e = [q_r[i] - q[i] for i in range(n)]
+        ed = [qd_r[i] - qd[i] for i in range(n)]
+        s = [cfg.c[i] * e[i] + ed[i] for i in range(n)]
+        cmd = [0.0] * n
+        for i in range(n):
+            if nrl:
+                r = reaching_law.nrl_reaching(s[i], cfg.k1[i], cfg.k2[i], cfg.k3[i],
+                                              cfg.alpha[i], cfg.delta[i])
+            else:
+                r = reaching_law.sign_reaching(s[i], cfg.epsilon[i], cfg.k3[i])
+            u = qdd_r[i] + cfg.c[i] * ed[i] + r
+            cmd[i] = mbar[i] * u + (h_hat[i] if use_tde else 0.0)
+        if self._blend_pending:
+            self._blend_pending = False
+            self._t_switch = t
+            self._offset = [self._tau_applied[i] - cmd[i] for i in range(n)]
+        if cfg.blend_time > 0.0 and any(self._offset):
+            decay = math.exp(-(t - self._t_switch) / cfg.blend_time)
+            if decay < 1e-6:
+                self._offset = [0.0] * n
+            else:
+                cmd = [cmd[i] + self._offset[i] * decay for i in range(n)]
+        lim = cfg.torque_limits
+        tau = [min(max(cmd[i], -lim[i]), lim[i]) for i in range(n)]
+        sat = [tau[i] != cmd[i] for i in range(n)]
+        self._tau_applied = tau
+        self.tde.record_applied(tau)
+        return ControlOutput(t, cmd, tau, e, ed, s, h_hat, sat, restarted)

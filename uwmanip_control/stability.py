@@ -1,0 +1,144 @@
+"""Discrete-time check of a gain set at a sample period dt.  Pure Python.
+
+The laws are designed in continuous time; at a slow sample rate (about 60 Hz over a 9600 bps
+link) a gain set that is fine at 1 kHz can chatter or diverge.  Per joint, treating the arm
+as decoupled with an effective inertia M_i somewhere in ``inertia_bounds``:
+
+1. Boundary layer (NRL laws).  Near s = 0 the reaching law is linear, s_dot = -kappa s, with
+   kappa = k1 delta^(alpha-1) + k2 + k3 (the slope of fin inside the boundary layer plus
+   tanh and the linear term).  One sample moves s by -kappa dt s; kappa dt > 1 overshoots the
+   boundary layer every sample (chattering), kappa dt >= 2 diverges without TDE.
+2. Eq. 17 (TDE laws).  With rho = Mbar / M the TDE error obeys a_{k+1} = rho v_k +
+   (1 - rho) a_k, bounded only if |1 - rho| < 1, i.e. 0 < Mbar < 2 M for every inertia the
+   joint can have.  Without inertia bounds this cannot be checked and the finding says so.
+3. TDE loop (TDE laws).  Sliding variable and TDE lag together give the characteristic
+   polynomial z^2 - (2 - rho - rho kappa_eff dt) z + (1 - rho), kappa_eff = kappa + c (the
+   c e_dot feedback acts through the same lag).  Both roots must lie inside the unit circle
+   (|z| < 1), i.e. kappa_eff dt < 4 / rho - 2, at both ends of the inertia range; a root
+   with damping ratio below 0.2 rings for many samples and is flagged.
+4. Sign law: the discrete sliding band is |s| ~ epsilon dt, and the torque chatters by
+   about 2 Mbar epsilon / rho; reported for information.
+
+The inertia bounds are operator knowledge of the arm, not a model: the defaults are the
+paper's arm in water (added mass included), +-10 % (see ``uwmanip_driver/plant.py``).
+"""
+
+from dataclasses import dataclass
+import enum
+import math
+from typing import List, Optional, Sequence, Tuple
+
+from uwmanip_control import reaching_law
+from uwmanip_control.sliding_mode import ControllerConfig
+
+# Effective joint inertia range [kg m^2] of the paper's arm in water, +-10 %:
+# M11 spans 0.82-2.27 over q2, M22 = 0.194 (plant.py), widened by the Section 4.3 uncertainty.
+ARM_INERTIA_BOUNDS: Tuple[Tuple[float, float], ...] = ((0.74, 2.50), (0.17, 0.22))
+
+
+class Severity(str, enum.Enum):
+    OK = 'ok'
+    INFO = 'info'
+    WARN = 'warn'
+    UNSTABLE = 'unstable'
+
+
+@dataclass(frozen=True)
+class Finding:
+    joint: int
+    rule: str
+    severity: Severity
+    value: float
+    message: str
+
+    def __str__(self) -> str:
+        return f'[{self.severity.value}] joint {self.joint + 1} {self.rule}: {self.message}'
+
+
+def linear_gain(cfg: ControllerConfig, i: int) -> float:
+    """kappa_i [1/s]: slope of the reaching term at s = 0 (sign law: k3 only)."""
+    if cfg.law.uses_nrl:
+        return reaching_law.linear_gain_nrl(cfg.k1[i], cfg.k2[i], cfg.k3[i], cfg.alpha[i],
+                                            cfg.delta[i])
+    return cfg.k3[i]
+
+
+def tde_roots(rho: float, kappa_dt: float) -> Tuple[complex, complex]:
+    """Roots of z^2 - (2 - rho - rho kappa dt) z + (1 - rho)."""
+    b = 2.0 - rho - rho * kappa_dt
+    c = 1.0 - rho
+    disc = complex(b * b - 4.0 * c)
+    r = disc ** 0.5
+    return (0.5 * (b + r), 0.5 * (b - r))
+
+
+def damping_ratio(z: complex) -> float:
+    """Damping ratio of a discrete pole z (1 for real positive poles)."""
+    if abs(z) == 0.0:
+        return 1.0
+    if abs(z.imag) < 1e-12 and z.real > 0.0:
+        return 1.0
+    s = complex(math.log(abs(z)), math.atan2(z.imag, z.real))
+    return -s.real / abs(s)
+
+
+def check(cfg: ControllerConfig, dt: float,
+          inertia_bounds: Optional[Sequence[Sequence[float]]] = None) -> List[Finding]:
+    """Findings for every joint; the worst severity decides (see module docstring)."""
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ValueError(f'dt={dt!r} must be > 0 s')
+    out: List[Finding] = []
+    for i in range(cfg.n_joints):
+        kappa = linear_gain(cfg, i)
+        kdt = kappa * dt
+        if cfg.law.uses_nrl:
+            sev = Severity.OK if kdt < 1.0 else (
+                Severity.WARN if kdt < 2.0 or cfg.law.uses_tde else Severity.UNSTABLE)
+            out.append(Finding(i, 'boundary_layer', sev, kdt,
+                               f'kappa*dt = {kdt:.3f} (kappa = k1*delta^(alpha-1)+k2+k3 = '
+                               f'{kappa:.1f} 1/s); needs < 1 to resolve the linear segment'))
+        else:
+            band = cfg.epsilon[i] * dt
+            out.append(Finding(i, 'sign_band', Severity.INFO, band,
+                               f'sign law: quasi-sliding band |s| ~ epsilon*dt = {band:.4f} '
+                               'rad/s, chattering by design'))
+        if not cfg.law.uses_tde:
+            continue
+        if inertia_bounds is None or i >= len(inertia_bounds):
+            out.append(Finding(i, 'eq17', Severity.INFO, math.nan,
+                               'no inertia bounds given: Eq. 17 cannot be checked'))
+            continue
+        m_lo, m_hi = inertia_bounds[i]
+        rhos = (cfg.mbar[i] / m_hi, cfg.mbar[i] / m_lo)
+        worst = max(abs(1.0 - r) for r in rhos)
+        out.append(Finding(i, 'eq17', Severity.OK if worst < 1.0 else Severity.UNSTABLE, worst,
+                           f'|1 - Mbar/M| <= {worst:.3f} for M in [{m_lo}, {m_hi}] kg m^2 '
+                           '(needs < 1)'))
+        keff_dt = (kappa + cfg.c[i]) * dt
+        mags, zetas = [], []
+        for rho in rhos:
+            roots = tde_roots(rho, keff_dt)
+            mags.append(max(abs(z) for z in roots))
+            zetas.append(min(damping_ratio(z) for z in roots))
+        mag = max(mags)
+        zeta = min(zetas)
+        if mag >= 1.0:
+            sev = Severity.UNSTABLE
+        elif zeta < 0.2:
+            sev = Severity.WARN
+        else:
+            sev = Severity.OK
+        limit = 4.0 / rhos[1] - 2.0
+        out.append(Finding(i, 'tde_loop', sev, mag,
+                           f'pole radius {mag:.3f}, damping {zeta:.2f} at dt = {dt * 1e3:.2f} '
+                           f'ms (needs (kappa+c)*dt = {keff_dt:.3f} < 4/rho-2 = {limit:.2f})'))
+        if not cfg.law.uses_nrl:
+            amp = 2.0 * cfg.mbar[i] * cfg.epsilon[i] / max(rhos[0], 1e-9)
+            out.append(Finding(i, 'sign_chatter', Severity.INFO, amp,
+                               f'sign-law torque chattering up to ~{amp:.2f} N m pk-pk'))
+    return out
+
+
+def worst(findings: Sequence[Finding]) -> Severity:
+    order = [Severity.OK, Severity.INFO, Severity.WARN, Severity.UNSTABLE]
+    return max((f.severity for f in findings), key=order.index, default=Severity.OK)

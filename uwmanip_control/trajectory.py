@@ -1,0 +1,156 @@
+"""Reference trajectories for n joints: sine (Eq. 21), quintic setpoint move, hold.  Pure.
+
+Every profile gives position [rad], velocity [rad/s] and acceleration [rad/s^2] per joint as
+a function of the time t [s] passed in.  ``ReferenceGenerator.switch`` changes the profile
+at time t without a jump: the difference between old and new reference (position, velocity
+and acceleration) is carried as a quadratic and faded out by a quintic smoothstep over
+``blend_time``, so position, velocity and acceleration are all continuous.
+"""
+
+from dataclasses import dataclass
+import enum
+import math
+from typing import List, Sequence, Tuple
+
+from uwmanip_control.validation import in_range, ParameterError, per_joint
+
+Point = Tuple[List[float], List[float], List[float]]  # positions, velocities, accelerations
+
+
+class ProfileKind(str, enum.Enum):
+    """Reference profiles, by their parameter value."""
+
+    SINE = 'sine'
+    SETPOINT = 'setpoint'
+    HOLD = 'hold'
+
+    @staticmethod
+    def parse(value: str) -> 'ProfileKind':
+        try:
+            return ProfileKind(value)
+        except ValueError:
+            raise ParameterError('profile', value, 'one of sine, setpoint, hold') from None
+
+
+@dataclass(frozen=True)
+class SineProfile:
+    """q_i(t) = offset_i + amplitude_i sin(frequency_i t + phase_i).
+
+    amplitude [rad], frequency: angular frequency [rad/s], phase [rad], offset [rad].
+    The default is Eq. 21: q_r1 = 0.6 sin(t - 10), q_r2 = 0.2 sin(t - 10).
+    """
+
+    amplitude: Tuple[float, ...] = (0.6, 0.2)
+    frequency: Tuple[float, ...] = (1.0, 1.0)
+    phase: Tuple[float, ...] = (-10.0, -10.0)
+    offset: Tuple[float, ...] = (0.0, 0.0)
+
+    def sample(self, t: float) -> Point:
+        p, v, a = [], [], []
+        for amp, w, ph, off in zip(self.amplitude, self.frequency, self.phase, self.offset):
+            x = w * t + ph
+            sx, cx = math.sin(x), math.cos(x)
+            p.append(off + amp * sx)
+            v.append(amp * w * cx)
+            a.append(-amp * w * w * sx)
+        return p, v, a
+
+
+@dataclass(frozen=True)
+class QuinticMove:
+    """Rest-to-rest quintic from ``start`` to ``target`` [rad] over ``duration`` [s] from t0."""
+
+    start: Tuple[float, ...]
+    target: Tuple[float, ...]
+    duration: float
+    t0: float
+
+    def sample(self, t: float) -> Point:
+        T = self.duration
+        x = min(max((t - self.t0) / T, 0.0), 1.0) if T > 0.0 else 1.0
+        inside = 0.0 < x < 1.0
+        sh = x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
+        dsh = (30.0 * x * x * (1.0 - x) ** 2 / T) if inside else 0.0
+        ddsh = (60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (T * T)) if inside else 0.0
+        p, v, a = [], [], []
+        for q0, q1 in zip(self.start, self.target):
+            d = q1 - q0
+            p.append(q0 + d * sh)
+            v.append(d * dsh)
+            a.append(d * ddsh)
+        return p, v, a
+
+
+@dataclass(frozen=True)
+class HoldProfile:
+    """Constant position [rad], zero velocity and acceleration."""
+
+    position: Tuple[float, ...]
+
+    def sample(self, t: float) -> Point:
+        n = len(self.position)
+        return list(self.position), [0.0] * n, [0.0] * n
+
+
+def _smooth_fade(x: float) -> Tuple[float, float, float]:
+    """w = 1 - smoothstep5(x) and its first two derivatives in x, for x in [0, 1]."""
+    w = 1.0 - x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
+    dw = -30.0 * x * x * (1.0 - x) ** 2
+    ddw = -60.0 * x * (1.0 - x) * (1.0 - 2.0 * x)
+    return w, dw, ddw
+
+
+class ReferenceGenerator:
+    """Holds the active profile and blends profile changes."""
+
+    def __init__(self, profile, blend_time: float = 1.0) -> None:
+        self.profile = profile
+        self.blend_time = in_range('blend_time', blend_time, 0.0, 3600.0)
+        self._t_switch = 0.0
+        self._delta: Point = ([], [], [])
+
+    def sample(self, t: float) -> Point:
+        p, v, a = self.profile.sample(t)
+        dp, dv, da = self._delta
+        if dp:
+            T = self.blend_time
+            tau = t - self._t_switch
+            if T <= 0.0 or tau >= T:
+                self._delta = ([], [], [])
+            elif tau >= 0.0:
+                w, dw, ddw = _smooth_fade(tau / T)
+                dw /= T
+                ddw /= T * T
+                for i in range(len(p)):
+                    P = dp[i] + dv[i] * tau + 0.5 * da[i] * tau * tau
+                    dP = dv[i] + da[i] * tau
+                    p[i] += P * w
+                    v[i] += dP * w + P * dw
+                    a[i] += da[i] * w + 2.0 * dP * dw + P * ddw
+        return p, v, a
+
+    def switch(self, t: float, profile) -> None:
+        """Make ``profile`` active from time t [s] with a continuous reference."""
+        old = self.sample(t)
+        self.profile = profile
+        new = profile.sample(t)
+        if len(new[0]) != len(old[0]):
+            raise ParameterError('joints', len(new[0]), f'{len(old[0])} joints in every profile')
+        self._t_switch = t
+        self._delta = tuple([o - n for o, n in zip(old[k], new[k])] for k in range(3))
+
+
+def sine_from(n: int, amplitude, frequency, phase, offset) -> SineProfile:
+    """Validated sine profile (scalars broadcast)."""
+    return SineProfile(per_joint('amplitude', amplitude, n, 0.0, 2.0 * math.pi),
+                       per_joint('frequency', frequency, n, 0.0, 100.0),
+                       per_joint('phase', phase, n, -1e6, 1e6),
+                       per_joint('offset', offset, n, -2.0 * math.pi, 2.0 * math.pi))
+
+
+def setpoint_from(start: Sequence[float], target, duration: float, t0: float) -> QuinticMove:
+    """Validated quintic move."""
+    n = len(start)
+    return QuinticMove(tuple(float(x) for x in start),
+                       per_joint('target', target, n, -2.0 * math.pi, 2.0 * math.pi),
+                       in_range('move_duration', duration, 0.0, 3600.0), float(t0))

@@ -1,0 +1,278 @@
+"""The paper's 2-link underwater arm (Eq. 1) with strip-theory hydrodynamics.  Pure Python.
+
+Only the mock hardware uses this model; the controllers never see it.
+
+Conventions
+-----------
+* The arm moves in a vertical plane.  q1 is the shoulder angle [rad] of link 1 from hanging
+  straight down, positive counter-clockwise seen with x right and y up; q2 is the elbow
+  angle [rad] of link 2 relative to link 1, 0 = in line with link 1.  At q = (pi/2, pi/2)
+  link 1 is horizontal and link 2 points straight up.
+* Torques tau [N m] act in the direction of increasing q.
+
+Derivation of what the paper leaves out
+---------------------------------------
+* Masses 10 / 7 kg and inertias 0.336 / 0.135 kg m^2 are Table 2; l1 = 0.3 m is Table 1.
+  The Table 2 inertias match a uniform rod about its *joint* (m l^2 / 3: 0.30 for link 1),
+  so they are read as inertias about the joint axis; link 2's length then follows from
+  0.135 = 7 l2^2 / 3, l2 = 0.2405 m.  Centres of mass are at mid-length (the paper's
+  uniform-link assumption).
+* The link diameter D = 0.127 m (a 5-inch tube) is calibrated so that the wet holding torque
+  at q = (pi/2, pi/2) is 20.8 N m, the midpoint of the 19.28-22.36 N m band of Section 4.2:
+  the dry links need 35.3 N m there, buoyancy of the displaced volume carries the rest.
+* Hydrodynamics by Morison strip theory along each link, per unit length:
+  added mass rho C_A pi D^2/4 on the normal acceleration (C_A = 1, circular cylinder),
+  fluid inertia rho C_M pi D^2/4 du/dt of the wave (C_M = 1 + C_A = 2), and quadratic drag
+  1/2 rho C_D D u_rel |u_rel| on the normal velocity relative to the water (C_D = 1.1, the
+  low-Keulegan-Carpenter range 1.0-1.2).  The paper's Eq. 18 squares the acceleration term,
+  which is not dimensionally a force; the linear Morison form is used instead.
+* Added mass enters the inertia matrix through the kinetic energy of the normal motion, so
+  the total M(q) keeps the Lagrangian structure: C follows from M by Christoffel symbols
+  and M_dot - 2C is skew-symmetric.
+* Model uncertainty (Section 4.3) scales the true plant against the nominal one:
+  M_true = (1 + dM) M, C_true = (1 + dC) C, D_true = (1 + dD) D, G_true = (1 + dG) G.
+"""
+
+from dataclasses import dataclass, field, replace
+import math
+from typing import Optional, Sequence, Tuple
+
+from uwmanip_driver.waves import GRAVITY, WaveField
+
+State = Tuple[float, float, float, float]  # (q1, q2, qd1, qd2) [rad, rad, rad/s, rad/s]
+
+# Harmonic Drive FHA-C mini datasheet: FHA-14C-100 (shoulder), FHA-11C-100 (elbow).
+PEAK_TORQUE_NM = (28.0, 11.0)
+ACTUATOR_OUTPUT_INERTIA = (0.20, 0.067)  # [kg m^2], reflected rotor inertia at the output
+MAX_SPEED_RAD_S = 58.0 * 2.0 * math.pi / 60.0  # 58 r/min = 6.07 rad/s
+COUNTS_PER_REV = (800000, 800000)  # 2000 p/rev x4 quadrature x100 reduction
+
+# Three-point Gauss-Legendre nodes and weights on [0, 1].
+_GL_X = (0.5 - 0.5 * math.sqrt(0.6), 0.5, 0.5 + 0.5 * math.sqrt(0.6))
+_GL_W = (5.0 / 18.0, 8.0 / 18.0, 5.0 / 18.0)
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """Relative model errors of the true plant against the nominal (Section 4.3)."""
+
+    d_m: float = 0.0
+    d_c: float = 0.0
+    d_d: float = 0.0
+    d_g: float = 0.0
+
+    @staticmethod
+    def paper() -> 'Uncertainty':
+        """DeltaM = 0.1 M, DeltaC = 0.1 C, DeltaD = -0.1 D, DeltaG = 0.2 G."""
+        return Uncertainty(0.1, 0.1, -0.1, 0.2)
+
+
+@dataclass(frozen=True)
+class ArmParameters:
+    """Physical parameters; defaults are the paper's arm (see module docstring)."""
+
+    masses: Tuple[float, float] = (10.0, 7.0)  # [kg]
+    joint_inertias: Tuple[float, float] = (0.336, 0.135)  # about each joint [kg m^2]
+    lengths: Tuple[float, float] = (0.3, 0.2405)  # [m]
+    diameters: Tuple[float, float] = (0.127, 0.127)  # [m]
+    rotor_inertias: Tuple[float, float] = (0.0, 0.0)  # actuator inertia at output [kg m^2]
+    rho: float = 1000.0  # water density [kg/m^3]
+    c_d: float = 1.1  # drag coefficient [-]
+    c_a: float = 1.0  # added-mass coefficient [-]; C_M = 1 + C_A
+    gravity: float = GRAVITY  # [m/s^2]
+    torque_limits: Tuple[float, float] = PEAK_TORQUE_NM  # [N m]
+    uncertainty: Uncertainty = field(default_factory=Uncertainty)
+    submerged: bool = True  # False: in air (no buoyancy, drag or added mass)
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first parameter out of range."""
+        for name in ('masses', 'joint_inertias', 'lengths', 'torque_limits'):
+            for v in getattr(self, name):
+                if not (math.isfinite(v) and v > 0.0):
+                    raise ValueError(f'arm parameter {name}={getattr(self, name)} must be > 0')
+        for name in ('diameters', 'rotor_inertias'):
+            for v in getattr(self, name):
+                if not (math.isfinite(v) and v >= 0.0):
+                    raise ValueError(f'arm parameter {name}={getattr(self, name)} must be >= 0')
+        for i in range(2):
+            lc = 0.5 * self.lengths[i]
+            if self.joint_inertias[i] < self.masses[i] * lc * lc:
+                raise ValueError(
+                    f'arm parameter joint_inertias[{i}]={self.joint_inertias[i]} is below '
+                    f'm*(l/2)^2={self.masses[i] * lc * lc:.4f}: no positive centroidal inertia')
+        for name in ('rho', 'c_d', 'c_a', 'gravity'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f'arm parameter {name}={v} must be >= 0')
+        for name in ('d_m', 'd_c', 'd_d', 'd_g'):
+            v = getattr(self.uncertainty, name)
+            if not (math.isfinite(v) and -0.9 <= v <= 1.0):
+                raise ValueError(f'uncertainty {name}={v} must be in [-0.9, 1.0]')
+
+
+class UnderwaterArm:
+    """Equation 1: M(q) qdd + C(q, qd) qd + D(q, qd) qd + G(q) + tau_ex = tau.
+
+    ``derivative`` and ``step`` are pure: time t [s] is an argument, nothing reads a clock.
+    """
+
+    def __init__(self, params: ArmParameters = ArmParameters(),
+                 waves: Optional[WaveField] = None) -> None:
+        params.validate()
+        self.params = params
+        self.waves = waves
+        m1, m2 = params.masses
+        l1, l2 = params.lengths
+        lc1, lc2 = 0.5 * l1, 0.5 * l2
+        i1c = params.joint_inertias[0] - m1 * lc1 * lc1
+        i2c = params.joint_inertias[1] - m2 * lc2 * lc2
+        wet = 1.0 if params.submerged else 0.0
+        area = tuple(math.pi * d * d / 4.0 for d in params.diameters)
+        ma1, ma2 = (wet * params.rho * params.c_a * a for a in area)
+        unc = params.uncertainty
+        km = 1.0 + unc.d_m
+        # M11 = a1 + a2 cos q2 + a3 cos^2 q2, M12 = b1 + b2 cos q2, M22 = g22.
+        self._a1 = km * (i1c + m1 * lc1 ** 2 + i2c + m2 * (l1 ** 2 + lc2 ** 2)
+                         + params.rotor_inertias[0] + ma1 * l1 ** 3 / 3.0 + ma2 * l2 ** 3 / 3.0)
+        self._a2 = km * (2.0 * m2 * l1 * lc2 + ma2 * l1 * l2 ** 2)
+        self._a3 = km * (ma2 * l1 ** 2 * l2)
+        self._b1 = km * (i2c + m2 * lc2 ** 2 + ma2 * l2 ** 3 / 3.0)
+        self._b2 = km * (m2 * l1 * lc2 + ma2 * l1 * l2 ** 2 / 2.0)
+        self._g22 = km * (i2c + m2 * lc2 ** 2 + ma2 * l2 ** 3 / 3.0 + params.rotor_inertias[1])
+        self._kc = (1.0 + unc.d_c) / km  # C from the true M, rescaled to (1 + dC) C_nominal
+        kg = (1.0 + unc.d_g) * params.gravity
+        self._w1 = kg * (m1 - wet * params.rho * area[0] * l1)  # wet weight [N] / g * g
+        self._w2 = kg * (m2 - wet * params.rho * area[1] * l2)
+        self._kd1 = wet * (1.0 + unc.d_d) * 0.5 * params.rho * params.c_d * params.diameters[0]
+        self._kd2 = wet * (1.0 + unc.d_d) * 0.5 * params.rho * params.c_d * params.diameters[1]
+        self._ki1 = wet * params.rho * (1.0 + params.c_a) * area[0]
+        self._ki2 = wet * params.rho * (1.0 + params.c_a) * area[1]
+        self._l1, self._l2, self._lc1, self._lc2 = l1, l2, lc1, lc2
+        self._lim = params.torque_limits
+
+    # ----------------------------------------------------------------- model terms
+    def mass_matrix(self, q: Sequence[float]) -> Tuple[Tuple[float, float], Tuple[float, float]]:
+        """Total inertia M(q) [kg m^2], rigid body plus added mass."""
+        c2 = math.cos(q[1])
+        m12 = self._b1 + self._b2 * c2
+        return ((self._a1 + self._a2 * c2 + self._a3 * c2 * c2, m12), (m12, self._g22))
+
+    def coriolis_matrix(self, q: Sequence[float], qd: Sequence[float]):
+        """C(q, qd) [kg m^2/s] from the Christoffel symbols of M (scaled by the uncertainty)."""
+        c2, s2 = math.cos(q[1]), math.sin(q[1])
+        dm11 = -s2 * (self._a2 + 2.0 * self._a3 * c2) * self._kc
+        dm12 = -self._b2 * s2 * self._kc
+        return ((0.5 * dm11 * qd[1], 0.5 * dm11 * qd[0] + dm12 * qd[1]),
+                (-0.5 * dm11 * qd[0], 0.0))
+
+    def gravity_vector(self, q: Sequence[float]) -> Tuple[float, float]:
+        """G(q) [N m]: weight less buoyancy, 0 when hanging down."""
+        s1 = math.sin(q[0])
+        s12 = math.sin(q[0] + q[1])
+        g2 = self._w2 * self._lc2 * s12
+        return (self._w1 * self._lc1 * s1 + self._w2 * self._l1 * s1 + g2, g2)
+
+    def potential_energy(self, q: Sequence[float]) -> float:
+        """Potential of weight and buoyancy [J], 0 when hanging down."""
+        c1, c12 = math.cos(q[0]), math.cos(q[0] + q[1])
+        return (self._w1 * self._lc1 * (1.0 - c1)
+                + self._w2 * (self._l1 * (1.0 - c1) + self._lc2 * (1.0 - c12)))
+
+    def energy(self, state: State) -> float:
+        """Kinetic (with added mass) plus potential energy [J]."""
+        q, qd = state[:2], state[2:]
+        m = self.mass_matrix(q)
+        ke = 0.5 * (m[0][0] * qd[0] ** 2 + 2.0 * m[0][1] * qd[0] * qd[1] + m[1][1] * qd[1] ** 2)
+        return ke + self.potential_energy(q)
+
+    def saturate(self, tau: Sequence[float]) -> Tuple[float, float]:
+        """Clamp torques [N m] to the actuators' limits."""
+        l1, l2 = self._lim
+        return (min(max(tau[0], -l1), l1), min(max(tau[1], -l2), l2))
+
+    def hydro_forces(self, state: State, wave: Tuple[float, float, float, float]):
+        """Generalised drag and wave-inertia torques [N m] on the joints."""
+        q1, q2, qd1, qd2 = state
+        ux, uy, ax, ay = wave
+        c1, s1 = math.cos(q1), math.sin(q1)
+        c12, s12 = math.cos(q1 + q2), math.sin(q1 + q2)
+        c2 = math.cos(q2)
+        l1, l2 = self._l1, self._l2
+        # Link 1: normal relative velocity r(x) = x qd1 - u.n1.
+        un1 = ux * c1 + uy * s1
+        kd1 = self._kd1
+        t1 = self._ki1 * (ax * c1 + ay * s1) * l1 * l1 * 0.5
+        for xi, wi in zip(_GL_X, _GL_W):
+            x = xi * l1
+            r = x * qd1 - un1
+            t1 -= wi * l1 * kd1 * r * abs(r) * x
+        # Link 2: r(x) = l1 cos q2 qd1 + x (qd1 + qd2) - u.n2, lever (l1 cos q2 + x) on joint 1.
+        un2 = ux * c12 + uy * s12
+        fi2 = self._ki2 * (ax * c12 + ay * s12)
+        a = l1 * c2
+        w = qd1 + qd2
+        t2 = fi2 * l2 * l2 * 0.5
+        t1 += fi2 * (a * l2 + l2 * l2 * 0.5)
+        kd2 = self._kd2
+        for xi, wi in zip(_GL_X, _GL_W):
+            x = xi * l2
+            r = a * qd1 + x * w - un2
+            f = wi * l2 * kd2 * r * abs(r)
+            t1 -= f * (a + x)
+            t2 -= f * x
+        return t1, t2
+
+    # ----------------------------------------------------------------- integration
+    def derivative(self, state: State, tau: Sequence[float],
+                   wave: Tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)) -> State:
+        """d(state)/dt for applied joint torques tau [N m] and water kinematics ``wave``."""
+        q1, q2, qd1, qd2 = state
+        c2, s2 = math.cos(q2), math.sin(q2)
+        s1 = math.sin(q1)
+        s12 = math.sin(q1 + q2)
+        m11 = self._a1 + self._a2 * c2 + self._a3 * c2 * c2
+        m12 = self._b1 + self._b2 * c2
+        m22 = self._g22
+        dm11 = -s2 * (self._a2 + 2.0 * self._a3 * c2) * self._kc
+        dm12 = -self._b2 * s2 * self._kc
+        g2 = self._w2 * self._lc2 * s12
+        g1 = (self._w1 * self._lc1 + self._w2 * self._l1) * s1 + g2
+        h1, h2 = self.hydro_forces(state, wave) if self._kd1 or self._ki1 else (0.0, 0.0)
+        b1 = tau[0] - (dm11 * qd1 * qd2 + dm12 * qd2 * qd2) - g1 + h1
+        b2 = tau[1] + 0.5 * dm11 * qd1 * qd1 - g2 + h2
+        det = m11 * m22 - m12 * m12
+        return (qd1, qd2, (m22 * b1 - m12 * b2) / det, (m11 * b2 - m12 * b1) / det)
+
+    def step(self, t: float, state: State, tau: Sequence[float], dt: float) -> State:
+        """Advance one fixed RK4 step of dt [s] from time t [s], torque held (ZOH, saturated)."""
+        tau = self.saturate(tau)
+        if self.waves is not None:
+            w0 = self.waves.kinematics(t)
+            wm = self.waves.kinematics(t + 0.5 * dt)
+            w1 = self.waves.kinematics(t + dt)
+        else:
+            w0 = wm = w1 = (0.0, 0.0, 0.0, 0.0)
+        f = self.derivative
+        h = 0.5 * dt
+        k1 = f(state, tau, w0)
+        s = state
+        k2 = f((s[0] + h * k1[0], s[1] + h * k1[1], s[2] + h * k1[2], s[3] + h * k1[3]), tau, wm)
+        k3 = f((s[0] + h * k2[0], s[1] + h * k2[1], s[2] + h * k2[2], s[3] + h * k2[3]), tau, wm)
+        k4 = f((s[0] + dt * k3[0], s[1] + dt * k3[1], s[2] + dt * k3[2], s[3] + dt * k3[3]),
+               tau, w1)
+        d6 = dt / 6.0
+        return tuple(s[i] + d6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(4))
+
+    def holding_torque(self, q: Sequence[float]) -> Tuple[float, float]:
+        """Static torque [N m] that holds the arm still at q in still water."""
+        return self.gravity_vector(q)
+
+    def with_params(self, **changes) -> 'UnderwaterArm':
+        """A copy with some ArmParameters fields replaced (same waves)."""
+        return UnderwaterArm(replace(self.params, **changes), self.waves)
+
+
+def quantise(angle: float, counts_per_rev: int) -> float:
+    """Round an angle [rad] to the encoder's resolution (counts per output revolution)."""
+    step = 2.0 * math.pi / counts_per_rev
+    return round(angle / step) * step
