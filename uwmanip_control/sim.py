@@ -10,6 +10,7 @@ link) and its torque is applied ``latency`` later, held constant (zero-order hol
 """
 
 import argparse
+import concurrent.futures
 from dataclasses import dataclass, field, replace
 import json
 import math
@@ -109,23 +110,24 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
     n = int(round(duration / plant_dt))
     ref = scenario.reference
     state = (float(scenario.q0[0]), float(scenario.q0[1]), 0.0, 0.0)
-    t_arr = np.empty(n)
-    qr_arr = np.empty((n, 2))
-    q_arr = np.empty((n, 2))
-    tau_arr = np.empty((n, 2))
-    s_arr = np.empty((n, 2))
+    rows: List = []
+    record = rows.append
     tau = (0.0, 0.0)
     pending: List = []  # (apply_at_step, torque) for the latency
     s_last = [0.0, 0.0]
     step = arm.step
+    saturate = arm.saturate
+    control = ctrl.step
+    sample = ref.sample
+    finite = math.isfinite
     for k in range(n):
         t = k * plant_dt
-        p, v, a = ref.sample(t)
+        p, v, a = sample(t)
         if k % every == 0:
             q = (state[0], state[1])
             if quantise_counts:
                 q = (quantise(q[0], quantise_counts), quantise(q[1], quantise_counts))
-            out = ctrl.step(t, q, (state[2], state[3]), p, v, a)
+            out = control(t, q, (state[2], state[3]), p, v, a)
             s_last = out.s
             if lag:
                 pending.append((k + lag, out.tau))
@@ -133,14 +135,15 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
                 tau = out.tau
         while pending and pending[0][0] <= k:
             tau = pending.pop(0)[1]
-        t_arr[k] = t
-        qr_arr[k] = p
-        q_arr[k] = state[0], state[1]
-        tau_arr[k] = arm.saturate(tau)
-        s_arr[k] = s_last
-        state = step(t, state, tau, plant_dt)
-        if not all(math.isfinite(x) for x in state):
+        applied = saturate(tau)
+        record((t, p[0], p[1], state[0], state[1], applied[0], applied[1], s_last[0],
+                s_last[1]))
+        state = step(t, state, applied, plant_dt)
+        if not finite(state[2] + state[3]):
             raise FloatingPointError(f'{law.value}: the simulation diverged at t={t:.3f} s')
+    data = np.array(rows).reshape(-1, 9)
+    t_arr, qr_arr, q_arr = data[:, 0], data[:, 1:3], data[:, 3:5]
+    tau_arr, s_arr = data[:, 5:7], data[:, 7:9]
     return RunResult(law, t_arr, qr_arr, q_arr, tau_arr, s_arr, config)
 
 
@@ -155,10 +158,17 @@ def rmse_floor(scenario: Scenario, c: float = 5.0) -> List[float]:
             for i in range(2)]
 
 
-def compare(scenario: Scenario, laws: Optional[Sequence[Law]] = None, **kwargs) -> Dict:
-    """Run the laws and collect metrics; returns {'scenario', 'controllers', ...}."""
+def compare(scenario: Scenario, laws: Optional[Sequence[Law]] = None, jobs: int = 0,
+            **kwargs) -> Dict:
+    """Run the laws (in ``jobs`` processes, 0 = one per core) and collect their metrics."""
     laws = list(laws or scenario.laws)
-    runs = {law: simulate(scenario, law, **kwargs) for law in laws}
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(laws)))
+    if jobs > 1:
+        with concurrent.futures.ProcessPoolExecutor(jobs) as pool:
+            futures = {law: pool.submit(simulate, scenario, law, **kwargs) for law in laws}
+            runs = {law: f.result() for law, f in futures.items()}
+    else:
+        runs = {law: simulate(scenario, law, **kwargs) for law in laws}
     out = {'scenario': scenario.name,
            'controllers': {law.label: result_metrics(run) for law, run in runs.items()},
            'rmse_floor_rad': rmse_floor(scenario)}
@@ -266,11 +276,12 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser('compare', help='run the laws on a scenario and print the metrics')
     c.add_argument('--scenario', choices=sorted(SCENARIOS), default='tracking')
     c.add_argument('--law', action='append', choices=[x.value for x in Law],
-                   help='law to run (repeatable); default: the scenario\'s laws')
+                   help='law to run (repeatable); default: all laws of the scenario')
     c.add_argument('--duration', type=float, help='simulated time [s]')
     c.add_argument('--dt', type=float, default=0.001, help='plant and control step [s]')
     c.add_argument('--control-period', type=float, help='control sample period [s]')
     c.add_argument('--seed', type=int, help='wave phase seed')
+    c.add_argument('--jobs', type=int, default=0, help='worker processes (0 = one per core)')
     c.add_argument('--json', action='store_true', help='print one JSON object only')
     c.add_argument('--plot', metavar='DIR', help='write Figures 3-7 as PNGs into DIR')
     k = sub.add_parser('check', help='discrete-time stability check of the default gains')
@@ -298,7 +309,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     scenario = SCENARIOS[args.scenario]()
     laws = [Law(x) for x in args.law] if args.law else None
     result, runs = compare(scenario, laws, plant_dt=args.dt, duration=args.duration,
-                           seed=args.seed, control_period=args.control_period)
+                           seed=args.seed, control_period=args.control_period, jobs=args.jobs)
     if args.plot:
         result['plots'] = plot(scenario, runs, args.plot)
     if args.json:

@@ -251,18 +251,28 @@ class SlidingModeController:
         law = cfg.law
         use_tde = law.uses_tde
         nrl = law.uses_nrl
-        e = [q_r[i] - q[i] for i in range(n)]
-        ed = [qd_r[i] - qd[i] for i in range(n)]
-        s = [cfg.c[i] * e[i] + ed[i] for i in range(n)]
+        c, k1, k2, k3 = cfg.c, cfg.k1, cfg.k2, cfg.k3
+        alpha, delta, eps = cfg.alpha, cfg.delta, cfg.epsilon
+        e = [0.0] * n
+        ed = [0.0] * n
+        s = [0.0] * n
         cmd = [0.0] * n
+        nrl_reaching = reaching_law.nrl_reaching
+        sign_reaching = reaching_law.sign_reaching
         for i in range(n):
+            ei = q_r[i] - q[i]
+            edi = qd_r[i] - qd[i]
+            ci = c[i]
+            si = ci * ei + edi
+            e[i] = ei
+            ed[i] = edi
+            s[i] = si
             if nrl:
-                r = reaching_law.nrl_reaching(s[i], cfg.k1[i], cfg.k2[i], cfg.k3[i],
-                                              cfg.alpha[i], cfg.delta[i])
+                r = nrl_reaching(si, k1[i], k2[i], k3[i], alpha[i], delta[i])
             else:
-                r = reaching_law.sign_reaching(s[i], cfg.epsilon[i], cfg.k3[i])
-            u = qdd_r[i] + cfg.c[i] * ed[i] + r
-            cmd[i] = mbar[i] * u + (h_hat[i] if use_tde else 0.0)
+                r = sign_reaching(si, eps[i], k3[i])
+            u = qdd_r[i] + ci * edi + r
+            cmd[i] = mbar[i] * u + h_hat[i] if use_tde else mbar[i] * u
         if self._blend_pending:
             self._blend_pending = False
             self._t_switch = t

@@ -149,6 +149,17 @@ class UnderwaterArm:
         self._ki2 = wet * params.rho * (1.0 + params.c_a) * area[1]
         self._l1, self._l2, self._lc1, self._lc2 = l1, l2, lc1, lc2
         self._lim = params.torque_limits
+        # Pre-multiplied constants of the inlined derivative.
+        self._wet = bool(self._kd1 or self._ki1)
+        self._g1c = self._w1 * lc1 + self._w2 * l1
+        self._x1 = tuple(x * l1 for x in _GL_X)
+        self._x2 = tuple(x * l2 for x in _GL_X)
+        self._kq1 = _GL_W[0] * l1 * self._kd1
+        self._kq1m = _GL_W[1] * l1 * self._kd1
+        self._kq2 = _GL_W[0] * l2 * self._kd2
+        self._kq2m = _GL_W[1] * l2 * self._kd2
+        self._fi1 = self._ki1 * l1 * l1 * 0.5
+        self._hl2 = 0.5 * l2 * l2
 
     # ----------------------------------------------------------------- model terms
     def mass_matrix(self, q: Sequence[float]) -> Tuple[Tuple[float, float], Tuple[float, float]]:
@@ -225,21 +236,54 @@ class UnderwaterArm:
     # ----------------------------------------------------------------- integration
     def derivative(self, state: State, tau: Sequence[float],
                    wave: Tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)) -> State:
-        """d(state)/dt for applied joint torques tau [N m] and water kinematics ``wave``."""
+        """d(state)/dt for applied joint torques tau [N m] and water kinematics ``wave``.
+
+        The hot path of every simulation: hydro_forces is inlined and its 3-point
+        Gauss-Legendre sums unrolled (tests check both give the same torques).
+        """
         q1, q2, qd1, qd2 = state
-        c2, s2 = math.cos(q2), math.sin(q2)
+        c2 = math.cos(q2)
+        s2 = math.sin(q2)
+        c1 = math.cos(q1)
         s1 = math.sin(q1)
-        s12 = math.sin(q1 + q2)
-        m11 = self._a1 + self._a2 * c2 + self._a3 * c2 * c2
+        c12 = c1 * c2 - s1 * s2
+        s12 = s1 * c2 + c1 * s2
+        m11 = self._a1 + (self._a2 + self._a3 * c2) * c2
         m12 = self._b1 + self._b2 * c2
         m22 = self._g22
         dm11 = -s2 * (self._a2 + 2.0 * self._a3 * c2) * self._kc
         dm12 = -self._b2 * s2 * self._kc
         g2 = self._w2 * self._lc2 * s12
-        g1 = (self._w1 * self._lc1 + self._w2 * self._l1) * s1 + g2
-        h1, h2 = self.hydro_forces(state, wave) if self._kd1 or self._ki1 else (0.0, 0.0)
-        b1 = tau[0] - (dm11 * qd1 * qd2 + dm12 * qd2 * qd2) - g1 + h1
-        b2 = tau[1] + 0.5 * dm11 * qd1 * qd1 - g2 + h2
+        b1 = tau[0] - (dm11 * qd1 + dm12 * qd2) * qd2 - self._g1c * s1 - g2
+        b2 = tau[1] + 0.5 * dm11 * qd1 * qd1 - g2
+        if self._wet:
+            ux, uy, ax, ay = wave
+            l1 = self._l1
+            x0, x1, x2 = self._x1
+            un1 = ux * c1 + uy * s1
+            r0 = x0 * qd1 - un1
+            r1 = x1 * qd1 - un1
+            r2 = x2 * qd1 - un1
+            b1 += (self._fi1 * (ax * c1 + ay * s1)
+                   - self._kq1 * (r0 * abs(r0) * x0 + r2 * abs(r2) * x2)
+                   - self._kq1m * r1 * abs(r1) * x1)
+            un2 = ux * c12 + uy * s12
+            fi2 = self._ki2 * (ax * c12 + ay * s12)
+            a = l1 * c2
+            w = qd1 + qd2
+            y0, y1, y2 = self._x2
+            aq = a * qd1 - un2
+            r0 = aq + y0 * w
+            r1 = aq + y1 * w
+            r2 = aq + y2 * w
+            f0 = self._kq2 * r0 * abs(r0)
+            f1 = self._kq2m * r1 * abs(r1)
+            f2 = self._kq2 * r2 * abs(r2)
+            fsum = f0 + f1 + f2
+            fx = f0 * y0 + f1 * y1 + f2 * y2
+            hl = self._hl2
+            b1 += fi2 * (a * self._l2 + hl) - fsum * a - fx
+            b2 += fi2 * hl - fx
         det = m11 * m22 - m12 * m12
         return (qd1, qd2, (m22 * b1 - m12 * b2) / det, (m11 * b2 - m12 * b1) / det)
 
@@ -247,21 +291,27 @@ class UnderwaterArm:
         """Advance one fixed RK4 step of dt [s] from time t [s], torque held (ZOH, saturated)."""
         tau = self.saturate(tau)
         if self.waves is not None:
-            w0 = self.waves.kinematics(t)
-            wm = self.waves.kinematics(t + 0.5 * dt)
-            w1 = self.waves.kinematics(t + dt)
+            kin = self.waves.kinematics
+            w0 = kin(t)
+            wm = kin(t + 0.5 * dt)
+            w1 = kin(t + dt)
         else:
             w0 = wm = w1 = (0.0, 0.0, 0.0, 0.0)
         f = self.derivative
         h = 0.5 * dt
-        k1 = f(state, tau, w0)
-        s = state
-        k2 = f((s[0] + h * k1[0], s[1] + h * k1[1], s[2] + h * k1[2], s[3] + h * k1[3]), tau, wm)
-        k3 = f((s[0] + h * k2[0], s[1] + h * k2[1], s[2] + h * k2[2], s[3] + h * k2[3]), tau, wm)
-        k4 = f((s[0] + dt * k3[0], s[1] + dt * k3[1], s[2] + dt * k3[2], s[3] + dt * k3[3]),
-               tau, w1)
+        q1, q2, v1, v2 = state
+        _, _, a1, b1 = f(state, tau, w0)
+        k2v1, k2v2 = v1 + h * a1, v2 + h * b1
+        _, _, a2, b2 = f((q1 + h * v1, q2 + h * v2, k2v1, k2v2), tau, wm)
+        k3v1, k3v2 = v1 + h * a2, v2 + h * b2
+        _, _, a3, b3 = f((q1 + h * k2v1, q2 + h * k2v2, k3v1, k3v2), tau, wm)
+        k4v1, k4v2 = v1 + dt * a3, v2 + dt * b3
+        _, _, a4, b4 = f((q1 + dt * k3v1, q2 + dt * k3v2, k4v1, k4v2), tau, w1)
         d6 = dt / 6.0
-        return tuple(s[i] + d6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(4))
+        return (q1 + d6 * (v1 + 2.0 * k2v1 + 2.0 * k3v1 + k4v1),
+                q2 + d6 * (v2 + 2.0 * k2v2 + 2.0 * k3v2 + k4v2),
+                v1 + d6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+                v2 + d6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4))
 
     def holding_torque(self, q: Sequence[float]) -> Tuple[float, float]:
         """Static torque [N m] that holds the arm still at q in still water."""

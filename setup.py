@@ -1,0 +1,48 @@
+"""uwmanip: TDE-NRLSMC control of an underwater manipulator (ament_python)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'uwmanip'
+
+# The Jazzy wheels from PyPI, for machines without ROS from apt (pinned here only).
+ROS_FROM_PYPI = [
+    'ros-rclpy==7.1.6',
+    'ros-rmw-fastrtps-cpp==8.4.3',
+    'ros-jazzy-common-interfaces==5.3.6',
+]
+TEST = ['pytest', 'hypothesis', 'rosbags', 'flake8', 'flake8-quotes', 'flake8-import-order',
+        'flake8-builtins', 'flake8-comprehensions', 'flake8-blind-except']
+
+NODES = {
+    'mock_hardware': 'uwmanip_driver.mock_hardware_node',
+    'serial_driver': 'uwmanip_driver.serial_driver_node',
+    'controller': 'uwmanip_control.controller_node',
+    'trajectory': 'uwmanip_control.trajectory_node',
+}
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml', 'README.md']),
+        ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
+    ],
+    install_requires=['setuptools', 'numpy', 'pyserial', 'matplotlib', 'PyYAML'],
+    extras_require={'ros': ROS_FROM_PYPI, 'test': TEST},
+    zip_safe=True,
+    maintainer='uwmanip maintainers',
+    maintainer_email='uwmanip-maintainers@example.com',
+    description='Model-free TDE-NRLSMC control of a 2-DOF underwater manipulator',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [f'{name} = {module}:main' for name, module in NODES.items()] + [
+            'uwmanip-sim = uwmanip_control.sim:main',
+            'uwmanip-bench = uwmanip_control.bench:main',
+            'uwmanip-demo = uwmanip_control.demo:main',
+        ],
+    },
+)

@@ -1,0 +1,40 @@
+"""Test-suite guards and shared fixtures.
+
+The suite refuses to run unless DDS discovery is confined to this machine and a domain ID is
+chosen: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and ROS_DOMAIN_ID must both be set (the
+project's scripts in .ci/ set them).  Each node test then takes its own domain ID above the
+chosen one, so tests never hear each other.
+"""
+
+import itertools
+import os
+
+import pytest
+
+_REQUIRED = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+
+
+def pytest_configure(config):
+    if os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST':
+        raise pytest.UsageError(
+            'refusing to run: set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST so DDS stays on '
+            'loopback (use .ci/test, which sets it)')
+    domain = os.environ.get('ROS_DOMAIN_ID', '')
+    if not domain.isdigit() or not 0 <= int(domain) <= 101:
+        raise pytest.UsageError(
+            'refusing to run: set ROS_DOMAIN_ID to an integer in [0, 101] for this run '
+            '(use .ci/test, which picks one)')
+
+
+_BASE = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
+_IDS = itertools.count(1)
+
+
+def next_domain_id() -> int:
+    """A domain ID for one test, distinct from the run's own and from other tests'."""
+    return (_BASE + next(_IDS)) % 102
+
+
+@pytest.fixture
+def domain_id() -> int:
+    return next_domain_id()

@@ -1,0 +1,158 @@
+"""The underwater arm: structure of Eq. 1, energy, buoyancy, waves, integration."""
+
+import math
+
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+
+from uwmanip_driver.plant import ArmParameters, quantise, Uncertainty, UnderwaterArm
+from uwmanip_driver.waves import jonswap, pierson_moskowitz, WaveField, WaveParameters
+
+angles = st.floats(-math.pi, math.pi)
+rates = st.floats(-6.0, 6.0)
+
+
+@settings(max_examples=200)
+@given(angles, angles)
+def test_mass_matrix_is_symmetric_positive_definite(q1, q2):
+    m = np.array(UnderwaterArm().mass_matrix((q1, q2)))
+    assert m[0, 1] == m[1, 0]
+    assert np.all(np.linalg.eigvalsh(m) > 0.0)
+
+
+@settings(max_examples=200)
+@given(angles, angles, rates, rates)
+def test_mdot_minus_2c_is_skew_symmetric(q1, q2, v1, v2):
+    arm = UnderwaterArm()
+    h = 1e-6
+    mp = np.array(arm.mass_matrix((q1 + h * v1, q2 + h * v2)))
+    mm = np.array(arm.mass_matrix((q1 - h * v1, q2 - h * v2)))
+    mdot = (mp - mm) / (2 * h)
+    n = mdot - 2.0 * np.array(arm.coriolis_matrix((q1, q2), (v1, v2)))
+    assert np.allclose(n, -n.T, atol=1e-5)
+
+
+@settings(max_examples=50, deadline=None)
+@given(angles, angles, rates, rates)
+def test_inlined_derivative_matches_the_term_by_term_model(q1, q2, v1, v2):
+    waves = WaveField(WaveParameters(hs=0.5, depth=0.2))
+    arm = UnderwaterArm(ArmParameters(uncertainty=Uncertainty.paper()), waves)
+    state, tau, wave = (q1, q2, v1, v2), (3.0, -1.0), waves.kinematics(1.234)
+    m = np.array(arm.mass_matrix(state[:2]))
+    c = np.array(arm.coriolis_matrix(state[:2], state[2:]))
+    rhs = (np.array(tau) - c @ np.array(state[2:]) - np.array(arm.gravity_vector(state[:2]))
+           + np.array(arm.hydro_forces(state, wave)))
+    assert np.allclose(arm.derivative(state, tau, wave)[2:], np.linalg.solve(m, rhs),
+                       rtol=1e-9, atol=1e-9)
+
+
+def run(arm, state, seconds, dt=0.001, tau=(0.0, 0.0)):
+    for k in range(int(seconds / dt)):
+        state = arm.step(k * dt, state, tau, dt)
+    return state
+
+
+def test_energy_is_conserved_without_drag_waves_or_torque():
+    arm = UnderwaterArm(ArmParameters(c_d=0.0))  # buoyancy and added mass stay: conservative
+    s0 = (1.2, -0.7, 0.5, 1.0)
+    s1 = run(arm, s0, 3.0)
+    assert arm.energy(s1) == pytest.approx(arm.energy(s0), rel=1e-6)
+
+
+def test_energy_decays_with_drag():
+    arm = UnderwaterArm()
+    s0 = (1.2, -0.7, 0.5, 1.0)
+    energies = [arm.energy(s0)]
+    s = s0
+    for _ in range(6):
+        s = run(arm, s, 0.5)
+        energies.append(arm.energy(s))
+    assert all(b < a for a, b in zip(energies, energies[1:]))
+    assert energies[-1] < 0.5 * energies[0]
+
+
+def test_buoyancy_lowers_the_holding_torque_and_matches_the_paper_band():
+    q = (math.pi / 2, math.pi / 2)
+    wet = UnderwaterArm().holding_torque(q)[0]
+    dry = UnderwaterArm(ArmParameters(submerged=False)).holding_torque(q)[0]
+    assert dry == pytest.approx(35.3, abs=0.1)  # 10*9.81*0.15 + 7*9.81*0.3
+    assert wet < dry
+    assert wet == pytest.approx((19.28 + 22.36) / 2.0, rel=0.01)
+
+
+def test_holding_torque_holds_the_arm_still():
+    arm = UnderwaterArm()
+    q = (0.9, -0.4)
+    s = run(arm, (q[0], q[1], 0.0, 0.0), 1.0, tau=arm.holding_torque(q))
+    assert s[0] == pytest.approx(q[0], abs=1e-9) and s[1] == pytest.approx(q[1], abs=1e-9)
+
+
+def test_uncertainty_scales_gravity_and_inertia():
+    q = (0.7, 0.3)
+    nominal, true = UnderwaterArm(), UnderwaterArm(ArmParameters(uncertainty=Uncertainty.paper()))
+    assert true.gravity_vector(q)[0] == pytest.approx(1.2 * nominal.gravity_vector(q)[0])
+    assert true.mass_matrix(q)[0][0] == pytest.approx(1.1 * nominal.mass_matrix(q)[0][0])
+
+
+def test_torque_is_saturated_at_the_actuator_peaks():
+    assert UnderwaterArm().saturate((100.0, -100.0)) == (28.0, -11.0)
+
+
+def test_invalid_arm_parameters_are_refused():
+    with pytest.raises(ValueError, match='masses'):
+        UnderwaterArm(ArmParameters(masses=(0.0, 7.0)))
+    with pytest.raises(ValueError, match='joint_inertias'):
+        UnderwaterArm(ArmParameters(joint_inertias=(0.01, 0.135)))
+
+
+def test_rk4_converges_at_fourth_order():
+    arm = UnderwaterArm(ArmParameters(c_d=0.0))
+    s0 = (1.0, 0.5, 0.0, 0.0)
+    ref = run(arm, s0, 0.5, dt=0.0001)
+    err = [abs(run(arm, s0, 0.5, dt=dt)[0] - ref[0]) for dt in (0.004, 0.002)]
+    assert err[0] / err[1] > 10.0  # 2^4 = 16 for a fourth-order method
+
+
+def test_wave_spectra_and_synthesis():
+    wp = 2 * math.pi / 3.0
+    w = np.linspace(0.2, 8.0, 4000)
+    m0 = np.trapezoid(pierson_moskowitz(w, 0.2, wp), w)
+    assert 4 * math.sqrt(m0) == pytest.approx(0.2, rel=0.02)
+    m0j = np.trapezoid(jonswap(w, 0.2, wp), w)
+    assert 4 * math.sqrt(m0j) == pytest.approx(0.2, rel=0.05)
+    field = WaveField(WaveParameters(n_bands=200, w_max_ratio=5.0))
+    assert field.surface_hs() == pytest.approx(0.2, rel=0.06)
+
+
+def test_waves_are_reproducible_and_grid_lookup_equals_direct_sum():
+    a, b = WaveField(WaveParameters(seed=7)), WaveField(WaveParameters(seed=7))
+    c = WaveField(WaveParameters(seed=8))
+    assert a.kinematics(2.5) == b.kinematics(2.5)
+    assert a.kinematics(2.5) != c.kinematics(2.5)
+    direct = a._direct(np.array([2.5]))[0]
+    assert np.allclose(a.kinematics(2.5), direct, atol=1e-12)
+    # Acceleration is the time derivative of velocity.
+    h = 1e-5
+    up, um = a.kinematics(3.0 + h), a.kinematics(3.0 - h)
+    ax = (up[0] - um[0]) / (2 * h)
+    assert ax == pytest.approx(a.kinematics(3.0)[2], rel=1e-4)
+
+
+def test_velocity_decays_with_depth():
+    shallow = WaveField(WaveParameters(depth=0.0))
+    deep = WaveField(WaveParameters(depth=5.0))
+    ts = np.linspace(0, 20, 400)
+    rms = [np.sqrt(np.mean(f._direct(ts)[:, 0] ** 2)) for f in (shallow, deep)]
+    assert rms[1] < 0.3 * rms[0]
+
+
+def test_invalid_wave_parameters_are_refused():
+    with pytest.raises(ValueError, match='tp'):
+        WaveField(WaveParameters(tp=0.0))
+
+
+def test_encoder_quantisation():
+    step = 2 * math.pi / 800000
+    assert quantise(1.0, 800000) == pytest.approx(1.0, abs=step / 2)
+    assert round(quantise(1.0, 800000) / step) == pytest.approx(quantise(1.0, 800000) / step)

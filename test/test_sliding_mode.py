@@ -1,0 +1,206 @@
+"""The four laws, TDE (Eq. 7), saturation, start-up, gaps, validation, bumpless changes."""
+
+import math
+
+from hypothesis import given, settings, strategies as st
+import pytest
+
+from uwmanip_control import reaching_law as rl
+from uwmanip_control.sliding_mode import (ControllerConfig, Law, SampleRejected,
+                                          SlidingModeController)
+from uwmanip_control.tde import TimeDelayEstimator
+from uwmanip_control.validation import ParameterError
+
+
+class DoubleIntegrator:
+    """M qdd + H = tau per joint, integrated exactly under a zero-order hold."""
+
+    def __init__(self, m, h, q0=(0.0, 0.0)):
+        self.m, self.h = m, h
+        self.q = list(q0)
+        self.qd = [0.0] * len(m)
+
+    def step(self, tau, dt):
+        for i in range(len(self.m)):
+            a = (tau[i] - self.h[i]) / self.m[i]
+            self.q[i] += self.qd[i] * dt + 0.5 * a * dt * dt
+            self.qd[i] += a * dt
+
+
+def run_loop(ctrl, plant, dt, steps, ref=(0.5, -0.3), t0=0.0):
+    outs = []
+    for k in range(steps):
+        out = ctrl.step(t0 + k * dt, plant.q, plant.qd, ref, (0.0, 0.0), (0.0, 0.0))
+        plant.step(out.tau, dt)
+        outs.append(out)
+    return outs
+
+
+@pytest.mark.parametrize('delay', [1, 3])
+def test_tde_is_exact_after_lambda_samples_when_mbar_equals_m(delay):
+    h = (3.0, -2.0)
+    cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, mbar=(0.1, 0.1), delay_samples=delay)
+    ctrl = SlidingModeController(cfg)
+    outs = run_loop(ctrl, DoubleIntegrator((0.1, 0.1), h), 0.001, 20)
+    # Sample 0 starts the buffers; pairs exist from sample 1; sample `delay` uses a real one.
+    assert outs[0].h_hat == [0.0, 0.0]
+    for out in outs[delay:]:
+        assert out.h_hat == pytest.approx(list(h), abs=1e-9)
+
+
+def test_tde_estimator_pairs_torque_with_the_following_acceleration():
+    tde = TimeDelayEstimator(1, delay_samples=1)
+    tde.update(0.0, [0.0])
+    tde.record_applied([2.0])
+    tde.update(0.01, [0.5])  # a = 50 rad/s^2 under tau = 2
+    assert tde.estimate([0.02]) == pytest.approx([2.0 - 0.02 * 50.0])
+
+
+def test_acceleration_filter_smooths_with_the_documented_pole():
+    tde = TimeDelayEstimator(1, delay_samples=1, accel_cutoff_hz=10.0)
+    tde.update(0.0, [0.0])
+    tde.update(0.001, [0.001])  # raw step to 1 rad/s^2
+    g = 1.0 - math.exp(-2.0 * math.pi * 10.0 * 0.001)
+    assert tde.acceleration == pytest.approx([g])
+
+
+def test_closed_loop_follows_the_reaching_law_on_a_double_integrator():
+    dt = 0.0005
+    cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, mbar=(0.2, 0.2))
+    ctrl = SlidingModeController(cfg)
+    outs = run_loop(ctrl, DoubleIntegrator((0.2, 0.2), (1.0, -1.0)), dt, 3000)
+    # Integrate s_dot = -reaching(s) from the sample where TDE is exact.
+    s_model = list(outs[2].s)
+    for k in range(2, 2999):
+        for i in range(2):
+            r = rl.nrl_reaching(s_model[i], 3.0, 6.0, 0.0, 0.5, 0.01)
+            s_model[i] -= dt * r
+        for i in range(2):
+            assert outs[k + 1].s[i] == pytest.approx(s_model[i], abs=2e-3)
+    assert max(abs(x) for x in outs[-1].s) < 1e-3
+
+
+def test_law_outputs_match_equations_8_and_11():
+    for law in Law:
+        cfg = ControllerConfig.create(2, law=law, k3=0.7, epsilon=4.0)
+        ctrl = SlidingModeController(cfg)
+        ctrl.reset([1.5, -0.5])
+        out = ctrl.step(0.0, (0.1, 0.2), (0.3, -0.1), (0.4, 0.1), (0.2, 0.0), (1.0, -2.0))
+        for i in range(2):
+            e = (0.4, 0.1)[i] - (0.1, 0.2)[i]
+            ed = (0.2, 0.0)[i] - (0.3, -0.1)[i]
+            s = 5.0 * e + ed
+            if law.uses_nrl:
+                r = rl.nrl_reaching(s, 3.0, 6.0, 0.7, 0.5, 0.01)
+            else:
+                r = rl.sign_reaching(s, 4.0, 0.7)
+            tau = 0.1 * ((1.0, -2.0)[i] + 5.0 * ed + r)
+            if law.uses_tde:
+                tau += (1.5, -0.5)[i]  # H_hat starts from the applied torque
+            assert out.tau_command[i] == pytest.approx(tau)
+            assert out.s[i] == pytest.approx(s)
+
+
+def test_saturation_feeds_the_applied_torque_back_into_tde():
+    cfg = ControllerConfig.create(2, law=Law.TDE_SMC, torque_limits=(1.0, 1.0))
+    ctrl = SlidingModeController(cfg)
+    plant = DoubleIntegrator((0.1, 0.1), (5.0, 5.0))  # needs 5 N m, gets 1
+    outs = run_loop(ctrl, plant, 0.001, 500)
+    for prev, out in zip(outs, outs[1:]):
+        assert all(abs(x) <= 1.0 for x in out.tau)
+        # H_hat = tau_applied(t - 1) - Mbar qdd: the applied 1 N m, never the command.
+        a = [(prev.tau[i] - 5.0) / 0.1 for i in range(2)]
+        assert out.h_hat == pytest.approx([prev.tau[i] - 0.1 * a[i] for i in range(2)])
+    assert outs[-1].saturated == [True, True]
+    # No wind-up: the estimate is the true load, not a growing integral.
+    assert outs[-1].h_hat == pytest.approx([5.0, 5.0], rel=1e-6)
+
+
+def test_start_up_has_no_kick_and_starts_from_the_applied_torque():
+    ctrl = SlidingModeController(ControllerConfig())
+    ctrl.reset([20.0, 1.0])
+    out = ctrl.step(0.0, (1.5, 1.5), (0.0, 0.0), (1.5, 1.5), (0.0, 0.0), (0.0, 0.0))
+    assert out.restarted
+    assert out.tau == pytest.approx([20.0, 1.0])  # e = e_dot = 0: exactly the held torque
+    # The first sample differentiates nothing: a stale zero velocity cannot kick.
+    out = ctrl.step(0.001, (1.5, 1.5), (0.0, 0.0), (1.5, 1.5), (0.0, 0.0), (0.0, 0.0))
+    assert out.tau == pytest.approx([20.0, 1.0])
+
+
+def test_a_feedback_gap_restarts_cleanly():
+    ctrl = SlidingModeController(ControllerConfig.create(2, max_gap=0.05))
+    plant = DoubleIntegrator((0.1, 0.1), (2.0, 1.0), q0=(0.5, -0.3))
+    outs = run_loop(ctrl, plant, 0.001, 300)
+    held = outs[-1].tau
+    plant.qd = [3.0, -3.0]  # the arm moved while feedback was gone
+    out = ctrl.step(1.0, plant.q, plant.qd, (0.5, -0.3), (0.0, 0.0), (0.0, 0.0))
+    assert out.restarted and ctrl.restarts == 1
+    # H_hat restarts from the last applied torque; no velocity difference across the gap.
+    assert out.h_hat == pytest.approx(held)
+
+
+def test_time_must_increase():
+    ctrl = SlidingModeController(ControllerConfig())
+    ctrl.step(1.0, (0, 0), (0, 0), (0, 0), (0, 0), (0, 0))
+    with pytest.raises(SampleRejected, match='does not follow'):
+        ctrl.step(1.0, (0, 0), (0, 0), (0, 0), (0, 0), (0, 0))
+    with pytest.raises(SampleRejected, match='expected 2'):
+        ctrl.step(2.0, (0,), (0, 0), (0, 0), (0, 0), (0, 0))
+
+
+@pytest.mark.parametrize('name,value,rule', [
+    ('c', 0.0, '(0, inf]'), ('c', -1.0, '(0, inf]'), ('k1', 0.0, '(0, inf]'),
+    ('k2', -2.0, '(0, inf]'), ('k3', -0.1, '[0, inf]'), ('delta', 0.0, '(0, 1)'),
+    ('delta', 1.0, '(0, 1)'), ('alpha', 0.0, '(0, inf]'), ('mbar', 0.0, '(0, inf]'),
+    ('mbar', (0.1, -0.1), '(0, inf]'), ('torque_limits', 0.0, '(0, inf]'),
+    ('epsilon', -1.0, '[0, inf]'), ('c', math.nan, 'finite'), ('k1', math.inf, 'finite'),
+    ('c', (1.0, 2.0, 3.0), 'exactly 2'), ('k1', 'x', 'a number or a list'),
+    ('delay_samples', 0, 'integer in [1, 1000]'), ('delay_samples', 1.5, 'integer'),
+    ('accel_cutoff_hz', -1.0, '[0, inf]'), ('max_gap', 0.0, '(0, inf]'),
+    ('law', 'pid', 'one of smc'), ('gain', 1.0, 'known controller parameter'),
+])
+def test_invalid_parameters_name_the_rule(name, value, rule):
+    with pytest.raises(ParameterError) as err:
+        ControllerConfig().updated(**{name: value})
+    msg = str(err.value)
+    assert name in msg and rule in msg
+    assert repr(value)[:3] in msg or 'nan' in msg or 'inf' in msg
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0.01, 3.0), st.floats(0.1, 30.0))
+def test_valid_parameters_are_accepted_and_broadcast(c, k1):
+    cfg = ControllerConfig().updated(c=c, k1=k1)
+    assert cfg.c == (c, c) and cfg.k1 == (k1, k1)
+
+
+def test_law_switch_is_bumpless_and_blends_out():
+    def run(blend):
+        cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, blend_time=blend)
+        ctrl = SlidingModeController(cfg)
+        plant = DoubleIntegrator((0.1, 0.1), (8.0, 3.0))
+        outs = run_loop(ctrl, plant, 0.001, 400)
+        ctrl.set_config(cfg.updated(law=Law.SMC))
+        more = run_loop(ctrl, plant, 0.001, 2000, t0=0.4)
+        return outs[-1].tau, more
+    before, after = run(0.2)
+    step = max(abs(after[0].tau[i] - before[i]) for i in range(2))
+    assert step < 0.05
+    raw_before, raw_after = run(0.0)
+    assert max(abs(raw_after[0].tau[i] - raw_before[i]) for i in range(2)) > 2.0
+    # After ~10 time constants the offset is gone: pure SMC output remains.
+    last = after[-1]
+    e_dot = last.e_dot
+    for i in range(2):
+        r = rl.sign_reaching(last.s[i], 5.0, 0.0)
+        assert last.tau_command[i] == pytest.approx(0.1 * (5.0 * e_dot[i] + r), abs=1e-3)
+
+
+def test_gain_change_applies_at_the_next_sample():
+    ctrl = SlidingModeController(ControllerConfig.create(2, law=Law.NRLSMC, blend_time=0.0))
+    args = ((0.0, 0.0), (0.0, 0.0), (0.5, 0.5), (0.0, 0.0), (0.0, 0.0))
+    a = ctrl.step(0.0, *args)
+    ctrl.set_config(ctrl.config.updated(k2=12.0))
+    b = ctrl.step(0.001, *args)
+    assert b.tau_command[0] - a.tau_command[0] == pytest.approx(0.1 * 6.0 * math.tanh(2.5),
+                                                                rel=1e-6)

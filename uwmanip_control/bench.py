@@ -1,0 +1,92 @@
+"""Benchmarks: ``uwmanip-bench [--json] [--suite core|ros|link|all]``.
+
+core: one control step of each law (2 joints, TDE and saturation) and the simulation
+      speed-up (simulated seconds per wall second for the plant and TDE-NRLSMC at 1 ms).
+ros:  controller latency, lockstep throughput and 1 kHz real-time misses across processes,
+      each beside a bare rclpy ping-pong measured in the same run (``ros_bench.py``).
+link: serial link rate, driver latency and CPU against the 9600 bps wire (``link_bench.py``).
+
+Timings are reported with a reference measured in the same run (the 1 kHz budget, the
+ping-pong floor or the wire limit), because the machines are shared and noisy.
+"""
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import time
+from typing import Dict, List, Optional, Sequence
+
+from uwmanip_control.sim import simulate, tracking_scenario
+from uwmanip_control.sliding_mode import ControllerConfig, Law, SlidingModeController
+from uwmanip_control.trajectory import SineProfile
+
+
+def percentile(values: Sequence[float], p: float) -> float:
+    """Nearest-rank percentile p in [0, 100]."""
+    xs = sorted(values)
+    k = max(0, min(len(xs) - 1, int(math.ceil(p / 100.0 * len(xs))) - 1))
+    return xs[k]
+
+
+def control_step_us(law: Law, steps: int = 20000) -> Dict[str, float]:
+    """Median and p99 [us] of one controller step, on a moving reference."""
+    ctrl = SlidingModeController(ControllerConfig.create(2, law=law))
+    ref = SineProfile()
+    samples: List[float] = []
+    clock = time.perf_counter_ns
+    q = [0.0, 0.0]
+    qd = [0.0, 0.0]
+    for k in range(steps):
+        t = k * 0.001
+        p, v, a = ref.sample(t)
+        t0 = clock()
+        out = ctrl.step(t, q, qd, p, v, a)
+        samples.append((clock() - t0) / 1000.0)
+        # A crude plant keeps the signals realistic without timing it.
+        for i in range(2):
+            qd[i] += 0.001 * (out.tau[i] - 2.0 * qd[i]) / 0.5
+            q[i] += 0.001 * qd[i]
+    warm = samples[steps // 10:]
+    return {'median': statistics.median(warm), 'p99': percentile(warm, 99.0)}
+
+
+def sim_speedup(duration: float = 5.0) -> float:
+    """Simulated seconds per wall second: plant + waves + TDE-NRLSMC at 1 ms."""
+    scenario = tracking_scenario()
+    t0 = time.perf_counter()
+    simulate(scenario, Law.TDE_NRLSMC, duration=duration)
+    return duration / (time.perf_counter() - t0)
+
+
+def core_suite() -> Dict:
+    steps = {law.value: control_step_us(law) for law in Law}
+    out = {'control_step_us': steps, 'sim_speedup': sim_speedup()}
+    out['control_step_budget_share_1khz'] = max(v['median'] for v in steps.values()) / 1000.0
+    return out
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    p = argparse.ArgumentParser(prog='uwmanip-bench', description=__doc__.split('\n')[0])
+    p.add_argument('--json', action='store_true', help='print one JSON object')
+    p.add_argument('--suite', choices=['core', 'ros', 'link', 'all'], default='core')
+    args = p.parse_args(argv)
+    result: Dict = {}
+    if args.suite in ('core', 'all'):
+        result.update(core_suite())
+    if args.suite in ('ros', 'all'):
+        from uwmanip_control import ros_bench
+        result['ros'] = ros_bench.run()
+    if args.suite in ('link', 'all'):
+        from uwmanip_driver import link_bench
+        result['link'] = link_bench.run()
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
