@@ -1,0 +1,142 @@
+"""The ``trajectory`` node: publishes the reference on ``reference``.
+
+trajectory_msgs/JointTrajectory, stamped, with ``joint_names`` and one point holding
+positions [rad], velocities [rad/s] and accelerations [rad/s^2] at the stamp time.
+Profiles: ``sine`` (Eq. 21 by default), ``setpoint`` (a quintic rest-to-rest move to
+``target`` in ``move_duration``, from wherever the reference is) and ``hold``.  Changing the
+profile or any of its values at runtime blends the reference over ``blend_time`` with no jump
+in position, velocity or acceleration.
+"""
+
+import math
+from typing import Any, Dict, List, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from uwmanip_control import ros_common
+from uwmanip_control.ros_common import LEVEL, ParamSpec, QOS
+from uwmanip_control.trajectory import (HoldProfile, ProfileKind, ReferenceGenerator,
+                                        setpoint_from, sine_from)
+from uwmanip_control.validation import in_range, ParameterError
+
+SPECS = [
+    ParamSpec('joints', ['joint1', 'joint2'], 'joint names of the reference'),
+    ParamSpec('profile', 'sine', 'reference profile: sine | setpoint | hold'),
+    ParamSpec('amplitude', [0.6, 0.2], 'sine amplitude, in [0, 2 pi]', 'rad',
+              scalar_or_array=True),
+    ParamSpec('frequency', 1.0, 'sine angular frequency, in [0, 100]', 'rad/s',
+              scalar_or_array=True),
+    ParamSpec('phase', -10.0, 'sine phase: q = offset + amplitude sin(frequency t + phase)',
+              'rad', scalar_or_array=True),
+    ParamSpec('offset', 0.0, 'sine offset, in [-2 pi, 2 pi]', 'rad', scalar_or_array=True),
+    ParamSpec('target', [math.pi / 2, math.pi / 2], 'setpoint target, in [-2 pi, 2 pi]', 'rad',
+              scalar_or_array=True),
+    ParamSpec('move_duration', 2.0, 'duration of the quintic setpoint move', 's', 0.0, 3600.0),
+    ParamSpec('rate_hz', 100.0, 'publication rate', 'Hz', 0.1, 10000.0),
+    ParamSpec('blend_time', 1.0, 'blend time of profile changes', 's', 0.0, 3600.0),
+    ParamSpec('start_time', -1.0, 'clock time of t = 0 of the profile; < 0: the first tick',
+              's', -1.0, 1e12),
+]
+NAMES = [s.name for s in SPECS]
+
+
+class Settings:
+    def __init__(self, values: Dict[str, Any]) -> None:
+        joints = values['joints']
+        if not joints or len(set(joints)) != len(joints) or not all(joints):
+            raise ParameterError('joints', joints, 'a non-empty list of distinct names')
+        n = len(joints)
+        self.joints = list(joints)
+        self.kind = ProfileKind.parse(values['profile'])
+        self.sine = sine_from(n, values['amplitude'], values['frequency'], values['phase'],
+                              values['offset'])
+        self.setpoint = setpoint_from([0.0] * n, values['target'], values['move_duration'], 0.0)
+        self.rate_hz = in_range('rate_hz', values['rate_hz'], 0.0, 10000.0, low_open=True)
+        self.blend_time = in_range('blend_time', values['blend_time'], 0.0, 3600.0)
+        self.start_time = float(values['start_time'])
+
+
+class TrajectoryNode(Node):
+    def __init__(self, node_name: str = 'trajectory', **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
+        ros_common.declare(self, SPECS)
+        self.settings = Settings(ros_common.current_values(self, NAMES))
+        self._t0: Optional[float] = None if self.settings.start_time < 0.0 \
+            else self.settings.start_time
+        self.generator: Optional[ReferenceGenerator] = None
+        self.pub = self.create_publisher(JointTrajectory, 'reference', QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
+        self._timer = self.create_timer(1.0 / self.settings.rate_hz, self._tick)
+        self._published = 0
+        self._last_count = 0
+        self.create_timer(1.0, self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        ros_common.install_parameter_handlers(self, NAMES, Settings, self._apply)
+
+    def profile_time(self) -> float:
+        """Profile time t [s] of now."""
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if self._t0 is None:
+            self._t0 = now
+        return now - self._t0
+
+    def _profile(self, s: Settings, t: float, current: Optional[List[float]]):
+        if s.kind is ProfileKind.SINE:
+            return s.sine
+        start = current if current is not None else s.sine.sample(t)[0]
+        if s.kind is ProfileKind.SETPOINT:
+            return setpoint_from(start, list(s.setpoint.target), s.setpoint.duration, t)
+        return HoldProfile(tuple(start))
+
+    def _apply(self, values: Dict[str, Any]) -> None:
+        new = Settings(values)
+        old = self.settings
+        self.settings = new
+        if new.rate_hz != old.rate_hz:
+            self._timer.cancel()
+            self.destroy_timer(self._timer)
+            self._timer = self.create_timer(1.0 / new.rate_hz, self._tick)
+        if self.generator is None or new.joints != old.joints:
+            self.generator = None
+            return
+        t = self.profile_time()
+        current = self.generator.sample(t)[0]
+        self.generator.blend_time = new.blend_time
+        self.generator.switch(t, self._profile(new, t, current))
+        self.get_logger().info(f'profile {new.kind.value} from t = {t:.3f} s')
+
+    def _tick(self) -> None:
+        t = self.profile_time()
+        if self.generator is None:
+            self.generator = ReferenceGenerator(self._profile(self.settings, t, None),
+                                                self.settings.blend_time)
+        p, v, a = self.generator.sample(t)
+        msg = JointTrajectory(joint_names=self.settings.joints,
+                              points=[JointTrajectoryPoint(positions=p, velocities=v,
+                                                           accelerations=a)])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub.publish(msg)
+        self._published += 1
+
+    def _publish_diagnostics(self) -> None:
+        rate = float(self._published - self._last_count)
+        self._last_count = self._published
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [ros_common.status(
+            f'{self.get_fully_qualified_name()}: trajectory', 'uwmanip', LEVEL['ok'],
+            f'profile {self.settings.kind.value}',
+            {'profile': self.settings.kind.value, 'publish_rate_hz': rate,
+             'published': self._published})]
+        self.diag_pub.publish(arr)
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    return ros_common.run(TrajectoryNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

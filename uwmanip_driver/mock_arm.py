@@ -1,0 +1,192 @@
+"""The mock arm as the servo controllers present it: plant, command timeout, hold.  Pure.
+
+Used by ``mock_hardware`` in both its topic mode and its serial (firmware) mode.  Time t [s]
+is always an argument: the caller decides whether it is wall or simulated time.
+"""
+
+from dataclasses import dataclass, field
+import enum
+import math
+from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from uwmanip_driver.plant import ArmParameters, quantise, Uncertainty, UnderwaterArm
+from uwmanip_driver.servo_hold import HoldGains, PositionHold
+from uwmanip_driver.waves import Spectrum, WaveField, WaveParameters
+
+
+class ServoMode(enum.IntEnum):
+    """What the servos are doing (also the protocol's mode values)."""
+
+    DISABLED = 0  # no torque
+    TORQUE = 1  # following torque commands
+    HOLD = 2  # safe state: holding position locally
+    FAULT = 3  # latched fault: holding position until cleared
+
+
+@dataclass
+class MockSettings:
+    """Everything the mock arm can be told; validated by ``validate``."""
+
+    initial_positions: Tuple[float, float] = (0.01, 0.01)  # [rad]
+    torque_limits: Tuple[float, float] = (28.0, 11.0)  # [N m]
+    waves: Optional[WaveParameters] = field(default_factory=WaveParameters)
+    uncertainty: Uncertainty = field(default_factory=Uncertainty.paper)
+    command_timeout: float = 0.1  # [s]
+    position_noise: float = 0.0  # std [rad]
+    velocity_noise: float = 0.0  # std [rad/s]
+    quantise_encoder: bool = False  # 800,000 counts/rev
+    noise_seed: int = 0
+    hold: HoldGains = field(default_factory=HoldGains)
+    start_enabled: bool = True
+
+    def validate(self) -> None:
+        for name in ('command_timeout',):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f'{name}={v!r} is invalid: must be > 0 s')
+        for name in ('position_noise', 'velocity_noise'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f'{name}={v!r} is invalid: must be >= 0')
+        if len(self.initial_positions) != 2 or not all(
+                math.isfinite(x) for x in self.initial_positions):
+            raise ValueError(f'initial_positions={list(self.initial_positions)!r} is invalid: '
+                             'must be 2 finite angles [rad]')
+        for g in ('kp', 'kd', 'ki'):
+            v = getattr(self.hold, g)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f'hold_{g}={v!r} is invalid: must be >= 0')
+        if self.waves is not None:
+            self.waves.validate()
+        ArmParameters(torque_limits=tuple(self.torque_limits),
+                      uncertainty=self.uncertainty).validate()
+
+
+class MockArm:
+    """Plant plus the servo-side behaviour: torque mode, command timeout, hold, faults."""
+
+    def __init__(self, settings: MockSettings, dt: float) -> None:
+        settings.validate()
+        self.dt = dt
+        self.settings = settings
+        self._build()
+        self.reset()
+
+    def _build(self) -> None:
+        s = self.settings
+        waves = WaveField(s.waves, grid_step=self.dt / 2.0) if s.waves is not None else None
+        self.arm = UnderwaterArm(ArmParameters(torque_limits=tuple(s.torque_limits),
+                                               uncertainty=s.uncertainty), waves)
+        self.hold = PositionHold(s.torque_limits, s.hold)
+        self._rng = np.random.default_rng(s.noise_seed)
+
+    def reconfigure(self, settings: MockSettings) -> None:
+        """New settings; the arm keeps its state."""
+        settings.validate()
+        self.settings = settings
+        target = self.hold.target
+        integ = list(self.hold._integral)
+        self._build()
+        if target:
+            self.hold.target, self.hold._integral = target, integ
+
+    def reset(self) -> None:
+        """Back to the initial state, at rest, servos as at power-up."""
+        q0 = self.settings.initial_positions
+        self.state = (float(q0[0]), float(q0[1]), 0.0, 0.0)
+        self.command_tau: Optional[List[float]] = None
+        self.command_time = -math.inf
+        self.applied = [0.0, 0.0]
+        self.hold.release()
+        self.mode = ServoMode.TORQUE if self.settings.start_enabled else ServoMode.DISABLED
+        self.faults = [0, 0]
+        self.timeouts = 0
+        self.saturations = 0
+        self.commands = 0
+
+    def command(self, tau: Sequence[float], t: float) -> None:
+        """A torque command [N m] received at time t [s]."""
+        self.command_tau = [float(x) for x in tau]
+        self.command_time = t
+        self.commands += 1
+        if self.mode is ServoMode.HOLD and self.hold.active:
+            self.hold.release()  # commands are back: torque mode again
+            self.mode = ServoMode.TORQUE
+
+    def enter_hold(self, reason_timeout: bool = False) -> None:
+        """Safe state: latch the current position and hold it."""
+        if self.mode is ServoMode.DISABLED:
+            return
+        if not self.hold.active:
+            self.hold.engage(self.state[:2], self.applied)
+        if reason_timeout:
+            self.timeouts += 1
+        self.command_tau = None
+        if self.mode is not ServoMode.FAULT:
+            self.mode = ServoMode.HOLD
+
+    def set_enabled(self, enabled: bool) -> None:
+        if enabled:
+            if self.mode in (ServoMode.DISABLED,):
+                self.mode = ServoMode.HOLD
+                self.hold.engage(self.state[:2], [0.0, 0.0])
+        else:
+            self.mode = ServoMode.DISABLED
+            self.hold.release()
+            self.command_tau = None
+
+    def torque_now(self, t: float) -> List[float]:
+        """The torque [N m] the servos apply from t: command, hold or nothing."""
+        if self.mode is ServoMode.DISABLED:
+            return [0.0, 0.0]
+        if self.mode is ServoMode.TORQUE:
+            if self.command_tau is None or t - self.command_time > self.settings.command_timeout:
+                if self.command_tau is not None or self.commands:
+                    self.enter_hold(reason_timeout=True)
+                else:
+                    return [0.0, 0.0]  # never commanded: no torque yet
+            else:
+                return list(self.command_tau)
+        q = self.state
+        return self.hold.torque(q[:2], q[2:], self.dt)
+
+    def step(self, t: float) -> None:
+        """Advance one dt from time t [s]."""
+        tau = self.torque_now(t)
+        sat = self.arm.saturate(tau)
+        if sat[0] != tau[0] or sat[1] != tau[1]:
+            self.saturations += 1
+        self.applied = list(sat)
+        self.state = self.arm.step(t, self.state, sat, self.dt)
+        if not all(math.isfinite(x) for x in self.state):
+            raise FloatingPointError(f'mock arm diverged at t={t:.3f} s')
+
+    def measure(self) -> Tuple[List[float], List[float], List[float]]:
+        """Measured position [rad], velocity [rad/s] and applied torque [N m]."""
+        q = [self.state[0], self.state[1]]
+        qd = [self.state[2], self.state[3]]
+        s = self.settings
+        if s.position_noise > 0.0:
+            q = [x + float(self._rng.normal(0.0, s.position_noise)) for x in q]
+        if s.velocity_noise > 0.0:
+            qd = [x + float(self._rng.normal(0.0, s.velocity_noise)) for x in qd]
+        if s.quantise_encoder:
+            q = [quantise(x, 800000) for x in q]
+        return q, qd, list(self.applied)
+
+
+def wave_parameters(enabled: bool, hs: float, tp: float, depth: float, bands: int, seed: int,
+                    spectrum: str) -> Optional[WaveParameters]:
+    """WaveParameters from flat node parameters (None when disabled)."""
+    if not enabled:
+        return None
+    try:
+        spec = Spectrum(spectrum)
+    except ValueError:
+        raise ValueError(f'wave_spectrum={spectrum!r} is invalid: must be jonswap or pm') \
+            from None
+    wp = WaveParameters(hs=hs, tp=tp, depth=depth, n_bands=bands, seed=seed, spectrum=spec)
+    wp.validate()
+    return wp
