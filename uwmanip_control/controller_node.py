@@ -28,7 +28,7 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from uwmanip_control import ros_common, stability
-from uwmanip_control.ros_common import LEVEL, ParamSpec, QOS
+from uwmanip_control.ros_common import LEVEL, ParamSpec, QOS, REFERENCE_QOS
 from uwmanip_control.sliding_mode import (ControllerConfig, Law, SampleRejected,
                                           SlidingModeController)
 from uwmanip_control.validation import in_range, ParameterError
@@ -143,7 +143,8 @@ class ControllerNode(Node):
         self._pub_tau = self.create_publisher(JointState, '~/torque_applied', QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, QOS)
-        self.create_subscription(JointTrajectory, 'reference', self._on_reference, QOS)
+        self.create_subscription(JointTrajectory, 'reference', self._on_reference,
+                                 REFERENCE_QOS)
         self._watchdog = self.create_timer(self._watchdog_period(), self._check_feedback,
                                            clock=self._steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)

@@ -18,12 +18,18 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 # Every topic of the project: reliable, volatile, keep last 10 (ros2_control's defaults).
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)
+# The reference is latched (transient local, last 1): a controller that starts late, or
+# restarts, gets the current reference point at once.  History lives in the publisher, so a
+# dead trajectory node leaves nothing stale behind.
+REFERENCE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                           history=HistoryPolicy.KEEP_LAST,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Parameters every rclpy node has, accepted in a params file.
 STANDARD_PARAMETERS = {'use_sim_time', 'start_type_description_service'}
 

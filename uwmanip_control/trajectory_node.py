@@ -17,7 +17,7 @@ from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from uwmanip_control import ros_common
-from uwmanip_control.ros_common import LEVEL, ParamSpec, QOS
+from uwmanip_control.ros_common import LEVEL, ParamSpec, QOS, REFERENCE_QOS
 from uwmanip_control.trajectory import (HoldProfile, ProfileKind, ReferenceGenerator,
                                         setpoint_from, sine_from)
 from uwmanip_control.validation import in_range, ParameterError
@@ -67,7 +67,7 @@ class TrajectoryNode(Node):
         self._t0: Optional[float] = None if self.settings.start_time < 0.0 \
             else self.settings.start_time
         self.generator: Optional[ReferenceGenerator] = None
-        self.pub = self.create_publisher(JointTrajectory, 'reference', QOS)
+        self.pub = self.create_publisher(JointTrajectory, 'reference', REFERENCE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self._timer = self.create_timer(1.0 / self.settings.rate_hz, self._tick)
         self._published = 0
@@ -75,6 +75,7 @@ class TrajectoryNode(Node):
         self.create_timer(1.0, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         ros_common.install_parameter_handlers(self, NAMES, Settings, self._apply)
+        self._tick()  # t = 0 goes out at once (latched), not one period late
 
     def profile_time(self) -> float:
         """Profile time t [s] of now."""

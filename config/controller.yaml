@@ -1,0 +1,22 @@
+# Controller defaults: the paper's Table 3 (TDE-NRLSMC), epsilon = 5 for the sign laws.
+# Load with: ros2 run uwmanip controller --ros-args --params-file config/controller.yaml
+/**/controller:
+  ros__parameters:
+    joints: [joint1, joint2]
+    law: tde_nrlsmc            # smc | nrlsmc | tde_smc | tde_nrlsmc
+    c: 5.0                     # [1/s] sliding-surface slope
+    k1: 3.0                    # [rad/s^2]
+    k2: 6.0                    # [rad/s^2]
+    k3: 0.0                    # [1/s^2] linear term (the paper's k)
+    alpha: 0.5                 # [-]
+    delta: 0.01                # [rad/s]
+    epsilon: 5.0               # [rad/s^2] sign law gain
+    mbar: [0.1, 0.1]           # [kg m^2] TDE inertia Mbar
+    torque_limits: [28.0, 11.0]  # [N m] FHA-14C-100 / FHA-11C-100 peaks
+    delay_samples: 1           # TDE delay lambda [samples]
+    accel_cutoff_hz: 0.0       # [Hz] 0 = no filter
+    feedback_timeout: 0.1      # [s]
+    reference_timeout: 0.5     # [s]
+    blend_time: 0.2            # [s] bumpless transfer time constant
+    inertia_bounds: [0.74, 2.5, 0.17, 0.22]  # [kg m^2] for the discrete-time check
+    publish_study_topics: true

@@ -1,0 +1,14 @@
+# Reference defaults: Eq. 21, q_r1 = 0.6 sin(t - 10), q_r2 = 0.2 sin(t - 10).
+/**/trajectory:
+  ros__parameters:
+    joints: [joint1, joint2]
+    profile: sine              # sine | setpoint | hold
+    amplitude: [0.6, 0.2]      # [rad]
+    frequency: 1.0             # [rad/s]
+    phase: -10.0               # [rad]
+    offset: 0.0                # [rad]
+    target: [1.5707963267948966, 1.5707963267948966]  # [rad] setpoint (Section 4.2)
+    move_duration: 2.0         # [s]
+    rate_hz: 100.0             # [Hz]
+    blend_time: 1.0            # [s]
+    start_time: -1.0           # [s] < 0: t = 0 at the first tick

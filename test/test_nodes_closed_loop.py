@@ -1,0 +1,88 @@
+"""Launch-free closed loop: mock_hardware + controller + trajectory in lockstep, in process."""
+
+import math
+
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+
+from ros_harness import Harness
+from uwmanip_control import sim
+from uwmanip_control.controller_node import ControllerNode
+from uwmanip_control.ros_common import QOS
+from uwmanip_control.sliding_mode import Law
+from uwmanip_control.trajectory_node import TrajectoryNode
+from uwmanip_driver.mock_hardware_node import MockHardwareNode
+
+DURATION = 6.0
+# The ROS loop differs from the study only by the 100 Hz reference (extrapolated by the
+# controller) and the first reference arriving 10 ms late; RMSE agrees within 5 %.
+TOLERANCE = 0.05
+
+
+def stack(h, law, namespace=None, extra=None):
+    mock = h.add(MockHardwareNode, {'mode': 'lockstep'}, namespace=namespace)
+    ctrl = h.add(ControllerNode, dict({'use_sim_time': True, 'law': law,
+                                       'epsilon': 5.0, 'k3': 3.0 if 'smc' == law[-3:] else 0.0},
+                                      **(extra or {})), namespace=namespace)
+    traj = h.add(TrajectoryNode, {'use_sim_time': True, 'start_time': 0.0},
+                 namespace=namespace)
+    return mock, ctrl, traj
+
+
+class ErrorRecorder:
+    def __init__(self, node, topic):
+        self.e = []
+        self.t = []
+        node.create_subscription(JointState, topic, self._cb, QOS)
+
+    def _cb(self, msg):
+        self.t.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+        self.e.append(list(msg.position))
+
+    def rmse(self):
+        e = np.array(self.e)
+        return np.sqrt(np.mean(e ** 2, axis=0))
+
+
+@pytest.mark.parametrize('law', [Law.TDE_NRLSMC, Law.TDE_SMC])
+def test_lockstep_closed_loop_reproduces_the_study(law, domain_id):
+    h = Harness(domain_id)
+    try:
+        mock, ctrl, _ = stack(h, law.value)
+        rec = ErrorRecorder(h.node('recorder'), '/controller/error')
+        assert h.spin_until(lambda: mock.sim_time >= DURATION, 120.0)
+        ours = rec.rmse()
+        run = sim.simulate(sim.tracking_scenario(), law, duration=mock.sim_time)
+        study = [m['rmse_rad'] for m in sim.result_metrics(run)['joints']]
+        for j in range(2):
+            assert ours[j] == pytest.approx(study[j], rel=TOLERANCE)
+        assert ctrl.rejects.total == 0 and ctrl.counters['feedback_timeouts'] == 0
+        assert mock.arm.timeouts == 0
+        # Lockstep: one command per step, stamps 1 ms apart.
+        assert np.allclose(np.diff(rec.t), 0.001, atol=1e-9)
+    finally:
+        h.close()
+
+
+def test_two_namespaced_stacks_run_without_cross_talk(domain_id):
+    h = Harness(domain_id)
+    try:
+        m1, c1, t1 = stack(h, 'tde_nrlsmc', namespace='/arm1')
+        m2, c2, t2 = stack(h, 'tde_nrlsmc', namespace='/arm2')
+        h.spin_until(lambda: m1._started and m2._started, 10.0)
+        # Make arm2 different: a hold profile at another place.
+        t2.set_parameters([t2.get_parameter('profile').__class__('profile', value='hold')])
+        assert h.spin_until(lambda: m1.sim_time >= 1.0 and m2.sim_time >= 1.0, 60.0)
+        assert c1.get_fully_qualified_name() == '/arm1/controller'
+        assert m1.count_subscribers('/arm1/joint_states') == 1
+        assert m2.count_subscribers('/arm2/joint_states') == 1
+        assert m1.count_publishers('/arm1/effort_controller/commands') == 1
+        # Each mock steps only on its own controller's commands: one per step.
+        assert abs(m1.arm.commands - m1.steps) <= 2 and abs(m2.arm.commands - m2.steps) <= 2
+        q1 = m1.arm.state[0]
+        q2 = m2.arm.state[0]
+        assert not math.isclose(q1, q2, abs_tol=1e-3)
+        assert c1.rejects.total == 0 and c2.rejects.total == 0
+    finally:
+        h.close()
