@@ -16,6 +16,7 @@ All are stamped with the JointState's stamp and carry the joint names.  dt comes
 stamps, so simulated time works.  Safety: see README, "Safety behaviour".
 """
 
+from collections import deque
 import math
 import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
@@ -125,6 +126,7 @@ class ControllerNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._ref: Optional[Reference] = None
         self._ref_timed_out = False
+        self._recent_refs: deque = deque(maxlen=8)
         self._last_feedback: Optional[float] = None
         self._feedback_lost = False
         self._name_map: Dict[Tuple[str, ...], Optional[List[int]]] = {}
@@ -143,8 +145,12 @@ class ControllerNode(Node):
         self._pub_tau = self.create_publisher(JointState, '~/torque_applied', QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state, QOS)
+        # Two subscriptions on `reference`: the latched one gets a latched publisher's current
+        # point at start-up, the volatile one hears every publisher (a volatile publisher
+        # cannot serve a latched subscription).  A point heard twice is applied twice: same.
         self.create_subscription(JointTrajectory, 'reference', self._on_reference,
                                  REFERENCE_QOS)
+        self.create_subscription(JointTrajectory, 'reference', self._on_reference, QOS)
         self._watchdog = self.create_timer(self._watchdog_period(), self._check_feedback,
                                            clock=self._steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
@@ -200,6 +206,12 @@ class ControllerNode(Node):
         return idx
 
     def _on_reference(self, msg: JointTrajectory) -> None:
+        st = msg.header.stamp
+        key = (st.sec, st.nanosec, tuple(msg.joint_names),
+               tuple(msg.points[0].positions) if msg.points else ())
+        if (st.sec or st.nanosec) and key in self._recent_refs:
+            return  # the same point through the other subscription
+        self._recent_refs.append(key)
         idx = self._index(self._ref_map, msg.joint_names)
         if idx is None:
             self.rejects.reject('reference_joint_names',

@@ -1,0 +1,200 @@
+"""Faults: feedback loss and return, reference loss, mock command timeout, malformed input,
+bumpless law switch mid-run, diagnostics."""
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from ros_harness import Harness
+from test_nodes_params import connect, FakeArm, set_params
+from uwmanip_control.controller_node import ControllerNode
+from uwmanip_control.ros_common import QOS
+from uwmanip_control.trajectory_node import TrajectoryNode
+from uwmanip_driver.mock_arm import ServoMode
+from uwmanip_driver.mock_hardware_node import MockHardwareNode
+
+
+@pytest.fixture
+def harness(domain_id):
+    h = Harness(domain_id)
+    yield h
+    h.close()
+
+
+class DiagRecorder:
+    def __init__(self, node):
+        self.last = {}
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._cb, QOS)
+
+    def _cb(self, msg):
+        for st in msg.status:
+            self.last[st.name] = st
+
+    def find(self, suffix):
+        for name, st in self.last.items():
+            if name.endswith(suffix):
+                return st
+        return None
+
+
+def test_feedback_loss_stops_commanding_and_resumes_without_a_kick(harness):
+    ctrl = harness.add(ControllerNode, {'feedback_timeout': 0.05})
+    arm = FakeArm(harness, q=(1.0, 0.5))
+    diag = DiagRecorder(arm.node)
+    connect(harness, arm, ctrl)
+    arm.reference((1.0, 0.5))
+    harness.spin_until(lambda: ctrl._ref is not None, 5.0)
+    for _ in range(50):
+        arm.exchange(effort=(12.0, 2.0))
+    n = len(arm.commands)
+    harness.spin_for(0.3)  # silence
+    assert ctrl.counters['feedback_timeouts'] == 1
+    assert len(arm.commands) == n  # nothing commanded while feedback is gone
+    assert harness.spin_until(lambda: diag.find('controller') is not None and
+                              diag.find('controller').level == DiagnosticStatus.ERROR, 3.0)
+    # Feedback returns with the servo's holding torque in `effort`: TDE restarts from it.
+    cmd = arm.exchange(effort=(12.0, 2.0), dt=0.3)
+    assert cmd == pytest.approx([12.0, 2.0], abs=1e-9)  # e = e_dot = 0: no kick at all
+    assert ctrl.counters['restarts'] >= 2
+
+
+def test_reference_loss_holds_the_last_point_with_zero_velocity(harness):
+    ctrl = harness.add(ControllerNode, {'reference_timeout': 0.1})
+    arm = FakeArm(harness)
+    used = []
+    arm.node.create_subscription(JointTrajectory, '/controller/reference',
+                                 lambda m: used.append(m.points[0]), QOS)
+    connect(harness, arm, ctrl)
+    assert harness.spin_until(lambda: ctrl._pub_ref.get_subscription_count() > 0, 5.0)
+    arm.reference((0.4, 0.3), v=(0.5, -0.5), a=(1.0, 1.0))
+    harness.spin_until(lambda: ctrl._ref is not None, 5.0)
+    arm.exchange(dt=0.01)
+    assert harness.spin_until(lambda: used, 2.0)
+    assert used[-1].velocities[0] != 0.0  # extrapolated while fresh
+    harness.spin_for(0.2)
+    arm.exchange()
+    assert harness.spin_until(lambda: len(used) >= 2, 2.0)
+    pt = used[-1]
+    assert list(pt.positions) == pytest.approx([0.4, 0.3])
+    assert list(pt.velocities) == [0.0, 0.0] and list(pt.accelerations) == [0.0, 0.0]
+    assert ctrl.counters['reference_timeouts'] == 1
+
+
+def test_malformed_messages_are_rejected_counted_and_harmless(harness):
+    ctrl = harness.add(ControllerNode)
+    mock = harness.add(MockHardwareNode, {'mode': 'lockstep'}, namespace='/other')
+    arm = FakeArm(harness)
+    connect(harness, arm, ctrl)
+    arm.reference((0.4, 0.3))
+    harness.spin_until(lambda: ctrl._ref is not None, 5.0)
+    arm.exchange()
+    bad = [dict(names=('joint1',)), dict(names=('joint1', 'gripper')),
+           dict(names=('joint1', 'joint1')), dict(q=(0.1,)), dict(qd=(0.0, 0.0, 0.0)),
+           dict(effort=(1.0,)), dict(q=(math.nan, 0.0)), dict(qd=(0.0, math.inf)),
+           dict(stamp=0.5)]
+    for kw in bad:
+        arm.state(**kw)
+    harness.spin_for(0.3)
+    c = ctrl.rejects.counts
+    assert c['unknown_joint_names'] == 3 and c['wrong_length'] == 3
+    assert c['non_finite'] == 2 and c['stale_stamp'] == 1
+    # Extra joints are fine: the controller picks its own by name, in any order.
+    cmd = arm.exchange(names=('gripper', 'joint2', 'joint1'), q=(0.0, 0.3, 0.2),
+                       qd=(0.0, 0.0, 0.0))
+    assert all(math.isfinite(x) for x in cmd)
+    ref = arm.node.create_publisher(JointTrajectory, 'reference', QOS)
+    for msg in (JointTrajectory(joint_names=['a', 'b']), JointTrajectory(joint_names=['joint1',
+                                                                                      'joint2'])):
+        ref.publish(msg)
+    arm.reference((math.nan, 0.0))
+    arm.reference((0.1, 0.2), v=(0.0,))
+    harness.spin_for(0.3)
+    assert c['reference_joint_names'] == 1 and c['reference_empty'] == 1
+    assert c['reference_non_finite'] == 1 and c['reference_length'] == 1
+    # The mock rejects bad commands too.
+    cmd_pub = arm.node.create_publisher(Float64MultiArray, '/other/effort_controller/commands',
+                                        QOS)
+    harness.spin_until(lambda: mock.count_publishers('effort_controller/commands') >= 1, 3.0)
+    for data in ([1.0], [1.0, 2.0, 3.0], [math.nan, 0.0], [0.0, -math.inf]):
+        cmd_pub.publish(Float64MultiArray(data=data))
+    harness.spin_for(0.3)
+    assert mock.rejects.counts == {'wrong_length': 2, 'non_finite': 2}
+    assert all(all(math.isfinite(x) for x in cmd) for cmd in arm.commands)
+
+
+def test_mock_holds_position_when_commands_time_out(harness):
+    mock = harness.add(MockHardwareNode, {'mode': 'realtime', 'command_timeout': 0.05,
+                                          'waves_enabled': False,
+                                          'initial_positions': [1.0, 0.5]})
+    probe = harness.node('probe')
+    diag = DiagRecorder(probe)
+    pub = probe.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+    assert harness.spin_until(lambda: mock.count_publishers('effort_controller/commands'), 5.0)
+    hold = list(mock.arm.arm.holding_torque((1.0, 0.5)))
+    for _ in range(20):
+        pub.publish(Float64MultiArray(data=hold))
+        harness.spin_for(0.005)
+    assert mock.arm.mode is ServoMode.TORQUE
+    harness.spin_for(0.5)
+    assert mock.arm.mode is ServoMode.HOLD and mock.arm.timeouts == 1
+    q_hold = list(mock.arm.hold.target)
+    harness.spin_for(1.0)
+    assert mock.arm.state[0] == pytest.approx(q_hold[0], abs=2e-3)
+    assert mock.arm.state[1] == pytest.approx(q_hold[1], abs=2e-3)
+    assert harness.spin_until(lambda: diag.find('mock arm') is not None and
+                              diag.find('mock arm').level == DiagnosticStatus.WARN, 3.0)
+    values = {kv.key: kv.value for kv in diag.find('mock arm').values}
+    assert values['command_timeouts'] == '1' and values['servo_mode'] == 'HOLD'
+    assert float(values['step_rate_hz']) > 500.0
+    # Commands resume torque mode; ~/reset puts the arm back.
+    pub.publish(Float64MultiArray(data=hold))
+    harness.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 2.0)
+    client = probe.create_client(Trigger, '/mock_hardware/reset')
+    res = harness.call(client, Trigger.Request())
+    assert res.success and mock.arm.state[:2] == pytest.approx((1.0, 0.5), abs=1e-3)
+
+
+def test_law_switch_mid_run_is_bumpless(harness):
+    mock = harness.add(MockHardwareNode, {'mode': 'lockstep'})
+    ctrl = harness.add(ControllerNode, {'use_sim_time': True})
+    harness.add(TrajectoryNode, {'use_sim_time': True, 'start_time': 0.0})
+    probe = harness.node('probe')
+    taus = []
+    probe.create_subscription(JointState, '/controller/torque_applied',
+                              lambda m: taus.append((m.header.stamp.sec +
+                                                     m.header.stamp.nanosec * 1e-9,
+                                                     list(m.effort))), QOS)
+    assert harness.spin_until(lambda: mock.sim_time >= 2.0, 60.0)
+    client = AsyncParameterClient(probe, 'controller')
+    switches = []
+    for law in ('tde_smc', 'smc', 'tde_nrlsmc'):
+        switches.append(mock.sim_time)
+        (r,) = set_params(harness, client, [Parameter('law', value=law)])
+        assert r.successful
+        t_next = mock.sim_time + 1.0
+        assert harness.spin_until(lambda: mock.sim_time >= t_next, 60.0)
+    harness.spin_for(0.1)
+    t = np.array([x[0] for x in taus])
+    tau = np.array([x[1] for x in taus])
+    steps = np.abs(np.diff(tau, axis=0))
+    for ts in switches:
+        k = int(np.searchsorted(t, ts, side='right'))
+        # Some sample in the switch window repeats the last applied torque exactly: the new
+        # law starts from it (the set call returns within a few simulated samples).
+        window = steps[k - 1:k + 10]
+        assert np.min(np.max(window, axis=1)) < 1e-9
+        # No bump afterwards: right after the switch, sample-to-sample changes are no larger
+        # than the new law's own (its chattering, measured 0.5-1 s later), far from the
+        # ~20 N m a switch into plain SMC would drop without the transfer.
+        after = np.max(steps[k:k + 500], axis=0)
+        own = np.max(steps[k + 500:k + 1000], axis=0)
+        assert np.all(after <= 1.2 * own + 0.5), (ts, after, own)
+    assert ctrl.core.config.law.value == 'tde_nrlsmc'

@@ -1,0 +1,180 @@
+"""Parameters through AsyncParameterClient (the services `ros2 param` calls), YAML, read-only."""
+
+import math
+import os
+
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ros_harness import Harness
+from uwmanip_control.controller_node import ControllerNode
+from uwmanip_control.ros_common import QOS, REFERENCE_QOS
+from uwmanip_control.sliding_mode import Law
+from uwmanip_control.trajectory_node import TrajectoryNode
+from uwmanip_control.validation import ParameterError
+from uwmanip_driver.mock_hardware_node import MockHardwareNode
+
+CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
+
+
+@pytest.fixture
+def harness(domain_id):
+    h = Harness(domain_id)
+    yield h
+    h.close()
+
+
+def set_params(h, client, params):
+    assert client.wait_for_services(timeout_sec=5.0)
+    future = client.set_parameters(params)
+    assert h.spin_until(future.done, 5.0)
+    return future.result().results
+
+
+class FakeArm:
+    """Publishes JointStates and a reference, records commands."""
+
+    def __init__(self, h, q=(0.3, 0.2), qd=(0.0, 0.0)):
+        self.h = h
+        self.node = h.node('fake_arm')
+        self.pub = self.node.create_publisher(JointState, 'joint_states', QOS)
+        self.ref_pub = self.node.create_publisher(JointTrajectory, 'reference', REFERENCE_QOS)
+        self.commands = []
+        self.node.create_subscription(Float64MultiArray, 'effort_controller/commands',
+                                      lambda m: self.commands.append(list(m.data)), QOS)
+        self.q, self.qd = list(q), list(qd)
+        self.t = 1.0
+
+    def reference(self, p, v=(0.0, 0.0), a=(0.0, 0.0), names=('joint1', 'joint2')):
+        msg = JointTrajectory(joint_names=list(names), points=[JointTrajectoryPoint(
+            positions=list(p), velocities=list(v), accelerations=list(a))])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(self.t), 0
+        self.ref_pub.publish(msg)
+
+    def state(self, dt=0.001, effort=(), names=('joint1', 'joint2'), q=None, qd=None,
+              stamp=None):
+        self.t += dt
+        t = self.t if stamp is None else stamp
+        msg = JointState(name=list(names), position=list(self.q if q is None else q),
+                         velocity=list(self.qd if qd is None else qd), effort=list(effort))
+        msg.header.stamp.sec = int(t)
+        msg.header.stamp.nanosec = int(round((t - int(t)) * 1e9))
+        self.pub.publish(msg)
+
+    def exchange(self, **kw):
+        """Publish one JointState and wait for the command it causes."""
+        n = len(self.commands)
+        self.state(**kw)
+        assert self.h.spin_until(lambda: len(self.commands) > n, 5.0), 'no command'
+        return self.commands[-1]
+
+
+def connect(h, arm, ctrl):
+    assert h.spin_until(lambda: ctrl.count_publishers('joint_states') >= 1
+                        and arm.node.count_subscribers('effort_controller/commands') >= 1, 5.0)
+
+
+def test_valid_gains_are_applied_and_change_the_torque(harness):
+    ctrl = harness.add(ControllerNode, {'law': 'nrlsmc', 'blend_time': 0.0})
+    arm = FakeArm(harness)
+    connect(harness, arm, ctrl)
+    arm.reference((0.5, 0.5))
+    harness.spin_until(lambda: ctrl._ref is not None, 5.0)
+    before = arm.exchange()
+    client = AsyncParameterClient(arm.node, 'controller')
+    results = set_params(harness, client, [Parameter('k2', value=12.0),
+                                           Parameter('mbar', value=[0.2, 0.1])])
+    assert all(r.successful for r in results)
+    assert ctrl.core.config.k2 == (12.0, 12.0) and ctrl.core.config.mbar == (0.2, 0.1)
+    after = arm.exchange()
+    s1 = 5.0 * (0.5 - 0.3)
+    r_old = 3.0 * math.sqrt(s1) + 6.0 * math.tanh(s1)
+    r_new = 3.0 * math.sqrt(s1) + 12.0 * math.tanh(s1)
+    assert before[0] == pytest.approx(0.1 * r_old, rel=1e-6)
+    assert after[0] == pytest.approx(0.2 * r_new, rel=1e-6)
+
+
+@pytest.mark.parametrize('name,value,reason', [
+    ('k1', -1.0, 'k1[0]=-1.0 is invalid: must be in (0, inf]'),
+    ('delta', 1.5, 'delta[0]=1.5 is invalid: must be in (0, 1)'),
+    ('law', 'pid', "law='pid' is invalid: must be one of smc, nrlsmc, tde_smc, tde_nrlsmc"),
+    ('mbar', [0.1, 0.1, 0.1], 'exactly 2 numbers (one per joint)'),
+    ('c', math.nan, 'c[0]=nan is invalid: must be a finite real number'),
+    ('torque_limits', [28.0, 0.0], 'torque_limits[1]=0.0 is invalid'),
+    ('delay_samples', 0, 'out of range'),
+    ('inertia_bounds', [1.0, 0.5, 0.1, 0.2], 'min <= max'),
+])
+def test_invalid_values_are_rejected_with_their_rule(harness, name, value, reason):
+    ctrl = harness.add(ControllerNode)
+    probe = harness.node('probe')
+    before = ctrl.core.config
+    client = AsyncParameterClient(probe, 'controller')
+    (result,) = set_params(harness, client, [Parameter(name, value=value)])
+    assert not result.successful
+    assert reason in result.reason
+    assert ctrl.core.config == before  # the running law never saw it
+
+
+def test_law_is_switched_at_runtime(harness):
+    ctrl = harness.add(ControllerNode)
+    client = AsyncParameterClient(harness.node('probe'), 'controller')
+    (r,) = set_params(harness, client, [Parameter('law', value='tde_smc')])
+    assert r.successful and ctrl.core.config.law is Law.TDE_SMC
+
+
+def test_read_only_parameters_are_refused(harness):
+    harness.add(MockHardwareNode, {'mode': 'lockstep'})
+    client = AsyncParameterClient(harness.node('probe'), 'mock_hardware')
+    for name, value in (('mode', 'realtime'), ('baud', 115200), ('serial_port', '/tmp/x')):
+        (r,) = set_params(harness, client, [Parameter(name, value=value)])
+        assert not r.successful and 'read-only' in r.reason
+
+
+@pytest.mark.parametrize('node_cls,yaml_name', [(ControllerNode, 'controller.yaml'),
+                                                (TrajectoryNode, 'trajectory.yaml'),
+                                                (MockHardwareNode, 'mock_hardware.yaml')])
+def test_config_params_files_load(harness, node_cls, yaml_name, tmp_path):
+    import yaml
+    path = os.path.join(CONFIG, yaml_name)
+    with open(path) as f:
+        doc = yaml.safe_load(f)
+    (params,) = [v['ros__parameters'] for v in doc.values()]
+    # Change one value so the file, not the defaults, is seen.
+    key = {'controller.yaml': 'k1', 'trajectory.yaml': 'rate_hz',
+           'mock_hardware.yaml': 'wave_height'}[yaml_name]
+    params[key] = 0.25
+    custom = tmp_path / yaml_name
+    custom.write_text(yaml.safe_dump(doc))
+    node = node_cls(context=harness.context, cli_args=['--ros-args', '--params-file',
+                                                       str(custom)])
+    harness.nodes.append(node)
+    for name, value in params.items():
+        got = node.get_parameter(name).value
+        got = list(got) if not isinstance(got, (str, bool, int, float)) else got
+        assert got == pytest.approx(value) if isinstance(value, float) else got == value
+
+
+def test_bad_yaml_values_and_unknown_keys_refuse_to_start(harness, tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**/controller:\n  ros__parameters:\n    delta: 2.0\n')
+    with pytest.raises(ParameterError, match=r'delta\[0\]=2.0 is invalid'):
+        ControllerNode(context=harness.context, cli_args=['--ros-args', '--params-file',
+                                                          str(bad)])
+    typo = tmp_path / 'typo.yaml'
+    typo.write_text('/**/controller:\n  ros__parameters:\n    k_1: 2.0\n')
+    with pytest.raises(ValueError, match='unknown parameter.*k_1'):
+        ControllerNode(context=harness.context, cli_args=['--ros-args', '--params-file',
+                                                          str(typo)])
+
+
+def test_descriptors_state_units_and_ranges(harness):
+    ctrl = harness.add(ControllerNode)
+    d = ctrl.describe_parameter('c')
+    assert '[1/s]' in d.description and '> 0' in d.description and d.dynamic_typing
+    assert ctrl.describe_parameter('delay_samples').integer_range[0].from_value == 1
+    fb = ctrl.describe_parameter('feedback_timeout').floating_point_range[0]
+    assert (fb.from_value, fb.to_value) == (0.001, 10.0)
