@@ -6,6 +6,11 @@ from typing import Callable, Dict, List, Optional
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from uwmanip_control.ros_common import QOS, REFERENCE_QOS
 
 
 class Harness:
@@ -61,3 +66,53 @@ class Harness:
             n.destroy_node()
         self.executor.shutdown()
         rclpy.try_shutdown(context=self.context)
+
+
+def set_params(h, client, params):
+    assert client.wait_for_services(timeout_sec=5.0)
+    future = client.set_parameters(params)
+    assert h.spin_until(future.done, 5.0)
+    return future.result().results
+
+
+class FakeArm:
+    """Publishes JointStates and a reference, records commands."""
+
+    def __init__(self, h, q=(0.3, 0.2), qd=(0.0, 0.0)):
+        self.h = h
+        self.node = h.node('fake_arm')
+        self.pub = self.node.create_publisher(JointState, 'joint_states', QOS)
+        self.ref_pub = self.node.create_publisher(JointTrajectory, 'reference', REFERENCE_QOS)
+        self.commands = []
+        self.node.create_subscription(Float64MultiArray, 'effort_controller/commands',
+                                      lambda m: self.commands.append(list(m.data)), QOS)
+        self.q, self.qd = list(q), list(qd)
+        self.t = 1.0
+
+    def reference(self, p, v=(0.0, 0.0), a=(0.0, 0.0), names=('joint1', 'joint2')):
+        msg = JointTrajectory(joint_names=list(names), points=[JointTrajectoryPoint(
+            positions=list(p), velocities=list(v), accelerations=list(a))])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(self.t), 0
+        self.ref_pub.publish(msg)
+
+    def state(self, dt=0.001, effort=(), names=('joint1', 'joint2'), q=None, qd=None,
+              stamp=None):
+        self.t += dt
+        t = self.t if stamp is None else stamp
+        msg = JointState(name=list(names), position=list(self.q if q is None else q),
+                         velocity=list(self.qd if qd is None else qd), effort=list(effort))
+        msg.header.stamp.sec = int(t)
+        msg.header.stamp.nanosec = int(round((t - int(t)) * 1e9))
+        self.pub.publish(msg)
+
+    def exchange(self, **kw):
+        """Publish one JointState and wait for the command it causes."""
+        n = len(self.commands)
+        self.state(**kw)
+        assert self.h.spin_until(lambda: len(self.commands) > n, 5.0), 'no command'
+        return self.commands[-1]
+
+
+def connect(h, arm, ctrl):
+    assert h.spin_until(lambda: ctrl.count_publishers('joint_states') >= 1
+                        and arm.node.count_subscribers('effort_controller/commands') >= 1, 5.0)

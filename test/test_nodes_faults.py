@@ -13,8 +13,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from ros_harness import Harness
-from test_nodes_params import connect, FakeArm, set_params
+from ros_harness import connect, FakeArm, Harness, set_params
 from uwmanip_control.controller_node import ControllerNode
 from uwmanip_control.ros_common import QOS
 from uwmanip_control.trajectory_node import TrajectoryNode
@@ -96,10 +95,10 @@ def test_malformed_messages_are_rejected_counted_and_harmless(harness):
     arm.reference((0.4, 0.3))
     harness.spin_until(lambda: ctrl._ref is not None, 5.0)
     arm.exchange()
-    bad = [dict(names=('joint1',)), dict(names=('joint1', 'gripper')),
-           dict(names=('joint1', 'joint1')), dict(q=(0.1,)), dict(qd=(0.0, 0.0, 0.0)),
-           dict(effort=(1.0,)), dict(q=(math.nan, 0.0)), dict(qd=(0.0, math.inf)),
-           dict(stamp=0.5)]
+    bad = [{'names': ('joint1',)}, {'names': ('joint1', 'gripper')},
+           {'names': ('joint1', 'joint1')}, {'q': (0.1,)}, {'qd': (0.0, 0.0, 0.0)},
+           {'effort': (1.0,)}, {'q': (math.nan, 0.0)}, {'qd': (0.0, math.inf)},
+           {'stamp': 0.5}]
     for kw in bad:
         arm.state(**kw)
     harness.spin_for(0.3)

@@ -56,6 +56,9 @@ SPECS = [
     ParamSpec('delay_samples', 1, 'TDE delay lambda', 'samples', 1, 1000),
     ParamSpec('accel_cutoff_hz', 0.0, 'low-pass cutoff of the TDE acceleration, 0 = off', 'Hz',
               0.0, 10000.0),
+    ParamSpec('tde_torque_source', 'effort', 'torque that TDE pairs with each measured '
+              'acceleration: effort (JointState.effort, the torque the arm applied; falls back '
+              'to command when absent) | command (own past saturated commands)'),
     ParamSpec('feedback_timeout', 0.1, 'joint_states silence that stops commanding and '
               'restarts TDE', 's', 0.001, 10.0),
     ParamSpec('reference_timeout', 0.5, 'reference silence after which the last point is held '
@@ -102,6 +105,10 @@ class Settings:
         self.inertia_bounds = [(bounds[2 * i], bounds[2 * i + 1]) for i in range(n)] \
             if bounds else None
         self.publish_study = bool(values['publish_study_topics'])
+        if values['tde_torque_source'] not in ('effort', 'command'):
+            raise ParameterError('tde_torque_source', values['tde_torque_source'],
+                                 'effort or command')
+        self.use_effort = values['tde_torque_source'] == 'effort'
 
 
 class Reference:
@@ -288,10 +295,12 @@ class ControllerNode(Node):
             self.rejects.reject('stale_stamp', f'stamp {stamp:.6f} s does not follow '
                                 f'{self._last_stamp:.6f} s')
             return
+        eff = [msg.effort[i] for i in idx] if len(msg.effort) else None
+        if eff is not None and not all(math.isfinite(x) for x in eff):
+            eff = None
         if self._feedback_lost:
             self._feedback_lost = False
-            eff = [msg.effort[i] for i in idx] if len(msg.effort) else None
-            tau0 = eff if eff is not None and all(math.isfinite(x) for x in eff) else None
+            tau0 = eff
             self.core.reset(tau0)
             self.get_logger().info('joint_states are back: TDE restarted from '
                                    f'{"the measured" if tau0 else "the last"} torque')
@@ -301,7 +310,8 @@ class ControllerNode(Node):
         self._last_stamp = stamp
         p, v, a = self._reference_at(stamp, q)
         try:
-            out = self.core.step(stamp, q, qd, p, v, a)
+            out = self.core.step(stamp, q, qd, p, v, a,
+                                 eff if self.settings.use_effort else None)
         except SampleRejected as err:
             self.rejects.reject('rejected_sample', str(err))
             return

@@ -92,7 +92,8 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
              duration: Optional[float] = None, seed: Optional[int] = None,
              config: Optional[ControllerConfig] = None,
              quantise_counts: Optional[int] = None,
-             arm_params: Optional[ArmParameters] = None) -> RunResult:
+             arm_params: Optional[ArmParameters] = None,
+             measured_torque: bool = False) -> RunResult:
     """Run one law on the scenario; the controller only sees measured q, qd and time."""
     duration = scenario.duration if duration is None else duration
     waves = None
@@ -115,6 +116,7 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
     tau = (0.0, 0.0)
     pending: List = []  # (apply_at_step, torque) for the latency
     s_last = [0.0, 0.0]
+    interval_sum = [0.0, 0.0]  # applied torque integrated since the last sample
     step = arm.step
     saturate = arm.saturate
     control = ctrl.step
@@ -127,7 +129,11 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
             q = (state[0], state[1])
             if quantise_counts:
                 q = (quantise(q[0], quantise_counts), quantise(q[1], quantise_counts))
-            out = control(t, q, (state[2], state[3]), p, v, a)
+            measured = None
+            if measured_torque and k:
+                measured = [x / every for x in interval_sum]
+            interval_sum = [0.0, 0.0]
+            out = control(t, q, (state[2], state[3]), p, v, a, measured)
             s_last = out.s
             if lag:
                 pending.append((k + lag, out.tau))
@@ -136,6 +142,8 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
         while pending and pending[0][0] <= k:
             tau = pending.pop(0)[1]
         applied = saturate(tau)
+        interval_sum[0] += applied[0]
+        interval_sum[1] += applied[1]
         record((t, p[0], p[1], state[0], state[1], applied[0], applied[1], s_last[0],
                 s_last[1]))
         state = step(t, state, applied, plant_dt)

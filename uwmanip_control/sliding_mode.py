@@ -220,9 +220,13 @@ class SlidingModeController:
         self.config = config
 
     def step(self, t: float, q: Sequence[float], qd: Sequence[float],
-             q_r: Sequence[float], qd_r: Sequence[float],
-             qdd_r: Sequence[float]) -> ControlOutput:
-        """Compute the torque to apply from time t [s] until the next sample."""
+             q_r: Sequence[float], qd_r: Sequence[float], qdd_r: Sequence[float],
+             tau_measured: Optional[Sequence[float]] = None) -> ControlOutput:
+        """Compute the torque to apply from time t [s] until the next sample.
+
+        ``tau_measured`` [N m]: optional torque the arm applied over the interval ending at
+        t; TDE then pairs it with that interval's acceleration (``tde.py``).
+        """
         n = self.n
         if len(q) != n or len(qd) != n or len(q_r) != n or len(qd_r) != n or len(qdd_r) != n:
             raise SampleRejected(f'expected {n} values in q, qd, q_r, qd_r, qdd_r')
@@ -241,10 +245,12 @@ class SlidingModeController:
                 self.restarts += 1
                 self.tde.reset(self._tau_applied)
                 self._offset = [0.0] * n
+        if tau_measured is not None and len(tau_measured) != n:
+            raise SampleRejected(f'expected {n} values in tau_measured')
         if restarted:
             self.tde.update(0.0, qd)
         else:
-            self.tde.update(dt, qd)
+            self.tde.update(dt, qd, tau_measured)
         self._t_prev = t
         mbar = cfg.mbar
         h_hat = self.tde.estimate(mbar)

@@ -10,6 +10,10 @@ Pure Python, per joint, no clock: every call carries its own time.
   The difference over [t_{k-1}, t_k] is the mean acceleration produced by the torque held
   over that interval, tau_{k-1}, so each buffer entry pairs tau_{k-1} with that difference.
 
+Measured torque: where the arm reports the torque applied over each interval (JointState
+``effort``), ``update`` can pair that with the interval's acceleration instead of the torque
+commanded one sample earlier; see ``update``.
+
 Start-up and restart
 --------------------
 The buffers start as if the arm had been at rest under the torque ``tau0`` that is being
@@ -58,8 +62,16 @@ class TimeDelayEstimator:
         """True once a velocity sample has been seen since the last reset."""
         return self._qd_prev is not None
 
-    def update(self, dt: float, qd: Sequence[float]) -> None:
-        """Take a new velocity sample qd [rad/s] taken dt [s] after the previous one."""
+    def update(self, dt: float, qd: Sequence[float],
+               tau_measured: Optional[Sequence[float]] = None) -> None:
+        """Take a new velocity sample qd [rad/s] taken dt [s] after the previous one.
+
+        ``tau_measured`` [N m], when the arm reports it, is the torque that was actually
+        applied over the interval that just ended; it is paired with that interval's
+        acceleration instead of the torque this estimator recorded as commanded.  That keeps
+        the pairing exact when commands reach the actuators late (a loaded computer, a slow
+        serial link), where the commanded torque of the previous sample was not yet in force.
+        """
         n = self.n
         if self._qd_prev is not None:
             prev = self._qd_prev
@@ -71,7 +83,8 @@ class TimeDelayEstimator:
                 self._acc = [acc[i] + g * (raw[i] - acc[i]) for i in range(n)]
             else:
                 self._acc = raw
-            self._buf.append((tuple(self._tau_prev), tuple(self._acc)))
+            tau = self._tau_prev if tau_measured is None else tau_measured
+            self._buf.append((tuple(tau), tuple(self._acc)))
         self._qd_prev = list(qd)
 
     def estimate(self, mbar: Sequence[float]) -> List[float]:
