@@ -1,0 +1,286 @@
+"""The main job: ``uwmanip-demo``, the Section 4.3 closed loop on ROS 2 with the mock arm.
+
+Starts ``mock_hardware`` (lockstep, simulated time, waves and model uncertainty on),
+``controller`` and ``trajectory`` as separate processes, the same executables ``ros2 run``
+starts, once per law; records every topic into a rosbag2 (MCAP) per law, shows progress,
+prints the Tables 4-5 metrics beside the pure-Python study, and writes plots.
+
+    uwmanip-demo [--law tde_nrlsmc --law tde_smc ...] [--duration 30] [--out results]
+
+Discovery stays on loopback: it refuses to run unless ROS_AUTOMATIC_DISCOVERY_RANGE is
+LOCALHOST and ROS_DOMAIN_ID is set (``.ci/demo`` sets both).
+"""
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+
+from uwmanip_control import metrics, sim
+from uwmanip_control.sliding_mode import Law
+
+TOPICS = {
+    '/joint_states': 'sensor_msgs/msg/JointState',
+    '/reference': 'trajectory_msgs/msg/JointTrajectory',
+    '/effort_controller/commands': 'std_msgs/msg/Float64MultiArray',
+    '/controller/reference': 'trajectory_msgs/msg/JointTrajectory',
+    '/controller/error': 'sensor_msgs/msg/JointState',
+    '/controller/sliding_surface': 'sensor_msgs/msg/JointState',
+    '/controller/tde_estimate': 'sensor_msgs/msg/JointState',
+    '/controller/torque_command': 'sensor_msgs/msg/JointState',
+    '/controller/torque_applied': 'sensor_msgs/msg/JointState',
+    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+    '/clock': 'rosgraph_msgs/msg/Clock',
+}
+
+
+def check_environment() -> None:
+    if os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST' or \
+            not os.environ.get('ROS_DOMAIN_ID', '').isdigit():
+        raise SystemExit('uwmanip-demo: set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and '
+                         'ROS_DOMAIN_ID (bash .ci/demo does) so DDS stays on loopback')
+
+
+def executable(name: str) -> str:
+    """The console script next to this Python (a venv or a colcon install's lib/uwmanip)."""
+    here = os.path.dirname(sys.executable)
+    for cand in (os.path.join(here, name), shutil.which(name) or ''):
+        if cand and os.access(cand, os.X_OK):
+            return cand
+    raise SystemExit(f'uwmanip-demo: executable {name!r} not found (install the package)')
+
+
+def law_parameters(law: Law) -> List[str]:
+    """The paper's gains for the tracking case (k = 3 for the sign laws)."""
+    gains = sim.tracking_scenario().gains[law]
+    out = ['-p', f'law:={law.value}']
+    for k, v in gains.items():
+        out += ['-p', f'{k}:={v}']
+    return out
+
+
+class Recorder:
+    """Writes raw CDR messages of TOPICS into a rosbag2 and keeps what the metrics need."""
+
+    def __init__(self, node, path: str) -> None:
+        from rclpy.serialization import deserialize_message
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import get_typestore, Stores
+        from sensor_msgs.msg import JointState
+        from trajectory_msgs.msg import JointTrajectory
+
+        from uwmanip_control.ros_common import QOS
+        self._deser = deserialize_message
+        self._js, self._jt = JointState, JointTrajectory
+        store = get_typestore(Stores.ROS2_JAZZY)
+        self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        self.conns = {}
+        self.counts: Dict[str, int] = {}
+        self.sim_time = 0.0
+        self.q: List = []  # (t, q1, q2)
+        self.ref: List = []  # (t, qr1, qr2)
+        self.tau: List = []  # (t, tau1, tau2)
+        self.subs = []
+        for topic, msgtype in TOPICS.items():
+            self.conns[topic] = self.writer.add_connection(topic, msgtype, typestore=store)
+            cls = _message_class(msgtype)
+            self.subs.append(node.create_subscription(
+                cls, topic, lambda raw, tp=topic: self._on(tp, raw), QOS, raw=True))
+
+    def _on(self, topic: str, raw: bytes) -> None:
+        now = time.time_ns()
+        self.writer.write(self.conns[topic], now, raw)
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+        if topic == '/clock':
+            from rosgraph_msgs.msg import Clock
+            c = self._deser(raw, Clock).clock
+            self.sim_time = c.sec + c.nanosec * 1e-9
+        elif topic == '/joint_states':
+            m = self._deser(raw, self._js)
+            self.q.append((_stamp(m), m.position[0], m.position[1]))
+        elif topic == '/controller/reference':
+            m = self._deser(raw, self._jt)
+            self.ref.append((_stamp(m), m.points[0].positions[0], m.points[0].positions[1]))
+        elif topic == '/controller/torque_applied':
+            m = self._deser(raw, self._js)
+            self.tau.append((_stamp(m), m.effort[0], m.effort[1]))
+
+    def close(self) -> None:
+        self.writer.close()
+
+    def series(self):
+        """Aligned arrays (t, q_ref, q, tau) on the controller's samples."""
+        q = {round(t, 6): (a, b) for t, a, b in self.q}
+        rows = []
+        taus = {round(t, 6): (a, b) for t, a, b in self.tau}
+        for t, r1, r2 in self.ref:
+            key = round(t, 6)
+            if key in q and key in taus:
+                rows.append((t, r1, r2, *q[key], *taus[key]))
+        data = np.array(rows).reshape(-1, 7)
+        return data[:, 0], data[:, 1:3], data[:, 3:5], data[:, 5:7]
+
+
+def _stamp(m) -> float:
+    return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+
+
+def _message_class(msgtype: str):
+    pkg, _, name = msgtype.split('/')
+    module = __import__(f'{pkg}.msg', fromlist=[name])
+    return getattr(module, name)
+
+
+def run_law(law: Law, duration: float, outdir: str, progress_every: float = 5.0) -> Dict:
+    """One closed-loop run of ``duration`` simulated seconds; returns its metrics."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    bag = os.path.join(outdir, f'bag_{law.value}')
+    if os.path.exists(bag):
+        shutil.rmtree(bag)
+    env = dict(os.environ, PYTHONUNBUFFERED='1')
+    logs = open(os.path.join(outdir, f'nodes_{law.value}.log'), 'w')
+    cmds = [
+        [executable('mock_hardware'), '--ros-args', '-p', 'mode:=lockstep'],
+        [executable('controller'), '--ros-args', '-p', 'use_sim_time:=true'] +
+        law_parameters(law),
+        [executable('trajectory'), '--ros-args', '-p', 'use_sim_time:=true', '-p',
+         'start_time:=0.0'],
+    ]
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('uwmanip_demo_recorder', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    rec = Recorder(node, bag)
+    procs = [subprocess.Popen(c, env=env, stdout=logs, stderr=subprocess.STDOUT) for c in cmds]
+    t_wall = time.monotonic()
+    next_report = progress_every
+    last_progress = time.monotonic()
+    last_sim = 0.0
+    try:
+        while rec.sim_time < duration:
+            executor.spin_once(timeout_sec=0.05)
+            if rec.sim_time >= next_report:
+                wall = time.monotonic() - t_wall
+                print(f'  {law.label:<11} t = {rec.sim_time:5.1f} / {duration:.0f} s simulated'
+                      f'  ({rec.sim_time / wall:.2f}x real time)', flush=True)
+                next_report += progress_every
+            if rec.sim_time > last_sim:
+                last_sim, last_progress = rec.sim_time, time.monotonic()
+            elif time.monotonic() - last_progress > 60.0:
+                raise RuntimeError(f'no progress for 60 s; see {logs.name}')
+            for p in procs:
+                if p.poll() is not None:
+                    raise RuntimeError(f'{p.args[0]} exited with {p.returncode}; see '
+                                       f'{logs.name}')
+        wall = time.monotonic() - t_wall
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        rec.close()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        logs.close()
+    t, q_ref, q, tau = rec.series()
+    result = metrics.summarise(t, q_ref, q, tau, sim.JOINT_NAMES)
+    result['wall_s'] = wall
+    result['steps_per_s'] = len(t) / wall
+    result['bag'] = bag
+    result['messages'] = dict(rec.counts)
+    result['series'] = (t, q_ref, q, tau)
+    return result
+
+
+def plot(results: Dict[Law, Dict], outdir: str) -> List[str]:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    paths = []
+    fig, ax = plt.subplots(3, 2, figsize=(12, 8), sharex=True)
+    first = next(iter(results))
+    for law, res in reversed(list(results.items())):  # the first law is drawn on top
+        t, q_ref, q, tau = res['series']
+        for j in range(2):
+            if law is first:
+                ax[0, j].plot(t, q_ref[:, j], 'k--', label='reference')
+            ax[0, j].plot(t, q[:, j], label=law.label, linewidth=0.9)
+            ax[1, j].plot(t, q_ref[:, j] - q[:, j], label=law.label, linewidth=0.9)
+            ax[2, j].plot(t, tau[:, j], label=law.label, linewidth=0.7)
+    for j in range(2):
+        ax[0, j].set_title(f'joint {j + 1}')
+        ax[0, j].set_ylabel('q [rad]')
+        ax[1, j].set_ylabel('error [rad]')
+        ax[1, j].set_ylim(-0.05, 0.35 if j == 0 else 0.12)
+        ax[2, j].set_ylabel('torque [N m]')
+        ax[2, j].set_xlabel('simulated time [s]')
+        for a in ax[:, j]:
+            a.grid(True)
+            a.legend(fontsize=7)
+    fig.suptitle('ROS 2 closed loop (mock arm, lockstep): Eq. 21 with waves and uncertainty')
+    fig.tight_layout()
+    path = os.path.join(outdir, 'closed_loop.png')
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    paths.append(path)
+    return paths
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    p = argparse.ArgumentParser(prog='uwmanip-demo', description=__doc__.split('\n')[0])
+    p.add_argument('--law', action='append', choices=[x.value for x in Law],
+                   help='law to run (repeatable); default: tde_nrlsmc and tde_smc')
+    p.add_argument('--duration', type=float, default=30.0, help='simulated seconds')
+    p.add_argument('--out', default='results', help='results folder')
+    args = p.parse_args(argv)
+    check_environment()
+    if not args.duration > 0.0:
+        p.error('--duration must be > 0')
+    laws = [Law(x) for x in args.law] if args.law else [Law.TDE_NRLSMC, Law.TDE_SMC]
+    os.makedirs(args.out, exist_ok=True)
+    print(f'uwmanip closed loop: Section 4.3 on the mock arm, {args.duration:g} s simulated, '
+          f'ROS_DOMAIN_ID={os.environ["ROS_DOMAIN_ID"]} (loopback only)', flush=True)
+    results = {}
+    for law in laws:
+        results[law] = run_law(law, args.duration, args.out)
+    study, _ = sim.compare(sim.tracking_scenario(), laws, duration=args.duration)
+    print(f'\n{"controller":<11} {"joint":<6} {"rise [s]":>8} {"overshoot":>10} '
+          f'{"RMSE [rad]":>10} {"study RMSE":>10} {"paper RMSE":>10}')
+    summary = {'scenario': 'tracking', 'duration_s': args.duration, 'controllers': {}}
+    for law, res in results.items():
+        for j in range(2):
+            jm = res['joints'][j]
+            sm = study['controllers'][law.label]['joints'][j]
+            paper = sim.PAPER_TRACKING[law.label][j][2]
+            print(f'{law.label:<11} {j + 1:<6} {jm["rise_time_s"]:8.3f} '
+                  f'{jm["overshoot_rad"]:10.4f} {jm["rmse_rad"]:10.4f} {sm["rmse_rad"]:10.4f} '
+                  f'{paper:10.4f}')
+        print(f'{"":<11} steady torque pk-pk {res["torque_pk_pk_steady_nm"][0]:.3f} / '
+              f'{res["torque_pk_pk_steady_nm"][1]:.3f} N m; {res["steps_per_s"]:.0f} steps/s '
+              f'wall; bag {res["bag"]}')
+        summary['controllers'][law.label] = {k: v for k, v in res.items() if k != 'series'}
+    for path in plot(results, args.out):
+        print(f'wrote {path}')
+    with open(os.path.join(args.out, 'closed_loop.json'), 'w') as f:
+        json.dump(summary, f, indent=2)
+    print(f'wrote {os.path.join(args.out, "closed_loop.json")}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,227 @@
+"""ROS 2 benchmarks across processes, each beside a bare rclpy ping-pong of the same run.
+
+* ping-pong floor: JointState out, Float64MultiArray back, through a process that does no
+  work (the lowest any rclpy design can reach on this machine);
+* controller latency: JointState out, effort command back, through the real ``controller``;
+* lockstep throughput: ``mock_hardware`` (lockstep) <-> ``controller``, steps per second;
+* real time: ``mock_hardware`` at 1 kHz with ``controller``, share of periods late by more
+  than 0.5 ms.
+
+Run: ``uwmanip-bench --suite ros`` (sets nothing itself: ROS_AUTOMATIC_DISCOVERY_RANGE and
+ROS_DOMAIN_ID must be set, as ``.ci/env`` does).
+"""
+
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import time
+from typing import Dict, List, Optional
+
+ROUND_TRIPS = 3000
+
+
+def _percentiles(xs: List[float]) -> Dict[str, float]:
+    s = sorted(xs)
+    return {'median_us': statistics.median(s) * 1e6,
+            'p99_us': s[min(len(s) - 1, int(0.99 * len(s)))] * 1e6}
+
+
+def echo_main() -> int:
+    """The bare echo process: reply to every JointState with a Float64MultiArray."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from uwmanip_control.ros_common import QOS
+    rclpy.init()
+    node = rclpy.create_node('bench_echo')
+    pub = node.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+    node.create_subscription(JointState, 'joint_states',
+                             lambda m: pub.publish(Float64MultiArray(data=[0.0, 0.0])), QOS)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+class _Client:
+    """In-process side: sends JointStates, times the replies, reads diagnostics."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.executors import SingleThreadedExecutor
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+        from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+        from uwmanip_control.ros_common import QOS, REFERENCE_QOS
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('uwmanip_bench', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.JointState = JointState
+        self.pub = self.node.create_publisher(JointState, 'joint_states', QOS)
+        self.ref_pub = self.node.create_publisher(JointTrajectory, 'reference', REFERENCE_QOS)
+        self._ref = JointTrajectory(joint_names=['joint1', 'joint2'], points=[
+            JointTrajectoryPoint(positions=[0.3, 0.1], velocities=[0.0, 0.0],
+                                 accelerations=[0.0, 0.0])])
+        self.replies = 0
+        self.node.create_subscription(Float64MultiArray, 'effort_controller/commands',
+                                      self._on_reply, QOS)
+        self.diag: Dict[str, Dict[str, str]] = {}
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, QOS)
+
+    def _on_reply(self, msg) -> None:
+        self.replies += 1
+
+    def _on_diag(self, msg) -> None:
+        for st in msg.status:
+            self.diag[st.name] = {kv.key: kv.value for kv in st.values}
+
+    def spin_until(self, pred, timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if pred():
+                return True
+            self.executor.spin_once(timeout_sec=0.005)
+        return pred()
+
+    def wait_for_peer(self, timeout: float = 20.0) -> None:
+        ok = self.spin_until(lambda: self.pub.get_subscription_count() > 0 and
+                             self.node.count_publishers('effort_controller/commands') > 0,
+                             timeout)
+        if not ok:
+            raise RuntimeError('benchmark peer did not appear')
+
+    def round_trips(self, n: int) -> Dict[str, float]:
+        self.ref_pub.publish(self._ref)
+        msg = self.JointState(name=['joint1', 'joint2'], position=[0.0, 0.0],
+                              velocity=[0.0, 0.0], effort=[0.0, 0.0])
+        rtts = []
+        t_start = time.perf_counter()
+        base = time.time()
+        for k in range(n + 100):
+            t = base + k * 0.001
+            msg.header.stamp.sec = int(t)
+            msg.header.stamp.nanosec = int((t - int(t)) * 1e9)
+            before = self.replies
+            t0 = time.perf_counter()
+            self.pub.publish(msg)
+            while self.replies == before:
+                self.executor.spin_once(timeout_sec=0.5)
+                if time.perf_counter() - t0 > 2.0:
+                    raise RuntimeError('no reply within 2 s')
+            if k >= 100:  # warm-up
+                rtts.append(time.perf_counter() - t0)
+            else:
+                t_start = time.perf_counter()
+        out = _percentiles(rtts)
+        out['round_trips_per_s'] = n / (time.perf_counter() - t_start)
+        return out
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+
+def _spawn(args: List[str]) -> subprocess.Popen:
+    return subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env=dict(os.environ))
+
+
+def _stop(procs: List[subprocess.Popen]) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
+def _exe(name: str) -> str:
+    from uwmanip_control.demo import executable
+    return executable(name)
+
+
+def _diag_value(client: _Client, suffix: str, key: str) -> Optional[float]:
+    for name, values in client.diag.items():
+        if name.endswith(suffix) and key in values:
+            return float(values[key])
+    return None
+
+
+def measure_round_trips(peer: List[str]) -> Dict[str, float]:
+    client = _Client()
+    procs = [_spawn(peer)]
+    try:
+        client.wait_for_peer()
+        return client.round_trips(ROUND_TRIPS)
+    finally:
+        _stop(procs)
+        client.close()
+
+
+def measure_pair(mock_args: List[str], seconds: float) -> Dict[str, float]:
+    """Run mock + controller for ``seconds`` of wall time; read the mock's diagnostics."""
+    client = _Client()
+    procs = [_spawn([_exe('mock_hardware'), '--ros-args'] + mock_args),
+             _spawn([_exe('controller'), '--ros-args', '-p',
+                     f'use_sim_time:={"true" if "mode:=lockstep" in mock_args else "false"}'])]
+    try:
+        if not client.spin_until(lambda: (_diag_value(client, 'mock arm', 'steps') or 0) > 0,
+                                 30.0):
+            raise RuntimeError('mock_hardware did not start stepping')
+        steps0 = _diag_value(client, 'mock arm', 'steps')
+        late0 = _diag_value(client, 'mock arm', 'late_periods')
+        t0 = time.monotonic()
+        client.spin_until(lambda: False, seconds)
+        # Wait for a fresh diagnostics message after the window.
+        mark = _diag_value(client, 'mock arm', 'steps')
+        client.spin_until(lambda: _diag_value(client, 'mock arm', 'steps') != mark, 3.0)
+        span = time.monotonic() - t0
+        steps = _diag_value(client, 'mock arm', 'steps') - steps0
+        late = _diag_value(client, 'mock arm', 'late_periods') - late0
+        return {'steps_per_s': steps / span, 'steps': steps, 'late_share': late / max(steps, 1)}
+    finally:
+        _stop(procs)
+        client.close()
+
+
+def run() -> Dict:
+    floor = measure_round_trips([sys.executable, '-m', 'uwmanip_control.ros_bench', 'echo'])
+    ctrl = measure_round_trips([_exe('controller')])
+    lockstep = measure_pair(['-p', 'mode:=lockstep'], 10.0)
+    realtime = measure_pair(['-p', 'mode:=realtime'], 10.0)
+    return {
+        'pingpong_floor': floor,
+        'controller_round_trip': ctrl,
+        'controller_added_latency_us': {
+            'median': ctrl['median_us'] - floor['median_us'],
+            'p99': ctrl['p99_us'] - floor['p99_us']},
+        'controller_rate_ratio_to_floor': ctrl['round_trips_per_s'] /
+        floor['round_trips_per_s'],
+        'lockstep_steps_per_s': lockstep['steps_per_s'],
+        'lockstep_ratio_to_floor': lockstep['steps_per_s'] / floor['round_trips_per_s'],
+        'realtime_1khz_late_share': realtime['late_share'],
+        'realtime_steps_per_s': realtime['steps_per_s'],
+    }
+
+
+if __name__ == '__main__':
+    if sys.argv[1:] == ['echo']:
+        sys.exit(echo_main())
+    import json
+    print(json.dumps(run(), indent=2))
