@@ -24,5 +24,6 @@
     hold_kp: 300.0             # [N m/rad]
     hold_kd: 20.0              # [N m s/rad]
     hold_ki: 600.0             # [N m/(rad s)]
+    rt_priority: 50            # SCHED_FIFO priority of the 1 kHz loop (0 = normal)
     serial_port: ''            # set for serial (firmware) mode
     baud: 9600                 # [bit/s]

@@ -4,12 +4,13 @@ import math
 
 import numpy as np
 import pytest
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from ros_harness import Harness
 from uwmanip_control import sim
 from uwmanip_control.controller_node import ControllerNode
-from uwmanip_control.ros_common import QOS
 from uwmanip_control.sliding_mode import Law
 from uwmanip_control.trajectory_node import TrajectoryNode
 from uwmanip_driver.mock_hardware_node import MockHardwareNode
@@ -22,7 +23,9 @@ TOLERANCE = 0.05
 
 def stack(h, law, namespace=None, extra=None):
     mock = h.add(MockHardwareNode, {'mode': 'lockstep'}, namespace=namespace)
-    ctrl = h.add(ControllerNode, dict({'use_sim_time': True, 'law': law,
+    # In one process the test's own threads share a GIL with three nodes: allow 1 s of
+    # feedback silence so a stall of the test machine is not taken for a lost arm.
+    ctrl = h.add(ControllerNode, dict({'use_sim_time': True, 'law': law, 'feedback_timeout': 1.0,
                                        'epsilon': 5.0, 'k3': 3.0 if 'smc' == law[-3:] else 0.0},
                                       **(extra or {})), namespace=namespace)
     traj = h.add(TrajectoryNode, {'use_sim_time': True, 'start_time': 0.0},
@@ -34,7 +37,8 @@ class ErrorRecorder:
     def __init__(self, node, topic):
         self.e = []
         self.t = []
-        node.create_subscription(JointState, topic, self._cb, QOS)
+        deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+        node.create_subscription(JointState, topic, self._cb, deep)
 
     def _cb(self, msg):
         self.t.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
@@ -52,12 +56,16 @@ def test_lockstep_closed_loop_reproduces_the_study(law, domain_id):
         mock, ctrl, _ = stack(h, law.value)
         rec = ErrorRecorder(h.node('recorder'), '/controller/error')
         assert h.spin_until(lambda: mock.sim_time >= DURATION, 120.0)
+        ctrl.set_parameters([Parameter('publish_study_topics', value=False)])
+        end = mock.sim_time
+        assert h.spin_until(lambda: rec.t and rec.t[-1] >= end - 0.01, 30.0)
+        run = sim.simulate(sim.tracking_scenario(), law, duration=rec.t[-1] + 0.001)
         ours = rec.rmse()
-        run = sim.simulate(sim.tracking_scenario(), law, duration=mock.sim_time)
         study = [m['rmse_rad'] for m in sim.result_metrics(run)['joints']]
         for j in range(2):
             assert ours[j] == pytest.approx(study[j], rel=TOLERANCE)
-        assert ctrl.rejects.total == 0 and ctrl.counters['feedback_timeouts'] == 0
+        assert ctrl.rejects.total == 0 and ctrl.counters['feedback_timeouts'] == 0, (
+            ctrl.counters, mock.arm.timeouts, mock.steps)
         assert mock.arm.timeouts == 0
         # Lockstep: one command per step, stamps 1 ms apart.
         assert np.allclose(np.diff(rec.t), 0.001, atol=1e-9)

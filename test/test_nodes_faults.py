@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -167,10 +168,11 @@ def test_law_switch_mid_run_is_bumpless(harness):
     harness.add(TrajectoryNode, {'use_sim_time': True, 'start_time': 0.0})
     probe = harness.node('probe')
     taus = []
+    deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
     probe.create_subscription(JointState, '/controller/torque_applied',
                               lambda m: taus.append((m.header.stamp.sec +
                                                      m.header.stamp.nanosec * 1e-9,
-                                                     list(m.effort))), QOS)
+                                                     list(m.effort))), deep)
     assert harness.spin_until(lambda: mock.sim_time >= 2.0, 60.0)
     client = AsyncParameterClient(probe, 'controller')
     switches = []
@@ -180,16 +182,21 @@ def test_law_switch_mid_run_is_bumpless(harness):
         assert r.successful
         t_next = mock.sim_time + 1.0
         assert harness.spin_until(lambda: mock.sim_time >= t_next, 60.0)
-    harness.spin_for(0.1)
+    end = mock.sim_time - 0.002
+    assert harness.spin_until(lambda: taus and taus[-1][0] >= end, 30.0)  # probe caught up
     t = np.array([x[0] for x in taus])
     tau = np.array([x[1] for x in taus])
+    assert np.allclose(np.diff(t), 0.001)  # every sample recorded
     steps = np.abs(np.diff(tau, axis=0))
     for ts in switches:
         k = int(np.searchsorted(t, ts, side='right'))
         # Some sample in the switch window repeats the last applied torque exactly: the new
-        # law starts from it (the set call returns within a few simulated samples).
-        window = steps[k - 1:k + 10]
-        assert np.min(np.max(window, axis=1)) < 1e-9
+        # law starts from it.  The loop keeps running while the set call is served, so the
+        # switch lands within a few hundred simulated samples of ``ts``.
+        window = steps[k - 1:k + 300]
+        hit = int(np.argmin(np.max(window, axis=1)))
+        assert np.max(window[hit]) < 1e-9
+        k += hit
         # No bump afterwards: right after the switch, sample-to-sample changes are no larger
         # than the new law's own (its chattering, measured 0.5-1 s later), far from the
         # ~20 N m a switch into plain SMC would drop without the transfer.

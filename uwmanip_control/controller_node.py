@@ -18,6 +18,7 @@ stamps, so simulated time works.  Safety: see README, "Safety behaviour".
 
 from collections import deque
 import math
+import threading
 import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
@@ -136,6 +137,7 @@ class ControllerNode(Node):
         self._recent_refs: deque = deque(maxlen=8)
         self._last_feedback: Optional[float] = None
         self._feedback_lost = False
+        self._stopped = False
         self._name_map: Dict[Tuple[str, ...], Optional[List[int]]] = {}
         self._ref_map: Dict[Tuple[str, ...], Optional[List[int]]] = {}
         self.counters = {'feedback_timeouts': 0, 'reference_timeouts': 0, 'saturated': 0,
@@ -151,7 +153,12 @@ class ControllerNode(Node):
         self._pub_cmd = self.create_publisher(JointState, '~/torque_command', QOS)
         self._pub_tau = self.create_publisher(JointState, '~/torque_applied', QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_state, QOS)
+        self._study_joints: List[str] = []
+        # joint_states is served by its own thread (ros_common.HotPath); ``_core_lock``
+        # serialises it with parameter changes and the watchdog.
+        self._core_lock = threading.Lock()
+        self._hot = ros_common.HotPath(
+            self, [(JointState, 'joint_states', self._on_joint_state, QOS, False)])
         # Two subscriptions on `reference`: the latched one gets a latched publisher's current
         # point at start-up, the volatile one hears every publisher (a volatile publisher
         # cannot serve a latched subscription).  A point heard twice is applied twice: same.
@@ -172,15 +179,16 @@ class ControllerNode(Node):
 
     def _apply(self, values: Dict[str, Any]) -> None:
         new = Settings(values)
-        old = self.settings
-        self.settings = new
-        if new.joints != old.joints:
-            self.core = SlidingModeController(new.config)
-            self._name_map.clear()
-            self._ref_map.clear()
-            self._ref = None
-        else:
-            self.core.set_config(new.config)
+        with self._core_lock:
+            old = self.settings
+            self.settings = new
+            if new.joints != old.joints:
+                self.core = SlidingModeController(new.config)
+                self._name_map.clear()
+                self._ref_map.clear()
+                self._ref = None
+            else:
+                self.core.set_config(new.config)
         if new.feedback_timeout != old.feedback_timeout:
             self._watchdog.cancel()
             self.destroy_timer(self._watchdog)
@@ -271,6 +279,10 @@ class ControllerNode(Node):
         return p, v, ref.a
 
     def _on_joint_state(self, msg: JointState) -> None:
+        with self._core_lock:
+            self._joint_state_locked(msg)
+
+    def _joint_state_locked(self, msg: JointState) -> None:
         t_recv = time.perf_counter()
         idx = self._index(self._name_map, msg.name)
         if idx is None:
@@ -289,8 +301,6 @@ class ControllerNode(Node):
             self.rejects.reject('non_finite', 'NaN or Inf in position or velocity')
             return
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        if stamp == 0.0:
-            stamp = self._now_s()
         if self._last_stamp is not None and stamp <= self._last_stamp:
             self.rejects.reject('stale_stamp', f'stamp {stamp:.6f} s does not follow '
                                 f'{self._last_stamp:.6f} s')
@@ -298,6 +308,8 @@ class ControllerNode(Node):
         eff = [msg.effort[i] for i in idx] if len(msg.effort) else None
         if eff is not None and not all(math.isfinite(x) for x in eff):
             eff = None
+        if self._stopped:
+            return
         if self._feedback_lost:
             self._feedback_lost = False
             tau0 = eff
@@ -328,24 +340,47 @@ class ControllerNode(Node):
         if self.settings.publish_study:
             self._publish_study(msg.header.stamp, p, v, a, out)
 
-    def _publish_study(self, stamp, p, v, a, out) -> None:
+    def _study_messages(self) -> None:
+        """Preallocated study messages (reused every sample; fields are overwritten)."""
         names = self.settings.joints
-        ref = JointTrajectory(joint_names=names,
-                              points=[JointTrajectoryPoint(positions=p, velocities=v,
-                                                           accelerations=a)])
+        self._m_ref = JointTrajectory(joint_names=names, points=[JointTrajectoryPoint()])
+        self._m_err = JointState(name=names)
+        self._m_s = JointState(name=names)
+        self._m_h = JointState(name=names)
+        self._m_cmd = JointState(name=names)
+        self._m_tau = JointState(name=names)
+        self._study_joints = list(names)
+
+    def _publish_study(self, stamp, p, v, a, out) -> None:
+        if self._study_joints != self.settings.joints:
+            self._study_messages()
+        ref = self._m_ref
+        pt = ref.points[0]
+        pt.positions, pt.velocities, pt.accelerations = p, v, a
         ref.header.stamp = stamp
         self._pub_ref.publish(ref)
-        for pub, fields in ((self._pub_err, {'position': out.e, 'velocity': out.e_dot}),
-                            (self._pub_s, {'velocity': out.s}),
-                            (self._pub_h, {'effort': out.h_hat}),
-                            (self._pub_cmd, {'effort': out.tau_command}),
-                            (self._pub_tau, {'effort': out.tau})):
-            m = JointState(name=names, **fields)
-            m.header.stamp = stamp
-            pub.publish(m)
+        m = self._m_err
+        m.header.stamp, m.position, m.velocity = stamp, out.e, out.e_dot
+        self._pub_err.publish(m)
+        m = self._m_s
+        m.header.stamp, m.velocity = stamp, out.s
+        self._pub_s.publish(m)
+        m = self._m_h
+        m.header.stamp, m.effort = stamp, out.h_hat
+        self._pub_h.publish(m)
+        m = self._m_cmd
+        m.header.stamp, m.effort = stamp, out.tau_command
+        self._pub_cmd.publish(m)
+        m = self._m_tau
+        m.header.stamp, m.effort = stamp, out.tau
+        self._pub_tau.publish(m)
 
     # ------------------------------------------------------------------ safety
     def _check_feedback(self) -> None:
+        with self._core_lock:
+            self._check_feedback_locked()
+
+    def _check_feedback_locked(self) -> None:
         if self._last_feedback is None or self._feedback_lost:
             return
         if self._steady_s() - self._last_feedback > self.settings.feedback_timeout:
@@ -359,8 +394,19 @@ class ControllerNode(Node):
 
     def safe_stop(self) -> None:
         """Stop commanding: the servos hold position when their command timeout expires."""
-        self._feedback_lost = True
+        with self._core_lock:
+            self._feedback_lost = True
+            self._stopped = True
+        if self._hot is not None:
+            self._hot.close()
+            self._hot = None
         self.get_logger().info('controller stopping: no further commands')
+
+    def destroy_node(self) -> None:
+        if self._hot is not None:
+            self._hot.close()
+            self._hot = None
+        super().destroy_node()
 
     # ------------------------------------------------------------------ diagnostics
     def _publish_diagnostics(self) -> None:

@@ -1,9 +1,9 @@
 """The main job: ``uwmanip-demo``, the Section 4.3 closed loop on ROS 2 with the mock arm.
 
-Starts ``mock_hardware`` (lockstep, simulated time, waves and model uncertainty on),
-``controller`` and ``trajectory`` as separate processes, the same executables ``ros2 run``
-starts, once per law; records every topic into a rosbag2 (MCAP) per law, shows progress,
-prints the Tables 4-5 metrics beside the pure-Python study, and writes plots.
+Runs ``mock_hardware`` (lockstep, simulated time, waves and model uncertainty on),
+``controller`` and ``trajectory``, the node classes ``ros2 run`` starts, once per law;
+records every topic into a rosbag2 (MCAP) per law, shows progress, prints the Tables 4-5
+metrics beside the pure-Python study, and writes plots.
 
     uwmanip-demo [--law tde_nrlsmc --law tde_smc ...] [--duration 30] [--out results]
 
@@ -15,8 +15,6 @@ import argparse
 import json
 import os
 import shutil
-import signal
-import subprocess
 import sys
 import time
 from typing import Dict, List, Optional, Sequence
@@ -57,76 +55,81 @@ def executable(name: str) -> str:
     raise SystemExit(f'uwmanip-demo: executable {name!r} not found (install the package)')
 
 
-def law_parameters(law: Law) -> List[str]:
-    """The paper's gains for the tracking case (k = 3 for the sign laws)."""
-    gains = sim.tracking_scenario().gains[law]
-    out = ['-p', f'law:={law.value}']
-    for k, v in gains.items():
-        out += ['-p', f'{k}:={v}']
-    return out
-
-
 class Recorder:
-    """Writes raw CDR messages of TOPICS into a rosbag2 and keeps what the metrics need."""
+    """Writes the raw CDR messages of TOPICS into a rosbag2 (MCAP), as ``ros2 bag record``.
+
+    The callbacks only write; the metrics are read back from the bag afterwards, so the
+    recorder keeps up with the 1 kHz loop and loses nothing.
+    """
 
     def __init__(self, node, path: str) -> None:
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from rclpy.serialization import deserialize_message
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.typesys import get_typestore, Stores
-        from sensor_msgs.msg import JointState
-        from trajectory_msgs.msg import JointTrajectory
+        from rosgraph_msgs.msg import Clock
 
-        from uwmanip_control.ros_common import QOS
+        from uwmanip_control.ros_common import HotPath
         self._deser = deserialize_message
-        self._js, self._jt = JointState, JointTrajectory
+        self._clock_type = Clock
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST)
         store = get_typestore(Stores.ROS2_JAZZY)
+        self.path = path
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         self.writer.open()
         self.conns = {}
         self.counts: Dict[str, int] = {}
         self.sim_time = 0.0
-        self.q: List = []  # (t, q1, q2)
-        self.ref: List = []  # (t, qr1, qr2)
-        self.tau: List = []  # (t, tau1, tau2)
-        self.subs = []
+        topics = []
         for topic, msgtype in TOPICS.items():
             self.conns[topic] = self.writer.add_connection(topic, msgtype, typestore=store)
-            cls = _message_class(msgtype)
-            self.subs.append(node.create_subscription(
-                cls, topic, lambda raw, tp=topic: self._on(tp, raw), QOS, raw=True))
+            topics.append((_message_class(msgtype), topic,
+                           lambda raw, tp=topic: self._on(tp, raw), qos, True))
+        # All subscriptions on one wait-set thread: an executor could not keep up with
+        # eleven topics at 1 kHz.
+        self._hot = HotPath(node, topics, suffix='bag')
 
     def _on(self, topic: str, raw: bytes) -> None:
-        now = time.time_ns()
-        self.writer.write(self.conns[topic], now, raw)
-        self.counts[topic] = self.counts.get(topic, 0) + 1
-        if topic == '/clock':
-            from rosgraph_msgs.msg import Clock
-            c = self._deser(raw, Clock).clock
+        self.writer.write(self.conns[topic], time.time_ns(), raw)
+        n = self.counts.get(topic, 0) + 1
+        self.counts[topic] = n
+        if topic == '/clock' and n % 50 == 0:
+            c = self._deser(raw, self._clock_type).clock
             self.sim_time = c.sec + c.nanosec * 1e-9
-        elif topic == '/joint_states':
-            m = self._deser(raw, self._js)
-            self.q.append((_stamp(m), m.position[0], m.position[1]))
-        elif topic == '/controller/reference':
-            m = self._deser(raw, self._jt)
-            self.ref.append((_stamp(m), m.points[0].positions[0], m.points[0].positions[1]))
-        elif topic == '/controller/torque_applied':
-            m = self._deser(raw, self._js)
-            self.tau.append((_stamp(m), m.effort[0], m.effort[1]))
 
     def close(self) -> None:
+        self._hot.close()
         self.writer.close()
 
-    def series(self):
-        """Aligned arrays (t, q_ref, q, tau) on the controller's samples."""
-        q = {round(t, 6): (a, b) for t, a, b in self.q}
-        rows = []
-        taus = {round(t, 6): (a, b) for t, a, b in self.tau}
-        for t, r1, r2 in self.ref:
-            key = round(t, 6)
-            if key in q and key in taus:
-                rows.append((t, r1, r2, *q[key], *taus[key]))
-        data = np.array(rows).reshape(-1, 7)
-        return data[:, 0], data[:, 1:3], data[:, 3:5], data[:, 5:7]
+
+def read_series(bag: str):
+    """(t, q_ref, q, tau) from a bag, aligned on the controller's samples by stamp."""
+    from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    wanted = ('/joint_states', '/controller/reference', '/controller/torque_applied')
+    data: Dict[str, Dict[int, tuple]] = {w: {} for w in wanted}
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        conns = [c for c in reader.connections if c.topic in wanted]
+        for conn, _, raw in reader.messages(connections=conns):
+            m = reader.deserialize(raw, conn.msgtype)
+            key = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+            if conn.topic == '/joint_states':
+                data[conn.topic][key] = tuple(m.position[:2])
+            elif conn.topic == '/controller/reference':
+                data[conn.topic][key] = tuple(m.points[0].positions[:2])
+            else:
+                data[conn.topic][key] = tuple(m.effort[:2])
+    keys = sorted(set(data[wanted[0]]) & set(data[wanted[1]]) & set(data[wanted[2]]))
+    if not keys:
+        raise RuntimeError(f'{bag}: no samples with joint state, reference and torque')
+    t = np.array(keys) * 1e-9
+    q = np.array([data[wanted[0]][k] for k in keys])
+    q_ref = np.array([data[wanted[1]][k] for k in keys])
+    tau = np.array([data[wanted[2]][k] for k in keys])
+    return t, q_ref, q, tau
 
 
 def _stamp(m) -> float:
@@ -139,29 +142,45 @@ def _message_class(msgtype: str):
     return getattr(module, name)
 
 
+def law_overrides(law: Law) -> Dict:
+    """Controller parameters for the tracking case (k = 3 for the sign laws)."""
+    return dict({'law': law.value}, **sim.tracking_scenario().gains[law])
+
+
 def run_law(law: Law, duration: float, outdir: str, progress_every: float = 5.0) -> Dict:
-    """One closed-loop run of ``duration`` simulated seconds; returns its metrics."""
+    """One closed-loop run of ``duration`` simulated seconds; returns its metrics.
+
+    The three nodes are the classes ``ros2 run`` starts, here in one process and one
+    participant with the recorder: Fast DDS delivers inside a participant without a
+    transport, so the bag is complete (across processes a slow recording reader can miss
+    samples at 10,000 messages/s on this 2-core machine).
+    """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from uwmanip_control.controller_node import ControllerNode
+    from uwmanip_control.trajectory_node import TrajectoryNode
+    from uwmanip_driver.mock_hardware_node import MockHardwareNode
     bag = os.path.join(outdir, f'bag_{law.value}')
     if os.path.exists(bag):
         shutil.rmtree(bag)
-    env = dict(os.environ, PYTHONUNBUFFERED='1')
-    logs = open(os.path.join(outdir, f'nodes_{law.value}.log'), 'w')
-    cmds = [
-        [executable('mock_hardware'), '--ros-args', '-p', 'mode:=lockstep'],
-        [executable('controller'), '--ros-args', '-p', 'use_sim_time:=true'] +
-        law_parameters(law),
-        [executable('trajectory'), '--ros-args', '-p', 'use_sim_time:=true', '-p',
-         'start_time:=0.0'],
-    ]
+
+    def params(values: Dict) -> List[Parameter]:
+        return [Parameter(k, value=v) for k, v in values.items()]
     context = rclpy.Context()
     rclpy.init(context=context)
-    node = rclpy.create_node('uwmanip_demo_recorder', context=context)
     executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    rec = Recorder(node, bag)
-    procs = [subprocess.Popen(c, env=env, stdout=logs, stderr=subprocess.STDOUT) for c in cmds]
+    recorder_node = rclpy.create_node('uwmanip_demo_recorder', context=context)
+    rec = Recorder(recorder_node, bag)
+    nodes = [recorder_node,
+             TrajectoryNode(context=context, parameter_overrides=params(
+                 {'use_sim_time': True, 'start_time': 0.0})),
+             ControllerNode(context=context, parameter_overrides=params(law_overrides(law))),
+             MockHardwareNode(context=context, parameter_overrides=params(
+                 {'mode': 'lockstep'}))]
+    for n in nodes:
+        executor.add_node(n)
     t_wall = time.monotonic()
     next_report = progress_every
     last_progress = time.monotonic()
@@ -177,30 +196,24 @@ def run_law(law: Law, duration: float, outdir: str, progress_every: float = 5.0)
             if rec.sim_time > last_sim:
                 last_sim, last_progress = rec.sim_time, time.monotonic()
             elif time.monotonic() - last_progress > 60.0:
-                raise RuntimeError(f'no progress for 60 s; see {logs.name}')
-            for p in procs:
-                if p.poll() is not None:
-                    raise RuntimeError(f'{p.args[0]} exited with {p.returncode}; see '
-                                       f'{logs.name}')
+                raise RuntimeError('the closed loop made no progress for 60 s')
         wall = time.monotonic() - t_wall
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        for n in reversed(nodes):
+            executor.remove_node(n)
+            safe_stop = getattr(n, 'safe_stop', None)
+            if safe_stop is not None:
+                safe_stop()
         rec.close()
+        for n in reversed(nodes):
+            n.destroy_node()
         executor.shutdown()
-        node.destroy_node()
         rclpy.try_shutdown(context=context)
-        logs.close()
-    t, q_ref, q, tau = rec.series()
+    t, q_ref, q, tau = read_series(bag)
     result = metrics.summarise(t, q_ref, q, tau, sim.JOINT_NAMES)
     result['wall_s'] = wall
     result['steps_per_s'] = len(t) / wall
+    result['samples'] = len(t)
     result['bag'] = bag
     result['messages'] = dict(rec.counts)
     result['series'] = (t, q_ref, q, tau)

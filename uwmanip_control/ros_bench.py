@@ -178,8 +178,7 @@ def measure_pair(mock_args: List[str], seconds: float) -> Dict[str, float]:
     """Run mock + controller for ``seconds`` of wall time; read the mock's diagnostics."""
     client = _Client()
     procs = [_spawn([_exe('mock_hardware'), '--ros-args'] + mock_args),
-             _spawn([_exe('controller'), '--ros-args', '-p',
-                     f'use_sim_time:={"true" if "mode:=lockstep" in mock_args else "false"}'])]
+             _spawn([_exe('controller')])]
     try:
         if not client.spin_until(lambda: (_diag_value(client, 'mock arm', 'steps') or 0) > 0,
                                  30.0):

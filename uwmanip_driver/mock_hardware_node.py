@@ -17,6 +17,8 @@ hold position locally (``servo_hold.py``), reported on /diagnostics.  ``~/reset`
 """
 
 import math
+import os
+import sys
 import threading
 import time
 from typing import Any, Dict, List, Optional
@@ -37,6 +39,7 @@ from uwmanip_driver.plant import Uncertainty
 from uwmanip_driver.servo_hold import HoldGains
 
 MODES = ('realtime', 'lockstep')
+REALTIME_SWITCH_INTERVAL = 0.0001  # [s]
 
 SPECS = [
     ParamSpec('joints', ['joint1', 'joint2'], 'joint names (shoulder, elbow)', read_only=True),
@@ -69,6 +72,9 @@ SPECS = [
     ParamSpec('hold_kp', 300.0, 'servo hold stiffness', 'N m/rad', 0.0, 1e5),
     ParamSpec('hold_kd', 20.0, 'servo hold damping', 'N m s/rad', 0.0, 1e4),
     ParamSpec('hold_ki', 600.0, 'servo hold integral gain', 'N m/(rad s)', 0.0, 1e6),
+    ParamSpec('rt_priority', 50, 'real time: SCHED_FIFO priority of the 1 kHz thread, as '
+              'ros2_control uses; 0 = normal scheduling; needs CAP_SYS_NICE (or rtprio limits), '
+              'else it warns and runs normally', '-', 0, 99, read_only=True),
     ParamSpec('serial_port', '', 'serial mode: path of the pty link to create; empty = topics',
               read_only=True),
     ParamSpec('baud', 9600, 'serial mode: bit rate the firmware paces its bytes at', 'bit/s',
@@ -113,6 +119,7 @@ class Settings:
             hold=HoldGains(float(values['hold_kp']), float(values['hold_kd']),
                            float(values['hold_ki'])))
         self.arm.validate()
+        self.rt_priority = int(values['rt_priority'])
         self.serial_port = values['serial_port']
         self.baud = int(values['baud'])
 
@@ -128,6 +135,7 @@ class MockHardwareNode(Node):
         self.dt = 1.0 / self.settings.rate_hz
         self.arm = MockArm(self.settings.arm, self.dt)
         self.lock = threading.Lock()
+        self._advance_lock = threading.RLock()
         self.rejects = ros_common.RejectCounter(self)
         self.sim_time = 0.0
         self.steps = 0
@@ -138,6 +146,7 @@ class MockHardwareNode(Node):
         self._last_step_wall = time.monotonic()
         self._steps_at_diag = 0
         self._firmware = None
+        self._hot: Optional[ros_common.HotPath] = None
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -147,13 +156,22 @@ class MockHardwareNode(Node):
             self._firmware = FirmwareHost(self, self.settings.serial_port, self.settings.baud)
         else:
             self.js_pub = self.create_publisher(JointState, 'joint_states', QOS)
-            self.create_subscription(Float64MultiArray, 'effort_controller/commands',
-                                     self._on_command, QOS)
             if self.settings.mode == 'lockstep':
                 self.clock_pub = self.create_publisher(ClockMsg, '/clock', QOS)
+                self._hot = ros_common.HotPath(self, [(
+                    Float64MultiArray, 'effort_controller/commands', self._on_command, QOS,
+                    False)])
                 self.create_timer(min(0.01, self.settings.lockstep_timeout / 2.0),
                                   self._lockstep_watch, clock=steady)
             else:
+                # Real time: the 1 kHz thread takes commands itself at each tick, so command
+                # traffic never makes it wait for an executor.  The executor thread must
+                # also hand over the GIL within a fraction of a period, not after Python's
+                # default 5 ms switch interval.
+                self._hot = ros_common.HotPath(self, [(
+                    Float64MultiArray, 'effort_controller/commands', self._on_command, QOS,
+                    False)], spin=False)
+                sys.setswitchinterval(REALTIME_SWITCH_INTERVAL)
                 self._thread = threading.Thread(target=self._realtime_loop, daemon=True,
                                                 name='mock_hardware_rt')
                 self._thread.start()
@@ -201,13 +219,18 @@ class MockHardwareNode(Node):
         self.js_pub.publish(msg)
 
     def _advance(self) -> None:
-        """Lockstep: one plant step, then /clock and joint_states at the new time."""
-        with self.lock:
-            self.arm.step(self.sim_time)
-            self.steps += 1
-            self.sim_time = self.steps * self.dt
-        self._last_step_wall = time.monotonic()
-        self._publish_clock_and_state()
+        """Lockstep: one plant step, then /clock and joint_states at the new time.
+
+        Called from the hot-path thread (a command arrived) and from the watch timer (none
+        did in time); the advance lock makes each call one whole step.
+        """
+        with self._advance_lock:
+            with self.lock:
+                self.arm.step(self.sim_time)
+                self.steps += 1
+                self.sim_time = self.steps * self.dt
+            self._last_step_wall = time.monotonic()
+            self._publish_clock_and_state()
 
     def _publish_clock_and_state(self) -> None:
         ns = int(round(self.sim_time * 1e9))
@@ -217,6 +240,10 @@ class MockHardwareNode(Node):
         self._publish_state(ns)
 
     def _lockstep_watch(self) -> None:
+        with self._advance_lock:
+            self._lockstep_watch_locked()
+
+    def _lockstep_watch_locked(self) -> None:
         if not self._started:
             # Start the simulated clock once somebody listens and somebody commands.
             if self.count_subscribers('joint_states') and \
@@ -228,7 +255,20 @@ class MockHardwareNode(Node):
         if time.monotonic() - self._last_step_wall > self.settings.lockstep_timeout:
             self._advance()
 
+    def _raise_priority(self) -> None:
+        prio = self.settings.rt_priority
+        if prio <= 0:
+            return
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+        except (PermissionError, OSError) as err:
+            self.get_logger().warning(f'cannot use SCHED_FIFO priority {prio} ({err}); the '
+                                      '1 kHz loop runs at normal priority')
+            return
+        self.get_logger().info(f'1 kHz loop at SCHED_FIFO priority {prio}')
+
     def _realtime_loop(self) -> None:
+        self._raise_priority()
         period = self.dt
         next_t = time.monotonic() + period
         while not self._stopping.is_set():
@@ -238,6 +278,7 @@ class MockHardwareNode(Node):
                 continue
             if now - next_t > 0.0005:
                 self.late += 1
+            self._hot.take()
             with self.lock:
                 self.arm.step(self.sim_time)
                 self.steps += 1
@@ -253,6 +294,10 @@ class MockHardwareNode(Node):
         self._stopping.set()
         if self._thread is not None:
             self._thread.join(timeout=1.0)
+            self._thread = None
+        if self._hot is not None:
+            self._hot.close()
+            self._hot = None
         if self._firmware is not None:
             self._firmware.stop()
 
