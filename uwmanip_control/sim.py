@@ -155,6 +155,24 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
     return RunResult(law, t_arr, qr_arr, q_arr, tau_arr, s_arr, config)
 
 
+STATE_FRAME_BYTES = 18  # protocol.py: STATE frame on the wire
+COMMAND_FRAME_BYTES = 9  # protocol.py: COMMAND frame on the wire
+HOST_COMPUTE_S = 0.0005  # driver + controller time between the two frames
+
+
+def link_timing(baud: int) -> Dict:
+    """Control period and sample-to-torque latency of the RS232 link at ``baud`` (8N1).
+
+    State frames stream back to back, so a sample is one frame old when its last byte
+    arrives; the command frame then takes its own wire time to reach the servos.
+    """
+    byte = 10.0 / baud
+    period = STATE_FRAME_BYTES * byte
+    return {'control_period': period,
+            'latency': period + HOST_COMPUTE_S + COMMAND_FRAME_BYTES * byte,
+            'measured_torque': True}
+
+
 def result_metrics(run: RunResult) -> Dict:
     return metrics.summarise(run.t, run.q_ref, run.q, run.tau, JOINT_NAMES)
 
@@ -289,11 +307,18 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument('--dt', type=float, default=0.001, help='plant and control step [s]')
     c.add_argument('--control-period', type=float, help='control sample period [s]')
     c.add_argument('--seed', type=int, help='wave phase seed')
+    c.add_argument('--link', type=int, metavar='BAUD',
+                   help='simulate the RS232 link at BAUD: 18-byte state frames set the '
+                   'control period, the command arrives a frame plus a 9-byte command later, '
+                   'TDE uses the applied torque the servos report')
+    c.add_argument('--config', help='controller params YAML to simulate (gains)')
     c.add_argument('--jobs', type=int, default=0, help='worker processes (0 = one per core)')
     c.add_argument('--json', action='store_true', help='print one JSON object only')
     c.add_argument('--plot', metavar='DIR', help='write Figures 3-7 as PNGs into DIR')
     k = sub.add_parser('check', help='discrete-time stability check of the default gains')
     k.add_argument('--dt', type=float, required=True, help='control sample period [s]')
+    k.add_argument('--latency', type=float, default=0.0,
+                   help='sample-to-torque latency [s] (0.0286 for the 9600 bps link)')
     k.add_argument('--config', help='controller YAML (ros__parameters) to check')
     return p
 
@@ -305,7 +330,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if args.config:
             from uwmanip_control.config_file import controller_config_from_yaml
             cfg = controller_config_from_yaml(args.config)
-        findings = stability.check(cfg, args.dt, stability.ARM_INERTIA_BOUNDS)
+        findings = stability.check(cfg, args.dt, stability.ARM_INERTIA_BOUNDS, args.latency)
         for f in findings:
             print(f)
         return 1 if any(f.severity is stability.Severity.UNSTABLE for f in findings) else 0
@@ -316,8 +341,24 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return 2
     scenario = SCENARIOS[args.scenario]()
     laws = [Law(x) for x in args.law] if args.law else None
+    extra = {}
+    if args.link:
+        extra = link_timing(args.link)
+    if args.control_period:
+        extra['control_period'] = args.control_period
+    if args.config:
+        from uwmanip_control.config_file import controller_config_from_yaml
+        base = controller_config_from_yaml(args.config)
+        laws = laws or [base.law]
+        if len(laws) != 1:
+            print('uwmanip-sim: --config simulates one law; pass one --law', file=sys.stderr)
+            return 2
+        extra['config'] = base.updated(law=laws[0])
     result, runs = compare(scenario, laws, plant_dt=args.dt, duration=args.duration,
-                           seed=args.seed, control_period=args.control_period, jobs=args.jobs)
+                           seed=args.seed, jobs=args.jobs, **extra)
+    if args.link:
+        timing = {k: v for k, v in extra.items() if k != 'config'}
+        result['link'] = dict(baud=args.link, **timing)
     if args.plot:
         result['plots'] = plot(scenario, runs, args.plot)
     if args.json:

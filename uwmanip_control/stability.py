@@ -11,11 +11,13 @@ as decoupled with an effective inertia M_i somewhere in ``inertia_bounds``:
 2. Eq. 17 (TDE laws).  With rho = Mbar / M the TDE error obeys a_{k+1} = rho v_k +
    (1 - rho) a_k, bounded only if |1 - rho| < 1, i.e. 0 < Mbar < 2 M for every inertia the
    joint can have.  Without inertia bounds this cannot be checked and the finding says so.
-3. TDE loop (TDE laws).  Sliding variable and TDE lag together give the characteristic
-   polynomial z^2 - (2 - rho - rho kappa_eff dt) z + (1 - rho), kappa_eff = kappa + c (the
-   c e_dot feedback acts through the same lag).  Both roots must lie inside the unit circle
-   (|z| < 1), i.e. kappa_eff dt < 4 / rho - 2, at both ends of the inertia range; a root
-   with damping ratio below 0.2 rings for many samples and is flagged.
+3. TDE loop (TDE laws).  The sampled loop of one joint, M qdd = tau with the law
+   linearised at s = 0 (slope kappa), the TDE's acceleration difference, and the command
+   reaching the actuator ``latency`` after the sample (a serial link adds 1.5 samples), is
+   a linear map x_{k+1} = A x_k; its spectral radius must stay below 1 at both ends of the
+   inertia range.  A radius whose decay rate -ln|z|/dt is below 1/s rings for seconds and
+   is flagged.  With zero latency and exact pairing its slow part reduces to the
+   polynomial z^2 - (2 - rho - rho kappa dt) z + (1 - rho) of ``tde_roots``.
 4. Sign law: the discrete sliding band is |s| ~ epsilon dt, and the torque chatters by
    about 2 Mbar epsilon / rho; reported for information.
 
@@ -27,6 +29,8 @@ from dataclasses import dataclass
 import enum
 import math
 from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
 
 from uwmanip_control import reaching_law
 from uwmanip_control.sliding_mode import ControllerConfig
@@ -82,8 +86,39 @@ def damping_ratio(z: complex) -> float:
     return -s.real / abs(s)
 
 
+def loop_radius(inertia: float, mbar: float, c: float, kappa: float, dt: float,
+                latency: float = 0.0, measured_torque: bool = True) -> float:
+    """Spectral radius of the linearised sampled TDE loop of one joint (rule 3).
+
+    inertia M [kg m^2], mbar [kg m^2], c [1/s], kappa [1/s], dt [s], latency [s] from the
+    sample to the command taking effect.  With ``measured_torque`` TDE pairs each
+    acceleration with the torque applied over its interval (a fraction of two commands when
+    the latency is not a whole number of samples), else with the previous command.
+    """
+    m = int(math.floor(latency / dt + 1e-9))
+    f = latency / dt - m
+    size = m + 5  # q, qd, qd_prev, u_{k-1} ... u_{k-m-2}
+
+    def step(x: List[float]) -> List[float]:
+        q, qd, qd_prev = x[0], x[1], x[2]
+        us = list(x[3:])
+        applied_prev = (1.0 - f) * us[m] + f * us[m + 1]
+        a = (qd - qd_prev) / dt
+        h = (applied_prev if measured_torque else us[0]) - mbar * a
+        e, ed = -q, -qd
+        u = mbar * (c * ed + kappa * (c * e + ed)) + h
+        us = [u] + us[:-1]
+        acc = ((1.0 - f) * us[m] + f * us[m + 1]) / inertia
+        return [q + dt * qd + 0.5 * dt * dt * acc, qd + dt * acc, qd] + us
+
+    cols = [step([1.0 if i == j else 0.0 for i in range(size)]) for j in range(size)]
+    a = np.array(cols).T
+    return float(max(abs(np.linalg.eigvals(a))))
+
+
 def check(cfg: ControllerConfig, dt: float,
-          inertia_bounds: Optional[Sequence[Sequence[float]]] = None) -> List[Finding]:
+          inertia_bounds: Optional[Sequence[Sequence[float]]] = None,
+          latency: float = 0.0) -> List[Finding]:
     """Findings for every joint; the worst severity decides (see module docstring)."""
     if not (math.isfinite(dt) and dt > 0.0):
         raise ValueError(f'dt={dt!r} must be > 0 s')
@@ -114,24 +149,19 @@ def check(cfg: ControllerConfig, dt: float,
         out.append(Finding(i, 'eq17', Severity.OK if worst < 1.0 else Severity.UNSTABLE, worst,
                            f'|1 - Mbar/M| <= {worst:.3f} for M in [{m_lo}, {m_hi}] kg m^2 '
                            '(needs < 1)'))
-        keff_dt = (kappa + cfg.c[i]) * dt
-        mags, zetas = [], []
-        for rho in rhos:
-            roots = tde_roots(rho, keff_dt)
-            mags.append(max(abs(z) for z in roots))
-            zetas.append(min(damping_ratio(z) for z in roots))
-        mag = max(mags)
-        zeta = min(zetas)
-        if mag >= 1.0:
+        radius = max(loop_radius(m, cfg.mbar[i], cfg.c[i], kappa, dt, latency)
+                     for m in (m_lo, m_hi))
+        decay = -math.log(radius) / dt if radius > 0.0 else math.inf
+        if radius >= 1.0:
             sev = Severity.UNSTABLE
-        elif zeta < 0.2:
+        elif decay < 1.0:
             sev = Severity.WARN
         else:
             sev = Severity.OK
-        limit = 4.0 / rhos[1] - 2.0
-        out.append(Finding(i, 'tde_loop', sev, mag,
-                           f'pole radius {mag:.3f}, damping {zeta:.2f} at dt = {dt * 1e3:.2f} '
-                           f'ms (needs (kappa+c)*dt = {keff_dt:.3f} < 4/rho-2 = {limit:.2f})'))
+        out.append(Finding(i, 'tde_loop', sev, radius,
+                           f'pole radius {radius:.4f} (decay {decay:.2f} 1/s) at dt = '
+                           f'{dt * 1e3:.2f} ms, latency {latency * 1e3:.1f} ms; needs < 1, '
+                           'decay >= 1/s'))
         if not cfg.law.uses_nrl:
             amp = 2.0 * cfg.mbar[i] * cfg.epsilon[i] / max(rhos[0], 1e-9)
             out.append(Finding(i, 'sign_chatter', Severity.INFO, amp,

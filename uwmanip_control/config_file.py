@@ -1,0 +1,33 @@
+"""Read a controller params file (``ros__parameters`` YAML) into a ControllerConfig.  Pure.
+
+Used by ``uwmanip-sim`` to simulate and check exactly the gains a node would load.
+"""
+
+from typing import Any, Dict
+
+import yaml
+
+from uwmanip_control.sliding_mode import ControllerConfig, PER_JOINT
+from uwmanip_control.validation import ParameterError
+
+CORE_KEYS = set(PER_JOINT) | {'law', 'delay_samples', 'accel_cutoff_hz', 'blend_time'}
+
+
+def controller_values(path: str) -> Dict[str, Any]:
+    """The ros__parameters of the first node entry that names a controller."""
+    with open(path) as f:
+        doc = yaml.safe_load(f) or {}
+    for key, entry in doc.items():
+        if isinstance(entry, dict) and 'ros__parameters' in entry and \
+                str(key).rstrip('/').endswith('controller'):
+            return dict(entry['ros__parameters'])
+    raise ParameterError('params file', path, 'a YAML with a <...>/controller: '
+                         'ros__parameters: entry')
+
+
+def controller_config_from_yaml(path: str, n_joints: int = 2) -> ControllerConfig:
+    values = controller_values(path)
+    core = {k: v for k, v in values.items() if k in CORE_KEYS}
+    if 'feedback_timeout' in values:
+        core['max_gap'] = values['feedback_timeout']
+    return ControllerConfig.create(n_joints, **core)
