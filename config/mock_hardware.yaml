@@ -27,3 +27,8 @@
     rt_priority: 50            # SCHED_FIFO priority of the 1 kHz loop (0 = normal)
     serial_port: ''            # set for serial (firmware) mode
     baud: 9600                 # [bit/s]
+    fault_garbage_prob: 0.0    # serial mode fault injection, per frame
+    fault_bitflip_prob: 0.0
+    fault_drop_prob: 0.0
+    fault_stall: false
+    fault_disconnect_s: 1.0    # [s] how long ~/disconnect unplugs the device

@@ -34,6 +34,7 @@ from std_srvs.srv import Trigger
 from uwmanip_control import ros_common
 from uwmanip_control.ros_common import LEVEL, ParamSpec, QOS
 from uwmanip_control.validation import in_range, ParameterError
+from uwmanip_driver.firmware_host import FirmwareHost, LinkFaults
 from uwmanip_driver.mock_arm import MockArm, MockSettings, ServoMode, wave_parameters
 from uwmanip_driver.plant import Uncertainty
 from uwmanip_driver.servo_hold import HoldGains
@@ -79,6 +80,15 @@ SPECS = [
               read_only=True),
     ParamSpec('baud', 9600, 'serial mode: bit rate the firmware paces its bytes at', 'bit/s',
               300, 4000000, read_only=True),
+    ParamSpec('fault_garbage_prob', 0.0, 'serial mode: chance per frame of 1-20 garbage '
+              'bytes before it', '-', 0.0, 1.0),
+    ParamSpec('fault_bitflip_prob', 0.0, 'serial mode: chance per frame of one flipped bit',
+              '-', 0.0, 1.0),
+    ParamSpec('fault_drop_prob', 0.0, 'serial mode: chance per frame that it is not sent',
+              '-', 0.0, 0.99),
+    ParamSpec('fault_stall', False, 'serial mode: stop sending and reading (a stalled link)'),
+    ParamSpec('fault_disconnect_s', 1.0, 'serial mode: how long ~/disconnect unplugs the '
+              'device', 's', 0.0, 60.0),
 ]
 NAMES = [s.name for s in SPECS]
 
@@ -121,6 +131,10 @@ class Settings:
         self.arm.validate()
         self.rt_priority = int(values['rt_priority'])
         self.serial_port = values['serial_port']
+        self.faults = LinkFaults(float(values['fault_garbage_prob']),
+                                 float(values['fault_bitflip_prob']),
+                                 float(values['fault_drop_prob']), bool(values['fault_stall']))
+        self.disconnect_s = float(values['fault_disconnect_s'])
         self.baud = int(values['baud'])
 
 
@@ -152,8 +166,9 @@ class MockHardwareNode(Node):
         self.create_service(Trigger, '~/reset', self._on_reset)
         ros_common.install_parameter_handlers(self, NAMES, Settings, self._apply)
         if self.settings.serial_port:
-            from uwmanip_driver.firmware_host import FirmwareHost
             self._firmware = FirmwareHost(self, self.settings.serial_port, self.settings.baud)
+            self._firmware.faults = self.settings.faults
+            self.create_service(Trigger, '~/disconnect', self._on_disconnect)
         else:
             self.js_pub = self.create_publisher(JointState, 'joint_states', QOS)
             if self.settings.mode == 'lockstep':
@@ -187,6 +202,14 @@ class MockHardwareNode(Node):
         with self.lock:
             self.settings = new
             self.arm.reconfigure(new.arm)
+        if self._firmware is not None:
+            self._firmware.faults = new.faults
+
+    def _on_disconnect(self, request, response):
+        self._firmware.disconnect(self.settings.disconnect_s)
+        response.success = True
+        response.message = f'device unplugged for {self.settings.disconnect_s} s'
+        return response
 
     def _on_reset(self, request, response):
         with self.lock:

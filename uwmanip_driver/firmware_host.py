@@ -1,0 +1,195 @@
+"""Serial mode of ``mock_hardware``: the firmware on a pseudo-terminal, paced at the baud.
+
+A pty pair is created and its slave end linked at ``serial_port`` (the link is replaced
+atomically).  One thread runs at the plant rate: it lets received bytes through no faster
+than the wire would carry them, steps the plant, and writes the firmware's frames byte by
+byte at 10 bits per byte of the configured baud, so 9600 bps timing is real even though a
+pty itself has no baud rate.  Faults are injected on demand (``LinkFaults``): garbage
+bytes, bit flips, dropped frames, a stalled link, and disconnect / reconnect of the device.
+"""
+
+from collections import deque
+from dataclasses import dataclass
+import os
+import random
+import threading
+import time
+import tty
+from typing import Dict
+
+from uwmanip_driver.firmware import ServoFirmware
+
+
+@dataclass
+class LinkFaults:
+    """Probabilities are per frame sent by the firmware."""
+
+    garbage_prob: float = 0.0  # insert 1-20 random bytes before the frame
+    bitflip_prob: float = 0.0  # flip one random bit of the frame
+    drop_prob: float = 0.0  # do not send the frame (its SEQ is used up)
+    stall: bool = False  # stop transmitting and stop reading
+    seed: int = 0
+
+
+class FirmwareHost:
+    """Owns the pty and the firmware thread of a MockHardwareNode."""
+
+    def __init__(self, node, path: str, baud: int) -> None:
+        self.node = node
+        self.path = path
+        self.byte_time = 10.0 / baud
+        self.firmware = ServoFirmware(node.arm)
+        self.faults = LinkFaults()
+        self._rng = random.Random(0)
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self.counters: Dict[str, int] = {'frames_sent': 0, 'frames_dropped': 0,
+                                         'bits_flipped': 0, 'garbage_bytes': 0,
+                                         'disconnects': 0, 'bytes_in': 0, 'bytes_out': 0}
+        self._master = -1
+        self._slave = -1
+        self._reconnect_at = 0.0
+        self._open_pty()
+        self._thread = threading.Thread(target=self._loop, daemon=True, name='mock_firmware')
+        self._thread.start()
+
+    # ------------------------------------------------------------------ the device
+    def _open_pty(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        tmp = f'{self.path}.{os.getpid()}.tmp'
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
+        os.symlink(os.ttyname(slave), tmp)
+        os.replace(tmp, self.path)
+        self._master, self._slave = master, slave
+        self._rx = deque()
+        self._rx_free = 0.0
+        self._tx = b''
+        self._tx_sent = 0
+        self._tx_start = time.monotonic()
+
+    def _close_pty(self) -> None:
+        for fd in (self._master, self._slave):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self._master = self._slave = -1
+        if os.path.lexists(self.path):
+            os.unlink(self.path)
+
+    def disconnect(self, seconds: float) -> None:
+        """Unplug the device for ``seconds``: the pty goes away, then a new one appears."""
+        with self._lock:
+            self._close_pty()
+            self.counters['disconnects'] += 1
+            self._reconnect_at = time.monotonic() + seconds
+
+    # ------------------------------------------------------------------ the loop
+    def _loop(self) -> None:
+        node = self.node
+        period = node.dt
+        next_t = time.monotonic() + period
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if now < next_t:
+                time.sleep(next_t - now)
+                continue
+            next_t += period
+            if now - next_t > 0.1:
+                next_t = now + period
+            with self._lock:
+                if self._master < 0:
+                    if self._reconnect_at and now >= self._reconnect_at:
+                        self._reconnect_at = 0.0
+                        self._open_pty()
+                else:
+                    self._receive(now)
+                with node.lock:
+                    t = node.sim_time
+                    self.firmware.step(t)
+                    node.steps += 1
+                    node.sim_time = node.steps * node.dt
+                if self._master >= 0 and not self.faults.stall:
+                    self._transmit(now, t)
+
+    def _receive(self, now: float) -> None:
+        if self.faults.stall:
+            return
+        try:
+            data = os.read(self._master, 4096)
+        except (BlockingIOError, InterruptedError):
+            data = b''
+        except OSError:  # the other end closed: keep the pty for the next open
+            data = b''
+        for b in data:
+            self._rx_free = max(now, self._rx_free) + self.byte_time
+            self._rx.append((self._rx_free, b))
+        self.counters['bytes_in'] += len(data)
+        ready = bytearray()
+        while self._rx and self._rx[0][0] <= now:
+            ready.append(self._rx.popleft()[1])
+        if ready:
+            with self.node.lock:
+                self.firmware.receive(bytes(ready), self.node.sim_time)
+
+    def _next_frame(self, t: float) -> bytes:
+        f = self.faults
+        rng = self._rng
+        while True:
+            with self.node.lock:
+                frame = self.firmware.next_frame(t)
+            if f.drop_prob and rng.random() < f.drop_prob:
+                self.counters['frames_dropped'] += 1
+                continue
+            break
+        if f.bitflip_prob and rng.random() < f.bitflip_prob:
+            bad = bytearray(frame)
+            bit = rng.randrange(len(bad) * 8)
+            bad[bit // 8] ^= 1 << (bit % 8)
+            frame = bytes(bad)
+            self.counters['bits_flipped'] += 1
+        if f.garbage_prob and rng.random() < f.garbage_prob:
+            junk = bytes(rng.randrange(256) for _ in range(rng.randint(1, 20)))
+            frame = junk + frame
+            self.counters['garbage_bytes'] += len(junk)
+        self.counters['frames_sent'] += 1
+        return frame
+
+    def _transmit(self, now: float, t: float) -> None:
+        if self._tx_sent >= len(self._tx):
+            # Back to back: the next frame starts when the last one ended on the wire.
+            end = self._tx_start + len(self._tx) * self.byte_time
+            self._tx_start = end if now - end < 2 * self.byte_time else now
+            self._tx = self._next_frame(t)
+            self._tx_sent = 0
+        due = min(len(self._tx), int((now - self._tx_start) / self.byte_time) + 1)
+        if due > self._tx_sent:
+            chunk = self._tx[self._tx_sent:due]
+            try:
+                n = os.write(self._master, chunk)
+            except (BlockingIOError, InterruptedError):
+                n = 0  # nobody is reading and the pty buffer is full: the bytes wait
+            except OSError:
+                n = len(chunk)  # no reader attached: the bytes fall off the wire
+            self._tx_sent += n
+            self.counters['bytes_out'] += n
+
+    # ------------------------------------------------------------------ control
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        with self._lock:
+            self._close_pty()
+
+    def diagnostics(self) -> Dict[str, object]:
+        fw = self.firmware
+        out = {f'serial_{k}': v for k, v in self.counters.items()}
+        out['serial_port'] = self.path
+        out['serial_rx_errors'] = fw.decoder.error_total
+        out['serial_rx_frames'] = fw.decoder.frames
+        out['gripper_position_rad'] = round(fw.gripper_position, 4)
+        return out
