@@ -1,0 +1,190 @@
+"""controller <-> serial_driver <-> pty <-> mock firmware, at 9600 bps, with faults."""
+
+import os
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import SetBool, Trigger
+
+from ros_harness import Harness
+from uwmanip_control.config_file import controller_values
+from uwmanip_control.controller_node import ControllerNode
+from uwmanip_control.ros_common import QOS
+from uwmanip_control.trajectory_node import TrajectoryNode
+from uwmanip_driver import protocol as p
+from uwmanip_driver.mock_arm import ServoMode
+from uwmanip_driver.mock_hardware_node import MockHardwareNode
+from uwmanip_driver.serial_driver_node import SerialDriverNode
+
+CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
+WIRE_HZ = 9600 / 10 / p.frame_bytes(p.FrameType.STATE)
+
+
+@pytest.fixture
+def link(domain_id, tmp_path):
+    h = Harness(domain_id)
+    path = str(tmp_path / 'uwarm')
+    mock = h.add(MockHardwareNode, {'serial_port': path, 'baud': 9600, 'waves_enabled': True})
+    drv = h.add(SerialDriverNode, {'port': path, 'reconnect_initial': 0.05,
+                                   'reconnect_max': 0.4})
+    h.path = path
+    yield h, mock, drv
+    h.close()
+
+
+class Recorder:
+    def __init__(self, node):
+        self.js = []
+        deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+        node.create_subscription(JointState, 'joint_states', self.js.append, deep)
+        self.diag = {}
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._diag, QOS)
+
+    def _diag(self, msg):
+        for st in msg.status:
+            self.diag[st.name] = st
+
+    def values(self, suffix):
+        for name, st in self.diag.items():
+            if name.endswith(suffix):
+                return st, {kv.key: kv.value for kv in st.values}
+        return None, {}
+
+
+def test_the_whole_chain_closes_the_loop_at_9600_bps(link):
+    h, mock, drv = link
+    ctrl = h.add(ControllerNode, controller_values(os.path.join(CONFIG, 'serial_link.yaml')))
+    h.add(TrajectoryNode)
+    rec = Recorder(h.node('observer'))
+    errors = []
+    h.nodes[-1].create_subscription(JointState, '/controller/error',
+                                    lambda m: errors.append(list(m.position)), QOS)
+    assert h.spin_until(lambda: len(errors) > 0, 10.0)
+    joined = drv.decoder.error_total  # joining a stream mid-frame may cost one frame
+    assert joined <= 2
+    h.spin_for(9.0)
+    assert h.spin_until(lambda: rec.values('servo link')[0] is not None, 3.0)
+    e = np.array(errors)
+    n = len(e)
+    rate = n / 9.0
+    assert rate >= 0.9 * WIRE_HZ  # the loop runs at the wire's rate (53.3 Hz)
+    tail = e[int(0.4 * n):]  # after the reaching phase
+    rmse = np.sqrt(np.mean(tail ** 2, axis=0))
+    # uwmanip-sim compare --link 9600 --config config/serial_link.yaml: steady RMSE
+    # 0.031 / 0.035 rad; real time on a shared machine adds jitter.
+    assert np.all(rmse < 0.08), rmse
+    assert ctrl.rejects.total == 0 and drv.decoder.error_total == joined
+    assert all(len(m.effort) == 2 for m in rec.js[10:])  # applied torque reconstructed
+    st, values = rec.values('servo link')
+    assert st.level == DiagnosticStatus.OK and float(values['state_rate_hz']) > 45.0
+    assert float(values['latency_p99_ms']) < 5.0
+
+
+def test_injected_corruption_is_counted_and_survived(link):
+    h, mock, drv = link
+    assert h.spin_until(lambda: drv.counters['state_frames'] > 20, 10.0)
+    mock.set_parameters([Parameter('fault_garbage_prob', value=0.3),
+                         Parameter('fault_bitflip_prob', value=0.3),
+                         Parameter('fault_drop_prob', value=0.2)])
+    before = drv.counters['state_frames']
+    h.spin_for(3.0)
+    got = drv.counters['state_frames'] - before
+    fw = mock._firmware.counters
+    assert fw['bits_flipped'] > 10 and fw['garbage_bytes'] > 50 and fw['frames_dropped'] > 10
+    assert drv.decoder.errors['crc_errors'] > 0
+    assert drv.decoder.errors['garbage_bytes'] >= fw['garbage_bytes']
+    assert drv.decoder.lost.get(p.FrameType.STATE, 0) > 10
+    assert got > 0.4 * WIRE_HZ * 3.0  # still streaming between the bad frames
+
+
+def test_stall_disconnect_and_reconnect(link):
+    h, mock, drv = link
+    rec = Recorder(h.node('observer'))
+    assert h.spin_until(lambda: drv.counters['state_frames'] > 20, 10.0)
+    mock.set_parameters([Parameter('fault_stall', value=True)])
+    assert h.spin_until(lambda: drv.counters['state_timeouts'] == 1, 3.0)
+    assert h.spin_until(lambda: rec.values('servo link')[0] is not None and
+                        rec.values('servo link')[0].level == DiagnosticStatus.ERROR, 3.0)
+    mock.set_parameters([Parameter('fault_stall', value=False)])
+    n = drv.counters['state_frames']
+    assert h.spin_until(lambda: drv.counters['state_frames'] > n + 20, 5.0)
+    # Unplug: the driver notices, backs off, reconnects when the device is back.
+    client = h.nodes[-1].create_client(Trigger, '/mock_hardware/disconnect')
+    assert h.call(client, Trigger.Request()).success
+    assert h.spin_until(lambda: not drv.transport.connected, 3.0)
+    assert h.spin_until(lambda: drv.transport.connected, 8.0)
+    n = drv.counters['state_frames']
+    assert h.spin_until(lambda: drv.counters['state_frames'] > n + 20, 5.0)
+    assert drv.transport.reconnects >= 1 and mock._firmware.counters['disconnects'] == 1
+    assert drv.transport.failures >= 2  # it retried while the device was gone, with backoff
+    assert drv.transport.failures < 40  # ... and did not spin
+
+
+def test_command_safety_timeout_hold_and_shutdown(link):
+    h, mock, drv = link
+    probe = h.node('probe')
+    pub = probe.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+    assert h.spin_until(lambda: drv.counters['state_frames'] > 10 and
+                        drv._hot.node.count_publishers('effort_controller/commands') >= 1,
+                        10.0)
+    hold = list(mock.arm.arm.holding_torque(mock.arm.state[:2]))
+    for _ in range(10):
+        pub.publish(Float64MultiArray(data=[100.0, hold[1]]))  # clamped to 28 N m
+        pub.publish(Float64MultiArray(data=[float('nan'), 0.0]))  # rejected
+        h.spin_for(0.02)
+    assert h.spin_until(lambda: drv.counters['commands_sent'] >= 10, 3.0)
+    assert drv.counters['commands_clamped'] >= 10 and drv.rejects.counts['non_finite'] >= 10
+    assert h.spin_until(lambda: mock._firmware.firmware.decoder.frames > 10, 3.0)
+    assert max(abs(x) for x in mock.arm.applied) <= 28.0
+    # Commands stop: the driver sends HOLD, the servos hold.
+    assert h.spin_until(lambda: drv.counters['holds_sent'] == 1, 2.0)
+    assert h.spin_until(lambda: mock.arm.mode is ServoMode.HOLD, 2.0)
+    # Disable and enable through the service.
+    client = probe.create_client(SetBool, '/serial_driver/enable')
+    assert h.call(client, SetBool.Request(data=False)).success
+    assert h.spin_until(lambda: mock.arm.mode is ServoMode.DISABLED, 2.0)
+    assert h.call(client, SetBool.Request(data=True)).success
+    assert h.spin_until(lambda: mock.arm.mode is ServoMode.HOLD, 2.0)
+    # The gripper moves on command and out-of-range targets are refused.
+    gp = probe.create_publisher(Float64, 'gripper/command', QOS)
+    h.spin_until(lambda: gp.get_subscription_count() > 0, 3.0)
+    gp.publish(Float64(data=0.5))
+    gp.publish(Float64(data=5.0))
+    assert h.spin_until(lambda: abs(mock._firmware.firmware.gripper_position - 0.5) < 1e-3, 3.0)
+    assert drv.rejects.counts['gripper_range'] == 1
+    # Shutdown: HOLD goes out before the port closes.
+    mock.arm.command([1.0, 1.0], mock.sim_time)
+    assert mock.arm.mode is ServoMode.TORQUE
+    h.executor.remove_node(drv)
+    h.nodes.remove(drv)
+    drv.destroy_node()
+    assert h.spin_until(lambda: mock.arm.mode is ServoMode.HOLD, 2.0)
+
+
+def test_servo_faults_are_surfaced(link):
+    h, mock, drv = link
+    rec = Recorder(h.node('observer'))
+    assert h.spin_until(lambda: drv.counters['state_frames'] > 10, 10.0)
+    with mock.lock:
+        mock.arm.faults = [int(p.Fault.OVER_TEMPERATURE), 0]
+    assert h.spin_until(lambda: drv.status is not None and drv.status.faults[0] ==
+                        p.Fault.OVER_TEMPERATURE, 3.0)
+    assert h.spin_until(lambda: rec.values('servo link')[0] is not None and
+                        rec.values('servo link')[0].level == DiagnosticStatus.ERROR, 3.0)
+    _, values = rec.values('servo link')
+    assert 'OVER_TEMPERATURE' in values['joint1_faults']
+    client = h.nodes[-1].create_client(Trigger, '/serial_driver/clear_faults')
+    assert h.call(client, Trigger.Request()).success
+    assert h.spin_until(lambda: drv.status.faults == (0, 0, 0), 3.0)
+
+
+def test_port_and_baud_are_read_only(link):
+    h, mock, drv = link
+    for name, value in (('port', '/dev/ttyS0'), ('baud', 115200)):
+        (r,) = drv.set_parameters([Parameter(name, value=value)])
+        assert not r.successful and 'read-only' in r.reason

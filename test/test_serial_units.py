@@ -1,0 +1,114 @@
+"""Transport backoff and reconnect, firmware logic, applied-torque reconstruction."""
+
+import threading
+import time
+
+import pytest
+import serial
+
+from uwmanip_driver import protocol as p
+from uwmanip_driver.firmware import applied_torque, ServoFirmware
+from uwmanip_driver.mock_arm import MockArm, MockSettings, ServoMode
+from uwmanip_driver.serial_transport import Backoff, SerialTransport
+
+
+def test_backoff_doubles_up_to_the_cap_and_resets():
+    b = Backoff(0.1, 0.5)
+    assert [b.next_delay() for _ in range(5)] == pytest.approx([0.1, 0.2, 0.4, 0.5, 0.5])
+    b.reset()
+    assert b.next_delay() == 0.1
+    with pytest.raises(ValueError):
+        Backoff(1.0, 0.5)
+
+
+class FlakyPort:
+    """Fails to open ``fails`` times, then behaves like pyserial's loop:// port."""
+
+    attempts = 0
+
+    def __init__(self, fails):
+        self.fails = fails
+
+    def __call__(self, port, baud, **kw):
+        FlakyPort.attempts += 1
+        assert kw['exclusive'] is True and kw['timeout'] > 0 and kw['write_timeout'] > 0
+        if FlakyPort.attempts <= self.fails:
+            raise serial.SerialException(f'could not open port {port}')
+        return serial.serial_for_url('loop://', baud, timeout=kw['timeout'])
+
+
+def test_transport_reconnects_with_backoff_and_no_busy_loop():
+    FlakyPort.attempts = 0
+    t = SerialTransport('/dev/ttyUSB9', 9600, backoff=Backoff(0.05, 0.2),
+                        opener=FlakyPort(fails=3))
+    stop = threading.Event()
+    t0 = time.monotonic()
+    while not t.connected:
+        t.reconnect_wait(stop)
+    waited = time.monotonic() - t0
+    assert FlakyPort.attempts == 4 and t.reconnects == 1
+    assert waited >= 0.05 + 0.1 + 0.2  # slept the backoff, did not spin
+    assert t.write(b'\xa5abc') and t.read() == b'\xa5abc'
+
+
+def test_a_lost_device_is_noticed_and_not_raised():
+    class Unplugged:
+        in_waiting = 1
+
+        def read(self, n):
+            raise serial.SerialException('device reports readiness to read but returned no '
+                                         'data (device disconnected or multiple access on '
+                                         'port?)')
+
+        def write(self, data):
+            raise serial.SerialException('write failed')
+
+        def close(self):
+            pass
+    events = []
+    t = SerialTransport('/dev/x', 9600, opener=lambda *a, **k: Unplugged(),
+                        on_state=lambda up, text: events.append((up, text)))
+    assert t.connect()
+    assert t.read() == b'' and not t.connected
+    assert events[-1][0] is False and 'returned no data' in events[-1][1]
+    assert t.write(b'x') is False
+
+
+def firmware():
+    arm = MockArm(MockSettings(waves=None, command_timeout=0.1), 0.001)
+    return ServoFirmware(arm), arm
+
+
+def test_firmware_applies_commands_and_holds_on_timeout():
+    fw, arm = firmware()
+    fw.receive(p.encode(p.FrameType.COMMAND, 5, p.Command((2.0, 1.0))), 0.0)
+    assert arm.command_tau == [2.0, 1.0] and arm.mode is ServoMode.TORQUE
+    for k in range(300):
+        fw.step(k * 0.001)
+    assert arm.mode is ServoMode.HOLD and arm.timeouts == 1
+    st = fw.sample(0.3)
+    assert st.mode is p.StateMode.HOLD
+    fw.receive(p.encode(p.FrameType.ENABLE, 0, p.Enable(0)), 0.3)
+    assert arm.mode is ServoMode.DISABLED
+    fw.receive(p.encode(p.FrameType.VERSION_REQUEST, 0), 0.3)
+    (ver,) = p.StreamDecoder().feed(fw.next_frame(0.3))
+    assert ver.payload == p.Version(p.PROTOCOL_VERSION, (1, 0))
+
+
+def test_firmware_reports_the_share_of_the_interval_under_the_new_command():
+    fw, arm = firmware()
+    fw.receive(p.encode(p.FrameType.COMMAND, 1, p.Command((1.0, 1.0))), 0.0)
+    fw.sample(0.0)
+    fw.receive(p.encode(p.FrameType.COMMAND, 2, p.Command((3.0, 3.0))), 0.015)
+    st = fw.sample(0.02)
+    assert st.ack == 2 and st.applied_fraction == pytest.approx(0.25)
+    # The host rebuilds the mean torque over the interval from its own commands.
+    assert applied_torque(st, {1: [1.0, 1.0], 2: [3.0, 3.0]}) == pytest.approx([1.5, 1.5])
+    assert applied_torque(p.State((0, 0), (0, 0), mode=p.StateMode.HOLD), {}) is None
+
+
+def test_firmware_counts_what_it_could_not_read():
+    fw, _ = firmware()
+    good = p.encode(p.FrameType.HEARTBEAT, 0)
+    fw.receive(b'\x00\xff' + good[:-1] + b'\x00' + good, 0.0)
+    assert fw.decoder.error_total >= 1 and fw.decoder.frames == 1
