@@ -12,6 +12,7 @@ reconnect (``serial_transport.py``), this node.  Safety: README, "Safety behavio
 
 from collections import OrderedDict
 import math
+import sys
 import threading
 import time
 from typing import Any, Dict, List, Optional
@@ -51,6 +52,7 @@ SPECS = [
     ParamSpec('gripper_closed', 1.5, 'gripper position for closed', 'rad', -10.0, 10.0),
 ]
 NAMES = [s.name for s in SPECS]
+READER_SWITCH_INTERVAL = 0.0001  # [s]
 
 
 class Settings:
@@ -119,6 +121,9 @@ class SerialDriverNode(Node):
         self.create_timer(0.02, self._watchdog, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         ros_common.install_parameter_handlers(self, NAMES, Settings, self._apply)
+        # The reader thread must get the GIL back within a fraction of a millisecond when a
+        # frame completes, not after Python's default 5 ms switch interval.
+        sys.setswitchinterval(READER_SWITCH_INTERVAL)
         self._reader = threading.Thread(target=self._read_loop, daemon=True,
                                         name='serial_reader')
         self._reader.start()

@@ -1,0 +1,105 @@
+"""What the RS232 link costs: ``uwmanip-bench --suite link``.
+
+* rate: the achieved STATE rate of ``serial_driver`` against the wire limit of an 18-byte
+  frame at 9600 bps (53.3 Hz), with ``mock_hardware`` in serial mode on a paced pty;
+* latency: the driver's time from the last byte of a frame read to JointState published;
+* CPU: the driver process's CPU share at full link rate (from /proc);
+* tracking against the rate: the Section 4.2 / 4.3 simulations at 1 kHz, over the 9600 bps
+  link and over a 115200 bps link, with the Table 3 gains and with config/serial_link.yaml.
+All processes stay on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, ROS_DOMAIN_ID).
+"""
+
+import os
+import tempfile
+import time
+from typing import Dict
+
+from uwmanip_driver import protocol as p
+
+
+def _cpu_seconds(pid: int) -> float:
+    with open(f'/proc/{pid}/stat') as f:
+        fields = f.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def measure_driver(seconds: float = 10.0) -> Dict:
+    from uwmanip_control import ros_bench
+    from uwmanip_control.demo import executable
+    path = os.path.join(tempfile.mkdtemp(prefix='uwmanip_link_'), 'uwarm')
+    share = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                         'config', 'serial_link.yaml')
+    procs = [ros_bench._spawn([executable('mock_hardware'), '--ros-args', '-p',
+                               f'serial_port:={path}', '-p', 'baud:=9600'])]
+    client = ros_bench._Client()
+    try:
+        deadline = time.monotonic() + 10.0
+        while not os.path.exists(path) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        procs.append(ros_bench._spawn([executable('serial_driver'), '--ros-args', '-p',
+                                       f'port:={path}']))
+        procs.append(ros_bench._spawn([executable('controller'), '--ros-args',
+                                       '--params-file', share]))
+        procs.append(ros_bench._spawn([executable('trajectory')]))
+        if not client.spin_until(lambda: (ros_bench._diag_value(
+                client, 'servo link', 'state_frames') or 0) > 50, 30.0):
+            raise RuntimeError('the serial link did not come up')
+        driver = procs[1].pid
+        frames0 = ros_bench._diag_value(client, 'servo link', 'state_frames')
+        cpu0, t0 = _cpu_seconds(driver), time.monotonic()
+        lat = []
+        end = t0 + seconds
+        last = None
+        while time.monotonic() < end:
+            client.spin_until(lambda: False, 0.2)
+            stamp = client.diag.get('/serial_driver: servo link', {}).get('latency_p99_ms')
+            if stamp is not None and stamp != last:
+                last = stamp
+                lat.append((float(client.diag['/serial_driver: servo link']
+                                  ['latency_median_ms']), float(stamp)))
+        span = time.monotonic() - t0
+        frames = ros_bench._diag_value(client, 'servo link', 'state_frames') - frames0
+        cpu = (_cpu_seconds(driver) - cpu0) / span
+        wire = 9600 / 10.0 / p.frame_bytes(p.FrameType.STATE)
+        maxima = sorted(x[1] for x in lat)  # per 1 s window (~52 frames): its p99 = its max
+        return {'state_rate_hz': frames / span, 'wire_limit_hz': wire,
+                'rate_share_of_wire': frames / span / wire,
+                'latency_median_ms': sorted(x[0] for x in lat)[len(lat) // 2],
+                'latency_window_max_ms_median': maxima[len(maxima) // 2],
+                'latency_window_max_ms_worst': maxima[-1],
+                'driver_cpu_share_of_one_core': cpu}
+    finally:
+        ros_bench._stop(procs)
+        client.close()
+
+
+def tracking_against_rate() -> Dict:
+    from uwmanip_control import sim
+    from uwmanip_control.config_file import controller_config_from_yaml
+    from uwmanip_control.sliding_mode import ControllerConfig, Law
+    link_cfg = controller_config_from_yaml(os.path.join(
+        os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config',
+        'serial_link.yaml'))
+    cases = {'1 kHz': {}, '115200 bps': sim.link_timing(115200),
+             '9600 bps': sim.link_timing(9600)}
+    gains = {'table3': ControllerConfig(), 'serial_link': link_cfg}
+    out = {}
+    for rate, timing in cases.items():
+        for gname, cfg in gains.items():
+            row = {}
+            for scn in (sim.tracking_scenario(), sim.setpoint_scenario()):
+                try:
+                    run = sim.simulate(scn, Law.TDE_NRLSMC, config=cfg, **timing)
+                except FloatingPointError:
+                    row[scn.name] = 'diverged'
+                    continue
+                m = sim.result_metrics(run)
+                row[scn.name] = {'rmse_rad': [j['rmse_rad'] for j in m['joints']],
+                                 'rmse_steady_rad': m['rmse_steady_rad'],
+                                 'torque_pk_pk_steady_nm': m['torque_pk_pk_steady_nm']}
+            out[f'{rate} / {gname}'] = row
+    return out
+
+
+def run() -> Dict:
+    return {'driver': measure_driver(), 'tracking': tracking_against_rate()}
