@@ -1,0 +1,40 @@
+"""The link-rate study: the defaults fail at 9600 bps, the shipped serial gains do not."""
+
+import os
+
+import pytest
+
+from uwmanip_control import sim, stability
+from uwmanip_control.config_file import controller_config_from_yaml
+from uwmanip_control.sliding_mode import ControllerConfig, Law
+
+LINK_YAML = os.path.join(os.path.dirname(__file__), '..', 'config', 'serial_link.yaml')
+
+
+def test_link_timing_of_9600_bps():
+    t = sim.link_timing(9600)
+    assert t['control_period'] == pytest.approx(0.01875)
+    assert t['latency'] == pytest.approx(0.01875 + 0.0005 + 9 * 10 / 9600)
+
+
+def test_the_check_flags_table3_at_the_link_rate_and_not_at_1khz():
+    t = sim.link_timing(9600)
+    b = stability.ARM_INERTIA_BOUNDS
+    assert stability.worst(stability.check(ControllerConfig(), 0.001, b)) is \
+        stability.Severity.OK
+    assert stability.worst(stability.check(ControllerConfig(), t['control_period'], b,
+                                           t['latency'])) is stability.Severity.UNSTABLE
+    link = controller_config_from_yaml(LINK_YAML)
+    assert stability.worst(stability.check(link, t['control_period'], b, t['latency'])) \
+        is not stability.Severity.UNSTABLE
+
+
+def test_serial_gains_restore_smooth_torque_at_9600_bps():
+    timing = sim.link_timing(9600)
+    scn = sim.setpoint_scenario()
+    default = sim.result_metrics(sim.simulate(scn, Law.TDE_NRLSMC, **timing))
+    link = sim.result_metrics(sim.simulate(
+        scn, Law.TDE_NRLSMC, config=controller_config_from_yaml(LINK_YAML), **timing))
+    assert min(default['torque_pk_pk_steady_nm']) > 5.0  # Table 3 chatters on the link
+    assert max(link['torque_pk_pk_steady_nm']) < 0.2
+    assert max(link['rmse_steady_rad']) < 1e-3  # and holds the setpoint
