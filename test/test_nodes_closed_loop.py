@@ -56,8 +56,8 @@ def test_lockstep_closed_loop_reproduces_the_study(law, domain_id):
         mock, ctrl, _ = stack(h, law.value)
         rec = ErrorRecorder(h.node('recorder'), '/controller/error')
         assert h.spin_until(lambda: mock.sim_time >= DURATION, 120.0)
+        end = mock.sim_time  # every error sample up to here was published
         ctrl.set_parameters([Parameter('publish_study_topics', value=False)])
-        end = mock.sim_time
         assert h.spin_until(lambda: rec.t and rec.t[-1] >= end - 0.01, 30.0)
         run = sim.simulate(sim.tracking_scenario(), law, duration=rec.t[-1] + 0.001)
         ours = rec.rmse()
