@@ -1,0 +1,37 @@
+"""The README stays true to the code: every parameter, executable and config is documented."""
+
+import os
+
+import pytest
+
+from uwmanip_control import controller_node, trajectory_node
+from uwmanip_driver import mock_hardware_node, serial_driver_node
+
+ROOT = os.path.join(os.path.dirname(__file__), '..')
+README = open(os.path.join(ROOT, 'README.md')).read()
+
+
+@pytest.mark.parametrize('module,section', [
+    (controller_node, '### controller'), (trajectory_node, '### trajectory'),
+    (mock_hardware_node, '### mock_hardware'), (serial_driver_node, '### serial_driver')])
+def test_every_parameter_is_documented_in_its_section(module, section):
+    start = README.index(section)
+    end = README.find('\n### ', start + 1)
+    text = README[start:end if end > 0 else None]
+    for spec in module.SPECS:
+        assert f'| `{spec.name}` |' in text, spec.name
+        assert ('read-only' in text.split(f'| `{spec.name}` |')[1].split('\n')[0]) == \
+            spec.read_only, spec.name
+
+
+def test_the_two_commands_lead_and_ci_calls_the_test_command():
+    head = README[:600]
+    assert 'bash .ci/demo' in head and 'bash .ci/test' in head
+    ci = open(os.path.join(ROOT, '.ci', 'run')).read()
+    assert 'bash .ci/test' in ci and 'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST' in ci
+    assert 'ROS_DOMAIN_ID' in ci
+
+
+def test_every_config_file_is_mentioned():
+    for name in os.listdir(os.path.join(ROOT, 'config')):
+        assert name in README, name
