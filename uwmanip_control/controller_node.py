@@ -33,7 +33,7 @@ from uwmanip_control import ros_common, stability
 from uwmanip_control.ros_common import LEVEL, ParamSpec, QOS, REFERENCE_QOS
 from uwmanip_control.sliding_mode import (ControllerConfig, Law, SampleRejected,
                                           SlidingModeController)
-from uwmanip_control.validation import in_range, ParameterError
+from uwmanip_control.validation import distinct_names, in_range, ParameterError
 
 GAINS = ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'torque_limits')
 
@@ -79,11 +79,8 @@ class Settings:
     """Validated node settings built from parameter values."""
 
     def __init__(self, values: Dict[str, Any]) -> None:
-        joints = values['joints']
-        if not joints or len(set(joints)) != len(joints) or not all(joints):
-            raise ParameterError('joints', joints, 'a non-empty list of distinct names')
-        n = len(joints)
-        self.joints: List[str] = list(joints)
+        self.joints: List[str] = distinct_names('joints', values['joints'])
+        n = len(self.joints)
         law = Law.parse(values['law'])
         gains = {g: values[g] for g in GAINS}
         for g, v in gains.items():

@@ -20,7 +20,7 @@ from uwmanip_control import ros_common
 from uwmanip_control.ros_common import LEVEL, ParamSpec, QOS, REFERENCE_QOS
 from uwmanip_control.trajectory import (HoldProfile, ProfileKind, ReferenceGenerator,
                                         setpoint_from, sine_from)
-from uwmanip_control.validation import in_range, ParameterError
+from uwmanip_control.validation import distinct_names, in_range
 
 SPECS = [
     ParamSpec('joints', ['joint1', 'joint2'], 'joint names of the reference'),
@@ -45,11 +45,8 @@ NAMES = [s.name for s in SPECS]
 
 class Settings:
     def __init__(self, values: Dict[str, Any]) -> None:
-        joints = values['joints']
-        if not joints or len(set(joints)) != len(joints) or not all(joints):
-            raise ParameterError('joints', joints, 'a non-empty list of distinct names')
-        n = len(joints)
-        self.joints = list(joints)
+        self.joints = distinct_names('joints', values['joints'])
+        n = len(self.joints)
         self.kind = ProfileKind.parse(values['profile'])
         self.sine = sine_from(n, values['amplitude'], values['frequency'], values['phase'],
                               values['offset'])

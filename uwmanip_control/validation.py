@@ -2,7 +2,7 @@
 the offending value and the rule it breaks."""
 
 import math
-from typing import Any, Sequence, Tuple
+from typing import Any, Optional, Sequence, Tuple
 
 
 class ParameterError(ValueError):
@@ -54,3 +54,13 @@ def per_joint(name: str, value: Any, n: int, low: float, high: float = math.inf,
                                               f'(one per joint)')
     return tuple(in_range(f'{name}[{i}]', v, low, high, low_open, high_open)
                  for i, v in enumerate(values))
+
+
+def distinct_names(name: str, value: Any, count: Optional[int] = None) -> list:
+    """A non-empty list of distinct, non-empty names (exactly ``count`` when given)."""
+    names = list(value)
+    if not names or len(set(names)) != len(names) or not all(names) or \
+            (count is not None and len(names) != count):
+        rule = f'{count} distinct names' if count else 'a non-empty list of distinct names'
+        raise ParameterError(name, value, rule)
+    return names

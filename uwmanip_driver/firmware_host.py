@@ -18,6 +18,7 @@ import tty
 from typing import Dict
 
 from uwmanip_driver.firmware import ServoFirmware
+from uwmanip_driver.periodic import run_periodic
 
 
 @dataclass
@@ -90,31 +91,24 @@ class FirmwareHost:
 
     # ------------------------------------------------------------------ the loop
     def _loop(self) -> None:
+        run_periodic(self.node.dt, self._stop, self._tick)
+
+    def _tick(self, now: float, late: bool) -> None:
         node = self.node
-        period = node.dt
-        next_t = time.monotonic() + period
-        while not self._stop.is_set():
-            now = time.monotonic()
-            if now < next_t:
-                time.sleep(next_t - now)
-                continue
-            next_t += period
-            if now - next_t > 0.1:
-                next_t = now + period
-            with self._lock:
-                if self._master < 0:
-                    if self._reconnect_at and now >= self._reconnect_at:
-                        self._reconnect_at = 0.0
-                        self._open_pty()
-                else:
-                    self._receive(now)
-                with node.lock:
-                    t = node.sim_time
-                    self.firmware.step(t)
-                    node.steps += 1
-                    node.sim_time = node.steps * node.dt
-                if self._master >= 0 and not self.faults.stall:
-                    self._transmit(now, t)
+        with self._lock:
+            if self._master < 0:
+                if self._reconnect_at and now >= self._reconnect_at:
+                    self._reconnect_at = 0.0
+                    self._open_pty()
+            else:
+                self._receive(now)
+            with node.lock:
+                t = node.sim_time
+                self.firmware.step(t)
+                node.steps += 1
+                node.sim_time = node.steps * node.dt
+            if self._master >= 0 and not self.faults.stall:
+                self._transmit(now, t)
 
     def _receive(self, now: float) -> None:
         if self.faults.stall:

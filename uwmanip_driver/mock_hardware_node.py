@@ -33,9 +33,10 @@ from std_srvs.srv import Trigger
 
 from uwmanip_control import ros_common
 from uwmanip_control.ros_common import LEVEL, ParamSpec, QOS
-from uwmanip_control.validation import in_range, ParameterError
+from uwmanip_control.validation import distinct_names, in_range, ParameterError
 from uwmanip_driver.firmware_host import FirmwareHost, LinkFaults
 from uwmanip_driver.mock_arm import MockArm, MockSettings, ServoMode, wave_parameters
+from uwmanip_driver.periodic import run_periodic
 from uwmanip_driver.plant import Uncertainty
 from uwmanip_driver.servo_hold import HoldGains
 
@@ -98,10 +99,7 @@ class Settings:
         if values['mode'] not in MODES:
             raise ParameterError('mode', values['mode'], 'realtime or lockstep')
         self.mode = values['mode']
-        joints = values['joints']
-        if len(joints) != 2 or len(set(joints)) != 2:
-            raise ParameterError('joints', joints, 'two distinct names (shoulder, elbow)')
-        self.joints = list(joints)
+        self.joints = distinct_names('joints', values['joints'], 2)
         self.rate_hz = in_range('rate_hz', values['rate_hz'], 1.0, 10000.0)
         self.lockstep_timeout = in_range('lockstep_timeout', values['lockstep_timeout'], 0.0,
                                          10.0, low_open=True)
@@ -292,26 +290,18 @@ class MockHardwareNode(Node):
 
     def _realtime_loop(self) -> None:
         self._raise_priority()
-        period = self.dt
-        next_t = time.monotonic() + period
-        while not self._stopping.is_set():
-            now = time.monotonic()
-            if now < next_t:
-                time.sleep(next_t - now)
-                continue
-            if now - next_t > 0.0005:
-                self.late += 1
-            self._hot.take()
-            with self.lock:
-                self.arm.step(self.sim_time)
-                self.steps += 1
-                self.sim_time = self.steps * self.dt
-            # safe_stop() joins this thread before the node is destroyed, so the context
-            # is alive for every publish.
-            self._publish_state(self.get_clock().now().nanoseconds)
-            next_t += period
-            if now - next_t > 0.1:  # far behind (suspended): resynchronise, count it
-                next_t = now + period
+        run_periodic(self.dt, self._stopping, self._realtime_tick)
+
+    def _realtime_tick(self, now: float, late: bool) -> None:
+        self.late += late
+        self._hot.take()
+        with self.lock:
+            self.arm.step(self.sim_time)
+            self.steps += 1
+            self.sim_time = self.steps * self.dt
+        # safe_stop() joins this thread before the node is destroyed, so the context is
+        # alive for every publish.
+        self._publish_state(self.get_clock().now().nanoseconds)
 
     def safe_stop(self) -> None:
         self._stopping.set()

@@ -26,7 +26,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from uwmanip_control import ros_common
 from uwmanip_control.ros_common import LEVEL, ParamSpec, QOS
-from uwmanip_control.validation import in_range, ParameterError
+from uwmanip_control.validation import distinct_names, in_range, ParameterError
 from uwmanip_driver import protocol as p
 from uwmanip_driver.firmware import applied_torque
 from uwmanip_driver.serial_transport import Backoff, SerialTransport
@@ -57,10 +57,7 @@ READER_SWITCH_INTERVAL = 0.0001  # [s]
 
 class Settings:
     def __init__(self, values: Dict[str, Any]) -> None:
-        joints = values['joints']
-        if len(joints) != p.N_JOINTS or len(set(joints)) != p.N_JOINTS:
-            raise ParameterError('joints', joints, f'{p.N_JOINTS} distinct names')
-        self.joints = list(joints)
+        self.joints = distinct_names('joints', values['joints'], p.N_JOINTS)
         ids = list(values['servo_ids'])
         if sorted(ids) != list(range(p.N_JOINTS)):
             raise ParameterError('servo_ids', ids, 'a permutation of [0, 1]')
