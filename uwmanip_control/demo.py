@@ -173,14 +173,20 @@ def run_law(law: Law, duration: float, outdir: str, progress_every: float = 5.0)
     executor = SingleThreadedExecutor(context=context)
     recorder_node = rclpy.create_node('uwmanip_demo_recorder', context=context)
     rec = Recorder(recorder_node, bag)
+    controller = ControllerNode(context=context,
+                                parameter_overrides=params(law_overrides(law)))
     nodes = [recorder_node,
              TrajectoryNode(context=context, parameter_overrides=params(
-                 {'use_sim_time': True, 'start_time': 0.0})),
-             ControllerNode(context=context, parameter_overrides=params(law_overrides(law))),
-             MockHardwareNode(context=context, parameter_overrides=params(
-                 {'mode': 'lockstep'}))]
+                 {'use_sim_time': True, 'start_time': 0.0})), controller]
     for n in nodes:
         executor.add_node(n)
+    # The arm starts once the controller holds the t = 0 reference, as in the study.
+    deadline = time.monotonic() + 10.0
+    while controller._ref is None and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.01)
+    nodes.append(MockHardwareNode(context=context, parameter_overrides=params(
+        {'mode': 'lockstep'})))
+    executor.add_node(nodes[-1])
     t_wall = time.monotonic()
     next_report = progress_every
     last_progress = time.monotonic()
