@@ -413,6 +413,7 @@ class ControllerNode(Node):
                                   'loop_rate_hz': lat['rate_hz']}
         if 'median' in lat:
             values['latency_median_ms'] = lat['median'] * 1e3
+            values['latency_p99_ms'] = lat['p99'] * 1e3
             values['latency_max_ms'] = lat['max'] * 1e3
         values.update(self.counters)
         values['rejected'] = self.rejects.total

@@ -19,7 +19,7 @@ import sys
 import time
 from typing import Dict, List, Optional
 
-ROUND_TRIPS = 3000
+ROUND_TRIPS = 6000
 
 
 def _percentiles(xs: List[float]) -> Dict[str, float]:
@@ -164,11 +164,33 @@ def _diag_value(client: _Client, suffix: str, key: str) -> Optional[float]:
 
 
 def measure_round_trips(peer: List[str]) -> Dict[str, float]:
+    """Round trips through ``peer``; for the controller also its own receipt-to-publish
+    latency (its diagnostics, windows of 1 s)."""
     client = _Client()
     procs = [_spawn(peer)]
+    windows: List[Dict[str, str]] = []
+
+    def on_diag(msg) -> None:
+        for st in msg.status:
+            vals = {kv.key: kv.value for kv in st.values}
+            if st.name.endswith('controller') and 'latency_p99_ms' in vals:
+                windows.append(vals)
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from uwmanip_control.ros_common import QOS
+    client.node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, QOS)
     try:
         client.wait_for_peer()
-        return client.round_trips(ROUND_TRIPS)
+        out = client.round_trips(ROUND_TRIPS)
+        if 'controller' in os.path.basename(peer[0]):
+            client.spin_until(lambda: len(windows) >= 2, 3.0)
+            busy = [w for w in windows if float(w['loop_rate_hz']) > 100.0]
+            if busy:
+                out['internal_median_us'] = 1e3 * statistics.median(
+                    float(w['latency_median_ms']) for w in busy)
+                out['internal_p99_us_worst_window'] = 1e3 * max(
+                    float(w['latency_p99_ms']) for w in busy)
+        return out
     finally:
         _stop(procs)
         client.close()
@@ -207,9 +229,10 @@ def run() -> Dict:
     return {
         'pingpong_floor': floor,
         'controller_round_trip': ctrl,
-        'controller_added_latency_us': {
-            'median': ctrl['median_us'] - floor['median_us'],
-            'p99': ctrl['p99_us'] - floor['p99_us']},
+        'controller_receipt_to_publish_us': {
+            'median': ctrl.get('internal_median_us'),
+            'p99_worst_window': ctrl.get('internal_p99_us_worst_window')},
+        'controller_round_trip_ratio_to_floor': ctrl['median_us'] / floor['median_us'],
         'controller_rate_ratio_to_floor': ctrl['round_trips_per_s'] /
         floor['round_trips_per_s'],
         'lockstep_steps_per_s': lockstep['steps_per_s'],
