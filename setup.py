@@ -12,8 +12,10 @@ ROS_FROM_PYPI = [
     'ros-rmw-fastrtps-cpp==8.4.3',
     'ros-jazzy-common-interfaces==5.3.6',
 ]
-TEST = ['pytest', 'hypothesis', 'rosbags', 'flake8', 'flake8-quotes', 'flake8-import-order',
-        'flake8-builtins', 'flake8-comprehensions', 'flake8-blind-except']
+DEMO = ['rosbags']  # uwmanip-demo writes rosbag2 files without the ros2 CLI
+TEST = DEMO + ['pytest', 'hypothesis', 'wheel', 'flake8', 'flake8-quotes',
+               'flake8-import-order', 'flake8-builtins', 'flake8-comprehensions',
+               'flake8-blind-except']
 
 NODES = {
     'mock_hardware': 'uwmanip_driver.mock_hardware_node',
@@ -32,7 +34,7 @@ setup(
         ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
     ],
     install_requires=['setuptools', 'numpy', 'pyserial', 'matplotlib', 'PyYAML'],
-    extras_require={'ros': ROS_FROM_PYPI, 'test': TEST},
+    extras_require={'ros': ROS_FROM_PYPI, 'demo': DEMO, 'test': TEST},
     zip_safe=True,
     maintainer='uwmanip maintainers',
     maintainer_email='uwmanip-maintainers@example.com',

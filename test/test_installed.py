@@ -104,3 +104,20 @@ def test_invalid_parameters_exit_with_a_clear_error(install, domain_id):
                           env=env, capture_output=True, text=True, timeout=30)
     assert done.returncode == 2
     assert 'delta[0]=1.5 is invalid: must be in (0, 1)' in done.stderr
+
+
+def test_pip_install_gives_the_packages_and_the_scripts(tmp_path):
+    target = tmp_path / 'site'
+    done = subprocess.run([sys.executable, '-m', 'pip', 'install', '--no-deps',
+                           '--no-build-isolation', '--target', str(target), REPO],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    for name in ('uwmanip-sim', 'controller', 'mock_hardware', 'serial_driver'):
+        assert (target / 'bin' / name).exists(), name
+    env = dict(os.environ, PYTHONPATH=str(target))
+    out = subprocess.run([sys.executable, '-m', 'uwmanip_control.sim', 'compare',
+                          '--scenario', 'setpoint', '--duration', '0.2', '--json', '--jobs',
+                          '1'], capture_output=True, text=True, env=env, timeout=120,
+                         cwd=str(tmp_path))
+    assert out.returncode == 0, out.stderr
+    assert '"scenario": "setpoint"' in out.stdout

@@ -260,6 +260,14 @@ def plot(results: Dict[Law, Dict], outdir: str) -> List[str]:
     return paths
 
 
+def check_rosbags() -> None:
+    try:
+        import rosbags  # noqa: F401
+    except ImportError:
+        raise SystemExit('uwmanip-demo: needs the rosbags package to write its bags '
+                         '(pip install "uwmanip[demo]" or pip install rosbags)') from None
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     p = argparse.ArgumentParser(prog='uwmanip-demo', description=__doc__.split('\n')[0])
     p.add_argument('--law', action='append', choices=[x.value for x in Law],
@@ -268,6 +276,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('--out', default='results', help='results folder')
     args = p.parse_args(argv)
     check_environment()
+    check_rosbags()
     if not args.duration > 0.0:
         p.error('--duration must be > 0')
     laws = [Law(x) for x in args.law] if args.law else [Law.TDE_NRLSMC, Law.TDE_SMC]
