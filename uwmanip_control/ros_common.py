@@ -11,6 +11,7 @@ import statistics
 import sys
 import threading
 import time
+import traceback
 from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -218,6 +219,8 @@ class HotPath:
                                                 callback, qos, raw=raw)
             self._subs.append((sub, msg_type, raw, callback))
         self._stop = threading.Event()
+        self._logger = owner.get_logger()
+        self.error: Optional[str] = None
         self._wake = GuardCondition(None, None, context=owner.context)
         self._thread: Optional[threading.Thread] = None
         if spin:
@@ -239,7 +242,15 @@ class HotPath:
                 wait_set.wait(100_000_000)  # [ns]; the stop guard wakes it at once
             if self._stop.is_set():
                 return
-            self.take()
+            try:
+                self.take()
+            except Exception:  # noqa: B902 - a callback bug must not leave a silent node
+                # As rclpy.spin would propagate it: say what failed, then shut the context
+                # down so the process stops (the servos hold on their own timeout).
+                self.error = traceback.format_exc()
+                self._logger.fatal(f'hot-path callback failed, shutting down:\n{self.error}')
+                context.try_shutdown()
+                return
 
     def take(self) -> None:
         """Deliver every message waiting now to its callback."""
