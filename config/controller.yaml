@@ -19,5 +19,6 @@
     reference_timeout: 0.5     # [s]
     blend_time: 0.2            # [s] bumpless transfer time constant
     inertia_bounds: [0.74, 2.5, 0.17, 0.22]  # [kg m^2] for the discrete-time check
+    check_latency: 0.0         # [s] sample-to-torque latency for the discrete-time check
     publish_study_topics: true
     tde_torque_source: effort  # effort (JointState.effort) | command

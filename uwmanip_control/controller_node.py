@@ -69,6 +69,8 @@ SPECS = [
     ParamSpec('inertia_bounds', [0.74, 2.5, 0.17, 0.22], 'effective joint inertia range '
               '[min1, max1, min2, max2, ...] for the discrete-time check; empty = unknown',
               'kg m^2'),
+    ParamSpec('check_latency', 0.0, 'sample-to-torque latency assumed by the discrete-time '
+              'check in the diagnostics (0.0286 on the 9600 bps link)', 's', 0.0, 1.0),
     ParamSpec('publish_study_topics', True, 'publish ~/reference, ~/error, ~/sliding_surface, '
               '~/tde_estimate, ~/torque_command and ~/torque_applied'),
 ]
@@ -103,6 +105,7 @@ class Settings:
         self.inertia_bounds = [(bounds[2 * i], bounds[2 * i + 1]) for i in range(n)] \
             if bounds else None
         self.publish_study = bool(values['publish_study_topics'])
+        self.check_latency = in_range('check_latency', values['check_latency'], 0.0, 1.0)
         if values['tde_torque_source'] not in ('effort', 'command'):
             raise ParameterError('tde_torque_source', values['tde_torque_source'],
                                  'effort or command')
@@ -423,7 +426,8 @@ class ControllerNode(Node):
         if 'median' in dts and dts['median'] > 0.0:
             dt = dts['median']
             values['sample_period_ms'] = dt * 1e3
-            findings = stability.check(self.settings.config, dt, self.settings.inertia_bounds)
+            findings = stability.check(self.settings.config, dt, self.settings.inertia_bounds,
+                                       self.settings.check_latency)
             worst = stability.worst(findings)
             values['discrete_check'] = worst.value
             bad = [str(f) for f in findings
