@@ -289,7 +289,10 @@ class UnderwaterArm:
 
     def step(self, t: float, state: State, tau: Sequence[float], dt: float) -> State:
         """Advance one fixed RK4 step of dt [s] from time t [s], torque held (ZOH, saturated)."""
-        tau = self.saturate(tau)
+        return self.step_applied(t, state, self.saturate(tau), dt)
+
+    def step_applied(self, t: float, state: State, tau: Sequence[float], dt: float) -> State:
+        """``step`` for a torque that is already within the actuators' limits."""
         if self.waves is not None:
             kin = self.waves.kinematics
             w0 = kin(t)

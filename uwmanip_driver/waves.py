@@ -113,6 +113,8 @@ class WaveField:
         self._vel = w * amp * np.exp(-k * params.depth)
         self._cos_heading = math.cos(params.heading)
         self._chunks: dict = {}
+        self._last_chunk = -1
+        self._last_table: list = []
 
     def surface_hs(self) -> float:
         """Significant height of the synthesised sea, 4 sqrt(m0) [m]."""
@@ -137,11 +139,14 @@ class WaveField:
         if abs(idx * h - t) > 1e-9 or idx < 0:
             return tuple(float(x) for x in self._direct(np.array([t]))[0])
         chunk, offset = divmod(idx, self._CHUNK)
+        if chunk == self._last_chunk:
+            return self._last_table[offset]
         table = self._chunks.get(chunk)
         if table is None:
             if len(self._chunks) > 64:
                 self._chunks.clear()
             times = (chunk * self._CHUNK + np.arange(self._CHUNK)) * h
-            table = self._direct(times).tolist()
+            table = [tuple(row) for row in self._direct(times).tolist()]
             self._chunks[chunk] = table
-        return tuple(table[offset])
+        self._last_chunk, self._last_table = chunk, table
+        return table[offset]
