@@ -14,5 +14,6 @@
     reconnect_initial: 0.1     # [s] first reconnect delay
     reconnect_max: 5.0         # [s] cap of the doubling backoff
     enable_on_start: true
+    rt_priority: 50            # SCHED_FIFO priority of the reader thread (0 = normal)
     gripper_open: 0.0          # [rad]
     gripper_closed: 1.5        # [rad]

@@ -59,6 +59,7 @@ def measure_driver(seconds: float = 10.0) -> Dict:
                                   ['latency_median_ms']), float(stamp)))
         span = time.monotonic() - t0
         frames = ros_bench._diag_value(client, 'servo link', 'state_frames') - frames0
+        p99_all = ros_bench._diag_value(client, 'servo link', 'latency_p99_ms_recent')
         cpu = (_cpu_seconds(driver) - cpu0) / span
         wire = 9600 / 10.0 / p.frame_bytes(p.FrameType.STATE)
         maxima = sorted(x[1] for x in lat)  # per 1 s window (~52 frames): its p99 = its max
@@ -67,6 +68,7 @@ def measure_driver(seconds: float = 10.0) -> Dict:
                 'latency_median_ms': sorted(x[0] for x in lat)[len(lat) // 2],
                 'latency_window_max_ms_median': maxima[len(maxima) // 2],
                 'latency_window_max_ms_worst': maxima[-1],
+                'latency_p99_ms': p99_all,
                 'driver_cpu_share_of_one_core': cpu}
     finally:
         ros_bench._stop(procs)

@@ -17,7 +17,6 @@ hold position locally (``servo_hold.py``), reported on /diagnostics.  ``~/reset`
 """
 
 import math
-import os
 import sys
 import threading
 import time
@@ -276,20 +275,8 @@ class MockHardwareNode(Node):
         if time.monotonic() - self._last_step_wall > self.settings.lockstep_timeout:
             self._advance()
 
-    def _raise_priority(self) -> None:
-        prio = self.settings.rt_priority
-        if prio <= 0:
-            return
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-        except (PermissionError, OSError) as err:
-            self.get_logger().warning(f'cannot use SCHED_FIFO priority {prio} ({err}); the '
-                                      '1 kHz loop runs at normal priority')
-            return
-        self.get_logger().info(f'1 kHz loop at SCHED_FIFO priority {prio}')
-
     def _realtime_loop(self) -> None:
-        self._raise_priority()
+        ros_common.raise_thread_priority(self, self.settings.rt_priority, 'the 1 kHz loop')
         run_periodic(self.dt, self._stopping, self._realtime_tick)
 
     def _realtime_tick(self, now: float, late: bool) -> None:

@@ -10,7 +10,7 @@ and ``gripper/command`` (std_msgs/Float64, gripper position [rad]).  Services ``
 reconnect (``serial_transport.py``), this node.  Safety: README, "Safety behaviour".
 """
 
-from collections import OrderedDict
+from collections import deque, OrderedDict
 import math
 import sys
 import threading
@@ -48,11 +48,15 @@ SPECS = [
     ParamSpec('reconnect_initial', 0.1, 'first reconnect delay', 's', 0.01, 10.0),
     ParamSpec('reconnect_max', 5.0, 'reconnect delay cap (doubling backoff)', 's', 0.01, 60.0),
     ParamSpec('enable_on_start', True, 'send ENABLE when the link comes up'),
+    ParamSpec('rt_priority', 50, 'SCHED_FIFO priority of the serial reader thread; 0 = normal '
+              'scheduling; needs CAP_SYS_NICE (or rtprio limits), else it warns', '-', 0, 99,
+              read_only=True),
     ParamSpec('gripper_open', 0.0, 'gripper position for open', 'rad', -10.0, 10.0),
     ParamSpec('gripper_closed', 1.5, 'gripper position for closed', 'rad', -10.0, 10.0),
 ]
 NAMES = [s.name for s in SPECS]
 READER_SWITCH_INTERVAL = 0.0001  # [s]
+LATENCY_HISTORY = 3000  # frames (about a minute at 53 Hz) behind latency_p99_ms_recent
 
 
 class Settings:
@@ -74,6 +78,7 @@ class Settings:
         self.backoff = Backoff(float(values['reconnect_initial']),
                                float(values['reconnect_max']))
         self.enable_on_start = bool(values['enable_on_start'])
+        self.rt_priority = int(values['rt_priority'])
         self.gripper_open = float(values['gripper_open'])
         self.gripper_closed = float(values['gripper_closed'])
         self.port = values['port']
@@ -103,6 +108,7 @@ class SerialDriverNode(Node):
         self.counters = {'state_frames': 0, 'commands_sent': 0, 'commands_clamped': 0,
                          'holds_sent': 0, 'state_timeouts': 0, 'faults_seen': 0}
         self._latency = ros_common.WindowStats()
+        self._latency_recent: deque = deque(maxlen=LATENCY_HISTORY)
         self._state_timed_out = False
         self._stop = threading.Event()
         self.js_pub = self.create_publisher(JointState, 'joint_states', QOS)
@@ -148,6 +154,7 @@ class SerialDriverNode(Node):
         self._send(p.FrameType.ENABLE, p.Enable(0b111 if self._enabled else 0))
 
     def _read_loop(self) -> None:
+        ros_common.raise_thread_priority(self, self.settings.rt_priority, 'the serial reader')
         t = self.transport
         while not self._stop.is_set():
             if not t.connected:
@@ -179,7 +186,9 @@ class SerialDriverNode(Node):
             msg.effort = [eff[i] for i in ids]
         msg.header.stamp = self.get_clock().now().to_msg()
         self.js_pub.publish(msg)
-        self._latency.add(time.perf_counter() - t_recv)
+        lat = time.perf_counter() - t_recv
+        self._latency.add(lat)
+        self._latency_recent.append(lat)
         self._last_state = time.monotonic()
         self.counters['state_frames'] += 1
         if any(st.faults):
@@ -312,6 +321,10 @@ class SerialDriverNode(Node):
         if 'median' in lat:
             values['latency_median_ms'] = lat['median'] * 1e3
             values['latency_p99_ms'] = lat['p99'] * 1e3
+        recent = sorted(self._latency_recent)
+        if len(recent) >= 100:
+            values['latency_p99_ms_recent'] = recent[int(0.99 * len(recent))] * 1e3
+            values['latency_recent_frames'] = len(recent)
         values.update(self.counters)
         level, message = 'ok', 'streaming'
         if self.status is not None:
