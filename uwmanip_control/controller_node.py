@@ -30,7 +30,7 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from uwmanip_control import ros_common, stability
-from uwmanip_control.ros_common import LEVEL, ParamSpec, QOS, REFERENCE_QOS
+from uwmanip_control.ros_common import ParamSpec, QOS, REFERENCE_QOS
 from uwmanip_control.sliding_mode import (ControllerConfig, Law, SampleRejected,
                                           SlidingModeController)
 from uwmanip_control.validation import distinct_names, in_range, ParameterError
@@ -440,11 +440,8 @@ class ControllerNode(Node):
             level, message = 'warn', 'waiting for joint_states'
         elif self._ref_timed_out:
             level, message = 'warn', 'reference timed out: holding the last point'
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [ros_common.status(f'{self.get_fully_qualified_name()}: controller',
-                                        'uwmanip', LEVEL[level], message, values)]
-        self.diag_pub.publish(arr)
+        ros_common.publish_status(self, self.diag_pub, 'controller', 'uwmanip', level,
+                                  message, values)
 
 
 def main(args: Optional[List[str]] = None) -> int:

@@ -15,7 +15,7 @@ import time
 import traceback
 from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence
 
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
@@ -190,6 +190,16 @@ def status(name: str, hardware_id: str, level: bytes, message: str,
         return str(v)
     return DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id,
                             values=[KeyValue(key=k, value=fmt(v)) for k, v in values.items()])
+
+
+def publish_status(node: Node, publisher, what: str, hardware_id: str, level: str,
+                   message: str, values: Dict[str, Any]) -> None:
+    """One DiagnosticArray with the status '<node fqn>: <what>' at level ok|warn|error."""
+    arr = DiagnosticArray()
+    arr.header.stamp = node.get_clock().now().to_msg()
+    arr.status = [status(f'{node.get_fully_qualified_name()}: {what}', hardware_id,
+                         LEVEL[level], message, values)]
+    publisher.publish(arr)
 
 
 LEVEL = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,

@@ -17,7 +17,7 @@ from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from uwmanip_control import ros_common
-from uwmanip_control.ros_common import LEVEL, ParamSpec, QOS, REFERENCE_QOS
+from uwmanip_control.ros_common import ParamSpec, QOS, REFERENCE_QOS
 from uwmanip_control.trajectory import (HoldProfile, ProfileKind, ReferenceGenerator,
                                         setpoint_from, sine_from)
 from uwmanip_control.validation import distinct_names, in_range
@@ -122,14 +122,10 @@ class TrajectoryNode(Node):
     def _publish_diagnostics(self) -> None:
         rate = float(self._published - self._last_count)
         self._last_count = self._published
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [ros_common.status(
-            f'{self.get_fully_qualified_name()}: trajectory', 'uwmanip', LEVEL['ok'],
-            f'profile {self.settings.kind.value}',
-            {'profile': self.settings.kind.value, 'publish_rate_hz': rate,
-             'published': self._published})]
-        self.diag_pub.publish(arr)
+        ros_common.publish_status(self, self.diag_pub, 'trajectory', 'uwmanip', 'ok',
+                                  f'profile {self.settings.kind.value}',
+                                  {'profile': self.settings.kind.value, 'publish_rate_hz': rate,
+                                   'published': self._published})
 
 
 def main(args: Optional[List[str]] = None) -> int:

@@ -31,7 +31,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from uwmanip_control import ros_common
-from uwmanip_control.ros_common import LEVEL, ParamSpec, QOS
+from uwmanip_control.ros_common import ParamSpec, QOS
 from uwmanip_control.validation import distinct_names, in_range, ParameterError
 from uwmanip_driver.firmware_host import FirmwareHost, LinkFaults
 from uwmanip_driver.mock_arm import MockArm, MockSettings, ServoMode, wave_parameters
@@ -327,11 +327,8 @@ class MockHardwareNode(Node):
             level, message = 'warn', 'servos disabled'
         elif arm.mode is ServoMode.FAULT:
             level, message = 'error', 'servo fault'
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [ros_common.status(f'{self.get_fully_qualified_name()}: mock arm',
-                                        'uwmanip-mock', LEVEL[level], message, values)]
-        self.diag_pub.publish(arr)
+        ros_common.publish_status(self, self.diag_pub, 'mock arm', 'uwmanip-mock', level,
+                                  message, values)
 
 
 def main(args: Optional[List[str]] = None) -> int:

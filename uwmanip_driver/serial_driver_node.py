@@ -25,7 +25,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from uwmanip_control import ros_common
-from uwmanip_control.ros_common import LEVEL, ParamSpec, QOS
+from uwmanip_control.ros_common import ParamSpec, QOS
 from uwmanip_control.validation import distinct_names, in_range, ParameterError
 from uwmanip_driver import protocol as p
 from uwmanip_driver.firmware import applied_torque
@@ -343,11 +343,8 @@ class SerialDriverNode(Node):
             level, message = 'error', f'link down: {t.last_error}'
         elif self._state_timed_out:
             level, message = 'error', 'no STATE frames'
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [ros_common.status(f'{self.get_fully_qualified_name()}: servo link',
-                                        'uwmanip-rs232', LEVEL[level], message, values)]
-        self.diag_pub.publish(arr)
+        ros_common.publish_status(self, self.diag_pub, 'servo link', 'uwmanip-rs232', level,
+                                  message, values)
 
 
 def main(args: Optional[List[str]] = None) -> int:
