@@ -3,6 +3,7 @@
 import time
 from typing import Callable, Dict, List, Optional
 
+from diagnostic_msgs.msg import DiagnosticArray
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -116,3 +117,27 @@ class FakeArm:
 def connect(h, arm, ctrl):
     assert h.spin_until(lambda: ctrl.count_publishers('joint_states') >= 1
                         and arm.node.count_subscribers('effort_controller/commands') >= 1, 5.0)
+
+
+class DiagRecorder:
+    """Keeps the latest DiagnosticStatus of every name seen on /diagnostics."""
+
+    def __init__(self, node):
+        self.last = {}
+        node.create_subscription(DiagnosticArray, '/diagnostics', self._cb, QOS)
+
+    def _cb(self, msg):
+        for st in msg.status:
+            self.last[st.name] = st
+
+    def find(self, suffix):
+        """The latest status whose name ends with ``suffix``, or None."""
+        for name, st in self.last.items():
+            if name.endswith(suffix):
+                return st
+        return None
+
+    def values(self, suffix):
+        """(status, {key: value}) of ``find(suffix)``; (None, {}) if none yet."""
+        st = self.find(suffix)
+        return (st, {kv.key: kv.value for kv in st.values}) if st else (None, {})

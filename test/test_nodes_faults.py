@@ -3,7 +3,7 @@ bumpless law switch mid-run, diagnostics."""
 
 import math
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -14,7 +14,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from ros_harness import connect, FakeArm, Harness, set_params
+from ros_harness import connect, DiagRecorder, FakeArm, Harness, set_params
 from uwmanip_control.controller_node import ControllerNode
 from uwmanip_control.ros_common import QOS
 from uwmanip_control.trajectory_node import TrajectoryNode
@@ -27,22 +27,6 @@ def harness(domain_id):
     h = Harness(domain_id)
     yield h
     h.close()
-
-
-class DiagRecorder:
-    def __init__(self, node):
-        self.last = {}
-        node.create_subscription(DiagnosticArray, '/diagnostics', self._cb, QOS)
-
-    def _cb(self, msg):
-        for st in msg.status:
-            self.last[st.name] = st
-
-    def find(self, suffix):
-        for name, st in self.last.items():
-            if name.endswith(suffix):
-                return st
-        return None
 
 
 def test_feedback_loss_stops_commanding_and_resumes_without_a_kick(harness):

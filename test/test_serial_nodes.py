@@ -2,7 +2,7 @@
 
 import os
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -11,7 +11,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
-from ros_harness import Harness
+from ros_harness import DiagRecorder, Harness
 from uwmanip_control.config_file import controller_values
 from uwmanip_control.controller_node import ControllerNode
 from uwmanip_control.ros_common import QOS
@@ -37,23 +37,14 @@ def link(domain_id, tmp_path):
     h.close()
 
 
-class Recorder:
+class Recorder(DiagRecorder):
+    """Diagnostics plus every joint_states message."""
+
     def __init__(self, node):
+        super().__init__(node)
         self.js = []
         deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
         node.create_subscription(JointState, 'joint_states', self.js.append, deep)
-        self.diag = {}
-        node.create_subscription(DiagnosticArray, '/diagnostics', self._diag, QOS)
-
-    def _diag(self, msg):
-        for st in msg.status:
-            self.diag[st.name] = st
-
-    def values(self, suffix):
-        for name, st in self.diag.items():
-            if name.endswith(suffix):
-                return st, {kv.key: kv.value for kv in st.values}
-        return None, {}
 
 
 def test_the_whole_chain_closes_the_loop_at_9600_bps(link):
