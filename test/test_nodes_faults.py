@@ -161,9 +161,11 @@ def test_law_switch_mid_run_is_bumpless(harness):
     client = AsyncParameterClient(probe, 'controller')
     switches = []
     for law in ('tde_smc', 'smc', 'tde_nrlsmc'):
-        switches.append(mock.sim_time)
+        before = ctrl.core.switch_time
         (r,) = set_params(harness, client, [Parameter('law', value=law)])
         assert r.successful
+        assert harness.spin_until(lambda: ctrl.core.switch_time != before, 10.0)
+        switches.append(ctrl.core.switch_time)
         t_next = mock.sim_time + 1.0
         assert harness.spin_until(lambda: mock.sim_time >= t_next, 60.0)
     end = mock.sim_time - 0.002
@@ -173,14 +175,10 @@ def test_law_switch_mid_run_is_bumpless(harness):
     assert np.allclose(np.diff(t), 0.001)  # every sample recorded
     steps = np.abs(np.diff(tau, axis=0))
     for ts in switches:
-        k = int(np.searchsorted(t, ts, side='right'))
-        # Some sample in the switch window repeats the last applied torque exactly: the new
-        # law starts from it.  The loop keeps running while the set call is served, so the
-        # switch lands within a few hundred simulated samples of ``ts``.
-        window = steps[k - 1:k + 300]
-        hit = int(np.argmin(np.max(window, axis=1)))
-        assert np.max(window[hit]) < 1e-9
-        k += hit
+        k = int(np.searchsorted(t, ts - 1e-6))
+        assert abs(t[k] - ts) < 1e-6
+        # At the switch sample the new law starts from the last applied torque exactly.
+        assert np.max(steps[k - 1]) < 1e-9, steps[k - 3:k + 2]
         # No bump afterwards: right after the switch, sample-to-sample changes are no larger
         # than the new law's own (its chattering, measured 0.5-1 s later), far from the
         # ~20 N m a switch into plain SMC would drop without the transfer.

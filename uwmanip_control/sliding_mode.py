@@ -189,7 +189,13 @@ class SlidingModeController:
         self._blend_pending = False
         self._offset: List[float] = [0.0] * self.n
         self._t_switch = 0.0
+        self._switched = False
         self.restarts = 0
+
+    @property
+    def switch_time(self) -> Optional[float]:
+        """Sample time [s] at which the last law or gain change took effect (None: none)."""
+        return self._t_switch if self._switched else None
 
     @property
     def last_applied(self) -> List[float]:
@@ -282,6 +288,7 @@ class SlidingModeController:
         if self._blend_pending:
             self._blend_pending = False
             self._t_switch = t
+            self._switched = True
             self._offset = [self._tau_applied[i] - cmd[i] for i in range(n)]
         if cfg.blend_time > 0.0 and any(self._offset):
             decay = math.exp(-(t - self._t_switch) / cfg.blend_time)
