@@ -25,9 +25,14 @@ class Harness:
         self.nodes: List = []
 
     def add(self, cls, params: Optional[Dict] = None, namespace: Optional[str] = None,
-            name: Optional[str] = None):
+            name: Optional[str] = None, remap: Optional[Dict[str, str]] = None):
         overrides = [Parameter(k, value=v) for k, v in (params or {}).items()]
         kwargs = {'context': self.context, 'parameter_overrides': overrides}
+        if remap:
+            args = ['--ros-args']
+            for src, dst in remap.items():
+                args += ['-r', f'{src}:={dst}']
+            kwargs['cli_args'] = args
         if namespace:
             kwargs['namespace'] = namespace
         node = cls(name, **kwargs) if name else cls(**kwargs)

@@ -22,14 +22,16 @@ TOLERANCE = 0.05
 
 
 def stack(h, law, namespace=None, extra=None):
-    mock = h.add(MockHardwareNode, {'mode': 'lockstep'}, namespace=namespace)
+    # /clock is global: each simulated stack gets its own (README, Known limitations).
+    remap = {'/clock': f'{namespace}/clock'} if namespace else None
+    mock = h.add(MockHardwareNode, {'mode': 'lockstep'}, namespace=namespace, remap=remap)
     # In one process the test's own threads share a GIL with three nodes: allow 1 s of
     # feedback silence so a stall of the test machine is not taken for a lost arm.
     ctrl = h.add(ControllerNode, dict({'use_sim_time': True, 'law': law, 'feedback_timeout': 1.0,
                                        'epsilon': 5.0, 'k3': 3.0 if 'smc' == law[-3:] else 0.0},
-                                      **(extra or {})), namespace=namespace)
+                                      **(extra or {})), namespace=namespace, remap=remap)
     traj = h.add(TrajectoryNode, {'use_sim_time': True, 'start_time': 0.0},
-                 namespace=namespace)
+                 namespace=namespace, remap=remap)
     return mock, ctrl, traj
 
 
@@ -86,6 +88,8 @@ def test_two_namespaced_stacks_run_without_cross_talk(domain_id):
         assert m1.count_subscribers('/arm1/joint_states') == 1
         assert m2.count_subscribers('/arm2/joint_states') == 1
         assert m1.count_publishers('/arm1/effort_controller/commands') == 1
+        assert m1.count_publishers('/arm1/clock') == 1 and m1.count_publishers('/clock') == 0
+        assert t1.get_clock().now().nanoseconds <= int(m1.sim_time * 1e9) + 1
         # Each mock steps only on its own controller's commands: one per step.
         assert abs(m1.arm.commands - m1.steps) <= 2 and abs(m2.arm.commands - m2.steps) <= 2
         q1 = m1.arm.state[0]
