@@ -99,14 +99,6 @@ def test_stability_check_at_1khz_and_at_the_link_rate():
         stability.check(cfg, 0.0)
 
 
-def test_tde_roots_are_those_of_the_documented_polynomial():
-    z1, z2 = stability.tde_roots(0.5, 1.0)
-    for z in (z1, z2):
-        assert abs(z * z - (2 - 0.5 - 0.5) * z + 0.5) < 1e-12
-    assert stability.damping_ratio(complex(0.5, 0.0)) == 1.0
-    assert 0.0 < stability.damping_ratio(complex(0.9, 0.3)) < 1.0
-
-
 def test_sign_law_is_reported_as_chattering_by_design():
     f = stability.check(ControllerConfig(law=Law.TDE_SMC), 0.001, stability.ARM_INERTIA_BOUNDS)
     assert any(x.rule == 'sign_band' for x in f)

@@ -12,22 +12,15 @@ ping-pong floor or the wire limit), because the machines are shared and noisy.
 
 import argparse
 import json
-import math
 import statistics
 import sys
 import time
 from typing import Dict, List, Optional, Sequence
 
+from uwmanip_control.metrics import percentile
 from uwmanip_control.sim import simulate, tracking_scenario
 from uwmanip_control.sliding_mode import ControllerConfig, Law, SlidingModeController
 from uwmanip_control.trajectory import SineProfile
-
-
-def percentile(values: Sequence[float], p: float) -> float:
-    """Nearest-rank percentile p in [0, 100]."""
-    xs = sorted(values)
-    k = max(0, min(len(xs) - 1, int(math.ceil(p / 100.0 * len(xs))) - 1))
-    return xs[k]
 
 
 def control_step_us(law: Law, steps: int = 20000) -> Dict[str, float]:

@@ -132,10 +132,6 @@ def read_series(bag: str):
     return t, q_ref, q, tau
 
 
-def _stamp(m) -> float:
-    return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
-
-
 def _message_class(msgtype: str):
     pkg, _, name = msgtype.split('/')
     module = __import__(f'{pkg}.msg', fromlist=[name])

@@ -18,6 +18,13 @@ from typing import Dict, List
 import numpy as np
 
 
+def percentile(values, p: float) -> float:
+    """Nearest-rank percentile p in [0, 100] of a non-empty sequence."""
+    xs = sorted(values)
+    k = max(0, min(len(xs) - 1, int(math.ceil(p / 100.0 * len(xs))) - 1))
+    return xs[k]
+
+
 def rmse(e: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(e))))
 

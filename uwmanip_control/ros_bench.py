@@ -19,13 +19,13 @@ import sys
 import time
 from typing import Dict, List, Optional
 
+from uwmanip_control.metrics import percentile
+
 ROUND_TRIPS = 6000
 
 
 def _percentiles(xs: List[float]) -> Dict[str, float]:
-    s = sorted(xs)
-    return {'median_us': statistics.median(s) * 1e6,
-            'p99_us': s[min(len(s) - 1, int(0.99 * len(s)))] * 1e6}
+    return {'median_us': statistics.median(xs) * 1e6, 'p99_us': percentile(xs, 99.0) * 1e6}
 
 
 def echo_main() -> int:

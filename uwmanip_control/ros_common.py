@@ -27,6 +27,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from uwmanip_control.metrics import percentile
+
 # Every topic of the project: reliable, volatile, keep last 100 (100 ms at 1 kHz).
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  history=HistoryPolicy.KEEP_LAST)
@@ -173,7 +175,7 @@ class WindowStats:
         out = {'rate_hz': self.events / span}
         if xs:
             out['median'] = statistics.median(xs)
-            out['p99'] = xs[min(len(xs) - 1, int(0.99 * len(xs)))]
+            out['p99'] = percentile(xs, 99.0)
             out['max'] = xs[-1]
         self.samples = []
         self.events = 0

@@ -16,8 +16,7 @@ as decoupled with an effective inertia M_i somewhere in ``inertia_bounds``:
    reaching the actuator ``latency`` after the sample (a serial link adds 1.5 samples), is
    a linear map x_{k+1} = A x_k; its spectral radius must stay below 1 at both ends of the
    inertia range.  A radius whose decay rate -ln|z|/dt is below 1/s rings for seconds and
-   is flagged.  With zero latency and exact pairing its slow part reduces to the
-   polynomial z^2 - (2 - rho - rho kappa dt) z + (1 - rho) of ``tde_roots``.
+   is flagged.
 4. Sign law: the discrete sliding band is |s| ~ epsilon dt, and the torque chatters by
    about 2 Mbar epsilon / rho; reported for information.
 
@@ -65,25 +64,6 @@ def linear_gain(cfg: ControllerConfig, i: int) -> float:
         return reaching_law.linear_gain_nrl(cfg.k1[i], cfg.k2[i], cfg.k3[i], cfg.alpha[i],
                                             cfg.delta[i])
     return cfg.k3[i]
-
-
-def tde_roots(rho: float, kappa_dt: float) -> Tuple[complex, complex]:
-    """Roots of z^2 - (2 - rho - rho kappa dt) z + (1 - rho)."""
-    b = 2.0 - rho - rho * kappa_dt
-    c = 1.0 - rho
-    disc = complex(b * b - 4.0 * c)
-    r = disc ** 0.5
-    return (0.5 * (b + r), 0.5 * (b - r))
-
-
-def damping_ratio(z: complex) -> float:
-    """Damping ratio of a discrete pole z (1 for real positive poles)."""
-    if abs(z) == 0.0:
-        return 1.0
-    if abs(z.imag) < 1e-12 and z.real > 0.0:
-        return 1.0
-    s = complex(math.log(abs(z)), math.atan2(z.imag, z.real))
-    return -s.real / abs(s)
 
 
 def loop_radius(inertia: float, mbar: float, c: float, kappa: float, dt: float,

@@ -33,7 +33,7 @@ Derivation of what the paper leaves out
   M_true = (1 + dM) M, C_true = (1 + dC) C, D_true = (1 + dD) D, G_true = (1 + dG) G.
 """
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 import math
 from typing import Optional, Sequence, Tuple
 
@@ -319,10 +319,6 @@ class UnderwaterArm:
     def holding_torque(self, q: Sequence[float]) -> Tuple[float, float]:
         """Static torque [N m] that holds the arm still at q in still water."""
         return self.gravity_vector(q)
-
-    def with_params(self, **changes) -> 'UnderwaterArm':
-        """A copy with some ArmParameters fields replaced (same waves)."""
-        return UnderwaterArm(replace(self.params, **changes), self.waves)
 
 
 def quantise(angle: float, counts_per_rev: int) -> float:

@@ -25,6 +25,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from uwmanip_control import ros_common
+from uwmanip_control.metrics import percentile
 from uwmanip_control.ros_common import ParamSpec, QOS
 from uwmanip_control.validation import distinct_names, in_range, ParameterError
 from uwmanip_driver import protocol as p
@@ -321,9 +322,9 @@ class SerialDriverNode(Node):
         if 'median' in lat:
             values['latency_median_ms'] = lat['median'] * 1e3
             values['latency_p99_ms'] = lat['p99'] * 1e3
-        recent = sorted(self._latency_recent)
+        recent = list(self._latency_recent)
         if len(recent) >= 100:
-            values['latency_p99_ms_recent'] = recent[int(0.99 * len(recent))] * 1e3
+            values['latency_p99_ms_recent'] = percentile(recent, 99.0) * 1e3
             values['latency_recent_frames'] = len(recent)
         values.update(self.counters)
         level, message = 'ok', 'streaming'
