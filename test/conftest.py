@@ -38,3 +38,12 @@ def next_domain_id() -> int:
 @pytest.fixture
 def domain_id() -> int:
     return next_domain_id()
+
+
+@pytest.fixture
+def harness(domain_id):
+    """A ros_harness.Harness in its own context and domain, closed after the test."""
+    from ros_harness import Harness
+    h = Harness(domain_id)
+    yield h
+    h.close()

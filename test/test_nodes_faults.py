@@ -14,19 +14,12 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from ros_harness import connect, DiagRecorder, FakeArm, Harness, set_params
+from ros_harness import connect, DiagRecorder, FakeArm, set_params
 from uwmanip_control.controller_node import ControllerNode
 from uwmanip_control.ros_common import QOS
 from uwmanip_control.trajectory_node import TrajectoryNode
 from uwmanip_driver.mock_arm import ServoMode
 from uwmanip_driver.mock_hardware_node import MockHardwareNode
-
-
-@pytest.fixture
-def harness(domain_id):
-    h = Harness(domain_id)
-    yield h
-    h.close()
 
 
 def test_feedback_loss_stops_commanding_and_resumes_without_a_kick(harness):

@@ -7,7 +7,7 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from ros_harness import connect, FakeArm, Harness, set_params
+from ros_harness import connect, FakeArm, set_params
 from uwmanip_control.controller_node import ControllerNode
 from uwmanip_control.sliding_mode import Law
 from uwmanip_control.trajectory_node import TrajectoryNode
@@ -15,13 +15,6 @@ from uwmanip_control.validation import ParameterError
 from uwmanip_driver.mock_hardware_node import MockHardwareNode
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
-
-
-@pytest.fixture
-def harness(domain_id):
-    h = Harness(domain_id)
-    yield h
-    h.close()
 
 
 def test_valid_gains_are_applied_and_change_the_torque(harness):

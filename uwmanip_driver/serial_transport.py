@@ -82,14 +82,23 @@ class SerialTransport:
             self._on_state(True, f'opened {self.port} at {self.baud} bit/s')
         return True
 
-    def _lost(self, err: Exception) -> None:
+    def _detach(self, flush: bool) -> bool:
+        """Take the port out of use and close it; False if none was open.  A port whose
+        device is gone may fail to flush or close: that is not an error here."""
         with self._lock:
             ser, self._serial = self._serial, None
-        if ser is not None:
-            try:
-                ser.close()
-            except (serial.SerialException, OSError):
-                pass
+        if ser is None:
+            return False
+        try:
+            if flush:
+                ser.flush()
+            ser.close()
+        except (serial.SerialException, OSError):
+            pass
+        return True
+
+    def _lost(self, err: Exception) -> None:
+        if self._detach(flush=False):
             self.failures += 1
             self.last_error = str(err)
             if self._on_state:
@@ -131,14 +140,8 @@ class SerialTransport:
         return True
 
     def close(self) -> None:
-        with self._lock:
-            ser, self._serial = self._serial, None
-        if ser is not None:
-            try:
-                ser.flush()
-            except (serial.SerialException, OSError):
-                pass
-            ser.close()
+        """Send what is queued, then close (for shutdown)."""
+        self._detach(flush=True)
 
     def wait_open(self, stop: threading.Event, timeout: float) -> bool:
         """Keep trying (with backoff) until open, stopped, or ``timeout`` [s] passes."""
