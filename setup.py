@@ -18,7 +18,7 @@ TEST = DEMO + ['pytest', 'hypothesis', 'wheel', 'flake8', 'flake8-quotes',
                'flake8-blind-except']
 
 NODES = {
-    'mock_hardware': 'uwmanip_driver.mock_hardware_node',
+    'mock_hardware': 'uwmanip_driver.mock.mock_hardware_node',
     'serial_driver': 'uwmanip_driver.serial_driver_node',
     'controller': 'uwmanip_control.controller_node',
     'trajectory': 'uwmanip_control.trajectory_node',
@@ -42,9 +42,9 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [f'{name} = {module}:main' for name, module in NODES.items()] + [
-            'uwmanip-sim = uwmanip_control.sim:main',
-            'uwmanip-bench = uwmanip_control.bench:main',
-            'uwmanip-demo = uwmanip_control.demo:main',
+            'uwmanip-sim = uwmanip_control.study.sim:main',
+            'uwmanip-bench = uwmanip_control.study.bench:main',
+            'uwmanip-demo = uwmanip_control.study.demo:main',
         ],
     },
 )

@@ -11,7 +11,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from uwmanip_control.ros_common import QOS, REFERENCE_QOS
+from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 
 
 class Harness:

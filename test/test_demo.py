@@ -5,7 +5,7 @@ import os
 
 import pytest
 
-from uwmanip_control import demo
+from uwmanip_control.study import demo
 
 
 def test_demo_runs_records_a_bag_and_reports(tmp_path, capsys, domain_id, monkeypatch):
@@ -19,7 +19,7 @@ def test_demo_runs_records_a_bag_and_reports(tmp_path, capsys, domain_id, monkey
     assert os.path.getsize(tmp_path / 'closed_loop.png') > 20000
     # The bag is a rosbag2 that `ros2 bag` (here: the rosbags reader) can open.
     from rosbags.highlevel import AnyReader
-    from rosbags.typesys import get_typestore, Stores
+    from rosbags.typesys import Stores, get_typestore
     with AnyReader([tmp_path / 'bag_tde_nrlsmc'],
                    default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         topics = {c.topic: c.msgcount for c in reader.connections}

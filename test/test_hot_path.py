@@ -4,7 +4,8 @@ import rclpy
 from std_msgs.msg import Float64MultiArray
 
 from ros_harness import Harness
-from uwmanip_control.ros_common import HotPath, QOS
+from uwmanip_control.ros.hot_path import HotPath
+from uwmanip_control.ros.qos import QOS
 
 
 def test_hot_path_delivers_and_a_failing_callback_shuts_the_context_down(domain_id):

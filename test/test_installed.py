@@ -12,7 +12,7 @@ import pytest
 from sensor_msgs.msg import JointState
 
 from ros_harness import Harness
-from uwmanip_control.ros_common import QOS
+from uwmanip_control.ros.qos import QOS
 
 REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
 EXECUTABLES = ('mock_hardware', 'controller', 'trajectory', 'serial_driver', 'uwmanip-sim')
@@ -115,7 +115,7 @@ def test_pip_install_gives_the_packages_and_the_scripts(tmp_path):
     for name in ('uwmanip-sim', 'controller', 'mock_hardware', 'serial_driver'):
         assert (target / 'bin' / name).exists(), name
     env = dict(os.environ, PYTHONPATH=str(target))
-    out = subprocess.run([sys.executable, '-m', 'uwmanip_control.sim', 'compare',
+    out = subprocess.run([sys.executable, '-m', 'uwmanip_control.study.sim', 'compare',
                           '--scenario', 'setpoint', '--duration', '0.2', '--json', '--jobs',
                           '1'], capture_output=True, text=True, env=env, timeout=120,
                          cwd=str(tmp_path))

@@ -4,9 +4,10 @@ import os
 
 import pytest
 
-from uwmanip_control import sim, stability
-from uwmanip_control.config_file import controller_config_from_yaml
-from uwmanip_control.sliding_mode import ControllerConfig, Law
+from uwmanip_control.core import stability
+from uwmanip_control.core.params_file import controller_config_from_yaml
+from uwmanip_control.core.sliding_mode import ControllerConfig, Law
+from uwmanip_control.study import sim
 
 LINK_YAML = os.path.join(os.path.dirname(__file__), '..', 'config', 'serial_link.yaml')
 

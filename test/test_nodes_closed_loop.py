@@ -9,11 +9,11 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from ros_harness import Harness
-from uwmanip_control import sim
 from uwmanip_control.controller_node import ControllerNode
-from uwmanip_control.sliding_mode import Law
+from uwmanip_control.core.sliding_mode import Law
+from uwmanip_control.study import sim
 from uwmanip_control.trajectory_node import TrajectoryNode
-from uwmanip_driver.mock_hardware_node import MockHardwareNode
+from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
 
 DURATION = 6.0
 # The ROS loop differs from the study only by the 100 Hz reference (extrapolated by the

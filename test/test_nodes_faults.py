@@ -16,10 +16,10 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ros_harness import connect, DiagRecorder, FakeArm, set_params
 from uwmanip_control.controller_node import ControllerNode
-from uwmanip_control.ros_common import QOS
+from uwmanip_control.ros.qos import QOS
 from uwmanip_control.trajectory_node import TrajectoryNode
-from uwmanip_driver.mock_arm import ServoMode
-from uwmanip_driver.mock_hardware_node import MockHardwareNode
+from uwmanip_driver.mock.mock_arm import ServoMode
+from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
 
 
 def test_feedback_loss_stops_commanding_and_resumes_without_a_kick(harness):

@@ -9,10 +9,10 @@ from rclpy.parameter_client import AsyncParameterClient
 
 from ros_harness import connect, FakeArm, set_params
 from uwmanip_control.controller_node import ControllerNode
-from uwmanip_control.sliding_mode import Law
+from uwmanip_control.core.sliding_mode import Law
+from uwmanip_control.core.validation import ParameterError
 from uwmanip_control.trajectory_node import TrajectoryNode
-from uwmanip_control.validation import ParameterError
-from uwmanip_driver.mock_hardware_node import MockHardwareNode
+from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
 

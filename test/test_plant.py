@@ -6,8 +6,8 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from uwmanip_driver.plant import ArmParameters, quantise, Uncertainty, UnderwaterArm
-from uwmanip_driver.waves import jonswap, pierson_moskowitz, WaveField, WaveParameters
+from uwmanip_driver.mock.plant import ArmParameters, quantise, Uncertainty, UnderwaterArm
+from uwmanip_driver.mock.waves import jonswap, pierson_moskowitz, WaveField, WaveParameters
 
 angles = st.floats(-math.pi, math.pi)
 rates = st.floats(-6.0, 6.0)

@@ -5,8 +5,8 @@ import math
 from hypothesis import given, settings, strategies as st
 import pytest
 
-from uwmanip_driver import protocol as p
-from uwmanip_driver.protocol import FrameType as T
+from uwmanip_driver.link import protocol as p
+from uwmanip_driver.link.protocol import FrameType as T
 
 
 def state_frame(seq=1, q=(0.5, -1.2), v=(0.3, -6.0)):

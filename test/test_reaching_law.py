@@ -5,7 +5,7 @@ import math
 from hypothesis import given, strategies as st
 import pytest
 
-from uwmanip_control import reaching_law as rl
+from uwmanip_control.core import reaching_law as rl
 
 finite = st.floats(-1e3, 1e3, allow_nan=False)
 alphas = st.floats(0.05, 3.0)

@@ -5,7 +5,8 @@ import os
 import pytest
 
 from uwmanip_control import controller_node, trajectory_node
-from uwmanip_driver import mock_hardware_node, serial_driver_node
+from uwmanip_driver import serial_driver_node
+from uwmanip_driver.mock import mock_hardware_node
 
 ROOT = os.path.join(os.path.dirname(__file__), '..')
 README = open(os.path.join(ROOT, 'README.md')).read()

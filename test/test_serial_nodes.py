@@ -12,13 +12,13 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from ros_harness import DiagRecorder, Harness
-from uwmanip_control.config_file import controller_values
 from uwmanip_control.controller_node import ControllerNode
-from uwmanip_control.ros_common import QOS
+from uwmanip_control.core.params_file import controller_values
+from uwmanip_control.ros.qos import QOS
 from uwmanip_control.trajectory_node import TrajectoryNode
-from uwmanip_driver import protocol as p
-from uwmanip_driver.mock_arm import ServoMode
-from uwmanip_driver.mock_hardware_node import MockHardwareNode
+from uwmanip_driver.link import protocol as p
+from uwmanip_driver.mock.mock_arm import ServoMode
+from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
 from uwmanip_driver.serial_driver_node import SerialDriverNode
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')

@@ -6,10 +6,10 @@ import time
 import pytest
 import serial
 
-from uwmanip_driver import protocol as p
-from uwmanip_driver.firmware import applied_torque, ServoFirmware
-from uwmanip_driver.mock_arm import MockArm, MockSettings, ServoMode
-from uwmanip_driver.serial_transport import Backoff, SerialTransport
+from uwmanip_driver.link import protocol as p
+from uwmanip_driver.link.serial_transport import Backoff, SerialTransport
+from uwmanip_driver.mock.firmware import applied_torque, ServoFirmware
+from uwmanip_driver.mock.mock_arm import MockArm, MockSettings, ServoMode
 
 
 def test_backoff_doubles_up_to_the_cap_and_resets():

@@ -5,11 +5,11 @@ import math
 from hypothesis import given, settings, strategies as st
 import pytest
 
-from uwmanip_control import reaching_law as rl
-from uwmanip_control.sliding_mode import (ControllerConfig, Law, SampleRejected,
-                                          SlidingModeController)
-from uwmanip_control.tde import TimeDelayEstimator
-from uwmanip_control.validation import ParameterError
+from uwmanip_control.core import reaching_law as rl
+from uwmanip_control.core.sliding_mode import (ControllerConfig, Law, SampleRejected,
+                                               SlidingModeController)
+from uwmanip_control.core.tde import TimeDelayEstimator
+from uwmanip_control.core.validation import ParameterError
 
 
 class DoubleIntegrator:

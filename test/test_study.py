@@ -6,8 +6,8 @@ import os
 
 import pytest
 
-from uwmanip_control import sim
-from uwmanip_control.sliding_mode import Law
+from uwmanip_control.core.sliding_mode import Law
+from uwmanip_control.study import sim
 
 
 @pytest.fixture(scope='module')

@@ -6,11 +6,11 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from uwmanip_control import metrics, stability
-from uwmanip_control.sliding_mode import ControllerConfig, Law
-from uwmanip_control.trajectory import (HoldProfile, QuinticMove, ReferenceGenerator,
-                                        setpoint_from, sine_from, SineProfile)
-from uwmanip_control.validation import ParameterError
+from uwmanip_control.core import metrics, stability
+from uwmanip_control.core.sliding_mode import ControllerConfig, Law
+from uwmanip_control.core.trajectory import (HoldProfile, QuinticMove, ReferenceGenerator,
+                                             setpoint_from, sine_from, SineProfile)
+from uwmanip_control.core.validation import ParameterError
 
 
 def test_sine_default_is_equation_21():

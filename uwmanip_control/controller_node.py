@@ -29,11 +29,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from uwmanip_control import ros_common, stability
-from uwmanip_control.ros_common import ParamSpec, QOS, REFERENCE_QOS
-from uwmanip_control.sliding_mode import (ControllerConfig, Law, SampleRejected,
-                                          SlidingModeController)
-from uwmanip_control.validation import distinct_names, in_range, ParameterError
+from uwmanip_control.core import stability
+from uwmanip_control.core.sliding_mode import (ControllerConfig, Law, SampleRejected,
+                                               SlidingModeController)
+from uwmanip_control.core.validation import distinct_names, in_range, ParameterError
+from uwmanip_control.ros import diagnostics, hot_path, parameters, process
+from uwmanip_control.ros.parameters import ParamSpec
+from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 
 GAINS = ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'torque_limits')
 
@@ -127,10 +129,10 @@ class ControllerNode(Node):
 
     def __init__(self, node_name: str = 'controller', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
-        ros_common.declare(self, SPECS)
-        self.settings = Settings(ros_common.current_values(self, NAMES))
+        parameters.declare(self, SPECS)
+        self.settings = Settings(parameters.current_values(self, NAMES))
         self.core = SlidingModeController(self.settings.config)
-        self.rejects = ros_common.RejectCounter(self)
+        self.rejects = diagnostics.RejectCounter(self)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._ref: Optional[Reference] = None
         self._ref_timed_out = False
@@ -142,8 +144,8 @@ class ControllerNode(Node):
         self._ref_map: Dict[Tuple[str, ...], Optional[List[int]]] = {}
         self.counters = {'feedback_timeouts': 0, 'reference_timeouts': 0, 'saturated': 0,
                          'commands': 0, 'restarts': 0}
-        self._stats = ros_common.WindowStats()
-        self._dts = ros_common.WindowStats()
+        self._stats = diagnostics.WindowStats()
+        self._dts = diagnostics.WindowStats()
         self._last_stamp: Optional[float] = None
         self.cmd_pub = self.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
         self._pub_ref = self.create_publisher(JointTrajectory, '~/reference', QOS)
@@ -154,10 +156,10 @@ class ControllerNode(Node):
         self._pub_tau = self.create_publisher(JointState, '~/torque_applied', QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self._study_joints: List[str] = []
-        # joint_states is served by its own thread (ros_common.HotPath); ``_core_lock``
+        # joint_states is served by its own thread (hot_path.HotPath); ``_core_lock``
         # serialises it with parameter changes and the watchdog.
         self._core_lock = threading.Lock()
-        self._hot = ros_common.HotPath(
+        self._hot = hot_path.HotPath(
             self, [(JointState, 'joint_states', self._on_joint_state, QOS, False)])
         # Two subscriptions on `reference`: the latched one gets a latched publisher's current
         # point at start-up, the volatile one hears every publisher (a volatile publisher
@@ -168,7 +170,7 @@ class ControllerNode(Node):
         self._watchdog = self.create_timer(self._watchdog_period(), self._check_feedback,
                                            clock=self._steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
-        ros_common.install_parameter_handlers(self, NAMES, Settings, self._apply)
+        parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
         self.get_logger().info(
             f'{self.settings.config.law.value} on {self.settings.joints}, '
             f'feedback_timeout {self.settings.feedback_timeout} s')
@@ -440,12 +442,12 @@ class ControllerNode(Node):
             level, message = 'warn', 'waiting for joint_states'
         elif self._ref_timed_out:
             level, message = 'warn', 'reference timed out: holding the last point'
-        ros_common.publish_status(self, self.diag_pub, 'controller', 'uwmanip', level,
-                                  message, values)
+        diagnostics.publish_status(self, self.diag_pub, 'controller', 'uwmanip', level,
+                                   message, values)
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    return ros_common.run(ControllerNode, args)
+    return process.run(ControllerNode, args)
 
 
 if __name__ == '__main__':

@@ -16,11 +16,12 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from uwmanip_control import ros_common
-from uwmanip_control.ros_common import ParamSpec, QOS, REFERENCE_QOS
-from uwmanip_control.trajectory import (HoldProfile, ProfileKind, ReferenceGenerator,
-                                        setpoint_from, sine_from)
-from uwmanip_control.validation import distinct_names, in_range
+from uwmanip_control.core.trajectory import (HoldProfile, ProfileKind, ReferenceGenerator,
+                                             setpoint_from, sine_from)
+from uwmanip_control.core.validation import distinct_names, in_range
+from uwmanip_control.ros import diagnostics, parameters, process
+from uwmanip_control.ros.parameters import ParamSpec
+from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 
 SPECS = [
     ParamSpec('joints', ['joint1', 'joint2'], 'joint names of the reference'),
@@ -59,8 +60,8 @@ class Settings:
 class TrajectoryNode(Node):
     def __init__(self, node_name: str = 'trajectory', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
-        ros_common.declare(self, SPECS)
-        self.settings = Settings(ros_common.current_values(self, NAMES))
+        parameters.declare(self, SPECS)
+        self.settings = Settings(parameters.current_values(self, NAMES))
         self._t0: Optional[float] = None if self.settings.start_time < 0.0 \
             else self.settings.start_time
         self.generator: Optional[ReferenceGenerator] = None
@@ -71,7 +72,7 @@ class TrajectoryNode(Node):
         self._last_count = 0
         self.create_timer(1.0, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
-        ros_common.install_parameter_handlers(self, NAMES, Settings, self._apply)
+        parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
         self._tick()  # t = 0 goes out at once (latched), not one period late
 
     def profile_time(self) -> float:
@@ -122,14 +123,14 @@ class TrajectoryNode(Node):
     def _publish_diagnostics(self) -> None:
         rate = float(self._published - self._last_count)
         self._last_count = self._published
-        ros_common.publish_status(self, self.diag_pub, 'trajectory', 'uwmanip', 'ok',
-                                  f'profile {self.settings.kind.value}',
-                                  {'profile': self.settings.kind.value, 'publish_rate_hz': rate,
-                                   'published': self._published})
+        diagnostics.publish_status(self, self.diag_pub, 'trajectory', 'uwmanip', 'ok',
+                                   f'profile {self.settings.kind.value}',
+                                   {'profile': self.settings.kind.value, 'publish_rate_hz': rate,
+                                    'published': self._published})
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    return ros_common.run(TrajectoryNode, args)
+    return process.run(TrajectoryNode, args)
 
 
 if __name__ == '__main__':

@@ -24,13 +24,14 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
-from uwmanip_control import ros_common
-from uwmanip_control.metrics import percentile
-from uwmanip_control.ros_common import ParamSpec, QOS
-from uwmanip_control.validation import distinct_names, in_range, ParameterError
-from uwmanip_driver import protocol as p
-from uwmanip_driver.firmware import applied_torque
-from uwmanip_driver.serial_transport import Backoff, SerialTransport
+from uwmanip_control.core.metrics import percentile
+from uwmanip_control.core.validation import distinct_names, in_range, ParameterError
+from uwmanip_control.ros import diagnostics, hot_path, parameters, process, realtime
+from uwmanip_control.ros.parameters import ParamSpec
+from uwmanip_control.ros.qos import QOS
+from uwmanip_driver.link import protocol as p
+from uwmanip_driver.link.serial_transport import Backoff, SerialTransport
+from uwmanip_driver.mock.firmware import applied_torque
 
 SPECS = [
     ParamSpec('port', '/dev/ttyUSB0', 'serial device; prefer a stable /dev/serial/by-id/ path',
@@ -89,10 +90,10 @@ class Settings:
 class SerialDriverNode(Node):
     def __init__(self, node_name: str = 'serial_driver', **kwargs) -> None:
         super().__init__(node_name, **kwargs)
-        ros_common.declare(self, SPECS)
-        self.settings = Settings(ros_common.current_values(self, NAMES))
+        parameters.declare(self, SPECS)
+        self.settings = Settings(parameters.current_values(self, NAMES))
         s = self.settings
-        self.rejects = ros_common.RejectCounter(self)
+        self.rejects = diagnostics.RejectCounter(self)
         self.decoder = p.StreamDecoder(accept=p.SERVO_TO_HOST)
         self.transport = SerialTransport(s.port, s.baud, backoff=s.backoff,
                                          on_state=self._on_link)
@@ -108,13 +109,13 @@ class SerialDriverNode(Node):
         self.version: Optional[p.Version] = None
         self.counters = {'state_frames': 0, 'commands_sent': 0, 'commands_clamped': 0,
                          'holds_sent': 0, 'state_timeouts': 0, 'faults_seen': 0}
-        self._latency = ros_common.WindowStats()
+        self._latency = diagnostics.WindowStats()
         self._latency_recent: deque = deque(maxlen=LATENCY_HISTORY)
         self._state_timed_out = False
         self._stop = threading.Event()
         self.js_pub = self.create_publisher(JointState, 'joint_states', QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
-        self._hot = ros_common.HotPath(
+        self._hot = hot_path.HotPath(
             self, [(Float64MultiArray, 'effort_controller/commands', self._on_command, QOS,
                     False)])
         self.create_subscription(Float64, 'gripper/command', self._on_gripper, QOS)
@@ -124,7 +125,7 @@ class SerialDriverNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.02, self._watchdog, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
-        ros_common.install_parameter_handlers(self, NAMES, Settings, self._apply)
+        parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
         # The reader thread must get the GIL back within a fraction of a millisecond when a
         # frame completes, not after Python's default 5 ms switch interval.
         sys.setswitchinterval(READER_SWITCH_INTERVAL)
@@ -155,7 +156,7 @@ class SerialDriverNode(Node):
         self._send(p.FrameType.ENABLE, p.Enable(0b111 if self._enabled else 0))
 
     def _read_loop(self) -> None:
-        ros_common.raise_thread_priority(self, self.settings.rt_priority, 'the serial reader')
+        realtime.raise_thread_priority(self, self.settings.rt_priority, 'the serial reader')
         t = self.transport
         while not self._stop.is_set():
             if not t.connected:
@@ -344,12 +345,12 @@ class SerialDriverNode(Node):
             level, message = 'error', f'link down: {t.last_error}'
         elif self._state_timed_out:
             level, message = 'error', 'no STATE frames'
-        ros_common.publish_status(self, self.diag_pub, 'servo link', 'uwmanip-rs232', level,
-                                  message, values)
+        diagnostics.publish_status(self, self.diag_pub, 'servo link', 'uwmanip-rs232', level,
+                                   message, values)
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    return ros_common.run(SerialDriverNode, args)
+    return process.run(SerialDriverNode, args)
 
 
 if __name__ == '__main__':

@@ -19,7 +19,7 @@ import sys
 import time
 from typing import Dict, List, Optional
 
-from uwmanip_control.metrics import percentile
+from uwmanip_control.core.metrics import percentile
 
 ROUND_TRIPS = 6000
 
@@ -35,7 +35,7 @@ def echo_main() -> int:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from uwmanip_control.ros_common import QOS
+    from uwmanip_control.ros.qos import QOS
     rclpy.init()
     node = rclpy.create_node('bench_echo')
     pub = node.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
@@ -62,7 +62,7 @@ class _Client:
         from std_msgs.msg import Float64MultiArray
         from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-        from uwmanip_control.ros_common import QOS, REFERENCE_QOS
+        from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
         self.rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
@@ -152,7 +152,7 @@ def _stop(procs: List[subprocess.Popen]) -> None:
 
 
 def _exe(name: str) -> str:
-    from uwmanip_control.demo import executable
+    from uwmanip_control.study.demo import executable
     return executable(name)
 
 
@@ -177,7 +177,7 @@ def measure_round_trips(peer: List[str]) -> Dict[str, float]:
                 windows.append(vals)
     from diagnostic_msgs.msg import DiagnosticArray
 
-    from uwmanip_control.ros_common import QOS
+    from uwmanip_control.ros.qos import QOS
     client.node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, QOS)
     try:
         client.wait_for_peer()
@@ -222,7 +222,7 @@ def measure_pair(mock_args: List[str], seconds: float) -> Dict[str, float]:
 
 
 def run() -> Dict:
-    floor = measure_round_trips([sys.executable, '-m', 'uwmanip_control.ros_bench', 'echo'])
+    floor = measure_round_trips([sys.executable, '-m', 'uwmanip_control.study.ros_bench', 'echo'])
     ctrl = measure_round_trips([_exe('controller')])
     lockstep = measure_pair(['-p', 'mode:=lockstep'], 10.0)
     realtime = measure_pair(['-p', 'mode:=realtime'], 10.0)

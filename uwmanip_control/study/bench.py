@@ -17,10 +17,10 @@ import sys
 import time
 from typing import Dict, List, Optional, Sequence
 
-from uwmanip_control.metrics import percentile
-from uwmanip_control.sim import simulate, tracking_scenario
-from uwmanip_control.sliding_mode import ControllerConfig, Law, SlidingModeController
-from uwmanip_control.trajectory import SineProfile
+from uwmanip_control.core.metrics import percentile
+from uwmanip_control.core.sliding_mode import ControllerConfig, Law, SlidingModeController
+from uwmanip_control.core.trajectory import SineProfile
+from uwmanip_control.study.sim import simulate, tracking_scenario
 
 
 def control_step_us(law: Law, steps: int = 20000) -> Dict[str, float]:
@@ -69,10 +69,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.suite in ('core', 'all'):
         result.update(core_suite())
     if args.suite in ('ros', 'all'):
-        from uwmanip_control import ros_bench
+        from uwmanip_control.study import ros_bench
         result['ros'] = ros_bench.run()
     if args.suite in ('link', 'all'):
-        from uwmanip_driver import link_bench
+        from uwmanip_control.study import link_bench
         result['link'] = link_bench.run()
     if args.json:
         print(json.dumps(result))

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import math
 from typing import Optional, Sequence, Tuple
 
-from uwmanip_driver.waves import GRAVITY, WaveField
+from uwmanip_driver.mock.waves import GRAVITY, WaveField
 
 State = Tuple[float, float, float, float]  # (q1, q2, qd1, qd2) [rad, rad, rad/s, rad/s]
 

@@ -30,14 +30,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from uwmanip_control import ros_common
-from uwmanip_control.ros_common import ParamSpec, QOS
-from uwmanip_control.validation import distinct_names, in_range, ParameterError
-from uwmanip_driver.firmware_host import FirmwareHost, LinkFaults
-from uwmanip_driver.mock_arm import MockArm, MockSettings, ServoMode, wave_parameters
-from uwmanip_driver.periodic import run_periodic
-from uwmanip_driver.plant import Uncertainty
-from uwmanip_driver.servo_hold import HoldGains
+from uwmanip_control.core.validation import distinct_names, in_range, ParameterError
+from uwmanip_control.ros import diagnostics, hot_path, parameters, process, realtime
+from uwmanip_control.ros.parameters import ParamSpec
+from uwmanip_control.ros.qos import QOS
+from uwmanip_driver.mock.mock_arm import MockArm, MockSettings, ServoMode, wave_parameters
+from uwmanip_driver.mock.periodic import run_periodic
+from uwmanip_driver.mock.plant import Uncertainty
+from uwmanip_driver.mock.pty_link import FirmwareHost, LinkFaults
+from uwmanip_driver.mock.servo_hold import HoldGains
 
 MODES = ('realtime', 'lockstep')
 REALTIME_SWITCH_INTERVAL = 0.0001  # [s]
@@ -141,13 +142,13 @@ class MockHardwareNode(Node):
     def __init__(self, node_name: str = 'mock_hardware', extra_specs=(), **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         self._specs = list(SPECS) + list(extra_specs)
-        ros_common.declare(self, self._specs)
-        self.settings = Settings(ros_common.current_values(self, NAMES))
+        parameters.declare(self, self._specs)
+        self.settings = Settings(parameters.current_values(self, NAMES))
         self.dt = 1.0 / self.settings.rate_hz
         self.arm = MockArm(self.settings.arm, self.dt)
         self.lock = threading.Lock()
         self._advance_lock = threading.RLock()
-        self.rejects = ros_common.RejectCounter(self)
+        self.rejects = diagnostics.RejectCounter(self)
         self.sim_time = 0.0
         self.steps = 0
         self.late = 0
@@ -157,11 +158,11 @@ class MockHardwareNode(Node):
         self._last_step_wall = time.monotonic()
         self._steps_at_diag = 0
         self._firmware = None
-        self._hot: Optional[ros_common.HotPath] = None
+        self._hot: Optional[hot_path.HotPath] = None
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_service(Trigger, '~/reset', self._on_reset)
-        ros_common.install_parameter_handlers(self, NAMES, Settings, self._apply)
+        parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
         if self.settings.serial_port:
             self._firmware = FirmwareHost(self, self.settings.serial_port, self.settings.baud)
             self._firmware.faults = self.settings.faults
@@ -170,7 +171,7 @@ class MockHardwareNode(Node):
             self.js_pub = self.create_publisher(JointState, 'joint_states', QOS)
             if self.settings.mode == 'lockstep':
                 self.clock_pub = self.create_publisher(ClockMsg, '/clock', QOS)
-                self._hot = ros_common.HotPath(self, [(
+                self._hot = hot_path.HotPath(self, [(
                     Float64MultiArray, 'effort_controller/commands', self._on_command, QOS,
                     False)])
                 self.create_timer(min(0.01, self.settings.lockstep_timeout / 2.0),
@@ -180,7 +181,7 @@ class MockHardwareNode(Node):
                 # traffic never makes it wait for an executor.  The executor thread must
                 # also hand over the GIL within a fraction of a period, not after Python's
                 # default 5 ms switch interval.
-                self._hot = ros_common.HotPath(self, [(
+                self._hot = hot_path.HotPath(self, [(
                     Float64MultiArray, 'effort_controller/commands', self._on_command, QOS,
                     False)], spin=False)
                 sys.setswitchinterval(REALTIME_SWITCH_INTERVAL)
@@ -276,7 +277,7 @@ class MockHardwareNode(Node):
             self._advance()
 
     def _realtime_loop(self) -> None:
-        ros_common.raise_thread_priority(self, self.settings.rt_priority, 'the 1 kHz loop')
+        realtime.raise_thread_priority(self, self.settings.rt_priority, 'the 1 kHz loop')
         run_periodic(self.dt, self._stopping, self._realtime_tick)
 
     def _realtime_tick(self, now: float, late: bool) -> None:
@@ -327,12 +328,12 @@ class MockHardwareNode(Node):
             level, message = 'warn', 'servos disabled'
         elif arm.mode is ServoMode.FAULT:
             level, message = 'error', 'servo fault'
-        ros_common.publish_status(self, self.diag_pub, 'mock arm', 'uwmanip-mock', level,
-                                  message, values)
+        diagnostics.publish_status(self, self.diag_pub, 'mock arm', 'uwmanip-mock', level,
+                                   message, values)
 
 
 def main(args: Optional[List[str]] = None) -> int:
-    return ros_common.run(MockHardwareNode, args)
+    return process.run(MockHardwareNode, args)
 
 
 if __name__ == '__main__':

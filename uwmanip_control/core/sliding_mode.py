@@ -27,9 +27,9 @@ import enum
 import math
 from typing import List, Optional, Sequence, Tuple
 
-from uwmanip_control import reaching_law
-from uwmanip_control.tde import TimeDelayEstimator
-from uwmanip_control.validation import in_range, ParameterError, per_joint
+from uwmanip_control.core import reaching_law
+from uwmanip_control.core.tde import TimeDelayEstimator
+from uwmanip_control.core.validation import in_range, ParameterError, per_joint
 
 PEAK_TORQUE_NM = (28.0, 11.0)  # FHA-14C-100 shoulder, FHA-11C-100 elbow (datasheet peaks)
 

@@ -11,9 +11,9 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from uwmanip_driver.plant import ArmParameters, quantise, Uncertainty, UnderwaterArm
-from uwmanip_driver.servo_hold import HoldGains, PositionHold
-from uwmanip_driver.waves import Spectrum, WaveField, WaveParameters
+from uwmanip_driver.mock.plant import ArmParameters, quantise, Uncertainty, UnderwaterArm
+from uwmanip_driver.mock.servo_hold import HoldGains, PositionHold
+from uwmanip_driver.mock.waves import Spectrum, WaveField, WaveParameters
 
 
 class ServoMode(enum.IntEnum):

@@ -21,8 +21,9 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-from uwmanip_control import metrics, sim
-from uwmanip_control.sliding_mode import Law
+from uwmanip_control.core import metrics
+from uwmanip_control.core.sliding_mode import Law
+from uwmanip_control.study import sim
 
 TOPICS = {
     '/joint_states': 'sensor_msgs/msg/JointState',
@@ -66,10 +67,10 @@ class Recorder:
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from rclpy.serialization import deserialize_message
         from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.typesys import get_typestore, Stores
+        from rosbags.typesys import Stores, get_typestore
         from rosgraph_msgs.msg import Clock
 
-        from uwmanip_control.ros_common import HotPath
+        from uwmanip_control.ros.hot_path import HotPath
         self._deser = deserialize_message
         self._clock_type = Clock
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
@@ -108,7 +109,7 @@ def read_series(bag: str):
     from pathlib import Path
 
     from rosbags.highlevel import AnyReader
-    from rosbags.typesys import get_typestore, Stores
+    from rosbags.typesys import Stores, get_typestore
     wanted = ('/joint_states', '/controller/reference', '/controller/torque_applied')
     data: Dict[str, Dict[int, tuple]] = {w: {} for w in wanted}
     with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
@@ -157,7 +158,7 @@ def run_law(law: Law, duration: float, outdir: str, progress_every: float = 5.0)
 
     from uwmanip_control.controller_node import ControllerNode
     from uwmanip_control.trajectory_node import TrajectoryNode
-    from uwmanip_driver.mock_hardware_node import MockHardwareNode
+    from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
     bag = os.path.join(outdir, f'bag_{law.value}')
     if os.path.exists(bag):
         shutil.rmtree(bag)

@@ -17,8 +17,8 @@ import time
 import tty
 from typing import Dict
 
-from uwmanip_driver.firmware import ServoFirmware
-from uwmanip_driver.periodic import run_periodic
+from uwmanip_driver.mock.firmware import ServoFirmware
+from uwmanip_driver.mock.periodic import run_periodic
 
 
 @dataclass

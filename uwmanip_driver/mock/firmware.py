@@ -8,8 +8,8 @@ Time t [s] is always passed in.
 
 from typing import List, Optional
 
-from uwmanip_driver import protocol as p
-from uwmanip_driver.mock_arm import MockArm, ServoMode
+from uwmanip_driver.link import protocol as p
+from uwmanip_driver.mock.mock_arm import MockArm, ServoMode
 
 FIRMWARE_VERSION = (1, 0)
 GRIPPER_SPEED = 1.0  # [rad/s] worm-gear gripper travel speed

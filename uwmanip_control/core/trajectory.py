@@ -12,7 +12,7 @@ import enum
 import math
 from typing import List, Sequence, Tuple
 
-from uwmanip_control.validation import in_range, ParameterError, per_joint
+from uwmanip_control.core.validation import in_range, ParameterError, per_joint
 
 Point = Tuple[List[float], List[float], List[float]]  # positions, velocities, accelerations
 

@@ -14,7 +14,8 @@ import tempfile
 import time
 from typing import Dict
 
-from uwmanip_driver import protocol as p
+from uwmanip_control.core.params_file import config_path
+from uwmanip_driver.link import protocol as p
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -24,11 +25,10 @@ def _cpu_seconds(pid: int) -> float:
 
 
 def measure_driver(seconds: float = 10.0) -> Dict:
-    from uwmanip_control import ros_bench
-    from uwmanip_control.demo import executable
+    from uwmanip_control.study import ros_bench
+    from uwmanip_control.study.demo import executable
     path = os.path.join(tempfile.mkdtemp(prefix='uwmanip_link_'), 'uwarm')
-    share = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                         'config', 'serial_link.yaml')
+    share = config_path('serial_link.yaml')
     procs = [ros_bench._spawn([executable('mock_hardware'), '--ros-args', '-p',
                                f'serial_port:={path}', '-p', 'baud:=9600'])]
     client = ros_bench._Client()
@@ -76,12 +76,10 @@ def measure_driver(seconds: float = 10.0) -> Dict:
 
 
 def tracking_against_rate() -> Dict:
-    from uwmanip_control import sim
-    from uwmanip_control.config_file import controller_config_from_yaml
-    from uwmanip_control.sliding_mode import ControllerConfig, Law
-    link_cfg = controller_config_from_yaml(os.path.join(
-        os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config',
-        'serial_link.yaml'))
+    from uwmanip_control.core.params_file import controller_config_from_yaml
+    from uwmanip_control.core.sliding_mode import ControllerConfig, Law
+    from uwmanip_control.study import sim
+    link_cfg = controller_config_from_yaml(config_path('serial_link.yaml'))
     cases = {'1 kHz': {}, '115200 bps': sim.link_timing(115200),
              '9600 bps': sim.link_timing(9600)}
     gains = {'table3': ControllerConfig(), 'serial_link': link_cfg}

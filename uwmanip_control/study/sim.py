@@ -20,11 +20,11 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-from uwmanip_control import metrics, stability
-from uwmanip_control.sliding_mode import ControllerConfig, Law, SlidingModeController
-from uwmanip_control.trajectory import HoldProfile, SineProfile
-from uwmanip_driver.plant import ArmParameters, quantise, Uncertainty, UnderwaterArm
-from uwmanip_driver.waves import WaveField, WaveParameters
+from uwmanip_control.core import metrics, stability
+from uwmanip_control.core.sliding_mode import ControllerConfig, Law, SlidingModeController
+from uwmanip_control.core.trajectory import HoldProfile, SineProfile
+from uwmanip_driver.mock.plant import ArmParameters, quantise, Uncertainty, UnderwaterArm
+from uwmanip_driver.mock.waves import WaveField, WaveParameters
 
 JOINT_NAMES = ['joint1', 'joint2']
 
@@ -328,7 +328,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.command == 'check':
         cfg = ControllerConfig()
         if args.config:
-            from uwmanip_control.config_file import controller_config_from_yaml
+            from uwmanip_control.core.params_file import \
+                controller_config_from_yaml
             cfg = controller_config_from_yaml(args.config)
         findings = stability.check(cfg, args.dt, stability.ARM_INERTIA_BOUNDS, args.latency)
         for f in findings:
@@ -347,7 +348,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.control_period:
         extra['control_period'] = args.control_period
     if args.config:
-        from uwmanip_control.config_file import controller_config_from_yaml
+        from uwmanip_control.core.params_file import \
+            controller_config_from_yaml
         base = controller_config_from_yaml(args.config)
         laws = laws or [base.law]
         if len(laws) != 1:

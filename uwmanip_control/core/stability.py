@@ -21,7 +21,7 @@ as decoupled with an effective inertia M_i somewhere in ``inertia_bounds``:
    about 2 Mbar epsilon / rho; reported for information.
 
 The inertia bounds are operator knowledge of the arm, not a model: the defaults are the
-paper's arm in water (added mass included), +-10 % (see ``uwmanip_driver/plant.py``).
+paper's arm in water (added mass included), +-10 % (see ``uwmanip_driver/mock/plant.py``).
 """
 
 from dataclasses import dataclass
@@ -31,8 +31,8 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from uwmanip_control import reaching_law
-from uwmanip_control.sliding_mode import ControllerConfig
+from uwmanip_control.core import reaching_law
+from uwmanip_control.core.sliding_mode import ControllerConfig
 
 # Effective joint inertia range [kg m^2] of the paper's arm in water, +-10 %:
 # M11 spans 0.82-2.27 over q2, M22 = 0.194 (plant.py), widened by the Section 4.3 uncertainty.

@@ -1,0 +1,13 @@
+"""The QoS profiles of every uwmanip topic (one place, quoted by the README)."""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+# Every topic of the project: reliable, volatile, keep last 100 (100 ms at 1 kHz).
+QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                 history=HistoryPolicy.KEEP_LAST)
+# The reference is latched (transient local, last 1): a controller that starts late, or
+# restarts, gets the current reference point at once.  History lives in the publisher, so a
+# dead trajectory node leaves nothing stale behind.
+REFERENCE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                           history=HistoryPolicy.KEEP_LAST,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
