@@ -20,7 +20,8 @@
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-cobs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -15,7 +15,7 @@ ROS_FROM_PYPI = [
 DEMO = ['rosbags']  # uwmanip-demo writes rosbag2 files without the ros2 CLI
 TEST = DEMO + ['pytest', 'hypothesis', 'wheel', 'flake8', 'flake8-quotes',
                'flake8-import-order', 'flake8-builtins', 'flake8-comprehensions',
-               'flake8-blind-except']
+               'flake8-blind-except', 'pydocstyle']
 
 NODES = {
     'mock_hardware': 'uwmanip_driver.mock.mock_hardware_node',

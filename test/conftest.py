@@ -31,7 +31,7 @@ _IDS = itertools.count(1)
 
 
 def next_domain_id() -> int:
-    """A domain ID for one test, distinct from the run's own and from other tests'."""
+    """Return a domain ID for one test, distinct from the run's own and from other tests'."""
     return (_BASE + next(_IDS)) % 102
 
 
@@ -42,7 +42,7 @@ def domain_id() -> int:
 
 @pytest.fixture
 def harness(domain_id):
-    """A ros_harness.Harness in its own context and domain, closed after the test."""
+    """Yield a ros_harness.Harness in its own context and domain, closed after the test."""
     from ros_harness import Harness
     h = Harness(domain_id)
     yield h

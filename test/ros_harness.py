@@ -1,5 +1,6 @@
 """In-process ROS 2 test harness: one rclpy.Context per test, bounded spinning, teardown."""
 
+import sys
 import time
 from typing import Callable, Dict, List, Optional
 
@@ -11,6 +12,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from uwmanip_control.ros import process
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 
 
@@ -18,6 +20,10 @@ class Harness:
     """Nodes in one context and domain, spun by one executor with deadlines."""
 
     def __init__(self, domain_id: int) -> None:
+        # The harness is the process of the nodes it composes: it sets the GIL switch
+        # interval as process.run() does for the hot nodes, and restores it at close.
+        self._switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(process.HOT_SWITCH_INTERVAL)
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.domain_id = domain_id
@@ -72,6 +78,7 @@ class Harness:
             n.destroy_node()
         self.executor.shutdown()
         rclpy.try_shutdown(context=self.context)
+        sys.setswitchinterval(self._switch_interval)
 
 
 def set_params(h, client, params):
@@ -136,7 +143,7 @@ class DiagRecorder:
             self.last[st.name] = st
 
     def find(self, suffix):
-        """The latest status whose name ends with ``suffix``, or None."""
+        """Return the latest status whose name ends with ``suffix``, or None."""
         for name, st in self.last.items():
             if name.endswith(suffix):
                 return st

@@ -24,11 +24,11 @@ def test_hot_path_delivers_and_a_failing_callback_shuts_the_context_down(domain_
         pub.publish(Float64MultiArray(data=[1.0, 2.0]))
         assert h.spin_until(lambda: got == [[1.0, 2.0]], 5.0)
         pub.publish(Float64MultiArray(data=[-1.0]))
-        hot._thread.join(timeout=5.0)  # the hot thread takes it, fails, shuts down and ends
-        assert not hot._thread.is_alive() and not h.context.ok()
+        assert hot.wait(5.0)  # the hot thread takes it, fails, shuts down and ends
+        assert not hot.alive and not h.context.ok()
         assert 'bug in a callback' in hot.error
     finally:
-        hot._stop.set()
+        hot.close()
         if h.context.ok():
             h.close()
         else:

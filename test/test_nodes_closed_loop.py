@@ -80,7 +80,7 @@ def test_two_namespaced_stacks_run_without_cross_talk(domain_id):
     try:
         m1, c1, t1 = stack(h, 'tde_nrlsmc', namespace='/arm1')
         m2, c2, t2 = stack(h, 'tde_nrlsmc', namespace='/arm2')
-        h.spin_until(lambda: m1._started and m2._started, 10.0)
+        h.spin_until(lambda: m1.started and m2.started, 10.0)
         # Make arm2 different: a hold profile at another place.
         t2.set_parameters([t2.get_parameter('profile').__class__('profile', value='hold')])
         assert h.spin_until(lambda: m1.sim_time >= 1.0 and m2.sim_time >= 1.0, 60.0)

@@ -16,9 +16,9 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ros_harness import connect, DiagRecorder, FakeArm, set_params
 from uwmanip_control.controller_node import ControllerNode
+from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.ros.qos import QOS
 from uwmanip_control.trajectory_node import TrajectoryNode
-from uwmanip_driver.mock.mock_arm import ServoMode
 from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
 
 
@@ -28,7 +28,7 @@ def test_feedback_loss_stops_commanding_and_resumes_without_a_kick(harness):
     diag = DiagRecorder(arm.node)
     connect(harness, arm, ctrl)
     arm.reference((1.0, 0.5))
-    harness.spin_until(lambda: ctrl._ref is not None, 5.0)
+    harness.spin_until(lambda: ctrl.has_reference, 5.0)
     for _ in range(50):
         arm.exchange(effort=(12.0, 2.0))
     n = len(arm.commands)
@@ -50,9 +50,9 @@ def test_reference_loss_holds_the_last_point_with_zero_velocity(harness):
     arm.node.create_subscription(JointTrajectory, '/controller/reference',
                                  lambda m: used.append(m.points[0]), QOS)
     connect(harness, arm, ctrl)
-    assert harness.spin_until(lambda: ctrl._pub_ref.get_subscription_count() > 0, 5.0)
+    assert harness.spin_until(lambda: ctrl.count_subscribers('~/reference') > 0, 5.0)
     arm.reference((0.4, 0.3), v=(0.5, -0.5), a=(1.0, 1.0))
-    harness.spin_until(lambda: ctrl._ref is not None, 5.0)
+    harness.spin_until(lambda: ctrl.has_reference, 5.0)
     arm.exchange(dt=0.01)
     assert harness.spin_until(lambda: used, 2.0)
     assert used[-1].velocities[0] != 0.0  # extrapolated while fresh
@@ -71,7 +71,7 @@ def test_malformed_messages_are_rejected_counted_and_harmless(harness):
     arm = FakeArm(harness)
     connect(harness, arm, ctrl)
     arm.reference((0.4, 0.3))
-    harness.spin_until(lambda: ctrl._ref is not None, 5.0)
+    harness.spin_until(lambda: ctrl.has_reference, 5.0)
     arm.exchange()
     bad = [{'names': ('joint1',)}, {'names': ('joint1', 'gripper')},
            {'names': ('joint1', 'joint1')}, {'q': (0.1,)}, {'qd': (0.0, 0.0, 0.0)},

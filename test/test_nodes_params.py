@@ -22,7 +22,7 @@ def test_valid_gains_are_applied_and_change_the_torque(harness):
     arm = FakeArm(harness)
     connect(harness, arm, ctrl)
     arm.reference((0.5, 0.5))
-    harness.spin_until(lambda: ctrl._ref is not None, 5.0)
+    harness.spin_until(lambda: ctrl.has_reference, 5.0)
     before = arm.exchange()
     client = AsyncParameterClient(arm.node, 'controller')
     results = set_params(harness, client, [Parameter('k2', value=12.0),

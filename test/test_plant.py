@@ -130,7 +130,7 @@ def test_waves_are_reproducible_and_grid_lookup_equals_direct_sum():
     c = WaveField(WaveParameters(seed=8))
     assert a.kinematics(2.5) == b.kinematics(2.5)
     assert a.kinematics(2.5) != c.kinematics(2.5)
-    direct = a._direct(np.array([2.5]))[0]
+    direct = a.direct(np.array([2.5]))[0]
     assert np.allclose(a.kinematics(2.5), direct, atol=1e-12)
     # Acceleration is the time derivative of velocity.
     h = 1e-5
@@ -143,7 +143,7 @@ def test_velocity_decays_with_depth():
     shallow = WaveField(WaveParameters(depth=0.0))
     deep = WaveField(WaveParameters(depth=5.0))
     ts = np.linspace(0, 20, 400)
-    rms = [np.sqrt(np.mean(f._direct(ts)[:, 0] ** 2)) for f in (shallow, deep)]
+    rms = [np.sqrt(np.mean(f.direct(ts)[:, 0] ** 2)) for f in (shallow, deep)]
     assert rms[1] < 0.3 * rms[0]
 
 

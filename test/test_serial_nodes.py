@@ -13,11 +13,11 @@ from std_srvs.srv import SetBool, Trigger
 
 from ros_harness import DiagRecorder, Harness
 from uwmanip_control.controller_node import ControllerNode
+from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.params_file import controller_values
 from uwmanip_control.ros.qos import QOS
 from uwmanip_control.trajectory_node import TrajectoryNode
 from uwmanip_driver.link import protocol as p
-from uwmanip_driver.mock.mock_arm import ServoMode
 from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
 from uwmanip_driver.serial_driver_node import SerialDriverNode
 
@@ -85,7 +85,7 @@ def test_injected_corruption_is_counted_and_survived(link):
     before = drv.counters['state_frames']
     h.spin_for(3.0)
     got = drv.counters['state_frames'] - before
-    fw = mock._firmware.counters
+    fw = mock.link.counters
     assert fw['bits_flipped'] > 10 and fw['garbage_bytes'] > 50 and fw['frames_dropped'] > 10
     assert drv.decoder.errors['crc_errors'] > 0
     assert drv.decoder.errors['garbage_bytes'] >= fw['garbage_bytes']
@@ -111,7 +111,7 @@ def test_stall_disconnect_and_reconnect(link):
     assert h.spin_until(lambda: drv.transport.connected, 8.0)
     n = drv.counters['state_frames']
     assert h.spin_until(lambda: drv.counters['state_frames'] > n + 20, 5.0)
-    assert drv.transport.reconnects >= 1 and mock._firmware.counters['disconnects'] == 1
+    assert drv.transport.reconnects >= 1 and mock.link.counters['disconnects'] == 1
     assert drv.transport.failures >= 2  # it retried while the device was gone, with backoff
     assert drv.transport.failures < 40  # ... and did not spin
 
@@ -121,7 +121,7 @@ def test_command_safety_timeout_hold_and_shutdown(link):
     probe = h.node('probe')
     pub = probe.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
     assert h.spin_until(lambda: drv.counters['state_frames'] > 10 and
-                        drv._hot.node.count_publishers('effort_controller/commands') >= 1,
+                        drv.count_publishers('effort_controller/commands') >= 1,
                         10.0)
     hold = list(mock.arm.arm.holding_torque(mock.arm.state[:2]))
     for _ in range(10):
@@ -130,7 +130,7 @@ def test_command_safety_timeout_hold_and_shutdown(link):
         h.spin_for(0.02)
     assert h.spin_until(lambda: drv.counters['commands_sent'] >= 10, 3.0)
     assert drv.counters['commands_clamped'] >= 10 and drv.rejects.counts['non_finite'] >= 10
-    assert h.spin_until(lambda: mock._firmware.firmware.decoder.frames > 10, 3.0)
+    assert h.spin_until(lambda: mock.link.firmware.decoder.frames > 10, 3.0)
     assert max(abs(x) for x in mock.arm.applied) <= 28.0
     # Commands stop: the driver sends HOLD, the servos hold.
     assert h.spin_until(lambda: drv.counters['holds_sent'] == 1, 2.0)
@@ -146,7 +146,7 @@ def test_command_safety_timeout_hold_and_shutdown(link):
     h.spin_until(lambda: gp.get_subscription_count() > 0, 3.0)
     gp.publish(Float64(data=0.5))
     gp.publish(Float64(data=5.0))
-    assert h.spin_until(lambda: abs(mock._firmware.firmware.gripper_position - 0.5) < 1e-3, 3.0)
+    assert h.spin_until(lambda: abs(mock.link.firmware.gripper_position - 0.5) < 1e-3, 3.0)
     assert drv.rejects.counts['gripper_range'] == 1
     # Shutdown: HOLD goes out before the port closes.
     mock.arm.command([1.0, 1.0], mock.sim_time)

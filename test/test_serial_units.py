@@ -6,10 +6,11 @@ import time
 import pytest
 import serial
 
+from uwmanip_control.core.hardware import ServoMode
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.link.serial_transport import Backoff, SerialTransport
-from uwmanip_driver.mock.firmware import applied_torque, ServoFirmware
-from uwmanip_driver.mock.mock_arm import MockArm, MockSettings, ServoMode
+from uwmanip_driver.mock.firmware import ServoFirmware
+from uwmanip_driver.mock.mock_arm import MockArm, MockSettings
 
 
 def test_backoff_doubles_up_to_the_cap_and_resets():
@@ -103,8 +104,8 @@ def test_firmware_reports_the_share_of_the_interval_under_the_new_command():
     st = fw.sample(0.02)
     assert st.ack == 2 and st.applied_fraction == pytest.approx(0.25)
     # The host rebuilds the mean torque over the interval from its own commands.
-    assert applied_torque(st, {1: [1.0, 1.0], 2: [3.0, 3.0]}) == pytest.approx([1.5, 1.5])
-    assert applied_torque(p.State((0, 0), (0, 0), mode=p.StateMode.HOLD), {}) is None
+    assert p.applied_torque(st, {1: [1.0, 1.0], 2: [3.0, 3.0]}) == pytest.approx([1.5, 1.5])
+    assert p.applied_torque(p.State((0, 0), (0, 0), mode=p.StateMode.HOLD), {}) is None
 
 
 def test_firmware_counts_what_it_could_not_read():

@@ -16,11 +16,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from uwmanip_control.core.params import ParamSpec
 from uwmanip_control.core.trajectory import (HoldProfile, ProfileKind, ReferenceGenerator,
                                              setpoint_from, sine_from)
 from uwmanip_control.core.validation import distinct_names, in_range
 from uwmanip_control.ros import diagnostics, parameters, process
-from uwmanip_control.ros.parameters import ParamSpec
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 
 SPECS = [

@@ -46,7 +46,7 @@ CORE_KEYS = set(PER_JOINT) | {'law', 'delay_samples', 'accel_cutoff_hz', 'blend_
 
 
 def controller_values(path: str) -> Dict[str, Any]:
-    """The ros__parameters of the first node entry that names a controller."""
+    """Return the ros__parameters of the first node entry that names a controller."""
     with open(path) as f:
         doc = yaml.safe_load(f) or {}
     for key, entry in doc.items():

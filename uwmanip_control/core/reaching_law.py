@@ -18,7 +18,7 @@ def sign(s: float) -> float:
 
 
 def fin(s: float, alpha: float, delta: float) -> float:
-    """The power function of Eq. 10, made continuous at |s| = delta.
+    """Evaluate the power function of Eq. 10, made continuous at |s| = delta.
 
     |s|^alpha sgn(s) outside the boundary layer |s| > delta, and the straight line
     s delta^(alpha - 1) inside it.  The paper prints s / delta for the inner segment, which
@@ -34,7 +34,7 @@ def fin(s: float, alpha: float, delta: float) -> float:
 
 
 def fin_slope(alpha: float, delta: float) -> float:
-    """d fin / ds inside the boundary layer."""
+    """Return d fin / ds inside the boundary layer."""
     return delta ** (alpha - 1.0)
 
 

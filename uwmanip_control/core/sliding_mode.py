@@ -27,11 +27,9 @@ import enum
 import math
 from typing import List, Optional, Sequence, Tuple
 
-from uwmanip_control.core import reaching_law
+from uwmanip_control.core import hardware, reaching_law
 from uwmanip_control.core.tde import TimeDelayEstimator
 from uwmanip_control.core.validation import in_range, ParameterError, per_joint
-
-PEAK_TORQUE_NM = (28.0, 11.0)  # FHA-14C-100 shoulder, FHA-11C-100 elbow (datasheet peaks)
 
 
 class Law(str, enum.Enum):
@@ -90,7 +88,7 @@ class ControllerConfig:
     delta: Tuple[float, ...] = (0.01, 0.01)
     epsilon: Tuple[float, ...] = (5.0, 5.0)
     mbar: Tuple[float, ...] = (0.1, 0.1)
-    torque_limits: Tuple[float, ...] = PEAK_TORQUE_NM
+    torque_limits: Tuple[float, ...] = hardware.PEAK_TORQUE_NM
     delay_samples: int = 1
     accel_cutoff_hz: float = 0.0
     max_gap: float = 0.1
@@ -103,12 +101,12 @@ class ControllerConfig:
         base = ControllerConfig(n_joints=n_joints)
         if n_joints != 2:
             defaults = {name: (getattr(base, name)[0],) * n_joints for name in PER_JOINT}
-            defaults['torque_limits'] = (PEAK_TORQUE_NM[1],) * n_joints
+            defaults['torque_limits'] = (hardware.PEAK_TORQUE_NM[1],) * n_joints
             base = replace(base, **defaults)
         return base.updated(**values)
 
     def updated(self, **values) -> 'ControllerConfig':
-        """A validated copy with some fields changed."""
+        """Return a validated copy with some fields changed."""
         clean = {}
         for name, value in values.items():
             if name not in _FIELDS:
@@ -196,11 +194,6 @@ class SlidingModeController:
     def switch_time(self) -> Optional[float]:
         """Sample time [s] at which the last law or gain change took effect (None: none)."""
         return self._t_switch if self._switched else None
-
-    @property
-    def last_applied(self) -> List[float]:
-        """Torque applied since the last step [N m]."""
-        return list(self._tau_applied)
 
     def reset(self, tau0: Optional[Sequence[float]] = None) -> None:
         """Forget the past; the next sample restarts TDE from tau0 [N m] (default: last)."""

@@ -31,12 +31,10 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from uwmanip_control.core import reaching_law
+from uwmanip_control.core import hardware, reaching_law
 from uwmanip_control.core.sliding_mode import ControllerConfig
 
-# Effective joint inertia range [kg m^2] of the paper's arm in water, +-10 %:
-# M11 spans 0.82-2.27 over q2, M22 = 0.194 (plant.py), widened by the Section 4.3 uncertainty.
-ARM_INERTIA_BOUNDS: Tuple[Tuple[float, float], ...] = ((0.74, 2.50), (0.17, 0.22))
+ARM_INERTIA_BOUNDS: Tuple[Tuple[float, float], ...] = hardware.INERTIA_BOUNDS_KGM2
 
 
 class Severity(str, enum.Enum):
@@ -99,7 +97,7 @@ def loop_radius(inertia: float, mbar: float, c: float, kappa: float, dt: float,
 def check(cfg: ControllerConfig, dt: float,
           inertia_bounds: Optional[Sequence[Sequence[float]]] = None,
           latency: float = 0.0) -> List[Finding]:
-    """Findings for every joint; the worst severity decides (see module docstring)."""
+    """Check every joint; the worst severity decides (see module docstring)."""
     if not (math.isfinite(dt) and dt > 0.0):
         raise ValueError(f'dt={dt!r} must be > 0 s')
     out: List[Finding] = []

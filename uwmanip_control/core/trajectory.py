@@ -93,7 +93,7 @@ class HoldProfile:
 
 
 def _smooth_fade(x: float) -> Tuple[float, float, float]:
-    """w = 1 - smoothstep5(x) and its first two derivatives in x, for x in [0, 1]."""
+    """Return w = 1 - smoothstep5(x) and its first two derivatives in x, for x in [0, 1]."""
     w = 1.0 - x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
     dw = -30.0 * x * x * (1.0 - x) ** 2
     ddw = -60.0 * x * (1.0 - x) * (1.0 - 2.0 * x)
@@ -141,7 +141,7 @@ class ReferenceGenerator:
 
 
 def sine_from(n: int, amplitude, frequency, phase, offset) -> SineProfile:
-    """Validated sine profile (scalars broadcast)."""
+    """Validate a sine profile (scalars broadcast)."""
     return SineProfile(per_joint('amplitude', amplitude, n, 0.0, 2.0 * math.pi),
                        per_joint('frequency', frequency, n, 0.0, 100.0),
                        per_joint('phase', phase, n, -1e6, 1e6),
@@ -149,7 +149,7 @@ def sine_from(n: int, amplitude, frequency, phase, offset) -> SineProfile:
 
 
 def setpoint_from(start: Sequence[float], target, duration: float, t0: float) -> QuinticMove:
-    """Validated quintic move."""
+    """Validate a quintic move."""
     n = len(start)
     return QuinticMove(tuple(float(x) for x in start),
                        per_joint('target', target, n, -2.0 * math.pi, 2.0 * math.pi),

@@ -1,5 +1,7 @@
-"""Parameter checks shared by the core and the nodes.  Every failure names the parameter,
-the offending value and the rule it breaks."""
+"""Parameter checks shared by the core and the nodes.
+
+Every failure names the parameter, the offending value and the rule it breaks.
+"""
 
 import math
 from typing import Any, Optional, Sequence, Tuple
@@ -57,7 +59,7 @@ def per_joint(name: str, value: Any, n: int, low: float, high: float = math.inf,
 
 
 def distinct_names(name: str, value: Any, count: Optional[int] = None) -> list:
-    """A non-empty list of distinct, non-empty names (exactly ``count`` when given)."""
+    """Return a non-empty list of distinct, non-empty names (exactly ``count`` when given)."""
     names = list(value)
     if not names or len(set(names)) != len(names) or not all(names) or \
             (count is not None and len(names) != count):

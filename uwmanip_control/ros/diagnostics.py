@@ -11,6 +11,19 @@ from rclpy.node import Node
 from uwmanip_control.core.metrics import percentile
 
 
+def log(logger, level: str, text: str) -> None:
+    """Log ``text`` at ``level`` (info | warn | error) from the pure layers' log lines.
+
+    rclpy ties a severity to each call site, so every level has its own call here.
+    """
+    if level == 'error':
+        logger.error(text)
+    elif level == 'warn':
+        logger.warning(text)
+    else:
+        logger.info(text)
+
+
 class RejectCounter:
     """Counts rejected inputs by reason and logs each reason at most every ``period`` s."""
 
@@ -63,7 +76,7 @@ class WindowStats:
 
 def status(name: str, hardware_id: str, level: bytes, message: str,
            values: Dict[str, Any]) -> DiagnosticStatus:
-    """A DiagnosticStatus with its key/values formatted as strings."""
+    """Make a DiagnosticStatus with its key/values formatted as strings."""
     def fmt(v: Any) -> str:
         if isinstance(v, float):
             return f'{v:.6g}'

@@ -67,6 +67,17 @@ class HotPath:
                 context.try_shutdown()
                 return
 
+    @property
+    def alive(self) -> bool:
+        """True while the serving thread runs (False with ``spin=False``)."""
+        return self._thread is not None and self._thread.is_alive()
+
+    def wait(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` [s] for the serving thread to end; True when it has."""
+        if self._thread is not None:
+            self._thread.join(timeout=timeout)
+        return not self.alive
+
     def take(self) -> None:
         """Deliver every message waiting now to its callback."""
         for sub, msg_type, raw, callback in self._subs:
@@ -80,8 +91,9 @@ class HotPath:
     def close(self) -> None:
         self._stop.set()
         if self._thread is not None:
-            self._wake.trigger()
-            self._thread.join(timeout=2.0)
+            if self._thread.is_alive():
+                self._wake.trigger()
+                self._thread.join(timeout=2.0)
             self._thread = None
         self._wake.destroy()
         self.node.destroy_node()

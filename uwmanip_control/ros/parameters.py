@@ -1,58 +1,73 @@
 """ROS 2 side of the parameter specs: descriptors, declaration, the set callbacks."""
 
-from dataclasses import dataclass
 import math
-from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence
+from typing import Any, Callable, Dict, Iterable, List, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+
+from uwmanip_control.core.params import ParamSpec
+from uwmanip_control.core.validation import ParameterError
 
 # Parameters every rclpy node has, accepted in a params file.
 STANDARD_PARAMETERS = {'use_sim_time', 'start_type_description_service'}
 
 
-@dataclass(frozen=True)
-class ParamSpec:
-    """A declared parameter: default, meaning, units and range (for the descriptor)."""
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """Make the ROS ParameterDescriptor of a spec: description with units, range, read-only."""
+    text = spec.description
+    if spec.units:
+        text += f' [{spec.units}]'
+    d = ParameterDescriptor(name=spec.name, description=text, read_only=spec.read_only)
+    if spec.scalar_or_array:
+        d.dynamic_typing = True
+        d.additional_constraints = 'a double for every joint, or a list with one per joint'
+    elif isinstance(spec.default, bool):
+        pass
+    elif isinstance(spec.default, int) and spec.low is not None:
+        d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+                                        step=1)]
+    elif isinstance(spec.default, float) and spec.low is not None and \
+            math.isfinite(spec.low) and spec.high is not None and math.isfinite(spec.high):
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                     to_value=float(spec.high), step=0.0)]
+    return d
 
-    name: str
-    default: Any
-    description: str
-    units: str = ''
-    low: Optional[float] = None
-    high: Optional[float] = None
-    read_only: bool = False
-    scalar_or_array: bool = False  # a double for all joints or a per-joint double array
 
-    def descriptor(self) -> ParameterDescriptor:
-        text = self.description
-        if self.units:
-            text += f' [{self.units}]'
-        d = ParameterDescriptor(name=self.name, description=text, read_only=self.read_only)
-        if self.scalar_or_array:
-            d.dynamic_typing = True
-            d.additional_constraints = 'a double for every joint, or a list with one per joint'
-        elif isinstance(self.default, bool):
-            pass
-        elif isinstance(self.default, int) and self.low is not None:
-            d.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high),
-                                            step=1)]
-        elif isinstance(self.default, float) and self.low is not None and \
-                math.isfinite(self.low) and self.high is not None and math.isfinite(self.high):
-            d.floating_point_range = [FloatingPointRange(from_value=float(self.low),
-                                                         to_value=float(self.high), step=0.0)]
-        return d
+def _rule(spec: ParamSpec) -> str:
+    """Say the declared type and range of a spec, in words."""
+    kind = type(spec.default).__name__ if not spec.scalar_or_array else \
+        'a double or a list of doubles'
+    if spec.low is not None and spec.high is not None:
+        return f'{kind} in [{spec.low:g}, {spec.high:g}]'
+    return kind
 
 
 def declare(node: Node, specs: Iterable[ParamSpec]) -> None:
-    """Declare every spec on the node, then refuse overrides that name no parameter."""
+    """Declare every spec on the node; refuse a bad or unknown override with one clear line.
+
+    An integer literal for a double parameter (``-p k1:=3``) is taken as the double.  A value
+    of the wrong type or outside the declared range raises ParameterError naming the
+    parameter, the value and the rule; so does an override that names no parameter.
+    """
     specs = list(specs)
-    for spec in specs:
-        node.declare_parameter(spec.name, spec.default, spec.descriptor())
-    known = {s.name for s in specs} | STANDARD_PARAMETERS
     overrides = getattr(node, '_parameter_overrides', {}) or {}
+    for spec in specs:
+        given = overrides.get(spec.name)
+        try:
+            if given is not None and isinstance(spec.default, float) and \
+                    isinstance(given.value, int) and not isinstance(given.value, bool):
+                node.declare_parameter(spec.name, float(given.value), descriptor(spec),
+                                       ignore_override=True)
+            else:
+                node.declare_parameter(spec.name, spec.default, descriptor(spec))
+        except (InvalidParameterTypeException, InvalidParameterValueException) as err:
+            shown = given.value if given is not None else spec.default
+            raise ParameterError(spec.name, shown, _rule(spec)) from err
+    known = {s.name for s in specs} | STANDARD_PARAMETERS
     unknown = sorted(n for n in overrides if n not in known and not n.startswith('qos_overrides.'))
     if unknown:
         raise ValueError(f'unknown parameter(s) {", ".join(unknown)} for node '
@@ -60,7 +75,7 @@ def declare(node: Node, specs: Iterable[ParamSpec]) -> None:
 
 
 def value(param: Parameter) -> Any:
-    """A parameter's value as plain Python (arrays as lists)."""
+    """Return a parameter's value as plain Python (arrays as lists)."""
     v = param.value
     if isinstance(v, (list, tuple)) or type(v).__name__ == 'array':
         return list(v)

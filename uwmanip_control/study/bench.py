@@ -46,7 +46,7 @@ def control_step_us(law: Law, steps: int = 20000) -> Dict[str, float]:
 
 
 def sim_speedup(duration: float = 5.0) -> float:
-    """Simulated seconds per wall second: plant + waves + TDE-NRLSMC at 1 ms."""
+    """Measure simulated seconds per wall second: plant + waves + TDE-NRLSMC at 1 ms."""
     scenario = tracking_scenario()
     t0 = time.perf_counter()
     simulate(scenario, Law.TDE_NRLSMC, duration=duration)

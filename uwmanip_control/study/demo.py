@@ -48,7 +48,7 @@ def check_environment() -> None:
 
 
 def executable(name: str) -> str:
-    """The console script next to this Python (a venv or a colcon install's lib/uwmanip)."""
+    """Return the console script next to this Python (a venv or a colcon install's lib/uwmanip)."""
     here = os.path.dirname(sys.executable)
     for cand in (os.path.join(here, name), shutil.which(name) or ''):
         if cand and os.access(cand, os.X_OK):
@@ -140,7 +140,7 @@ def _message_class(msgtype: str):
 
 
 def law_overrides(law: Law) -> Dict:
-    """Controller parameters for the tracking case (k = 3 for the sign laws)."""
+    """Return the controller parameters for the tracking case (k = 3 for the sign laws)."""
     return dict({'law': law.value}, **sim.tracking_scenario().gains[law])
 
 
@@ -179,7 +179,7 @@ def run_law(law: Law, duration: float, outdir: str, progress_every: float = 5.0)
         executor.add_node(n)
     # The arm starts once the controller holds the t = 0 reference, as in the study.
     deadline = time.monotonic() + 10.0
-    while controller._ref is None and time.monotonic() < deadline:
+    while not controller.has_reference and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.01)
     nodes.append(MockHardwareNode(context=context, parameter_overrides=params(
         {'mode': 'lockstep'})))

@@ -29,7 +29,7 @@ def _percentiles(xs: List[float]) -> Dict[str, float]:
 
 
 def echo_main() -> int:
-    """The bare echo process: reply to every JointState with a Float64MultiArray."""
+    """Run the bare echo process: reply to every JointState with a Float64MultiArray."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from sensor_msgs.msg import JointState
@@ -164,8 +164,11 @@ def _diag_value(client: _Client, suffix: str, key: str) -> Optional[float]:
 
 
 def measure_round_trips(peer: List[str]) -> Dict[str, float]:
-    """Round trips through ``peer``; for the controller also its own receipt-to-publish
-    latency (its diagnostics, windows of 1 s)."""
+    """Measure round trips through ``peer``.
+
+    For the controller also its own receipt-to-publish latency (its diagnostics, windows of
+    1 s).
+    """
     client = _Client()
     procs = [_spawn(peer)]
     windows: List[Dict[str, str]] = []

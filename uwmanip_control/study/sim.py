@@ -202,7 +202,7 @@ def compare(scenario: Scenario, laws: Optional[Sequence[Law]] = None, jobs: int 
 
 
 def format_table(result: Dict) -> str:
-    """The Tables 4-5 layout, ours beside the paper's where the paper has numbers."""
+    """Format the Tables 4-5 layout, ours beside the paper's where the paper has numbers."""
     lines = [f"scenario: {result['scenario']}"]
     paper = PAPER_TRACKING if result['scenario'] == 'tracking' else {}
     for j, jname in enumerate(JOINT_NAMES):

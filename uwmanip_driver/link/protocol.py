@@ -19,14 +19,15 @@ import math
 import struct
 from typing import Dict, List, Optional, Tuple, Union
 
+from uwmanip_control.core import hardware
+
 SYNC = 0xA5
 HEADER = 3  # SYNC, TYPE, SEQ
 CRC_BYTES = 2
 PROTOCOL_VERSION = (1, 0)
 
-# Fixed-point scaling.
-COUNTS_PER_REV = 800000  # FHA-C output encoder: 2000 p/rev x4 x100
-RAD_PER_COUNT = 2.0 * math.pi / COUNTS_PER_REV  # 7.854e-6 rad
+# Fixed-point scaling (positions in output encoder counts, hardware.COUNTS_PER_REV).
+RAD_PER_COUNT = hardware.RAD_PER_COUNT  # 7.854e-6 rad
 VEL_LSB = 0.0002  # [rad/s] per LSB, int16: +-6.5534 rad/s (58 r/min = 6.07 rad/s)
 TORQUE_LSB = 0.001  # [N m] per LSB, int16: +-32.767 N m (28 N m peak)
 GRIPPER_LSB = 0.001  # [rad] per LSB, int16: +-32.767 rad
@@ -36,8 +37,7 @@ MAX_POSITION = 4.0 * math.pi  # [rad] the arm's cables allow +-2 turns
 MAX_VELOCITY = 6.5  # [rad/s]
 MAX_TORQUE = 30.0  # [N m]
 MAX_GRIPPER = 10.0  # [rad]
-N_JOINTS = 2
-N_ACTUATORS = 3  # shoulder, elbow, gripper
+N_JOINTS = hardware.N_JOINTS
 
 
 class FrameType(enum.IntEnum):
@@ -64,18 +64,12 @@ class Fault(enum.IntFlag):
     LIMIT_HIT = 0x8
 
 
-class Mode(enum.IntEnum):
-    """Servo mode per actuator (STATUS)."""
-
-    DISABLED = 0
-    TORQUE = 1
-    HOLD = 2
-    FAULT = 3
-
-
 class StateMode(enum.IntEnum):
-    """Values of the STATE fraction byte above FRACTION_STEPS: the servos are not following
-    torque commands, so no command was applied over the interval."""
+    """Values of the STATE fraction byte above FRACTION_STEPS.
+
+    The servos are not following torque commands, so no command was applied over the
+    interval.
+    """
 
     HOLD = 251
     DISABLED = 252
@@ -89,7 +83,6 @@ PAYLOAD_BYTES = {
     FrameType.COMMAND: 4, FrameType.ENABLE: 1, FrameType.HOLD: 0, FrameType.GRIPPER: 2,
     FrameType.HEARTBEAT: 0, FrameType.VERSION_REQUEST: 0, FrameType.CLEAR_FAULTS: 0,
 }
-MAX_FRAME = HEADER + max(PAYLOAD_BYTES.values()) + CRC_BYTES
 
 
 def frame_bytes(kind: FrameType) -> int:
@@ -237,7 +230,7 @@ def decode_payload(kind: FrameType, body: bytes) -> Payload:
                      body[11], frac / FRACTION_STEPS)
     if kind is FrameType.STATUS:
         modes = tuple(body[0:3])
-        if any(m > Mode.FAULT for m in modes):
+        if any(m > hardware.ServoMode.FAULT for m in modes):
             raise Invalid(f'mode {modes} unknown')
         faults = tuple(body[3:6])
         if any(f > 0xF for f in faults):
@@ -349,6 +342,26 @@ class StreamDecoder:
     @property
     def error_total(self) -> int:
         return sum(v for k, v in self.errors.items() if k != ErrorKind.GARBAGE_BYTES.value)
+
+
+def applied_torque(state: State, commands: dict) -> Optional[List[float]]:
+    """Host side: the mean torque [N m] over the interval a STATE reports.
+
+    From the commands this host sent (seq -> torques); None when the servos were not in
+    torque mode or the commands are not known.
+    """
+    if state.mode is not None:
+        return None
+    newest = commands.get(state.ack)
+    if newest is None:
+        return None
+    f = state.applied_fraction
+    if f >= 1.0:
+        return list(newest)
+    older = commands.get((state.ack - 1) & 0xFF)
+    if older is None:
+        return None
+    return [f * newest[i] + (1.0 - f) * older[i] for i in range(len(newest))]
 
 
 SERVO_TO_HOST = {FrameType.STATE, FrameType.STATUS, FrameType.VERSION}

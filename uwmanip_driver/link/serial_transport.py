@@ -83,8 +83,10 @@ class SerialTransport:
         return True
 
     def _detach(self, flush: bool) -> bool:
-        """Take the port out of use and close it; False if none was open.  A port whose
-        device is gone may fail to flush or close: that is not an error here."""
+        """Take the port out of use and close it; False if none was open.
+
+        A port whose device is gone may fail to flush or close: that is not an error here.
+        """
         with self._lock:
             ser, self._serial = self._serial, None
         if ser is None:
@@ -140,7 +142,7 @@ class SerialTransport:
         return True
 
     def close(self) -> None:
-        """Send what is queued, then close (for shutdown)."""
+        """Send what is queued, then release the port (for shutdown)."""
         self._detach(flush=True)
 
     def wait_open(self, stop: threading.Event, timeout: float) -> bool:

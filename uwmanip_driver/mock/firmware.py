@@ -6,10 +6,11 @@ change, and enforces the same command timeout as the topic mock (hold position l
 Time t [s] is always passed in.
 """
 
-from typing import List, Optional
+from typing import List
 
+from uwmanip_control.core.hardware import ServoMode
 from uwmanip_driver.link import protocol as p
-from uwmanip_driver.mock.mock_arm import MockArm, ServoMode
+from uwmanip_driver.mock.mock_arm import MockArm
 
 FIRMWARE_VERSION = (1, 0)
 GRIPPER_SPEED = 1.0  # [rad/s] worm-gear gripper travel speed
@@ -86,7 +87,7 @@ class ServoFirmware:
                         self.gripper_position, self.decoder.error_total)
 
     def next_frame(self, t: float) -> bytes:
-        """The next frame to put on the wire when the line goes idle at t [s]."""
+        """Return the next frame to put on the wire when the line goes idle at t [s]."""
         if self._queue:
             return self._queue.pop(0)
         status = self._status()
@@ -110,21 +111,3 @@ class ServoFirmware:
             fraction = max(0.0, min(1.0, (t - self._cmd_time) / max(t - prev, 1e-9)))
         return p.State((q[0], q[1]), (qd[0], qd[1]), (self.arm.faults[0], self.arm.faults[1]),
                        self._cmd_seq, fraction, mode)
-
-
-def applied_torque(state: p.State, commands: dict) -> Optional[List[float]]:
-    """Host side: mean torque [N m] over the interval a STATE reports, from the commands
-    this host sent (seq -> torques); None when the servos were not in torque mode or the
-    commands are not known."""
-    if state.mode is not None:
-        return None
-    newest = commands.get(state.ack)
-    if newest is None:
-        return None
-    f = state.applied_fraction
-    if f >= 1.0:
-        return list(newest)
-    older = commands.get((state.ack - 1) & 0xFF)
-    if older is None:
-        return None
-    return [f * newest[i] + (1.0 - f) * older[i] for i in range(len(newest))]

@@ -5,24 +5,16 @@ is always an argument: the caller decides whether it is wall or simulated time.
 """
 
 from dataclasses import dataclass, field
-import enum
 import math
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from uwmanip_control.core import hardware
+from uwmanip_control.core.hardware import ServoMode
 from uwmanip_driver.mock.plant import ArmParameters, quantise, Uncertainty, UnderwaterArm
 from uwmanip_driver.mock.servo_hold import HoldGains, PositionHold
 from uwmanip_driver.mock.waves import Spectrum, WaveField, WaveParameters
-
-
-class ServoMode(enum.IntEnum):
-    """What the servos are doing (also the protocol's mode values)."""
-
-    DISABLED = 0  # no torque
-    TORQUE = 1  # following torque commands
-    HOLD = 2  # safe state: holding position locally
-    FAULT = 3  # latched fault: holding position until cleared
 
 
 @dataclass
@@ -30,7 +22,7 @@ class MockSettings:
     """Everything the mock arm can be told; validated by ``validate``."""
 
     initial_positions: Tuple[float, float] = (0.01, 0.01)  # [rad]
-    torque_limits: Tuple[float, float] = (28.0, 11.0)  # [N m]
+    torque_limits: Tuple[float, float] = hardware.PEAK_TORQUE_NM  # [N m]
     waves: Optional[WaveParameters] = field(default_factory=WaveParameters)
     uncertainty: Uncertainty = field(default_factory=Uncertainty.paper)
     command_timeout: float = 0.1  # [s]
@@ -83,7 +75,7 @@ class MockArm:
         self._rng = np.random.default_rng(s.noise_seed)
 
     def reconfigure(self, settings: MockSettings) -> None:
-        """New settings; the arm keeps its state."""
+        """Take new settings; the arm keeps its state."""
         settings.validate()
         self.settings = settings
         target = self.hold.target
@@ -107,7 +99,7 @@ class MockArm:
         self.commands = 0
 
     def command(self, tau: Sequence[float], t: float) -> None:
-        """A torque command [N m] received at time t [s]."""
+        """Take a torque command [N m] received at time t [s]."""
         self.command_tau = [float(x) for x in tau]
         self.command_time = t
         self.commands += 1
@@ -138,7 +130,7 @@ class MockArm:
             self.command_tau = None
 
     def torque_now(self, t: float) -> List[float]:
-        """The torque [N m] the servos apply from t: command, hold or nothing."""
+        """Return the torque [N m] the servos apply from t: command, hold or nothing."""
         if self.mode is ServoMode.DISABLED:
             return [0.0, 0.0]
         if self.mode is ServoMode.TORQUE:
@@ -173,13 +165,13 @@ class MockArm:
         if s.velocity_noise > 0.0:
             qd = [x + float(self._rng.normal(0.0, s.velocity_noise)) for x in qd]
         if s.quantise_encoder:
-            q = [quantise(x, 800000) for x in q]
+            q = [quantise(x, hardware.COUNTS_PER_REV) for x in q]
         return q, qd, list(self.applied)
 
 
 def wave_parameters(enabled: bool, hs: float, tp: float, depth: float, bands: int, seed: int,
                     spectrum: str) -> Optional[WaveParameters]:
-    """WaveParameters from flat node parameters (None when disabled)."""
+    """Build the wave parameters from flat node parameters (None when disabled)."""
     if not enabled:
         return None
     try:

@@ -37,15 +37,11 @@ from dataclasses import dataclass, field
 import math
 from typing import Optional, Sequence, Tuple
 
+from uwmanip_control.core import hardware
 from uwmanip_driver.mock.waves import GRAVITY, WaveField
 
 State = Tuple[float, float, float, float]  # (q1, q2, qd1, qd2) [rad, rad, rad/s, rad/s]
 
-# Harmonic Drive FHA-C mini datasheet: FHA-14C-100 (shoulder), FHA-11C-100 (elbow).
-PEAK_TORQUE_NM = (28.0, 11.0)
-ACTUATOR_OUTPUT_INERTIA = (0.20, 0.067)  # [kg m^2], reflected rotor inertia at the output
-MAX_SPEED_RAD_S = 58.0 * 2.0 * math.pi / 60.0  # 58 r/min = 6.07 rad/s
-COUNTS_PER_REV = (800000, 800000)  # 2000 p/rev x4 quadrature x100 reduction
 
 # Three-point Gauss-Legendre nodes and weights on [0, 1].
 _GL_X = (0.5 - 0.5 * math.sqrt(0.6), 0.5, 0.5 + 0.5 * math.sqrt(0.6))
@@ -63,7 +59,7 @@ class Uncertainty:
 
     @staticmethod
     def paper() -> 'Uncertainty':
-        """DeltaM = 0.1 M, DeltaC = 0.1 C, DeltaD = -0.1 D, DeltaG = 0.2 G."""
+        """Return the Section 4.3 errors: dM = 0.1 M, dC = 0.1 C, dD = -0.1 D, dG = 0.2 G."""
         return Uncertainty(0.1, 0.1, -0.1, 0.2)
 
 
@@ -80,7 +76,7 @@ class ArmParameters:
     c_d: float = 1.1  # drag coefficient [-]
     c_a: float = 1.0  # added-mass coefficient [-]; C_M = 1 + C_A
     gravity: float = GRAVITY  # [m/s^2]
-    torque_limits: Tuple[float, float] = PEAK_TORQUE_NM  # [N m]
+    torque_limits: Tuple[float, float] = hardware.PEAK_TORQUE_NM  # [N m]
     uncertainty: Uncertainty = field(default_factory=Uncertainty)
     submerged: bool = True  # False: in air (no buoyancy, drag or added mass)
 
@@ -317,7 +313,7 @@ class UnderwaterArm:
                 v2 + d6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4))
 
     def holding_torque(self, q: Sequence[float]) -> Tuple[float, float]:
-        """Static torque [N m] that holds the arm still at q in still water."""
+        """Return the static torque [N m] that holds the arm still at q in still water."""
         return self.gravity_vector(q)
 
 

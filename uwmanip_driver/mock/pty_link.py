@@ -1,7 +1,12 @@
-"""Serial mode of ``mock_hardware``: the firmware on a pseudo-terminal, paced at the baud.
+"""Serial mode of ``mock_hardware``: the firmware on a pty, paced at the baud.
 
-A pty pair is created and its slave end linked at ``serial_port`` (the link is replaced
-atomically).  One thread runs at the plant rate: it lets received bytes through no faster
+Faults can be injected.
+
+A pty pair is created and its slave end linked at ``serial_port``.  The path must be free or
+hold a symlink to a pty (``/dev/pts/*``, a link an earlier mock left): anything else, a file
+or a device node, is refused and never touched.  The link is created atomically (a
+temporary link renamed over the path) and at exit only our own link is removed.  One
+thread runs at the plant rate: it lets received bytes through no faster
 than the wire would carry them, steps the plant, and writes the firmware's frames byte by
 byte at 10 bits per byte of the configured baud, so 9600 bps timing is real even though a
 pty itself has no baud rate.  Faults are injected on demand (``LinkFaults``): garbage
@@ -19,6 +24,14 @@ from typing import Dict
 
 from uwmanip_driver.mock.firmware import ServoFirmware
 from uwmanip_driver.mock.periodic import run_periodic
+from uwmanip_driver.mock.runtime import MockRuntime
+
+
+PTY_DIR = '/dev/pts/'
+
+
+class PtyPathError(ValueError):
+    """``serial_port`` names something that is not ours to replace."""
 
 
 @dataclass
@@ -32,14 +45,14 @@ class LinkFaults:
     seed: int = 0
 
 
-class FirmwareHost:
-    """Owns the pty and the firmware thread of a MockHardwareNode."""
+class PtyLink:
+    """The firmware on a pty linked at ``path``, paced at ``baud``, over a MockRuntime."""
 
-    def __init__(self, node, path: str, baud: int) -> None:
-        self.node = node
+    def __init__(self, runtime: MockRuntime, path: str, baud: int) -> None:
+        self.runtime = runtime
         self.path = path
         self.byte_time = 10.0 / baud
-        self.firmware = ServoFirmware(node.arm)
+        self.firmware = ServoFirmware(runtime.arm)
         self.faults = LinkFaults()
         self._rng = random.Random(0)
         self._stop = threading.Event()
@@ -49,20 +62,32 @@ class FirmwareHost:
                                          'disconnects': 0, 'bytes_in': 0, 'bytes_out': 0}
         self._master = -1
         self._slave = -1
+        self._target = ''
         self._reconnect_at = 0.0
         self._open_pty()
         self._thread = threading.Thread(target=self._loop, daemon=True, name='mock_firmware')
         self._thread.start()
 
     # ------------------------------------------------------------------ the device
+    def _check_path(self) -> None:
+        """Refuse a path that holds anything but a pty symlink (PtyPathError)."""
+        path = self.path
+        if not os.path.lexists(path):
+            return
+        if not os.path.islink(path) or not os.readlink(path).startswith(PTY_DIR):
+            raise PtyPathError(f'serial_port {path!r} exists and is not a symlink to a pty '
+                               f'({PTY_DIR}*): refusing to replace it')
+
     def _open_pty(self) -> None:
+        self._check_path()
         master, slave = os.openpty()
         tty.setraw(slave)
         os.set_blocking(master, False)
         tmp = f'{self.path}.{os.getpid()}.tmp'
         if os.path.lexists(tmp):
             os.unlink(tmp)
-        os.symlink(os.ttyname(slave), tmp)
+        self._target = os.ttyname(slave)
+        os.symlink(self._target, tmp)
         os.replace(tmp, self.path)
         self._master, self._slave = master, slave
         self._rx = deque()
@@ -79,8 +104,8 @@ class FirmwareHost:
                 except OSError:
                     pass
         self._master = self._slave = -1
-        if os.path.lexists(self.path):
-            os.unlink(self.path)
+        if os.path.islink(self.path) and os.readlink(self.path) == self._target:
+            os.unlink(self.path)  # only our own link
 
     def disconnect(self, seconds: float) -> None:
         """Unplug the device for ``seconds``: the pty goes away, then a new one appears."""
@@ -91,10 +116,10 @@ class FirmwareHost:
 
     # ------------------------------------------------------------------ the loop
     def _loop(self) -> None:
-        run_periodic(self.node.dt, self._stop, self._tick)
+        run_periodic(self.runtime.dt, self._stop, self._tick)
 
     def _tick(self, now: float, late: bool) -> None:
-        node = self.node
+        rt = self.runtime
         with self._lock:
             if self._master < 0:
                 if self._reconnect_at and now >= self._reconnect_at:
@@ -102,11 +127,10 @@ class FirmwareHost:
                     self._open_pty()
             else:
                 self._receive(now)
-            with node.lock:
-                t = node.sim_time
-                self.firmware.step(t)
-                node.steps += 1
-                node.sim_time = node.steps * node.dt
+            rt.late += late
+            with rt.lock:
+                t = rt.sim_time
+                rt.step(self.firmware.step)
             if self._master >= 0 and not self.faults.stall:
                 self._transmit(now, t)
 
@@ -127,14 +151,14 @@ class FirmwareHost:
         while self._rx and self._rx[0][0] <= now:
             ready.append(self._rx.popleft()[1])
         if ready:
-            with self.node.lock:
-                self.firmware.receive(bytes(ready), self.node.sim_time)
+            with self.runtime.lock:
+                self.firmware.receive(bytes(ready), self.runtime.sim_time)
 
     def _next_frame(self, t: float) -> bytes:
         f = self.faults
         rng = self._rng
         while True:
-            with self.node.lock:
+            with self.runtime.lock:
                 frame = self.firmware.next_frame(t)
             if f.drop_prob and rng.random() < f.drop_prob:
                 self.counters['frames_dropped'] += 1

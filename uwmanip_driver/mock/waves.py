@@ -120,7 +120,8 @@ class WaveField:
         """Significant height of the synthesised sea, 4 sqrt(m0) [m]."""
         return float(4.0 * math.sqrt(0.5 * float(np.sum(self.amplitude ** 2))))
 
-    def _direct(self, t: np.ndarray) -> np.ndarray:
+    def direct(self, t: np.ndarray) -> np.ndarray:
+        """Sum the wave kinematics at times t [s] summed band by band (no table)."""
         arg = np.outer(t, self.omega) + self.phase
         sin_a = np.sin(arg)
         cos_a = np.cos(arg)
@@ -137,7 +138,7 @@ class WaveField:
         h = self.grid_step
         idx = round(t / h)
         if abs(idx * h - t) > 1e-9 or idx < 0:
-            return tuple(float(x) for x in self._direct(np.array([t]))[0])
+            return tuple(float(x) for x in self.direct(np.array([t]))[0])
         chunk, offset = divmod(idx, self._CHUNK)
         if chunk == self._last_chunk:
             return self._last_table[offset]
@@ -146,7 +147,7 @@ class WaveField:
             if len(self._chunks) > 64:
                 self._chunks.clear()
             times = (chunk * self._CHUNK + np.arange(self._CHUNK)) * h
-            table = [tuple(row) for row in self._direct(times).tolist()]
+            table = [tuple(row) for row in self.direct(times).tolist()]
             self._chunks[chunk] = table
         self._last_chunk, self._last_table = chunk, table
         return table[offset]

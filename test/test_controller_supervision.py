@@ -1,0 +1,209 @@
+"""The controller's supervision layer with a fake clock: every controller row of the README's
+safety section, without ROS."""
+
+import math
+
+import pytest
+
+from uwmanip_control.core.params import defaults
+from uwmanip_control.supervision.controller_params import Settings, SPECS
+from uwmanip_control.supervision.controller_supervisor import ControllerSupervisor
+from uwmanip_control.supervision.feedback import FeedbackMonitor
+from uwmanip_control.supervision.rejects import Rejected, RejectLog
+
+NAMES = ['joint1', 'joint2']
+
+
+def make(**overrides) -> ControllerSupervisor:
+    values = defaults(SPECS)
+    values.update(overrides)
+    return ControllerSupervisor(Settings(values))
+
+
+class Clock:
+    """Steady time [s] and stamps [s] advanced by hand."""
+
+    def __init__(self) -> None:
+        self.now = 100.0
+        self.stamp = 10.0
+
+    def advance(self, dt: float) -> None:
+        self.now += dt
+        self.stamp += dt
+
+
+def sample(sup, clock, q=(0.0, 0.0), qd=(0.0, 0.0), effort=(), dt=0.001, names=NAMES):
+    clock.advance(dt)
+    return sup.on_joint_state(names, list(q), list(qd), list(effort), clock.stamp, clock.now)
+
+
+def reference(sup, clock, p, v=(0.0, 0.0), a=(0.0, 0.0), names=NAMES, stamp=None):
+    return sup.on_reference(names, list(p), list(v), list(a),
+                            clock.stamp if stamp is None else stamp, clock.now, clock.stamp)
+
+
+def test_before_any_reference_it_holds_where_the_arm_is():
+    sup, clock = make(), Clock()
+    step = sample(sup, clock, q=(0.3, -0.2), effort=(4.0, 1.0))
+    assert step.p == [0.3, -0.2] and step.v == [0.0, 0.0] and step.a == [0.0, 0.0]
+    assert step.out.e == [0.0, 0.0]
+
+
+def test_feedback_loss_stops_commanding_reports_error_and_resumes_from_the_measured_torque():
+    sup, clock = make(feedback_timeout=0.1), Clock()
+    reference(sup, clock, (1.0, 0.5))
+    for _ in range(20):
+        assert sample(sup, clock, q=(1.0, 0.5), effort=(12.0, 2.0)) is not None
+    assert sup.state()[0] == 'ok'
+    clock.now += 0.05
+    assert not sup.tick(clock.now)  # within the timeout
+    clock.now += 0.06
+    assert sup.tick(clock.now)  # silent for 0.11 s > 0.1 s: lost, once
+    assert not sup.tick(clock.now + 1.0)
+    assert sup.state() == ('error', 'no joint_states: not commanding')
+    assert sup.counts()['feedback_timeouts'] == 1
+    assert any(level == 'error' for level, _ in sup.drain_log())
+    # Feedback returns holding 12 / 2 N m with e = e_dot = 0: the first command is exactly it.
+    reference(sup, clock, (1.0, 0.5))
+    step = sample(sup, clock, q=(1.0, 0.5), effort=(12.0, 2.0), dt=0.3)
+    assert step.out.tau == pytest.approx([12.0, 2.0], abs=1e-12)
+    assert step.out.restarted and sup.state()[0] == 'ok'
+
+
+def test_reference_loss_holds_the_last_point_with_zero_velocity_and_warns():
+    sup, clock = make(reference_timeout=0.2), Clock()
+    reference(sup, clock, (0.5, 0.1), v=(1.0, 0.0), a=(0.0, 0.0))
+    step = sample(sup, clock, q=(0.5, 0.1), dt=0.01)
+    assert step.v == [1.0, 0.0] and step.p[0] == pytest.approx(0.51)  # extrapolated
+    for _ in range(25):
+        step = sample(sup, clock, q=(0.5, 0.1), dt=0.01)
+    assert step.p == [0.5, 0.1] and step.v == [0.0, 0.0] and step.a == [0.0, 0.0]
+    assert sup.state() == ('warn', 'reference timed out: holding the last point')
+    assert sup.counts()['reference_timeouts'] == 1
+    reference(sup, clock, (0.6, 0.1))
+    assert sup.state()[0] == 'ok'
+    assert ('info', 'reference is back') in sup.drain_log()
+
+
+@pytest.mark.parametrize('kwargs,reason', [
+    ({'names': ['joint1']}, 'unknown_joint_names'),
+    ({'names': ['joint1', 'gripper']}, 'unknown_joint_names'),
+    ({'names': ['joint1', 'joint1']}, 'unknown_joint_names'),
+    ({'q': (0.1,)}, 'wrong_length'),
+    ({'qd': (0.0, 0.0, 0.0)}, 'wrong_length'),
+    ({'effort': (1.0,)}, 'wrong_length'),
+    ({'q': (math.nan, 0.0)}, 'non_finite'),
+    ({'qd': (0.0, math.inf)}, 'non_finite'),
+    ({'dt': 0.0}, 'stale_stamp'),
+    ({'dt': -0.01}, 'stale_stamp'),
+])
+def test_malformed_joint_states_are_rejected_and_counted_by_reason(kwargs, reason):
+    sup, clock = make(), Clock()
+    assert sample(sup, clock) is not None
+    assert sample(sup, clock, **kwargs) is None
+    assert sup.counts()[f'rejected_{reason}'] == 1 and sup.rejects.total == 1
+
+
+def test_extra_joints_in_any_order_are_mapped_by_name():
+    sup, clock = make(), Clock()
+    step = sample(sup, clock, names=['gripper', 'joint2', 'joint1'], q=(9.0, 0.3, 0.2),
+                  qd=(0.0, 0.0, 0.0))
+    assert step.p == [0.2, 0.3]
+
+
+@pytest.mark.parametrize('kwargs,reason', [
+    ({'names': ['a', 'b']}, 'reference_joint_names'),
+    ({'p': (0.1,)}, 'reference_length'),
+    ({'p': (math.nan, 0.0)}, 'reference_non_finite'),
+    ({'p': (0.0, 0.0), 'v': (math.inf, 0.0)}, 'reference_non_finite'),
+])
+def test_malformed_references_are_rejected_and_counted(kwargs, reason):
+    sup, clock = make(), Clock()
+    p = kwargs.pop('p', (0.0, 0.0))
+    assert not reference(sup, clock, p, **kwargs)
+    assert sup.counts()[f'rejected_{reason}'] == 1 and not sup.has_reference
+
+
+def test_a_trajectory_without_points_is_rejected():
+    sup, clock = make(), Clock()
+    assert not sup.on_reference(NAMES, [], [], [], 1.0, clock.now, clock.stamp,
+                                has_point=False)
+    assert sup.counts()['rejected_reference_empty'] == 1
+
+
+def test_the_copy_from_the_second_subscription_is_applied_once():
+    sup, clock = make(), Clock()
+    assert reference(sup, clock, (0.2, 0.2), stamp=5.0)
+    assert not reference(sup, clock, (0.2, 0.2), stamp=5.0)
+    assert sup.rejects.total == 0
+
+
+def test_a_reference_stamped_zero_takes_the_node_clock():
+    sup, clock = make(), Clock()
+    assert reference(sup, clock, (0.2, 0.2), stamp=0.0)
+    assert sup.reference.point.stamp == clock.stamp
+
+
+def test_a_non_finite_law_output_is_never_published():
+    sup, clock = make(), Clock()
+    reference(sup, clock, (1e308, -1e308), v=(1e308, -1e308))
+    steps = [sample(sup, clock) for _ in range(5)]
+    published = [s for s in steps if s is not None]
+    assert all(math.isfinite(x) for s in published for x in s.out.tau)
+    refused = sup.counts().get('rejected_non_finite_output', 0)
+    assert refused + len(published) == 5
+
+
+def test_stop_means_no_further_commands():
+    sup, clock = make(), Clock()
+    assert sample(sup, clock) is not None
+    sup.stop()
+    assert sample(sup, clock) is None
+    assert sup.state()[0] == 'error'
+
+
+def test_changing_joints_builds_a_new_law_and_forgets_the_reference():
+    sup, clock = make(), Clock()
+    reference(sup, clock, (0.4, 0.4))
+    sample(sup, clock)
+    values = defaults(SPECS)
+    values['joints'] = ['shoulder', 'elbow']
+    sup.apply(Settings(values))
+    assert not sup.has_reference
+    assert sample(sup, clock) is None  # the old names no longer fit
+    assert sample(sup, clock, names=['shoulder', 'elbow']) is not None
+
+
+def test_a_gain_change_is_bumpless():
+    sup, clock = make(), Clock()
+    reference(sup, clock, (0.5, 0.2))
+    for _ in range(50):
+        last = sample(sup, clock, q=(0.45, 0.19), effort=())
+    values = defaults(SPECS)
+    values['law'] = 'smc'
+    sup.apply(Settings(values))
+    first = sample(sup, clock, q=(0.45, 0.19))
+    assert first.out.tau == pytest.approx(last.out.tau, abs=1e-9)
+
+
+def test_rejection_logs_are_throttled_per_reason():
+    log = RejectLog(period=2.0)
+    assert log.record(Rejected('x', 'a'), 0.0) is not None
+    assert log.record(Rejected('x', 'a'), 1.0) is None
+    assert log.record(Rejected('y', 'b'), 1.0) is not None
+    assert log.record(Rejected('x', 'a'), 2.5) is not None
+    assert log.counts == {'x': 3, 'y': 1} and log.total == 4
+
+
+def test_a_long_rejection_detail_is_cut():
+    err = Rejected('r', 'n' * 10_000)
+    assert len(err.detail) <= 200
+
+
+def test_feedback_monitor_reports_loss_and_resumption_once():
+    fb = FeedbackMonitor(0.1)
+    assert not fb.check(0.0)  # nothing seen yet: nothing to lose
+    assert not fb.sample(0.0)
+    assert fb.check(0.2) and not fb.check(0.3)
+    assert fb.sample(0.4) and not fb.sample(0.41)
+    assert fb.timeouts == 1

@@ -1,0 +1,86 @@
+"""The mock's runtime and its pty link, without ROS: one clock for every mode, commands at
+the simulated time, and a serial_port path that is never destroyed."""
+
+import os
+
+import pytest
+
+from uwmanip_control.core.hardware import ServoMode
+from uwmanip_driver.mock.mock_arm import MockArm, MockSettings
+from uwmanip_driver.mock.pty_link import PtyLink, PtyPathError
+from uwmanip_driver.mock.runtime import MockRuntime
+
+
+def runtime(**kw) -> MockRuntime:
+    return MockRuntime(MockArm(MockSettings(waves=None, **kw), 0.001))
+
+
+def test_the_clock_is_steps_times_dt_and_commands_land_at_the_simulated_time():
+    rt = runtime()
+    for _ in range(10):
+        rt.step()
+    assert rt.steps == 10 and rt.sim_time == pytest.approx(0.010)
+    rt.command([1.0, 0.5])
+    assert rt.arm.command_time == pytest.approx(0.010)
+    t, q, qd, eff = rt.measure()
+    assert t == pytest.approx(0.010) and len(q) == len(qd) == 2
+
+
+def test_the_arm_holds_on_the_runtime_clock_when_commands_stop():
+    rt = runtime(command_timeout=0.05)
+    rt.command([2.0, 1.0])
+    for _ in range(40):
+        rt.step()
+    assert rt.arm.mode is ServoMode.TORQUE
+    for _ in range(20):
+        rt.step()
+    assert rt.arm.mode is ServoMode.HOLD and rt.arm.timeouts == 1
+
+
+def test_another_stepper_advances_the_same_clock():
+    rt = runtime()
+    seen = []
+    rt.step(seen.append)
+    rt.step(seen.append)
+    assert seen == [0.0, pytest.approx(0.001)] and rt.steps == 2
+
+
+def test_reset_puts_the_arm_back_and_the_clock_runs_on():
+    rt = runtime(initial_positions=(0.3, 0.1))
+    rt.command([5.0, 5.0])
+    for _ in range(100):
+        rt.step()
+    rt.reset()
+    _, q, _, _ = rt.measure()
+    assert q == pytest.approx([0.3, 0.1]) and rt.steps == 100
+
+
+def test_the_pty_link_refuses_a_path_that_is_not_a_pty_link(tmp_path):
+    victim = tmp_path / 'precious'
+    victim.write_text('keep me')
+    with pytest.raises(PtyPathError, match='refusing'):
+        PtyLink(runtime(), str(victim), 9600)
+    assert victim.read_text() == 'keep me'
+    other = tmp_path / 'link_elsewhere'
+    os.symlink(str(victim), str(other))
+    with pytest.raises(PtyPathError):
+        PtyLink(runtime(), str(other), 9600)
+    assert os.readlink(str(other)) == str(victim)
+
+
+def test_the_pty_link_replaces_a_stale_pty_link_and_removes_only_its_own(tmp_path):
+    path = str(tmp_path / 'uwarm')
+    os.symlink('/dev/pts/999999', path)  # what a killed mock leaves behind
+    link = PtyLink(runtime(), path, 9600)
+    try:
+        target = os.readlink(path)
+        assert target.startswith('/dev/pts/') and target != '/dev/pts/999999'
+    finally:
+        link.stop()
+    assert not os.path.lexists(path)
+    # A link somebody else put there after ours is left alone.
+    link = PtyLink(runtime(), path, 9600)
+    os.unlink(path)
+    os.symlink('/dev/pts/888888', path)
+    link.stop()
+    assert os.readlink(path) == '/dev/pts/888888'

@@ -1,0 +1,184 @@
+"""The host side of the servo protocol with a fake clock and a fake wire: every
+serial_driver row of the README's safety section, without ROS or a port."""
+
+import math
+
+import pytest
+
+from uwmanip_control.core.params import defaults
+from uwmanip_control.core.validation import ParameterError
+from uwmanip_control.supervision.rejects import Rejected
+from uwmanip_driver.link import protocol as p
+from uwmanip_driver.supervision.driver_params import Settings, SPECS
+from uwmanip_driver.supervision.servo_host import ServoHost
+
+
+class Wire:
+    """Records what the host writes; ``up`` False makes writes fail."""
+
+    def __init__(self) -> None:
+        self.up = True
+        self.frames = []
+        self.decoder = p.StreamDecoder(accept=p.HOST_TO_SERVO)
+
+    def write(self, data: bytes) -> bool:
+        if self.up:
+            self.frames.extend(self.decoder.feed(data))
+        return self.up
+
+    def kinds(self):
+        return [f.kind for f in self.frames]
+
+
+def make(**overrides):
+    values = defaults(SPECS)
+    values.update(overrides)
+    wire = Wire()
+    return ServoHost(Settings(values), wire.write), wire
+
+
+def state_bytes(seq, ack=0, fraction=1.0, mode=None, q=(0.1, 0.2), faults=(0, 0)):
+    return p.encode(p.FrameType.STATE, seq, p.State(q, (0.0, 0.0), faults, ack, fraction, mode))
+
+
+def test_link_up_asks_the_version_then_enables():
+    host, wire = make()
+    host.link_up(0.0)
+    assert wire.kinds() == [p.FrameType.VERSION_REQUEST, p.FrameType.ENABLE]
+    assert wire.frames[1].payload.mask == 0b111
+    host, wire = make(enable_on_start=False)
+    host.link_up(0.0)
+    assert wire.frames[1].payload.mask == 0
+
+
+def test_commands_are_clamped_to_the_limits_and_sent_in_channel_order():
+    host, wire = make(servo_ids=[1, 0], torque_limits=[11.0, 28.0])
+    assert host.command([100.0, -100.0], 0.0)
+    assert wire.frames[-1].payload.torques == (-28.0, 11.0)
+    assert host.counters['commands_clamped'] == 1 and host.counters['commands_sent'] == 1
+
+
+@pytest.mark.parametrize('torques,reason', [([1.0], 'wrong_length'),
+                                            ([math.nan, 0.0], 'non_finite'),
+                                            ([0.0, math.inf], 'non_finite')])
+def test_bad_commands_are_refused_and_counted(torques, reason):
+    host, wire = make()
+    with pytest.raises(Rejected):
+        host.command(torques, 0.0)
+    assert wire.frames == [] and host.rejects.counts == {reason: 1}
+
+
+def test_torque_limits_cannot_exceed_each_actuators_peak():
+    values = defaults(SPECS)
+    values['torque_limits'] = [28.0, 30.0]
+    with pytest.raises(ParameterError, match='torque_limits'):
+        Settings(values)
+    values['torque_limits'] = [28.0, 11.0]
+    values['servo_ids'] = [1, 0]  # joint 1 on the elbow's 11 N m channel
+    with pytest.raises(ParameterError, match='torque_limits'):
+        Settings(values)
+
+
+def test_command_silence_sends_one_hold_then_heartbeats():
+    host, wire = make(command_timeout=0.1, heartbeat_period=0.1)
+    host.command([1.0, 1.0], 0.0)
+    host.tick(0.05)
+    assert p.FrameType.HOLD not in wire.kinds()
+    host.tick(0.11)
+    host.tick(0.15)
+    assert wire.kinds().count(p.FrameType.HOLD) == 1 and host.counters['holds_sent'] == 1
+    host.tick(0.30)
+    assert wire.kinds()[-1] is p.FrameType.HEARTBEAT
+    host.command([1.0, 1.0], 0.31)  # commands are back: a later silence holds again
+    host.tick(0.5)
+    assert wire.kinds().count(p.FrameType.HOLD) == 2
+
+
+def test_no_hold_before_the_first_command():
+    host, wire = make()
+    host.tick(10.0)
+    assert p.FrameType.HOLD not in wire.kinds()
+
+
+def test_a_heartbeat_goes_out_only_when_nothing_else_did():
+    host, wire = make(heartbeat_period=0.1, command_timeout=10.0)
+    host.command([0.0, 0.0], 0.0)
+    host.tick(0.05)
+    assert p.FrameType.HEARTBEAT not in wire.kinds()
+    host.tick(0.2)
+    assert p.FrameType.HEARTBEAT in wire.kinds()
+
+
+def test_state_silence_is_flagged_once_and_clears():
+    host, _ = make(state_timeout=0.25)
+    assert len(host.feed(state_bytes(0), 0.0)) == 1
+    host.tick(0.2)
+    assert not host.state_timed_out
+    host.tick(0.3)
+    host.tick(0.4)
+    assert host.state_timed_out and host.counters['state_timeouts'] == 1
+    assert host.state()[:2] == ('error', 'no STATE frames')
+    host.feed(state_bytes(1), 0.5)
+    host.tick(0.5)
+    assert not host.state_timed_out
+
+
+def test_effort_is_the_acknowledged_command_and_empty_while_holding():
+    host, _ = make()
+    host.command([2.0, 1.0], 0.0)  # seq 0
+    host.command([4.0, 3.0], 0.01)  # seq 1
+    (r,) = host.feed(state_bytes(0, ack=1, fraction=0.5), 0.02)
+    assert r.effort == pytest.approx([3.0, 2.0], abs=2e-3)
+    (r,) = host.feed(state_bytes(1, ack=1, mode=p.StateMode.HOLD), 0.04)
+    assert r.effort is None
+    (r,) = host.feed(state_bytes(2, ack=200), 0.06)  # never sent: unknown
+    assert r.effort is None
+
+
+def test_a_failed_write_is_not_remembered_as_sent():
+    host, wire = make()
+    wire.up = False
+    assert not host.command([1.0, 1.0], 0.0)
+    wire.up = True
+    (r,) = host.feed(state_bytes(0, ack=0), 0.01)
+    assert r.effort is None and host.counters['commands_sent'] == 0
+
+
+def test_servo_faults_are_logged_and_reported_as_error():
+    host, _ = make()
+    status = p.Status((1, 1, 1), (int(p.Fault.OVER_TEMPERATURE), 0, 0), 0.0, 0)
+    host.feed(p.encode(p.FrameType.STATUS, 0, status), 0.0)
+    level, message, values = host.state()
+    assert level == 'error' and 'OVER_TEMPERATURE' in values['joint1_faults']
+    assert any(lvl == 'error' and 'OVER_TEMPERATURE' in text for lvl, text in host.drain_log())
+
+
+def test_holding_servos_are_reported_as_warn():
+    host, _ = make()
+    host.feed(p.encode(p.FrameType.STATUS, 0, p.Status((2, 2, 1), (0, 0, 0), 0.0, 0)), 0.0)
+    assert host.state()[:2] == ('warn', 'servos holding position')
+
+
+def test_gripper_targets_outside_the_range_are_refused():
+    host, wire = make(gripper_open=0.0, gripper_closed=1.5)
+    assert host.gripper(0.5, 0.0)
+    with pytest.raises(Rejected):
+        host.gripper(5.0, 0.0)
+    with pytest.raises(Rejected):
+        host.gripper(math.nan, 0.0)
+    assert wire.kinds() == [p.FrameType.GRIPPER] and host.rejects.counts['gripper_range'] == 2
+
+
+def test_hold_is_the_safe_stop():
+    host, wire = make()
+    assert host.hold(0.0) and wire.kinds() == [p.FrameType.HOLD]
+
+
+def test_sequence_numbers_count_per_frame_type_and_wrap():
+    host, wire = make()
+    for i in range(300):
+        host.command([0.0, 0.0], i * 0.001)
+    seqs = [f.seq for f in wire.frames]
+    assert seqs[:3] == [0, 1, 2] and seqs[256] == 0
+    host.hold(1.0)
+    assert wire.frames[-1].seq == 0  # HOLD has its own counter

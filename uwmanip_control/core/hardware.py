@@ -1,0 +1,38 @@
+"""The arm's hardware facts, in one place.  Pure constants.
+
+Every other module takes these from here: the control core (torque limits), the codec (the
+encoder scaling and the ranges a frame may carry), the driver (limits it enforces), the
+mock (the plant's actuators) and the parameter specs (defaults and bounds).
+
+The arm: joint 1 (shoulder) on a Harmonic Drive FHA-14C-100, joint 2 (elbow) on an
+FHA-11C-100, a gripper on an RSF-11B.  Joint angles [rad], 0 = the link hanging straight
+down; joint 2 is measured relative to link 1 (the paper's Figure 2).
+"""
+
+import enum
+import math
+
+N_JOINTS = 2
+JOINT_NAMES = ('joint1', 'joint2')  # default names: shoulder, elbow
+ACTUATORS = ('FHA-14C-100', 'FHA-11C-100')
+GRIPPER_ACTUATOR = 'RSF-11B'
+
+PEAK_TORQUE_NM = (28.0, 11.0)  # [N m] datasheet peak output torque per joint
+MAX_SPEED_RPM = 58.0  # [r/min] at the output, both FHA-C-100
+MAX_SPEED_RAD_S = MAX_SPEED_RPM * 2.0 * math.pi / 60.0  # 6.07 rad/s
+COUNTS_PER_REV = 800_000  # output encoder: 2000 p/rev x4 quadrature x100 reduction
+RAD_PER_COUNT = 2.0 * math.pi / COUNTS_PER_REV  # 7.854e-6 rad
+
+# Effective joint inertia about each joint [kg m^2], (min, max), the range the discrete-time
+# check assumes: the paper's arm in water (added mass included), M11 spanning 0.82-2.27 over
+# q2 and M22 = 0.194 (the mock's plant), widened by +-10 % for the Section 4.3 uncertainty.
+INERTIA_BOUNDS_KGM2 = ((0.74, 2.50), (0.17, 0.22))
+
+
+class ServoMode(enum.IntEnum):
+    """What one servo is doing (the STATUS frame's mode byte uses these values)."""
+
+    DISABLED = 0  # no torque
+    TORQUE = 1  # following torque commands
+    HOLD = 2  # safe state: holding position locally
+    FAULT = 3  # latched fault: holding position until cleared

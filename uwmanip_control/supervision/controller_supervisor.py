@@ -1,0 +1,209 @@
+"""Everything the controller node decides, as plain Python with the time passed in.  Pure.
+
+``ControllerSupervisor`` owns the law (``SlidingModeController``) and guards it:
+
+* feedback: each JointState's arrays are mapped to the ``joints`` order and checked
+  (``JointSample``); stamps must increase; a sample that passes runs one law step.
+* the watchdog (``tick``): joint_states silent for ``feedback_timeout`` -> stop commanding
+  and reset the law; when samples come back the law restarts from the measured effort.
+* the reference (``ReferenceTracker``): validated, extrapolated, held after
+  ``reference_timeout``, and before the first point the arm's own position.
+* settings changes: bumpless (the core's blend), a change of ``joints`` builds a new law.
+
+Times: ``now`` is the node's steady clock [s] (watchdogs), ``stamp`` the message's stamp
+[s] (the law's dt).  What the node should log comes back from ``drain_log``.
+"""
+
+from collections import deque
+import math
+from typing import Deque, Dict, List, NamedTuple, Optional, Sequence, Tuple
+
+from uwmanip_control.core.sliding_mode import ControlOutput, SampleRejected, \
+    SlidingModeController
+from uwmanip_control.supervision.controller_params import Settings
+from uwmanip_control.supervision.feedback import FeedbackMonitor
+from uwmanip_control.supervision.joint_map import JointMap
+from uwmanip_control.supervision.reference import ReferenceTracker
+from uwmanip_control.supervision.rejects import Rejected, RejectLog
+from uwmanip_control.supervision.samples import JointSample, ReferencePoint
+
+MAX_PERIODS = 100_000  # sample periods kept between two diagnostics reads
+RECENT_REFERENCES = 8  # points remembered to drop the copy heard on the second subscription
+
+
+class Step(NamedTuple):
+    """One control step: the law's output and the reference (p, v, a) it used."""
+
+    out: ControlOutput
+    p: List[float]
+    v: List[float]
+    a: List[float]
+
+
+class ControllerSupervisor:
+    """The controller's behaviour: feed it messages and ticks, publish what it returns."""
+
+    def __init__(self, settings: Settings) -> None:
+        self._settings = settings
+        self.core = SlidingModeController(settings.config)
+        self.rejects = RejectLog()
+        self._joints = JointMap(settings.joints)
+        self._ref_joints = JointMap(settings.joints, reason='reference_joint_names')
+        self.reference = ReferenceTracker(settings.reference_timeout)
+        self.feedback = FeedbackMonitor(settings.feedback_timeout)
+        self._recent_refs: Deque[tuple] = deque(maxlen=RECENT_REFERENCES)
+        self._last_stamp: Optional[float] = None
+        self._stopped = False
+        self.counters: Dict[str, int] = {'saturated': 0, 'commands': 0, 'restarts': 0}
+        self._log: List[Tuple[str, str]] = []
+        self.sample_periods: List[float] = []  # stamp differences since the last drain [s]
+
+    # ------------------------------------------------------------------ state
+    @property
+    def settings(self) -> Settings:
+        return self._settings
+
+    @property
+    def stopped(self) -> bool:
+        return self._stopped
+
+    @property
+    def has_reference(self) -> bool:
+        """True once a reference point (or the hold at the arm) is in force."""
+        return self.reference.point is not None
+
+    def drain_log(self) -> List[Tuple[str, str]]:
+        """(level, text) lines to log since the last call; level: info | warn | error."""
+        out, self._log = self._log, []
+        return out
+
+    def _reject(self, err: Rejected, now: float) -> None:
+        text = self.rejects.record(err, now)
+        if text is not None:
+            self._log.append(('warn', text))
+
+    # ------------------------------------------------------------------ settings
+    def apply(self, settings: Settings) -> None:
+        """Apply new validated settings; bumpless, a new law when ``joints`` changed."""
+        old, self._settings = self._settings, settings
+        if settings.joints != old.joints:
+            self.core = SlidingModeController(settings.config)
+            self._joints = JointMap(settings.joints)
+            self._ref_joints = JointMap(settings.joints, reason='reference_joint_names')
+            self.reference.clear()
+        else:
+            self.core.set_config(settings.config)
+        self.reference.timeout = settings.reference_timeout
+        self.feedback.timeout = settings.feedback_timeout
+
+    # ------------------------------------------------------------------ inputs
+    def on_reference(self, names: Sequence[str], positions: Sequence[float],
+                     velocities: Sequence[float], accelerations: Sequence[float],
+                     stamp: float, now: float, clock_now: float, has_point: bool = True
+                     ) -> bool:
+        """Take a JointTrajectory's first point; ``stamp`` 0 means ``clock_now`` [s].
+
+        Returns True when the point was accepted.
+        """
+        key = (stamp, tuple(names), tuple(positions))
+        if stamp and key in self._recent_refs:
+            return False  # the same point through the other subscription
+        self._recent_refs.append(key)
+        try:
+            idx = self._ref_joints.index(names)
+            if not has_point:
+                raise Rejected('reference_empty', 'JointTrajectory without points')
+            point = ReferencePoint.parse(idx, len(names), positions, velocities,
+                                         accelerations, stamp if stamp else clock_now)
+        except Rejected as err:
+            self._reject(err, now)
+            return False
+        if self.reference.offer(point, now):
+            self._log.append(('info', 'reference is back'))
+        return True
+
+    def on_joint_state(self, names: Sequence[str], position: Sequence[float],
+                       velocity: Sequence[float], effort: Sequence[float], stamp: float,
+                       now: float) -> Optional[Step]:
+        """Run one step on a JointState at steady time ``now`` [s]; the step, or None."""
+        try:
+            idx = self._joints.index(names)
+            sample = JointSample.parse(idx, len(names), position, velocity, effort, stamp)
+            if self._last_stamp is not None and stamp <= self._last_stamp:
+                raise Rejected('stale_stamp', f'stamp {stamp:.6f} s does not follow '
+                               f'{self._last_stamp:.6f} s')
+        except Rejected as err:
+            self._reject(err, now)
+            return None
+        if self._stopped:
+            return None
+        if self.feedback.sample(now):
+            self.core.reset(sample.effort)
+            self._log.append(('info', 'joint_states are back: TDE restarted from '
+                              f'{"the measured" if sample.effort else "the last"} torque'))
+        if self._last_stamp is not None and len(self.sample_periods) < MAX_PERIODS:
+            self.sample_periods.append(stamp - self._last_stamp)
+        self._last_stamp = stamp
+        (p, v, a), timed_out = self.reference.at(stamp, sample.q, now)
+        if timed_out:
+            self._log.append(('warn', f'reference silent for > {self.reference.timeout} s: '
+                              'holding the last point with zero velocity and acceleration'))
+        try:
+            out = self.core.step(stamp, sample.q, sample.qd, p, v, a,
+                                 sample.effort if self._settings.use_effort else None)
+        except SampleRejected as err:
+            self._reject(Rejected('rejected_sample', str(err)), now)
+            return None
+        if not all(math.isfinite(x) for x in out.tau):
+            self._reject(Rejected('non_finite_output', 'the law produced NaN/Inf; restarting'),
+                         now)
+            self.core.reset([0.0] * len(sample.q))
+            return None
+        self.counters['commands'] += 1
+        if out.restarted:
+            self.counters['restarts'] += 1
+        self.counters['saturated'] += sum(out.saturated)
+        return Step(out, p, v, a)
+
+    # ------------------------------------------------------------------ safety
+    def tick(self, now: float) -> bool:
+        """Run the feedback watchdog at steady time ``now`` [s]; True when it was lost."""
+        if not self.feedback.check(now):
+            return False
+        self._last_stamp = None
+        self.core.reset()
+        self._log.append(('error', f'joint_states silent for > {self.feedback.timeout} s: '
+                          'stopped commanding (the servos hold position on their command '
+                          'timeout); TDE reset'))
+        return True
+
+    def stop(self) -> None:
+        """No further commands, whatever arrives (the node is exiting)."""
+        self.feedback.force_lost()
+        self._stopped = True
+
+    # ------------------------------------------------------------------ diagnostics
+    def state(self) -> Tuple[str, str]:
+        """(level, message) of the loop's health: ok | warn | error."""
+        if self.feedback.lost:
+            return 'error', 'no joint_states: not commanding'
+        if self.feedback.last is None:
+            return 'warn', 'waiting for joint_states'
+        if self.reference.timed_out:
+            return 'warn', 'reference timed out: holding the last point'
+        return 'ok', 'running'
+
+    def counts(self) -> Dict[str, int]:
+        """Every counter for the diagnostics."""
+        out = {'feedback_timeouts': self.feedback.timeouts,
+               'reference_timeouts': self.reference.timeouts}
+        out.update(self.counters)
+        out['rejected'] = self.rejects.total
+        for reason, count in sorted(self.rejects.counts.items()):
+            out[f'rejected_{reason}'] = count
+        return out
+
+    def drain_sample_periods(self) -> List[float]:
+        """Stamp differences [s] of the samples since the last call."""
+        out, self.sample_periods = self.sample_periods, []
+        return out

@@ -1,0 +1,112 @@
+"""The mock arm's parameters: specs, and the validated settings made from them.  Pure."""
+
+import math
+from typing import Any, Dict
+
+from uwmanip_control.core import hardware
+from uwmanip_control.core.params import names, ParamSpec
+from uwmanip_control.core.validation import distinct_names, in_range, ParameterError
+from uwmanip_driver.mock.mock_arm import MockSettings, wave_parameters
+from uwmanip_driver.mock.plant import Uncertainty
+from uwmanip_driver.mock.pty_link import LinkFaults
+from uwmanip_driver.mock.servo_hold import HoldGains
+
+MODES = ('realtime', 'lockstep')
+
+SPECS = [
+    ParamSpec('joints', list(hardware.JOINT_NAMES), 'joint names (shoulder, elbow)',
+              read_only=True),
+    ParamSpec('mode', 'realtime', 'realtime | lockstep (simulated time, publishes /clock)',
+              read_only=True),
+    ParamSpec('rate_hz', 1000.0, 'plant step and joint_states rate', 'Hz', 1.0, 10000.0,
+              read_only=True),
+    ParamSpec('lockstep_timeout', 0.05, 'lockstep: wall time to wait for a command before '
+              'stepping anyway', 's', 0.001, 10.0),
+    ParamSpec('command_timeout', 0.1, 'command silence after which the servos hold position',
+              's', 0.001, 10.0),
+    ParamSpec('initial_positions', [0.01, 0.01], 'initial joint angles, 0 = hanging down',
+              'rad'),
+    ParamSpec('torque_limits', list(hardware.PEAK_TORQUE_NM),
+              'actuator saturation, at most each actuator peak (FHA-14C/11C-100)', 'N m'),
+    ParamSpec('waves_enabled', True, 'simulate irregular waves'),
+    ParamSpec('wave_height', 0.2, 'significant wave height Hs (sea state 2: 0.1-0.5)', 'm',
+              0.0, 20.0),
+    ParamSpec('wave_period', 3.0, 'peak period Tp', 's', 0.1, 30.0),
+    ParamSpec('wave_depth', 1.0, 'depth of the arm base below the surface', 'm', 0.0, 1000.0),
+    ParamSpec('wave_bands', 50, 'number of frequency bands', '-', 1, 10000),
+    ParamSpec('wave_seed', 1, 'seed of the random wave phases', '-', 0, 2 ** 31 - 1),
+    ParamSpec('wave_spectrum', 'jonswap', 'jonswap | pm'),
+    ParamSpec('uncertainty', [0.1, 0.1, -0.1, 0.2], 'true-plant errors [dM, dC, dD, dG] '
+              '(Section 4.3), each in [-0.9, 1]', '-'),
+    ParamSpec('position_noise', 0.0, 'std of position noise', 'rad', 0.0, 1.0),
+    ParamSpec('velocity_noise', 0.0, 'std of velocity noise', 'rad/s', 0.0, 10.0),
+    ParamSpec('quantise_encoder', False, 'round positions to 800,000 counts/rev'),
+    ParamSpec('noise_seed', 0, 'seed of the sensor noise', '-', 0, 2 ** 31 - 1),
+    ParamSpec('hold_kp', 300.0, 'servo hold stiffness', 'N m/rad', 0.0, 1e5),
+    ParamSpec('hold_kd', 20.0, 'servo hold damping', 'N m s/rad', 0.0, 1e4),
+    ParamSpec('hold_ki', 600.0, 'servo hold integral gain', 'N m/(rad s)', 0.0, 1e6),
+    ParamSpec('rt_priority', 50, 'real time: SCHED_FIFO priority of the 1 kHz thread, as '
+              'ros2_control uses; 0 = normal scheduling; needs CAP_SYS_NICE (or rtprio limits), '
+              'else it warns and runs normally', '-', 0, 99, read_only=True),
+    ParamSpec('serial_port', '', 'serial mode: path of the pty link to create; empty = topics',
+              read_only=True),
+    ParamSpec('baud', 9600, 'serial mode: bit rate the firmware paces its bytes at', 'bit/s',
+              300, 4000000, read_only=True),
+    ParamSpec('fault_garbage_prob', 0.0, 'serial mode: chance per frame of 1-20 garbage '
+              'bytes before it', '-', 0.0, 1.0),
+    ParamSpec('fault_bitflip_prob', 0.0, 'serial mode: chance per frame of one flipped bit',
+              '-', 0.0, 1.0),
+    ParamSpec('fault_drop_prob', 0.0, 'serial mode: chance per frame that it is not sent',
+              '-', 0.0, 0.99),
+    ParamSpec('fault_stall', False, 'serial mode: stop sending and reading (a stalled link)'),
+    ParamSpec('fault_disconnect_s', 1.0, 'serial mode: how long ~/disconnect unplugs the '
+              'device', 's', 0.0, 60.0),
+]
+NAMES = names(SPECS)
+
+
+class Settings:
+    """Validated mock settings built from parameter values."""
+
+    def __init__(self, values: Dict[str, Any]) -> None:
+        if values['mode'] not in MODES:
+            raise ParameterError('mode', values['mode'], 'realtime or lockstep')
+        self.mode = values['mode']
+        self.joints = distinct_names('joints', values['joints'], 2)
+        self.rate_hz = in_range('rate_hz', values['rate_hz'], 1.0, 10000.0)
+        self.lockstep_timeout = in_range('lockstep_timeout', values['lockstep_timeout'], 0.0,
+                                         10.0, low_open=True)
+        unc = values['uncertainty']
+        if len(unc) != 4:
+            raise ParameterError('uncertainty', unc, '4 numbers [dM, dC, dD, dG]')
+        for name, key in (('initial_positions', 2), ('torque_limits', 2)):
+            if len(values[name]) != key:
+                raise ParameterError(name, values[name], f'{key} numbers')
+        peaks = hardware.PEAK_TORQUE_NM
+        if any(not (math.isfinite(x) and 0.0 < x <= peak)
+               for x, peak in zip(values['torque_limits'], peaks)):
+            raise ParameterError('torque_limits', values['torque_limits'],
+                                 f'2 values, each in (0, the actuator peak] = {list(peaks)} N m')
+        waves = wave_parameters(values['waves_enabled'], values['wave_height'],
+                                values['wave_period'], values['wave_depth'],
+                                values['wave_bands'], values['wave_seed'],
+                                values['wave_spectrum'])
+        self.arm = MockSettings(
+            initial_positions=tuple(float(x) for x in values['initial_positions']),
+            torque_limits=tuple(float(x) for x in values['torque_limits']),
+            waves=waves, uncertainty=Uncertainty(*[float(x) for x in unc]),
+            command_timeout=float(values['command_timeout']),
+            position_noise=float(values['position_noise']),
+            velocity_noise=float(values['velocity_noise']),
+            quantise_encoder=bool(values['quantise_encoder']),
+            noise_seed=int(values['noise_seed']),
+            hold=HoldGains(float(values['hold_kp']), float(values['hold_kd']),
+                           float(values['hold_ki'])))
+        self.arm.validate()
+        self.rt_priority = int(values['rt_priority'])
+        self.serial_port = values['serial_port']
+        self.faults = LinkFaults(float(values['fault_garbage_prob']),
+                                 float(values['fault_bitflip_prob']),
+                                 float(values['fault_drop_prob']), bool(values['fault_stall']))
+        self.disconnect_s = float(values['fault_disconnect_s'])
+        self.baud = int(values['baud'])

@@ -1,0 +1,217 @@
+"""The host side of the servo protocol (PROTOCOL.md), the counterpart of the firmware.
+
+Pure: bytes and times in, frames and joint readings out.
+
+``ServoHost`` keeps one sequence counter per frame type, remembers the COMMANDs it sent so a
+STATE's ack gives the torque applied over its interval, sends HOLD once when commands stop
+for ``command_timeout``, a HEARTBEAT when nothing else went out for ``heartbeat_period``,
+and flags a state timeout when no STATE arrived for ``state_timeout``.  The link-up
+sequence is VERSION_REQUEST then ENABLE.  ``write(frame) -> bool`` is the transport's write,
+passed in; times ``now`` [s] are the caller's steady clock.
+"""
+
+from collections import OrderedDict
+import math
+from typing import Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
+
+from uwmanip_control.core.hardware import ServoMode
+from uwmanip_control.supervision.rejects import Rejected, RejectLog
+from uwmanip_driver.link import protocol as p
+from uwmanip_driver.supervision.driver_params import Settings
+
+SENT_HISTORY = 8  # COMMANDs remembered for pairing acks (the 8-bit SEQ wraps at 256)
+ENABLE_ALL = 0b111  # shoulder, elbow, gripper
+
+
+class JointReading(NamedTuple):
+    """One STATE in joint order.
+
+    q [rad], qd [rad/s], effort [N m] (None while the servos are not in torque mode, or when
+    the acknowledged command is unknown), faults per joint.
+    """
+
+    q: List[float]
+    qd: List[float]
+    effort: Optional[List[float]]
+    faults: Tuple[int, int]
+
+
+class ServoHost:
+    """The protocol state of the host: call it for every input and tick, write what it says."""
+
+    def __init__(self, settings: Settings, write: Callable[[bytes], bool]) -> None:
+        self.settings = settings
+        self._write = write
+        self.decoder = p.StreamDecoder(accept=p.SERVO_TO_HOST)
+        self.rejects = RejectLog()
+        self._seq = dict.fromkeys(p.HOST_TO_SERVO, 0)
+        self._sent: 'OrderedDict[int, List[float]]' = OrderedDict()  # COMMAND seq -> torques
+        self._last_cmd = -math.inf
+        self._last_tx = -math.inf
+        self._last_state = -math.inf
+        self._hold_sent = False
+        self.enabled = settings.enable_on_start
+        self.status: Optional[p.Status] = None
+        self.version: Optional[p.Version] = None
+        self.state_timed_out = False
+        self.counters: Dict[str, int] = {'state_frames': 0, 'commands_sent': 0,
+                                         'commands_clamped': 0, 'holds_sent': 0,
+                                         'state_timeouts': 0, 'faults_seen': 0}
+        self._log: List[Tuple[str, str]] = []
+
+    def drain_log(self) -> List[Tuple[str, str]]:
+        """(level, text) lines to log since the last call; level: info | warn | error."""
+        out, self._log = self._log, []
+        return out
+
+    # ------------------------------------------------------------------ output
+    def _send(self, kind: p.FrameType, now: float, payload: p.Payload = p.Empty()) -> bool:
+        seq = self._seq[kind]
+        self._seq[kind] = (seq + 1) & 0xFF
+        ok = self._write(p.encode(kind, seq, payload))
+        if ok:
+            self._last_tx = now
+            if kind is p.FrameType.COMMAND:
+                self._sent[seq] = list(payload.torques)
+                while len(self._sent) > SENT_HISTORY:
+                    self._sent.popitem(last=False)
+        return ok
+
+    def link_up(self, now: float) -> None:
+        """Start the link after the port (re)opened.
+
+        Forget the sequence history, ask the version, send ENABLE.
+        """
+        self.decoder.reset_sequence()
+        self._send(p.FrameType.VERSION_REQUEST, now)
+        self._send(p.FrameType.ENABLE, now, p.Enable(ENABLE_ALL if self.enabled else 0))
+
+    def command(self, torques: Sequence[float], now: float) -> bool:
+        """Joint torques [N m] in ``joints`` order: checked, clamped, sent as one COMMAND.
+
+        Raises Rejected (wrong length, NaN/Inf); returns False when the write failed.
+        """
+        s = self.settings
+        if len(torques) != p.N_JOINTS:
+            err = Rejected('wrong_length', f'{len(torques)} values, expected {p.N_JOINTS} '
+                           f'({s.joints})')
+        elif not all(math.isfinite(x) for x in torques):
+            err = Rejected('non_finite', 'NaN or Inf in the command: not sent')
+        else:
+            err = None
+        if err is not None:
+            text = self.rejects.record(err, now)
+            if text is not None:
+                self._log.append(('warn', text))
+            raise err
+        clamped = [max(-lim, min(lim, x)) for x, lim in zip(torques, s.torque_limits)]
+        if clamped != list(torques):
+            self.counters['commands_clamped'] += 1
+        channel = [0.0] * p.N_JOINTS
+        for j, ch in enumerate(s.servo_ids):
+            channel[ch] = clamped[j]
+        if not self._send(p.FrameType.COMMAND, now, p.Command(tuple(channel))):
+            return False
+        self._last_cmd = now
+        self._hold_sent = False
+        self.counters['commands_sent'] += 1
+        return True
+
+    def gripper(self, position: float, now: float) -> bool:
+        """Gripper target [rad], within [gripper_open, gripper_closed]; raises Rejected."""
+        lo = min(self.settings.gripper_open, self.settings.gripper_closed)
+        hi = max(self.settings.gripper_open, self.settings.gripper_closed)
+        if not (math.isfinite(position) and lo <= position <= hi):
+            err = Rejected('gripper_range', f'{position} outside [{lo}, {hi}] rad')
+            text = self.rejects.record(err, now)
+            if text is not None:
+                self._log.append(('warn', text))
+            raise err
+        return self._send(p.FrameType.GRIPPER, now, p.Gripper(position))
+
+    def enable(self, on: bool, now: float) -> bool:
+        """ENABLE every actuator (they start holding) or none."""
+        self.enabled = bool(on)
+        return self._send(p.FrameType.ENABLE, now, p.Enable(ENABLE_ALL if self.enabled else 0))
+
+    def clear_faults(self, now: float) -> bool:
+        return self._send(p.FrameType.CLEAR_FAULTS, now)
+
+    def hold(self, now: float) -> bool:
+        """Tell the servos to hold position (the safe stop)."""
+        return self._send(p.FrameType.HOLD, now)
+
+    # ------------------------------------------------------------------ input
+    def feed(self, data: bytes, now: float) -> List[JointReading]:
+        """Bytes read at ``now`` [s]; the joint readings of the STATE frames among them."""
+        out = []
+        for frame in self.decoder.feed(data):
+            if frame.kind is p.FrameType.STATE:
+                out.append(self._on_state(frame.payload, now))
+            elif frame.kind is p.FrameType.STATUS:
+                self._on_status(frame.payload)
+            elif frame.kind is p.FrameType.VERSION:
+                self.version = frame.payload
+                self._log.append(('info', f'servo firmware {frame.payload.firmware}, '
+                                  f'protocol {frame.payload.protocol}'))
+        return out
+
+    def _on_state(self, st: p.State, now: float) -> JointReading:
+        ids = self.settings.servo_ids
+        eff = p.applied_torque(st, self._sent)
+        self._last_state = now
+        self.counters['state_frames'] += 1
+        if any(st.faults):
+            self.counters['faults_seen'] += 1
+        return JointReading([st.positions[i] for i in ids], [st.velocities[i] for i in ids],
+                            [eff[i] for i in ids] if eff is not None else None,
+                            (st.faults[ids[0]], st.faults[ids[1]]))
+
+    def _on_status(self, status: p.Status) -> None:
+        old, self.status = self.status, status
+        if any(status.faults) and (old is None or old.faults != status.faults):
+            names = [f'{n}: {p.Fault(f)!r}' for n, f in
+                     zip(self.settings.joints + ['gripper'], status.faults) if f]
+            self._log.append(('error', f'servo fault {", ".join(names)}; clear with '
+                              '~/clear_faults after fixing the cause'))
+
+    # ------------------------------------------------------------------ time
+    def tick(self, now: float) -> None:
+        """Run the watchdogs at ``now`` [s]; call while the link is up."""
+        s = self.settings
+        if self._last_cmd > -math.inf and now - self._last_cmd > s.command_timeout and \
+                not self._hold_sent:
+            if self.hold(now):
+                self._hold_sent = True
+                self.counters['holds_sent'] += 1
+                self._log.append(('warn', f'no commands for > {s.command_timeout} s: told '
+                                  'the servos to hold position'))
+        if now - self._last_tx > s.heartbeat_period:
+            self._send(p.FrameType.HEARTBEAT, now)
+        if self._last_state > -math.inf and now - self._last_state > s.state_timeout:
+            if not self.state_timed_out:
+                self.state_timed_out = True
+                self.counters['state_timeouts'] += 1
+                self._log.append(('error', f'no STATE frame for > {s.state_timeout} s'))
+        else:
+            self.state_timed_out = False
+
+    # ------------------------------------------------------------------ diagnostics
+    def state(self) -> Tuple[str, str, Dict[str, object]]:
+        """(level, message, values) from the servos' own STATUS and the state timeout."""
+        values: Dict[str, object] = {}
+        level, message = 'ok', 'streaming'
+        if self.status is not None:
+            st = self.status
+            for n, mode, fault in zip(self.settings.joints + ['gripper'], st.modes, st.faults):
+                values[f'{n}_mode'] = ServoMode(mode).name
+                values[f'{n}_faults'] = repr(p.Fault(fault)) if fault else 'none'
+            values['gripper_position_rad'] = st.gripper_position
+            values['servo_rx_errors'] = st.rx_errors
+            if any(st.faults):
+                level, message = 'error', 'servo fault'
+            elif any(m == ServoMode.HOLD for m in st.modes[:2]):
+                level, message = 'warn', 'servos holding position'
+        if self.state_timed_out:
+            level, message = 'error', 'no STATE frames'
+        return level, message, values
