@@ -8,9 +8,12 @@ chosen one, so tests never hear each other.
 
 import itertools
 import os
+import subprocess
+import sys
 
 import pytest
 
+REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
 _REQUIRED = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
 
 
@@ -47,3 +50,18 @@ def harness(domain_id):
     h = Harness(domain_id)
     yield h
     h.close()
+
+
+@pytest.fixture(scope='session')
+def install(tmp_path_factory):
+    """The package built and installed by colcon once per session; its install base."""
+    base = tmp_path_factory.mktemp('colcon')
+    listed = subprocess.run([sys.executable, '-m', 'colcon', 'list', '--base-paths', REPO],
+                            capture_output=True, text=True, check=True).stdout
+    assert 'uwmanip' in listed and '(ros.ament_python)' in listed, listed
+    cmd = [sys.executable, '-m', 'colcon', '--log-base', str(base / 'log'), 'build',
+           '--base-paths', REPO, '--build-base', str(base / 'build'),
+           '--install-base', str(base / 'install'), '--event-handlers', 'console_direct-']
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=str(base))
+    assert done.returncode == 0, done.stdout + done.stderr
+    return base / 'install'

@@ -1,84 +1,28 @@
 """In-process ROS 2 test harness: one rclpy.Context per test, bounded spinning, teardown."""
 
-import sys
-import time
-from typing import Callable, Dict, List, Optional
+import glob
+import os
 
-from diagnostic_msgs.msg import DiagnosticArray
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from uwmanip_control.ros import process
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
+from uwmanip_control.ros.session import DiagnosticsReader, Session
 
 
-class Harness:
-    """Nodes in one context and domain, spun by one executor with deadlines."""
+class Harness(Session):
+    """A Session in its own domain with the hot-path switch interval, as the tests use it."""
 
     def __init__(self, domain_id: int) -> None:
-        # The harness is the process of the nodes it composes: it sets the GIL switch
-        # interval as process.run() does for the hot nodes, and restores it at close.
-        self._switch_interval = sys.getswitchinterval()
-        sys.setswitchinterval(process.HOT_SWITCH_INTERVAL)
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.domain_id = domain_id
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.nodes: List = []
-
-    def add(self, cls, params: Optional[Dict] = None, namespace: Optional[str] = None,
-            name: Optional[str] = None, remap: Optional[Dict[str, str]] = None):
-        overrides = [Parameter(k, value=v) for k, v in (params or {}).items()]
-        kwargs = {'context': self.context, 'parameter_overrides': overrides}
-        if remap:
-            args = ['--ros-args']
-            for src, dst in remap.items():
-                args += ['-r', f'{src}:={dst}']
-            kwargs['cli_args'] = args
-        if namespace:
-            kwargs['namespace'] = namespace
-        node = cls(name, **kwargs) if name else cls(**kwargs)
-        self.executor.add_node(node)
-        self.nodes.append(node)
-        return node
-
-    def node(self, name: str):
-        n = rclpy.create_node(name, context=self.context)
-        self.executor.add_node(n)
-        self.nodes.append(n)
-        return n
-
-    def spin_until(self, predicate: Callable[[], bool], timeout: float) -> bool:
-        """Spin until predicate() is true or ``timeout`` seconds of wall time pass."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.01)
-        return predicate()
-
-    def spin_for(self, seconds: float) -> None:
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=min(0.01, max(0.0, deadline - time.monotonic())))
+        super().__init__(domain_id, switch_interval=process.HOT_SWITCH_INTERVAL)
 
     def call(self, client, request, timeout: float = 5.0):
-        assert client.wait_for_service(timeout_sec=timeout), 'service not available'
-        future = client.call_async(request)
-        assert self.spin_until(future.done, timeout), 'service call timed out'
-        return future.result()
-
-    def close(self) -> None:
-        for n in reversed(self.nodes):
-            self.executor.remove_node(n)
-            n.destroy_node()
-        self.executor.shutdown()
-        rclpy.try_shutdown(context=self.context)
-        sys.setswitchinterval(self._switch_interval)
+        try:
+            return super().call(client, request, timeout)
+        except RuntimeError as err:
+            raise AssertionError(str(err)) from None
 
 
 def set_params(h, client, params):
@@ -131,25 +75,18 @@ def connect(h, arm, ctrl):
                         and arm.node.count_subscribers('effort_controller/commands') >= 1, 5.0)
 
 
-class DiagRecorder:
-    """Keeps the latest DiagnosticStatus of every name seen on /diagnostics."""
+DiagRecorder = DiagnosticsReader
 
-    def __init__(self, node):
-        self.last = {}
-        node.create_subscription(DiagnosticArray, '/diagnostics', self._cb, QOS)
 
-    def _cb(self, msg):
-        for st in msg.status:
-            self.last[st.name] = st
-
-    def find(self, suffix):
-        """Return the latest status whose name ends with ``suffix``, or None."""
-        for name, st in self.last.items():
-            if name.endswith(suffix):
-                return st
-        return None
-
-    def values(self, suffix):
-        """(status, {key: value}) of ``find(suffix)``; (None, {}) if none yet."""
-        st = self.find(suffix)
-        return (st, {kv.key: kv.value for kv in st.values}) if st else (None, {})
+def ros2_run_env(install, domain_id):
+    """What sourcing install/setup.bash gives `ros2 run`: the package on the paths."""
+    env = dict(os.environ)
+    site = glob.glob(str(install / 'uwmanip' / 'lib' / 'python3*' / 'site-packages'))
+    assert site, 'no site-packages in the install'
+    env['PYTHONPATH'] = os.pathsep.join(site + [env.get('PYTHONPATH', '')])
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join([str(install / 'uwmanip'),
+                                                env.get('AMENT_PREFIX_PATH', '')])
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    return env

@@ -5,9 +5,9 @@ import os
 import pytest
 
 from uwmanip_control.core import stability
-from uwmanip_control.core.params_file import controller_config_from_yaml
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.study import sim
+from uwmanip_control.supervision.controller_params import from_yaml
 
 LINK_YAML = os.path.join(os.path.dirname(__file__), '..', 'config', 'serial_link.yaml')
 
@@ -25,7 +25,7 @@ def test_the_check_flags_table3_at_the_link_rate_and_not_at_1khz():
         stability.Severity.OK
     assert stability.worst(stability.check(ControllerConfig(), t['control_period'], b,
                                            t['latency'])) is stability.Severity.UNSTABLE
-    link = controller_config_from_yaml(LINK_YAML)
+    link = from_yaml(LINK_YAML).config
     assert stability.worst(stability.check(link, t['control_period'], b, t['latency'])) \
         is not stability.Severity.UNSTABLE
 
@@ -35,7 +35,7 @@ def test_serial_gains_restore_smooth_torque_at_9600_bps():
     scn = sim.setpoint_scenario()
     default = sim.result_metrics(sim.simulate(scn, Law.TDE_NRLSMC, **timing))
     link = sim.result_metrics(sim.simulate(
-        scn, Law.TDE_NRLSMC, config=controller_config_from_yaml(LINK_YAML), **timing))
+        scn, Law.TDE_NRLSMC, config=from_yaml(LINK_YAML).config, **timing))
     assert min(default['torque_pk_pk_steady_nm']) > 5.0  # Table 3 chatters on the link
     assert max(link['torque_pk_pk_steady_nm']) < 0.2
     assert max(link['rmse_steady_rad']) < 1e-3  # and holds the setpoint

@@ -5,6 +5,7 @@ import os
 import pytest
 
 from uwmanip_control import controller_node, trajectory_node
+from uwmanip_control.core.params import markdown_table
 from uwmanip_driver import serial_driver_node
 from uwmanip_driver.mock import mock_hardware_node
 
@@ -23,6 +24,18 @@ def test_every_parameter_is_documented_in_its_section(module, section):
         assert f'| `{spec.name}` |' in text, spec.name
         assert ('read-only' in text.split(f'| `{spec.name}` |')[1].split('\n')[0]) == \
             spec.read_only, spec.name
+
+
+@pytest.mark.parametrize('module,section', [
+    (controller_node, '### controller'), (trajectory_node, '### trajectory'),
+    (mock_hardware_node, '### mock_hardware'), (serial_driver_node, '### serial_driver')])
+def test_each_parameter_table_is_the_one_the_specs_make(module, section):
+    start = README.index(section)
+    end = README.find('\n### ', start + 1)
+    text = README[start:end if end > 0 else None]
+    assert markdown_table(module.SPECS) in text, (
+        f'the {section} table differs from the specs: regenerate it with '
+        'uwmanip_control.core.params.markdown_table')
 
 
 def test_the_two_commands_lead_and_ci_calls_the_test_command():

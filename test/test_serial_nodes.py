@@ -14,7 +14,7 @@ from std_srvs.srv import SetBool, Trigger
 from ros_harness import DiagRecorder, Harness
 from uwmanip_control.controller_node import ControllerNode
 from uwmanip_control.core.hardware import ServoMode
-from uwmanip_control.core.params_file import controller_values
+from uwmanip_control.core.params_file import node_values
 from uwmanip_control.ros.qos import QOS
 from uwmanip_control.trajectory_node import TrajectoryNode
 from uwmanip_driver.link import protocol as p
@@ -49,7 +49,8 @@ class Recorder(DiagRecorder):
 
 def test_the_whole_chain_closes_the_loop_at_9600_bps(link):
     h, mock, drv = link
-    ctrl = h.add(ControllerNode, controller_values(os.path.join(CONFIG, 'serial_link.yaml')))
+    gains = node_values(os.path.join(CONFIG, 'serial_link.yaml'), 'controller')
+    ctrl = h.add(ControllerNode, gains)
     h.add(TrajectoryNode)
     rec = Recorder(h.node('observer'))
     errors = []

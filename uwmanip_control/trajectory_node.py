@@ -8,7 +8,6 @@ profile or any of its values at runtime blends the reference over ``blend_time``
 in position, velocity or acceleration.
 """
 
-import math
 from typing import Any, Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -16,45 +15,13 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from uwmanip_control.core.params import ParamSpec
 from uwmanip_control.core.trajectory import (HoldProfile, ProfileKind, ReferenceGenerator,
-                                             setpoint_from, sine_from)
-from uwmanip_control.core.validation import distinct_names, in_range
+                                             setpoint_from)
 from uwmanip_control.ros import diagnostics, parameters, process
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
+from uwmanip_control.supervision.trajectory_params import NAMES, Settings, SPECS
 
-SPECS = [
-    ParamSpec('joints', ['joint1', 'joint2'], 'joint names of the reference'),
-    ParamSpec('profile', 'sine', 'reference profile: sine | setpoint | hold'),
-    ParamSpec('amplitude', [0.6, 0.2], 'sine amplitude, in [0, 2 pi]', 'rad',
-              scalar_or_array=True),
-    ParamSpec('frequency', 1.0, 'sine angular frequency, in [0, 100]', 'rad/s',
-              scalar_or_array=True),
-    ParamSpec('phase', -10.0, 'sine phase: q = offset + amplitude sin(frequency t + phase)',
-              'rad', scalar_or_array=True),
-    ParamSpec('offset', 0.0, 'sine offset, in [-2 pi, 2 pi]', 'rad', scalar_or_array=True),
-    ParamSpec('target', [math.pi / 2, math.pi / 2], 'setpoint target, in [-2 pi, 2 pi]', 'rad',
-              scalar_or_array=True),
-    ParamSpec('move_duration', 2.0, 'duration of the quintic setpoint move', 's', 0.0, 3600.0),
-    ParamSpec('rate_hz', 100.0, 'publication rate', 'Hz', 0.1, 10000.0),
-    ParamSpec('blend_time', 1.0, 'blend time of profile changes', 's', 0.0, 3600.0),
-    ParamSpec('start_time', -1.0, 'clock time of t = 0 of the profile; < 0: the first tick',
-              's', -1.0, 1e12),
-]
-NAMES = [s.name for s in SPECS]
-
-
-class Settings:
-    def __init__(self, values: Dict[str, Any]) -> None:
-        self.joints = distinct_names('joints', values['joints'])
-        n = len(self.joints)
-        self.kind = ProfileKind.parse(values['profile'])
-        self.sine = sine_from(n, values['amplitude'], values['frequency'], values['phase'],
-                              values['offset'])
-        self.setpoint = setpoint_from([0.0] * n, values['target'], values['move_duration'], 0.0)
-        self.rate_hz = in_range('rate_hz', values['rate_hz'], 0.0, 10000.0, low_open=True)
-        self.blend_time = in_range('blend_time', values['blend_time'], 0.0, 3600.0)
-        self.start_time = float(values['start_time'])
+__all__ = ['TrajectoryNode', 'main', 'NAMES', 'SPECS', 'Settings']
 
 
 class TrajectoryNode(Node):
@@ -74,6 +41,8 @@ class TrajectoryNode(Node):
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
         self._tick()  # t = 0 goes out at once (latched), not one period late
+        self.get_logger().info(f'profile {self.settings.kind.value} on {self.settings.joints} '
+                               f'at {self.settings.rate_hz:g} Hz')
 
     def profile_time(self) -> float:
         """Profile time t [s] of now."""

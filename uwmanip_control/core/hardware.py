@@ -20,6 +20,7 @@ GRIPPER_ACTUATOR = 'RSF-11B'
 PEAK_TORQUE_NM = (28.0, 11.0)  # [N m] datasheet peak output torque per joint
 MAX_SPEED_RPM = 58.0  # [r/min] at the output, both FHA-C-100
 MAX_SPEED_RAD_S = MAX_SPEED_RPM * 2.0 * math.pi / 60.0  # 6.07 rad/s
+MAX_POSITION_RAD = 4.0 * math.pi  # [rad] +-2 turns either way: the arm's cables allow no more
 COUNTS_PER_REV = 800_000  # output encoder: 2000 p/rev x4 quadrature x100 reduction
 RAD_PER_COUNT = 2.0 * math.pi / COUNTS_PER_REV  # 7.854e-6 rad
 

@@ -1,15 +1,16 @@
-"""Read a controller params file (``ros__parameters`` YAML) into a ControllerConfig.  Pure.
+"""Params files: find the shipped ones, and read one into a node's settings.  Pure.
 
-Used by ``uwmanip-sim`` to simulate and check exactly the gains a node would load.
+Used by ``uwmanip-sim`` and the benches to simulate and check exactly what a node would
+load, refusing what the node would refuse.
 """
 
 import os
 import sys
-from typing import Any, Dict
+from typing import Any, Callable, Dict, Sequence
 
 import yaml
 
-from uwmanip_control.core.sliding_mode import ControllerConfig, PER_JOINT
+from uwmanip_control.core.params import defaults, ParamSpec, unknown_keys
 from uwmanip_control.core.validation import ParameterError
 
 PACKAGE = 'uwmanip'
@@ -42,24 +43,43 @@ def config_path(name: str) -> str:
     raise FileNotFoundError(f'config file {name!r} not found in: {", ".join(places)}')
 
 
-CORE_KEYS = set(PER_JOINT) | {'law', 'delay_samples', 'accel_cutoff_hz', 'blend_time'}
+# Parameters every rclpy node has; a params file may set them.
+STANDARD_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 
 
-def controller_values(path: str) -> Dict[str, Any]:
-    """Return the ros__parameters of the first node entry that names a controller."""
-    with open(path) as f:
-        doc = yaml.safe_load(f) or {}
+def node_values(path: str, node: str) -> Dict[str, Any]:
+    """Return the ros__parameters of the first entry of a params file for ``node``.
+
+    The entry's key is the node's name, its fully qualified name, or a pattern such as
+    ``/**/controller`` or ``/**``.  Raises ParameterError when the file holds none.
+    """
+    try:
+        with open(path) as f:
+            doc = yaml.safe_load(f) or {}
+    except (OSError, yaml.YAMLError) as err:
+        raise ParameterError('params file', path, f'a readable YAML file ({err})') from None
+    if not isinstance(doc, dict):
+        raise ParameterError('params file', path, 'a YAML mapping of node entries')
     for key, entry in doc.items():
-        if isinstance(entry, dict) and 'ros__parameters' in entry and \
-                str(key).rstrip('/').endswith('controller'):
-            return dict(entry['ros__parameters'])
-    raise ParameterError('params file', path, 'a YAML with a <...>/controller: '
+        name = str(key).rstrip('/').rsplit('/', 1)[-1]
+        if isinstance(entry, dict) and 'ros__parameters' in entry and name in (node, '**'):
+            return dict(entry['ros__parameters'] or {})
+    raise ParameterError('params file', path, f'a YAML with a <...>/{node}: '
                          'ros__parameters: entry')
 
 
-def controller_config_from_yaml(path: str, n_joints: int = 2) -> ControllerConfig:
-    values = controller_values(path)
-    core = {k: v for k, v in values.items() if k in CORE_KEYS}
-    if 'feedback_timeout' in values:
-        core['max_gap'] = values['feedback_timeout']
-    return ControllerConfig.create(n_joints, **core)
+def load_settings(path: str, node: str, specs: Sequence[ParamSpec],
+                  settings: Callable[[Dict[str, Any]], Any]) -> Any:
+    """Build a node's Settings from a params file exactly as the node would at start-up.
+
+    Every key must name a parameter of the node (a typo is refused, as the node refuses it);
+    keys not in the file take their defaults; the node's own validation applies.
+    """
+    values = node_values(path, node)
+    unknown = unknown_keys(specs, values, STANDARD_PARAMETERS)
+    if unknown:
+        raise ParameterError('params file', path, f'keys of {node} only; unknown: '
+                             f'{", ".join(unknown)}')
+    merged = defaults(specs)
+    merged.update({k: v for k, v in values.items() if k not in STANDARD_PARAMETERS})
+    return settings(merged)

@@ -25,9 +25,12 @@ class HotPath:
 
     def __init__(self, owner: Node, topics: Sequence[tuple], spin: bool = True,
                  suffix: str = 'io') -> None:
+        # The helper takes no process-wide arguments: a `-r __node:=NAME` meant for the
+        # owner must not rename it too (its name and namespace come from the owner, and the
+        # owner resolves the topics with its own remapping rules).
         self.node = Node(f'{owner.get_name()}_{suffix}', namespace=owner.get_namespace(),
                          context=owner.context, start_parameter_services=False,
-                         enable_rosout=False)
+                         enable_rosout=False, use_global_arguments=False)
         self._subs = []
         for msg_type, topic, callback, qos, raw in topics:
             sub = self.node.create_subscription(msg_type, owner.resolve_topic_name(topic),

@@ -17,33 +17,28 @@ STANDARD_PARAMETERS = {'use_sim_time', 'start_type_description_service'}
 
 
 def descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """Make the ROS ParameterDescriptor of a spec: description with units, range, read-only."""
+    """Make the ROS ParameterDescriptor of a spec: description, units, rule, range.
+
+    ROS ranges are closed; an open end is enforced by the node's own validation, and the
+    whole rule is in ``additional_constraints``.
+    """
     text = spec.description
     if spec.units:
         text += f' [{spec.units}]'
-    d = ParameterDescriptor(name=spec.name, description=text, read_only=spec.read_only)
-    if spec.scalar_or_array:
+    d = ParameterDescriptor(name=spec.name, description=text, read_only=spec.read_only,
+                            additional_constraints=spec.rule)
+    if spec.per_joint:
         d.dynamic_typing = True
-        d.additional_constraints = 'a double for every joint, or a list with one per joint'
-    elif isinstance(spec.default, bool):
-        pass
-    elif isinstance(spec.default, int) and spec.low is not None:
-        d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
-                                        step=1)]
-    elif isinstance(spec.default, float) and spec.low is not None and \
-            math.isfinite(spec.low) and spec.high is not None and math.isfinite(spec.high):
-        d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
-                                                     to_value=float(spec.high), step=0.0)]
+        return d
+    lo, hi = spec.low, spec.high
+    bounded = lo is not None and isinstance(hi, (int, float)) and math.isfinite(lo) and \
+        math.isfinite(hi)
+    if spec.kind == 'integer' and bounded:
+        d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+    elif spec.kind == 'double' and bounded:
+        d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi),
+                                                     step=0.0)]
     return d
-
-
-def _rule(spec: ParamSpec) -> str:
-    """Say the declared type and range of a spec, in words."""
-    kind = type(spec.default).__name__ if not spec.scalar_or_array else \
-        'a double or a list of doubles'
-    if spec.low is not None and spec.high is not None:
-        return f'{kind} in [{spec.low:g}, {spec.high:g}]'
-    return kind
 
 
 def declare(node: Node, specs: Iterable[ParamSpec]) -> None:
@@ -66,7 +61,7 @@ def declare(node: Node, specs: Iterable[ParamSpec]) -> None:
                 node.declare_parameter(spec.name, spec.default, descriptor(spec))
         except (InvalidParameterTypeException, InvalidParameterValueException) as err:
             shown = given.value if given is not None else spec.default
-            raise ParameterError(spec.name, shown, _rule(spec)) from err
+            raise ParameterError(spec.name, shown, f'{spec.kind}, {spec.rule}') from err
     known = {s.name for s in specs} | STANDARD_PARAMETERS
     unknown = sorted(n for n in overrides if n not in known and not n.startswith('qos_overrides.'))
     if unknown:

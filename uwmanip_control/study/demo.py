@@ -144,81 +144,113 @@ def law_overrides(law: Law) -> Dict:
     return dict({'law': law.value}, **sim.tracking_scenario().gains[law])
 
 
-def run_law(law: Law, duration: float, outdir: str, progress_every: float = 5.0) -> Dict:
-    """One closed-loop run of ``duration`` simulated seconds; returns its metrics.
+class DemoLoop:
+    """The three node classes and the recorder in one context: start, spin_until, stop.
 
     The three nodes are the classes ``ros2 run`` starts, here in one process and one
     participant with the recorder: Fast DDS delivers inside a participant without a
     transport, so the bag is complete (across processes a slow recording reader can miss
     samples at 10,000 messages/s on this 2-core machine).
     """
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
 
-    from uwmanip_control.controller_node import ControllerNode
-    from uwmanip_control.trajectory_node import TrajectoryNode
-    from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
-    bag = os.path.join(outdir, f'bag_{law.value}')
-    if os.path.exists(bag):
-        shutil.rmtree(bag)
+    def __init__(self, law: Law, bag: str) -> None:
+        self.law = law
+        self.bag = bag
+        self.recorder: Optional[Recorder] = None
+        self._nodes: List = []
+        self._context = None
+        self._executor = None
 
-    def params(values: Dict) -> List[Parameter]:
-        return [Parameter(k, value=v) for k, v in values.items()]
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    recorder_node = rclpy.create_node('uwmanip_demo_recorder', context=context)
-    rec = Recorder(recorder_node, bag)
-    controller = ControllerNode(context=context,
-                                parameter_overrides=params(law_overrides(law)))
-    nodes = [recorder_node,
-             TrajectoryNode(context=context, parameter_overrides=params(
-                 {'use_sim_time': True, 'start_time': 0.0})), controller]
-    for n in nodes:
-        executor.add_node(n)
-    # The arm starts once the controller holds the t = 0 reference, as in the study.
-    deadline = time.monotonic() + 10.0
-    while not controller.has_reference and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.01)
-    nodes.append(MockHardwareNode(context=context, parameter_overrides=params(
-        {'mode': 'lockstep'})))
-    executor.add_node(nodes[-1])
-    t_wall = time.monotonic()
-    next_report = progress_every
-    last_progress = time.monotonic()
-    last_sim = 0.0
-    try:
+    def start(self) -> None:
+        """Bring up the nodes; the arm starts once the controller holds the t = 0 point."""
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter import Parameter
+
+        from uwmanip_control.controller_node import ControllerNode
+        from uwmanip_control.trajectory_node import TrajectoryNode
+        from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
+
+        def params(values: Dict) -> List[Parameter]:
+            return [Parameter(k, value=v) for k, v in values.items()]
+        if os.path.exists(self.bag):
+            shutil.rmtree(self.bag)
+        self._context = context = rclpy.Context()
+        rclpy.init(context=context)
+        self._executor = executor = SingleThreadedExecutor(context=context)
+        recorder_node = rclpy.create_node('uwmanip_demo_recorder', context=context)
+        self._nodes.append(recorder_node)
+        self.recorder = Recorder(recorder_node, self.bag)
+        controller = ControllerNode(context=context,
+                                    parameter_overrides=params(law_overrides(self.law)))
+        self._nodes += [TrajectoryNode(context=context, parameter_overrides=params(
+            {'use_sim_time': True, 'start_time': 0.0})), controller]
+        for n in self._nodes:
+            executor.add_node(n)
+        deadline = time.monotonic() + 10.0
+        while not controller.has_reference and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        self._nodes.append(MockHardwareNode(context=context, parameter_overrides=params(
+            {'mode': 'lockstep'})))
+        executor.add_node(self._nodes[-1])
+
+    def spin_until(self, duration: float, progress_every: float = 5.0) -> float:
+        """Spin until ``duration`` simulated seconds are recorded; returns the wall time [s].
+
+        Prints progress every ``progress_every`` simulated seconds; raises RuntimeError when
+        simulated time stands still for 60 s of wall time.
+        """
+        rec, executor = self.recorder, self._executor
+        t_wall = time.monotonic()
+        next_report = progress_every
+        last_progress = time.monotonic()
+        last_sim = 0.0
         while rec.sim_time < duration:
             executor.spin_once(timeout_sec=0.05)
             if rec.sim_time >= next_report:
                 wall = time.monotonic() - t_wall
-                print(f'  {law.label:<11} t = {rec.sim_time:5.1f} / {duration:.0f} s simulated'
-                      f'  ({rec.sim_time / wall:.2f}x real time)', flush=True)
+                print(f'  {self.law.label:<11} t = {rec.sim_time:5.1f} / {duration:.0f} s '
+                      f'simulated  ({rec.sim_time / wall:.2f}x real time)', flush=True)
                 next_report += progress_every
             if rec.sim_time > last_sim:
                 last_sim, last_progress = rec.sim_time, time.monotonic()
             elif time.monotonic() - last_progress > 60.0:
                 raise RuntimeError('the closed loop made no progress for 60 s')
-        wall = time.monotonic() - t_wall
-    finally:
-        for n in reversed(nodes):
-            executor.remove_node(n)
+        return time.monotonic() - t_wall
+
+    def stop(self) -> None:
+        """Safe-stop and destroy every node, close the bag, shut the context down."""
+        import rclpy
+        for n in reversed(self._nodes):
+            self._executor.remove_node(n)
             safe_stop = getattr(n, 'safe_stop', None)
             if safe_stop is not None:
                 safe_stop()
-        rec.close()
-        for n in reversed(nodes):
+        if self.recorder is not None:
+            self.recorder.close()
+        for n in reversed(self._nodes):
             n.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown(context=context)
+        self._nodes = []
+        self._executor.shutdown()
+        rclpy.try_shutdown(context=self._context)
+
+
+def run_law(law: Law, duration: float, outdir: str, progress_every: float = 5.0) -> Dict:
+    """One closed-loop run of ``duration`` simulated seconds; returns its metrics."""
+    loop = DemoLoop(law, os.path.join(outdir, f'bag_{law.value}'))
+    loop.start()
+    try:
+        wall = loop.spin_until(duration, progress_every)
+    finally:
+        loop.stop()
+    bag = loop.bag
     t, q_ref, q, tau = read_series(bag)
     result = metrics.summarise(t, q_ref, q, tau, sim.JOINT_NAMES)
     result['wall_s'] = wall
     result['steps_per_s'] = len(t) / wall
     result['samples'] = len(t)
     result['bag'] = bag
-    result['messages'] = dict(rec.counts)
+    result['messages'] = dict(loop.recorder.counts)
     result['series'] = (t, q_ref, q, tau)
     return result
 

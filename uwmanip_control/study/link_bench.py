@@ -29,37 +29,37 @@ def measure_driver(seconds: float = 10.0) -> Dict:
     from uwmanip_control.study.demo import executable
     path = os.path.join(tempfile.mkdtemp(prefix='uwmanip_link_'), 'uwarm')
     share = config_path('serial_link.yaml')
-    procs = [ros_bench._spawn([executable('mock_hardware'), '--ros-args', '-p',
-                               f'serial_port:={path}', '-p', 'baud:=9600'])]
-    client = ros_bench._Client()
+    procs = [ros_bench.spawn([executable('mock_hardware'), '--ros-args', '-p',
+                              f'serial_port:={path}', '-p', 'baud:=9600'])]
+    client = ros_bench.BenchClient()
     try:
         deadline = time.monotonic() + 10.0
         while not os.path.exists(path) and time.monotonic() < deadline:
             time.sleep(0.05)
-        procs.append(ros_bench._spawn([executable('serial_driver'), '--ros-args', '-p',
-                                       f'port:={path}']))
-        procs.append(ros_bench._spawn([executable('controller'), '--ros-args',
-                                       '--params-file', share]))
-        procs.append(ros_bench._spawn([executable('trajectory')]))
-        if not client.spin_until(lambda: (ros_bench._diag_value(
-                client, 'servo link', 'state_frames') or 0) > 50, 30.0):
+        procs.append(ros_bench.spawn([executable('serial_driver'), '--ros-args', '-p',
+                                      f'port:={path}']))
+        procs.append(ros_bench.spawn([executable('controller'), '--ros-args',
+                                      '--params-file', share]))
+        procs.append(ros_bench.spawn([executable('trajectory')]))
+        if not client.spin_until(lambda: (client.diag_value(
+                'servo link', 'state_frames') or 0) > 50, 30.0):
             raise RuntimeError('the serial link did not come up')
         driver = procs[1].pid
-        frames0 = ros_bench._diag_value(client, 'servo link', 'state_frames')
+        frames0 = client.diag_value('servo link', 'state_frames')
         cpu0, t0 = _cpu_seconds(driver), time.monotonic()
         lat = []
         end = t0 + seconds
         last = None
         while time.monotonic() < end:
             client.spin_until(lambda: False, 0.2)
-            stamp = client.diag.get('/serial_driver: servo link', {}).get('latency_p99_ms')
+            _, values = client.diagnostics.values('servo link')
+            stamp = values.get('latency_p99_ms')
             if stamp is not None and stamp != last:
                 last = stamp
-                lat.append((float(client.diag['/serial_driver: servo link']
-                                  ['latency_median_ms']), float(stamp)))
+                lat.append((float(values['latency_median_ms']), float(stamp)))
         span = time.monotonic() - t0
-        frames = ros_bench._diag_value(client, 'servo link', 'state_frames') - frames0
-        p99_all = ros_bench._diag_value(client, 'servo link', 'latency_p99_ms_recent')
+        frames = client.diag_value('servo link', 'state_frames') - frames0
+        p99_all = client.diag_value('servo link', 'latency_p99_ms_recent')
         cpu = (_cpu_seconds(driver) - cpu0) / span
         wire = 9600 / 10.0 / p.frame_bytes(p.FrameType.STATE)
         maxima = sorted(x[1] for x in lat)  # per 1 s window (~52 frames): its p99 = its max
@@ -71,15 +71,15 @@ def measure_driver(seconds: float = 10.0) -> Dict:
                 'latency_p99_ms': p99_all,
                 'driver_cpu_share_of_one_core': cpu}
     finally:
-        ros_bench._stop(procs)
+        ros_bench.stop(procs)
         client.close()
 
 
 def tracking_against_rate() -> Dict:
-    from uwmanip_control.core.params_file import controller_config_from_yaml
+    from uwmanip_control.supervision.controller_params import from_yaml
     from uwmanip_control.core.sliding_mode import ControllerConfig, Law
     from uwmanip_control.study import sim
-    link_cfg = controller_config_from_yaml(config_path('serial_link.yaml'))
+    link_cfg = from_yaml(config_path('serial_link.yaml')).config
     cases = {'1 kHz': {}, '115200 bps': sim.link_timing(115200),
              '9600 bps': sim.link_timing(9600)}
     gains = {'table3': ControllerConfig(), 'serial_link': link_cfg}

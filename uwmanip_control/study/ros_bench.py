@@ -12,13 +12,12 @@ ROS_DOMAIN_ID must be set, as ``.ci/env`` does).
 """
 
 import os
-import signal
 import statistics
-import subprocess
 import sys
 import time
 from typing import Dict, List, Optional
 
+from uwmanip_control.core import hardware
 from uwmanip_control.core.metrics import percentile
 
 ROUND_TRIPS = 6000
@@ -51,50 +50,39 @@ def echo_main() -> int:
     return 0
 
 
-class _Client:
+class BenchClient:
     """In-process side: sends JointStates, times the replies, reads diagnostics."""
 
     def __init__(self) -> None:
-        import rclpy
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.executors import SingleThreadedExecutor
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
         from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
         from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
-        self.rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node('uwmanip_bench', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        from uwmanip_control.ros.session import DiagnosticsReader, Session
+        self.session = Session()
+        self.node = self.session.node('uwmanip_bench')
+        self.executor = self.session.executor
         self.JointState = JointState
         self.pub = self.node.create_publisher(JointState, 'joint_states', QOS)
         self.ref_pub = self.node.create_publisher(JointTrajectory, 'reference', REFERENCE_QOS)
-        self._ref = JointTrajectory(joint_names=['joint1', 'joint2'], points=[
+        self._ref = JointTrajectory(joint_names=list(hardware.JOINT_NAMES), points=[
             JointTrajectoryPoint(positions=[0.3, 0.1], velocities=[0.0, 0.0],
                                  accelerations=[0.0, 0.0])])
         self.replies = 0
         self.node.create_subscription(Float64MultiArray, 'effort_controller/commands',
                                       self._on_reply, QOS)
-        self.diag: Dict[str, Dict[str, str]] = {}
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, QOS)
+        self.diagnostics = DiagnosticsReader(self.node)
 
     def _on_reply(self, msg) -> None:
         self.replies += 1
 
-    def _on_diag(self, msg) -> None:
-        for st in msg.status:
-            self.diag[st.name] = {kv.key: kv.value for kv in st.values}
-
     def spin_until(self, pred, timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if pred():
-                return True
-            self.executor.spin_once(timeout_sec=0.005)
-        return pred()
+        return self.session.spin_until(pred, timeout, step=0.005)
+
+    def diag_value(self, suffix: str, key: str) -> Optional[float]:
+        """One numeric diagnostics value of the status ending with ``suffix``, or None."""
+        return self.diagnostics.value(suffix, key)
 
     def wait_for_peer(self, timeout: float = 20.0) -> None:
         ok = self.spin_until(lambda: self.pub.get_subscription_count() > 0 and
@@ -105,7 +93,7 @@ class _Client:
 
     def round_trips(self, n: int) -> Dict[str, float]:
         self.ref_pub.publish(self._ref)
-        msg = self.JointState(name=['joint1', 'joint2'], position=[0.0, 0.0],
+        msg = self.JointState(name=list(hardware.JOINT_NAMES), position=[0.0, 0.0],
                               velocity=[0.0, 0.0], effort=[0.0, 0.0])
         rtts = []
         t_start = time.perf_counter()
@@ -130,37 +118,22 @@ class _Client:
         return out
 
     def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.context)
+        self.session.close()
 
 
-def _spawn(args: List[str]) -> subprocess.Popen:
-    return subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env=dict(os.environ))
+def spawn(args: List[str]):
+    from uwmanip_control.ros import session
+    return session.spawn(args)
 
 
-def _stop(procs: List[subprocess.Popen]) -> None:
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    for p in procs:
-        try:
-            p.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            p.kill()
+def stop(procs) -> None:
+    from uwmanip_control.ros import session
+    session.stop(procs)
 
 
 def _exe(name: str) -> str:
     from uwmanip_control.study.demo import executable
     return executable(name)
-
-
-def _diag_value(client: _Client, suffix: str, key: str) -> Optional[float]:
-    for name, values in client.diag.items():
-        if name.endswith(suffix) and key in values:
-            return float(values[key])
-    return None
 
 
 def measure_round_trips(peer: List[str]) -> Dict[str, float]:
@@ -169,8 +142,8 @@ def measure_round_trips(peer: List[str]) -> Dict[str, float]:
     For the controller also its own receipt-to-publish latency (its diagnostics, windows of
     1 s).
     """
-    client = _Client()
-    procs = [_spawn(peer)]
+    client = BenchClient()
+    procs = [spawn(peer)]
     windows: List[Dict[str, str]] = []
 
     def on_diag(msg) -> None:
@@ -195,32 +168,32 @@ def measure_round_trips(peer: List[str]) -> Dict[str, float]:
                     float(w['latency_p99_ms']) for w in busy)
         return out
     finally:
-        _stop(procs)
+        stop(procs)
         client.close()
 
 
 def measure_pair(mock_args: List[str], seconds: float) -> Dict[str, float]:
     """Run mock + controller for ``seconds`` of wall time; read the mock's diagnostics."""
-    client = _Client()
-    procs = [_spawn([_exe('mock_hardware'), '--ros-args'] + mock_args),
-             _spawn([_exe('controller')])]
+    client = BenchClient()
+    procs = [spawn([_exe('mock_hardware'), '--ros-args'] + mock_args),
+             spawn([_exe('controller')])]
     try:
-        if not client.spin_until(lambda: (_diag_value(client, 'mock arm', 'steps') or 0) > 0,
+        if not client.spin_until(lambda: (client.diag_value('mock arm', 'steps') or 0) > 0,
                                  30.0):
             raise RuntimeError('mock_hardware did not start stepping')
-        steps0 = _diag_value(client, 'mock arm', 'steps')
-        late0 = _diag_value(client, 'mock arm', 'late_periods')
+        steps0 = client.diag_value('mock arm', 'steps')
+        late0 = client.diag_value('mock arm', 'late_periods')
         t0 = time.monotonic()
         client.spin_until(lambda: False, seconds)
         # Wait for a fresh diagnostics message after the window.
-        mark = _diag_value(client, 'mock arm', 'steps')
-        client.spin_until(lambda: _diag_value(client, 'mock arm', 'steps') != mark, 3.0)
+        mark = client.diag_value('mock arm', 'steps')
+        client.spin_until(lambda: client.diag_value('mock arm', 'steps') != mark, 3.0)
         span = time.monotonic() - t0
-        steps = _diag_value(client, 'mock arm', 'steps') - steps0
-        late = _diag_value(client, 'mock arm', 'late_periods') - late0
+        steps = client.diag_value('mock arm', 'steps') - steps0
+        late = client.diag_value('mock arm', 'late_periods') - late0
         return {'steps_per_s': steps / span, 'steps': steps, 'late_share': late / max(steps, 1)}
     finally:
-        _stop(procs)
+        stop(procs)
         client.close()
 
 

@@ -1,39 +1,61 @@
-"""The controller's parameters: specs, and the validated settings made from them.  Pure."""
+"""The controller's parameters: specs, and the validated settings made from them.  Pure.
+
+Every rule lives in its spec (``core.params``); ``Settings`` validates all values against
+them, adds the rules that span parameters, and builds the law's ControllerConfig.
+"""
 
 import math
 from typing import Any, Dict, List
 
 from uwmanip_control.core import hardware
-from uwmanip_control.core.params import names, ParamSpec
+from uwmanip_control.core.params import Check, DISTINCT_NAMES, names, ParamSpec, validate_all
+from uwmanip_control.core.params_file import load_settings
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
-from uwmanip_control.core.validation import distinct_names, in_range, ParameterError
+from uwmanip_control.core.validation import ParameterError
 
-GAINS = ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'torque_limits')
+PEAKS = hardware.PEAK_TORQUE_NM
+INF = math.inf
+
+
+def _inertia_bounds(name: str, value: List[float], n: int) -> List[float]:
+    if value and (len(value) != 2 * n or any(not b > 0.0 for b in value)
+                  or any(value[2 * i] > value[2 * i + 1] for i in range(n))):
+        raise ParameterError(name, value, f'empty or {2 * n} positive numbers '
+                                          '[min1, max1, ...] with min <= max')
+    return value
+
+
+INERTIA_BOUNDS = Check('empty, or 2 positive numbers per joint [min1, max1, ...], min <= max',
+                       _inertia_bounds)
+
+
+def _gain(name, default, description, units, low=0.0, high=INF, low_open=True,
+          high_open=False):
+    return ParamSpec(name, default, description, units, low, high, per_joint=True,
+                     low_open=low_open, high_open=high_open)
+
 
 SPECS = [
-    ParamSpec('joints', list(hardware.JOINT_NAMES), 'joint names, in command order; changing them '
-              'restarts the controller'),
-    ParamSpec('law', 'tde_nrlsmc', 'control law: smc | nrlsmc | tde_smc | tde_nrlsmc'),
-    ParamSpec('c', 5.0, 'sliding-surface slope c, > 0', '1/s', scalar_or_array=True),
-    ParamSpec('k1', 3.0, 'NRL power-term gain k1, > 0', 'rad/s^2', scalar_or_array=True),
-    ParamSpec('k2', 6.0, 'NRL tanh-term gain k2, > 0', 'rad/s^2', scalar_or_array=True),
-    ParamSpec('k3', 0.0, 'linear reaching gain k3 (k in the paper), >= 0', '1/s^2',
-              scalar_or_array=True),
-    ParamSpec('alpha', 0.5, 'exponent of fin, > 0', '-', scalar_or_array=True),
-    ParamSpec('delta', 0.01, 'boundary layer of fin, in (0, 1)', 'rad/s', scalar_or_array=True),
-    ParamSpec('epsilon', 5.0, 'sign-law gain (smc, tde_smc), >= 0', 'rad/s^2',
-              scalar_or_array=True),
-    ParamSpec('mbar', [0.1, 0.1], 'TDE inertia Mbar (diagonal), > 0', 'kg m^2',
-              scalar_or_array=True),
-    ParamSpec('torque_limits', list(hardware.PEAK_TORQUE_NM),
-              'saturation per joint, > 0 (FHA-14C/11C peaks)',
-              'N m', scalar_or_array=True),
+    ParamSpec('joints', list(hardware.JOINT_NAMES), 'joint names, in command order; changing '
+              'them restarts the controller', check=DISTINCT_NAMES),
+    ParamSpec('law', Law.TDE_NRLSMC.value, 'control law', choices=tuple(x.value for x in Law)),
+    _gain('c', 5.0, 'sliding-surface slope c', '1/s'),
+    _gain('k1', 3.0, 'NRL power-term gain k1', 'rad/s^2'),
+    _gain('k2', 6.0, 'NRL tanh-term gain k2', 'rad/s^2'),
+    _gain('k3', 0.0, 'linear reaching gain k3 (k in the paper)', '1/s^2', low_open=False),
+    _gain('alpha', 0.5, 'exponent of fin', '-'),
+    _gain('delta', 0.01, 'boundary layer of fin', 'rad/s', high=1.0, high_open=True),
+    _gain('epsilon', 5.0, 'sign-law gain (smc, tde_smc)', 'rad/s^2', low_open=False),
+    _gain('mbar', [0.1, 0.1], 'TDE inertia Mbar (diagonal)', 'kg m^2'),
+    _gain('torque_limits', list(PEAKS), 'saturation per joint, at most the actuator peak '
+          '(FHA-14C / FHA-11C; joints beyond two take the smaller)', 'N m', high=PEAKS),
     ParamSpec('delay_samples', 1, 'TDE delay lambda', 'samples', 1, 1000),
     ParamSpec('accel_cutoff_hz', 0.0, 'low-pass cutoff of the TDE acceleration, 0 = off', 'Hz',
               0.0, 10000.0),
     ParamSpec('tde_torque_source', 'effort', 'torque that TDE pairs with each measured '
               'acceleration: effort (JointState.effort, the torque the arm applied; falls back '
-              'to command when absent) | command (own past saturated commands)'),
+              'to command when absent) or command (own past saturated commands)',
+              choices=('effort', 'command')),
     ParamSpec('feedback_timeout', 0.1, 'joint_states silence that stops commanding and '
               'restarts TDE', 's', 0.001, 10.0),
     ParamSpec('reference_timeout', 0.5, 'reference silence after which the last point is held '
@@ -41,47 +63,39 @@ SPECS = [
     ParamSpec('blend_time', 0.2, 'time constant of the bumpless transfer on law/gain changes',
               's', 0.0, 10.0),
     ParamSpec('inertia_bounds', [b for pair in hardware.INERTIA_BOUNDS_KGM2 for b in pair],
-              'effective joint inertia range '
-              '[min1, max1, min2, max2, ...] for the discrete-time check; empty = unknown',
-              'kg m^2'),
+              'effective joint inertia range for the discrete-time check; empty = unknown',
+              'kg m^2', check=INERTIA_BOUNDS),
     ParamSpec('check_latency', 0.0, 'sample-to-torque latency assumed by the discrete-time '
               'check in the diagnostics (0.0286 on the 9600 bps link)', 's', 0.0, 1.0),
     ParamSpec('publish_study_topics', True, 'publish ~/reference, ~/error, ~/sliding_surface, '
               '~/tde_estimate, ~/torque_command and ~/torque_applied'),
 ]
 NAMES = names(SPECS)
+GAINS = tuple(s.name for s in SPECS if s.per_joint)
 
 
 class Settings:
-    """Validated node settings built from parameter values."""
+    """Validated controller settings built from parameter values (ParameterError if not)."""
 
     def __init__(self, values: Dict[str, Any]) -> None:
-        self.joints: List[str] = distinct_names('joints', values['joints'])
+        v = validate_all(SPECS, values)
+        self.values = v
+        self.joints: List[str] = v['joints']
         n = len(self.joints)
-        law = Law.parse(values['law'])
-        gains = {g: values[g] for g in GAINS}
-        for g, v in gains.items():
-            if isinstance(v, list) and len(v) == 1:
-                gains[g] = v[0]
-        delay = values['delay_samples']
-        self.feedback_timeout = in_range('feedback_timeout', values['feedback_timeout'], 0.0,
-                                         10.0, low_open=True)
-        self.reference_timeout = in_range('reference_timeout', values['reference_timeout'],
-                                          0.0, 3600.0, low_open=True)
+        self.feedback_timeout: float = v['feedback_timeout']
+        self.reference_timeout: float = v['reference_timeout']
         self.config = ControllerConfig.create(
-            n, law=law, delay_samples=delay, accel_cutoff_hz=values['accel_cutoff_hz'],
-            max_gap=self.feedback_timeout, blend_time=values['blend_time'], **gains)
-        bounds = [float(x) for x in values['inertia_bounds']]
-        if bounds and (len(bounds) != 2 * n or any(not (math.isfinite(b) and b > 0.0)
-                                                   for b in bounds)
-                       or any(bounds[2 * i] > bounds[2 * i + 1] for i in range(n))):
-            raise ParameterError('inertia_bounds', bounds, f'empty or {2 * n} positive numbers '
-                                 '[min1, max1, ...] with min <= max')
+            n, law=Law.parse(v['law']), delay_samples=v['delay_samples'],
+            accel_cutoff_hz=v['accel_cutoff_hz'], max_gap=self.feedback_timeout,
+            blend_time=v['blend_time'], **{g: v[g] for g in GAINS})
+        bounds = v['inertia_bounds']
         self.inertia_bounds = [(bounds[2 * i], bounds[2 * i + 1]) for i in range(n)] \
             if bounds else None
-        self.publish_study = bool(values['publish_study_topics'])
-        self.check_latency = in_range('check_latency', values['check_latency'], 0.0, 1.0)
-        if values['tde_torque_source'] not in ('effort', 'command'):
-            raise ParameterError('tde_torque_source', values['tde_torque_source'],
-                                 'effort or command')
-        self.use_effort = values['tde_torque_source'] == 'effort'
+        self.publish_study: bool = v['publish_study_topics']
+        self.check_latency: float = v['check_latency']
+        self.use_effort = v['tde_torque_source'] == 'effort'
+
+
+def from_yaml(path: str) -> Settings:
+    """The controller's settings from a params file, as the node loads them."""
+    return load_settings(path, 'controller', SPECS, Settings)

@@ -15,7 +15,6 @@ dropping one byte and rescanning for SYNC, counts every error by kind and never 
 import binascii
 from dataclasses import dataclass
 import enum
-import math
 import struct
 from typing import Dict, List, Optional, Tuple, Union
 
@@ -33,7 +32,7 @@ TORQUE_LSB = 0.001  # [N m] per LSB, int16: +-32.767 N m (28 N m peak)
 GRIPPER_LSB = 0.001  # [rad] per LSB, int16: +-32.767 rad
 
 # Ranges a valid frame must respect (values outside are rejected as corrupt).
-MAX_POSITION = 4.0 * math.pi  # [rad] the arm's cables allow +-2 turns
+MAX_POSITION = hardware.MAX_POSITION_RAD  # [rad] the arm's cables allow +-2 turns
 MAX_VELOCITY = 6.5  # [rad/s]
 MAX_TORQUE = 30.0  # [N m]
 MAX_GRIPPER = 10.0  # [rad]

@@ -12,6 +12,7 @@ import numpy as np
 
 from uwmanip_control.core import hardware
 from uwmanip_control.core.hardware import ServoMode
+from uwmanip_control.core.validation import ParameterError
 from uwmanip_driver.mock.plant import ArmParameters, quantise, Uncertainty, UnderwaterArm
 from uwmanip_driver.mock.servo_hold import HoldGains, PositionHold
 from uwmanip_driver.mock.waves import Spectrum, WaveField, WaveParameters
@@ -37,19 +38,19 @@ class MockSettings:
         for name in ('command_timeout',):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f'{name}={v!r} is invalid: must be > 0 s')
+                raise ParameterError(name, v, '> 0 s')
         for name in ('position_noise', 'velocity_noise'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f'{name}={v!r} is invalid: must be >= 0')
+                raise ParameterError(name, v, '>= 0')
         if len(self.initial_positions) != 2 or not all(
                 math.isfinite(x) for x in self.initial_positions):
-            raise ValueError(f'initial_positions={list(self.initial_positions)!r} is invalid: '
-                             'must be 2 finite angles [rad]')
+            raise ParameterError('initial_positions', list(self.initial_positions),
+                                 '2 finite angles [rad]')
         for g in ('kp', 'kd', 'ki'):
             v = getattr(self.hold, g)
             if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f'hold_{g}={v!r} is invalid: must be >= 0')
+                raise ParameterError(f'hold_{g}', v, '>= 0')
         if self.waves is not None:
             self.waves.validate()
         ArmParameters(torque_limits=tuple(self.torque_limits),
@@ -177,8 +178,7 @@ def wave_parameters(enabled: bool, hs: float, tp: float, depth: float, bands: in
     try:
         spec = Spectrum(spectrum)
     except ValueError:
-        raise ValueError(f'wave_spectrum={spectrum!r} is invalid: must be jonswap or pm') \
-            from None
+        raise ParameterError('wave_spectrum', spectrum, 'jonswap or pm') from None
     wp = WaveParameters(hs=hs, tp=tp, depth=depth, n_bands=bands, seed=seed, spectrum=spec)
     wp.validate()
     return wp

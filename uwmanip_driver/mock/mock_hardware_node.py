@@ -36,11 +36,13 @@ from uwmanip_control.ros import diagnostics, hot_path, parameters, process, real
 from uwmanip_control.ros.qos import QOS
 from uwmanip_driver.mock.mock_arm import MockArm
 from uwmanip_driver.mock.mock_params import NAMES, Settings, SPECS
-from uwmanip_driver.mock.periodic import run_periodic
+from uwmanip_driver.mock.periodic import RESYNC_S, run_periodic
 from uwmanip_driver.mock.pty_link import PtyLink
 from uwmanip_driver.mock.runtime import MockRuntime
 
 __all__ = ['MockHardwareNode', 'main', 'NAMES', 'SPECS', 'Settings']
+
+RESYNC_NS = int(RESYNC_S * 1e9)  # real time: a stamp this far from the clock re-anchors
 
 
 class MockHardwareNode(Node):
@@ -59,6 +61,7 @@ class MockHardwareNode(Node):
         self._started = False
         self.failure: Optional[str] = None  # why a worker thread died
         self._last_step_wall = time.monotonic()
+        self._anchor_ns: Optional[int] = None  # real time: ROS time [ns] of sim time 0
         self._steps_at_diag = 0
         self.link: Optional[PtyLink] = None
         self._hot: Optional[hot_path.HotPath] = None
@@ -205,10 +208,19 @@ class MockHardwareNode(Node):
     def _realtime_tick(self, now: float, late: bool) -> None:
         self.runtime.late += late
         self._hot.take()
-        self.runtime.step()
+        sim_ns = int(round(self.runtime.step() * 1e9))
+        # Stamp each sample at the instant it represents: a fixed anchor plus simulated time,
+        # so consecutive stamps are exactly one step apart even when a late tick is caught up
+        # (a stamp of "now" would squeeze two 1 ms steps into a few microseconds and hand the
+        # controller's TDE a 20x acceleration).  The anchor moves only when the loop falls
+        # more than RESYNC_S behind the clock (suspended), which the controller then sees as
+        # a gap.
+        wall_ns = self.get_clock().now().nanoseconds
+        if self._anchor_ns is None or abs(wall_ns - (self._anchor_ns + sim_ns)) > RESYNC_NS:
+            self._anchor_ns = wall_ns - sim_ns
         # safe_stop() joins this thread before the node is destroyed, so the context is
         # alive for every publish.
-        self._publish_state(self.get_clock().now().nanoseconds)
+        self._publish_state(self._anchor_ns + sim_ns)
 
     def safe_stop(self) -> None:
         self._stopping.set()

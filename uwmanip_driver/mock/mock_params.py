@@ -1,23 +1,23 @@
 """The mock arm's parameters: specs, and the validated settings made from them.  Pure."""
 
-import math
 from typing import Any, Dict
 
 from uwmanip_control.core import hardware
-from uwmanip_control.core.params import names, ParamSpec
-from uwmanip_control.core.validation import distinct_names, in_range, ParameterError
+from uwmanip_control.core.params import names, ParamSpec, TWO_DISTINCT_NAMES, validate_all
 from uwmanip_driver.mock.mock_arm import MockSettings, wave_parameters
 from uwmanip_driver.mock.plant import Uncertainty
 from uwmanip_driver.mock.pty_link import LinkFaults
 from uwmanip_driver.mock.servo_hold import HoldGains
+from uwmanip_driver.mock.waves import Spectrum
 
 MODES = ('realtime', 'lockstep')
+MAX_ANGLE = hardware.MAX_POSITION_RAD
 
 SPECS = [
     ParamSpec('joints', list(hardware.JOINT_NAMES), 'joint names (shoulder, elbow)',
-              read_only=True),
-    ParamSpec('mode', 'realtime', 'realtime | lockstep (simulated time, publishes /clock)',
-              read_only=True),
+              read_only=True, check=TWO_DISTINCT_NAMES),
+    ParamSpec('mode', 'realtime', 'realtime, or lockstep (simulated time, publishes /clock)',
+              read_only=True, choices=MODES),
     ParamSpec('rate_hz', 1000.0, 'plant step and joint_states rate', 'Hz', 1.0, 10000.0,
               read_only=True),
     ParamSpec('lockstep_timeout', 0.05, 'lockstep: wall time to wait for a command before '
@@ -25,9 +25,10 @@ SPECS = [
     ParamSpec('command_timeout', 0.1, 'command silence after which the servos hold position',
               's', 0.001, 10.0),
     ParamSpec('initial_positions', [0.01, 0.01], 'initial joint angles, 0 = hanging down',
-              'rad'),
+              'rad', -MAX_ANGLE, MAX_ANGLE, length=2),
     ParamSpec('torque_limits', list(hardware.PEAK_TORQUE_NM),
-              'actuator saturation, at most each actuator peak (FHA-14C/11C-100)', 'N m'),
+              'actuator saturation, at most each actuator peak (FHA-14C/11C-100)', 'N m', 0.0,
+              hardware.PEAK_TORQUE_NM, low_open=True, length=2),
     ParamSpec('waves_enabled', True, 'simulate irregular waves'),
     ParamSpec('wave_height', 0.2, 'significant wave height Hs (sea state 2: 0.1-0.5)', 'm',
               0.0, 20.0),
@@ -35,9 +36,10 @@ SPECS = [
     ParamSpec('wave_depth', 1.0, 'depth of the arm base below the surface', 'm', 0.0, 1000.0),
     ParamSpec('wave_bands', 50, 'number of frequency bands', '-', 1, 10000),
     ParamSpec('wave_seed', 1, 'seed of the random wave phases', '-', 0, 2 ** 31 - 1),
-    ParamSpec('wave_spectrum', 'jonswap', 'jonswap | pm'),
+    ParamSpec('wave_spectrum', 'jonswap', 'wave spectrum: JONSWAP or Pierson-Moskowitz',
+              choices=tuple(x.value for x in Spectrum)),
     ParamSpec('uncertainty', [0.1, 0.1, -0.1, 0.2], 'true-plant errors [dM, dC, dD, dG] '
-              '(Section 4.3), each in [-0.9, 1]', '-'),
+              '(Section 4.3)', '-', -0.9, 1.0, length=4),
     ParamSpec('position_noise', 0.0, 'std of position noise', 'rad', 0.0, 1.0),
     ParamSpec('velocity_noise', 0.0, 'std of velocity noise', 'rad/s', 0.0, 10.0),
     ParamSpec('quantise_encoder', False, 'round positions to 800,000 counts/rev'),
@@ -66,47 +68,30 @@ NAMES = names(SPECS)
 
 
 class Settings:
-    """Validated mock settings built from parameter values."""
+    """Validated mock settings built from parameter values (ParameterError if not)."""
 
     def __init__(self, values: Dict[str, Any]) -> None:
-        if values['mode'] not in MODES:
-            raise ParameterError('mode', values['mode'], 'realtime or lockstep')
-        self.mode = values['mode']
-        self.joints = distinct_names('joints', values['joints'], 2)
-        self.rate_hz = in_range('rate_hz', values['rate_hz'], 1.0, 10000.0)
-        self.lockstep_timeout = in_range('lockstep_timeout', values['lockstep_timeout'], 0.0,
-                                         10.0, low_open=True)
-        unc = values['uncertainty']
-        if len(unc) != 4:
-            raise ParameterError('uncertainty', unc, '4 numbers [dM, dC, dD, dG]')
-        for name, key in (('initial_positions', 2), ('torque_limits', 2)):
-            if len(values[name]) != key:
-                raise ParameterError(name, values[name], f'{key} numbers')
-        peaks = hardware.PEAK_TORQUE_NM
-        if any(not (math.isfinite(x) and 0.0 < x <= peak)
-               for x, peak in zip(values['torque_limits'], peaks)):
-            raise ParameterError('torque_limits', values['torque_limits'],
-                                 f'2 values, each in (0, the actuator peak] = {list(peaks)} N m')
-        waves = wave_parameters(values['waves_enabled'], values['wave_height'],
-                                values['wave_period'], values['wave_depth'],
-                                values['wave_bands'], values['wave_seed'],
-                                values['wave_spectrum'])
+        v = validate_all(SPECS, values)
+        self.values = v
+        self.mode: str = v['mode']
+        self.joints = v['joints']
+        self.rate_hz: float = v['rate_hz']
+        self.lockstep_timeout: float = v['lockstep_timeout']
+        waves = wave_parameters(v['waves_enabled'], v['wave_height'], v['wave_period'],
+                                v['wave_depth'], v['wave_bands'], v['wave_seed'],
+                                v['wave_spectrum'])
         self.arm = MockSettings(
-            initial_positions=tuple(float(x) for x in values['initial_positions']),
-            torque_limits=tuple(float(x) for x in values['torque_limits']),
-            waves=waves, uncertainty=Uncertainty(*[float(x) for x in unc]),
-            command_timeout=float(values['command_timeout']),
-            position_noise=float(values['position_noise']),
-            velocity_noise=float(values['velocity_noise']),
-            quantise_encoder=bool(values['quantise_encoder']),
-            noise_seed=int(values['noise_seed']),
-            hold=HoldGains(float(values['hold_kp']), float(values['hold_kd']),
-                           float(values['hold_ki'])))
+            initial_positions=tuple(v['initial_positions']),
+            torque_limits=tuple(v['torque_limits']),
+            waves=waves, uncertainty=Uncertainty(*v['uncertainty']),
+            command_timeout=v['command_timeout'],
+            position_noise=v['position_noise'], velocity_noise=v['velocity_noise'],
+            quantise_encoder=v['quantise_encoder'], noise_seed=v['noise_seed'],
+            hold=HoldGains(v['hold_kp'], v['hold_kd'], v['hold_ki']))
         self.arm.validate()
-        self.rt_priority = int(values['rt_priority'])
-        self.serial_port = values['serial_port']
-        self.faults = LinkFaults(float(values['fault_garbage_prob']),
-                                 float(values['fault_bitflip_prob']),
-                                 float(values['fault_drop_prob']), bool(values['fault_stall']))
-        self.disconnect_s = float(values['fault_disconnect_s'])
-        self.baud = int(values['baud'])
+        self.rt_priority: int = v['rt_priority']
+        self.serial_port: str = v['serial_port']
+        self.faults = LinkFaults(v['fault_garbage_prob'], v['fault_bitflip_prob'],
+                                 v['fault_drop_prob'], v['fault_stall'])
+        self.disconnect_s: float = v['fault_disconnect_s']
+        self.baud: int = v['baud']

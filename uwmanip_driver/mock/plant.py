@@ -38,6 +38,7 @@ import math
 from typing import Optional, Sequence, Tuple
 
 from uwmanip_control.core import hardware
+from uwmanip_control.core.validation import ParameterError
 from uwmanip_driver.mock.waves import GRAVITY, WaveField
 
 State = Tuple[float, float, float, float]  # (q1, q2, qd1, qd2) [rad, rad, rad/s, rad/s]
@@ -81,29 +82,30 @@ class ArmParameters:
     submerged: bool = True  # False: in air (no buoyancy, drag or added mass)
 
     def validate(self) -> None:
-        """Raise ValueError naming the first parameter out of range."""
+        """Raise ParameterError naming the first parameter out of range."""
         for name in ('masses', 'joint_inertias', 'lengths', 'torque_limits'):
             for v in getattr(self, name):
                 if not (math.isfinite(v) and v > 0.0):
-                    raise ValueError(f'arm parameter {name}={getattr(self, name)} must be > 0')
+                    raise ParameterError(f'arm parameter {name}', getattr(self, name), '> 0')
         for name in ('diameters', 'rotor_inertias'):
             for v in getattr(self, name):
                 if not (math.isfinite(v) and v >= 0.0):
-                    raise ValueError(f'arm parameter {name}={getattr(self, name)} must be >= 0')
+                    raise ParameterError(f'arm parameter {name}', getattr(self, name), '>= 0')
         for i in range(2):
             lc = 0.5 * self.lengths[i]
             if self.joint_inertias[i] < self.masses[i] * lc * lc:
-                raise ValueError(
-                    f'arm parameter joint_inertias[{i}]={self.joint_inertias[i]} is below '
-                    f'm*(l/2)^2={self.masses[i] * lc * lc:.4f}: no positive centroidal inertia')
+                raise ParameterError(
+                    f'arm parameter joint_inertias[{i}]', self.joint_inertias[i],
+                    f'at least m*(l/2)^2 = {self.masses[i] * lc * lc:.4f} (a positive '
+                    'centroidal inertia)')
         for name in ('rho', 'c_d', 'c_a', 'gravity'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
-                raise ValueError(f'arm parameter {name}={v} must be >= 0')
+                raise ParameterError(f'arm parameter {name}', v, '>= 0')
         for name in ('d_m', 'd_c', 'd_d', 'd_g'):
             v = getattr(self.uncertainty, name)
             if not (math.isfinite(v) and -0.9 <= v <= 1.0):
-                raise ValueError(f'uncertainty {name}={v} must be in [-0.9, 1.0]')
+                raise ParameterError(f'uncertainty {name}', v, 'in [-0.9, 1]')
 
 
 class UnderwaterArm:

@@ -19,6 +19,8 @@ import math
 
 import numpy as np
 
+from uwmanip_control.core.validation import ParameterError
+
 GRAVITY = 9.81  # [m/s^2]
 
 
@@ -55,7 +57,7 @@ class WaveParameters:
     w_max_ratio: float = 3.0
 
     def validate(self) -> None:
-        """Raise ValueError naming the first field that is out of range."""
+        """Raise ParameterError naming the first field that is out of range."""
         checks = (
             ('hs', self.hs, self.hs >= 0.0, '>= 0 m'),
             ('tp', self.tp, self.tp > 0.0, '> 0 s'),
@@ -67,7 +69,7 @@ class WaveParameters:
         )
         for name, value, ok, rule in checks:
             if not (ok and math.isfinite(float(value))):
-                raise ValueError(f'wave parameter {name}={value!r} must be {rule}')
+                raise ParameterError(f'wave parameter {name}', value, rule)
         Spectrum(self.spectrum)
 
 

@@ -1,22 +1,36 @@
 """The serial driver's parameters: specs, and the validated settings made from them.  Pure."""
 
-from typing import Any, Dict
+from typing import Any, Dict, List
 
 from uwmanip_control.core import hardware
-from uwmanip_control.core.params import names, ParamSpec
-from uwmanip_control.core.validation import distinct_names, in_range, ParameterError
+from uwmanip_control.core.params import Check, names, ParamSpec, TWO_DISTINCT_NAMES, \
+    validate_all
+from uwmanip_control.core.validation import ParameterError
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.link.serial_transport import Backoff
+
+PEAKS = hardware.PEAK_TORQUE_NM
+
+
+def _permutation(name: str, value: List[int], n: int) -> List[int]:
+    if sorted(value) != list(range(p.N_JOINTS)):
+        raise ParameterError(name, value, 'a permutation of [0, 1]')
+    return value
+
+
+PERMUTATION = Check('a permutation of [0, 1]', _permutation)
 
 SPECS = [
     ParamSpec('port', '/dev/ttyUSB0', 'serial device; prefer a stable /dev/serial/by-id/ path',
               read_only=True),
     ParamSpec('baud', 9600, 'bit rate, 8N1', 'bit/s', 300, 4000000, read_only=True),
-    ParamSpec('joints', list(hardware.JOINT_NAMES), 'joint names, in command order'),
-    ParamSpec('servo_ids', [0, 1], 'protocol channel of each joint (0 shoulder, 1 elbow)'),
-    ParamSpec('torque_limits', list(hardware.PEAK_TORQUE_NM),
-              'commands are clamped to these; at most each actuator peak (FHA-14C/11C)',
-              'N m'),
+    ParamSpec('joints', list(hardware.JOINT_NAMES), 'joint names, in command order',
+              check=TWO_DISTINCT_NAMES),
+    ParamSpec('servo_ids', [0, 1], 'protocol channel of each joint (0 shoulder, 1 elbow)',
+              length=p.N_JOINTS, check=PERMUTATION),
+    ParamSpec('torque_limits', list(PEAKS), 'commands are clamped to these; each at most the '
+              'peak of the actuator on its channel (FHA-14C 28, FHA-11C 11)', 'N m', 0.0,
+              max(PEAKS), low_open=True, length=p.N_JOINTS),
     ParamSpec('command_timeout', 0.1, 'command silence after which the driver sends HOLD',
               's', 0.01, 10.0),
     ParamSpec('state_timeout', 0.25, 'STATE silence reported as a link fault', 's', 0.01,
@@ -36,29 +50,29 @@ NAMES = names(SPECS)
 
 
 class Settings:
-    """Validated serial-driver settings built from parameter values."""
+    """Validated serial-driver settings built from parameter values (ParameterError if not)."""
 
     def __init__(self, values: Dict[str, Any]) -> None:
-        self.joints = distinct_names('joints', values['joints'], p.N_JOINTS)
-        ids = list(values['servo_ids'])
-        if sorted(ids) != list(range(p.N_JOINTS)):
-            raise ParameterError('servo_ids', ids, 'a permutation of [0, 1]')
-        self.servo_ids = ids
-        lim = [float(x) for x in values['torque_limits']]
-        peaks = [hardware.PEAK_TORQUE_NM[ch] for ch in ids]
-        if len(lim) != p.N_JOINTS or any(not (0.0 < x <= peak) for x, peak in zip(lim, peaks)):
-            raise ParameterError('torque_limits', lim, f'{p.N_JOINTS} values, each in (0, the '
-                                 f'actuator peak] = {peaks} N m')
-        self.torque_limits = lim
-        self.command_timeout = in_range('command_timeout', values['command_timeout'],
-                                        0.0, 10.0, low_open=True)
-        self.state_timeout = float(values['state_timeout'])
-        self.heartbeat_period = float(values['heartbeat_period'])
-        self.backoff = Backoff(float(values['reconnect_initial']),
-                               float(values['reconnect_max']))
-        self.enable_on_start = bool(values['enable_on_start'])
-        self.rt_priority = int(values['rt_priority'])
-        self.gripper_open = float(values['gripper_open'])
-        self.gripper_closed = float(values['gripper_closed'])
-        self.port = values['port']
-        self.baud = int(values['baud'])
+        v = validate_all(SPECS, values)
+        self.values = v
+        self.joints: List[str] = v['joints']
+        self.servo_ids: List[int] = v['servo_ids']
+        lim = v['torque_limits']
+        peaks = [PEAKS[ch] for ch in self.servo_ids]
+        if any(x > peak for x, peak in zip(lim, peaks)):
+            raise ParameterError('torque_limits', lim, f'each at most the peak of the '
+                                 f'actuator on its channel = {peaks} N m')
+        self.torque_limits: List[float] = lim
+        self.command_timeout: float = v['command_timeout']
+        self.state_timeout: float = v['state_timeout']
+        self.heartbeat_period: float = v['heartbeat_period']
+        if v['reconnect_initial'] > v['reconnect_max']:
+            raise ParameterError('reconnect_initial', v['reconnect_initial'],
+                                 f'at most reconnect_max = {v["reconnect_max"]} s')
+        self.backoff = Backoff(v['reconnect_initial'], v['reconnect_max'])
+        self.enable_on_start: bool = v['enable_on_start']
+        self.rt_priority: int = v['rt_priority']
+        self.gripper_open: float = v['gripper_open']
+        self.gripper_closed: float = v['gripper_closed']
+        self.port: str = v['port']
+        self.baud: int = v['baud']

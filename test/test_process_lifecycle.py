@@ -1,0 +1,135 @@
+"""The executables as processes: remapping renames only the node, and every stop by SIGINT
+or SIGTERM ends with exit code 0 after the safe stop, never a traceback.
+
+Each executable is started and signalled ``ROUNDS`` times while a mock arm and a trajectory
+stream at 1 kHz / 100 Hz in the same domain, so the signal lands while callbacks run.
+"""
+
+import os
+import random
+import signal
+import subprocess
+import threading
+import time
+
+import pytest
+
+from ros_harness import Harness, ros2_run_env
+
+ROUNDS = int(os.environ.get('UWMANIP_SIGNAL_ROUNDS', '50'))
+PARALLEL = 2  # processes signalled at once (2 cores)
+READY = {  # a line each node logs once it is up
+    'controller': 'tde_nrlsmc on',
+    'trajectory': 'profile sine on',
+    'serial_driver': 'serial driver on',
+    'mock_hardware': 'mock arm:',
+}
+
+
+class Proc:
+    """A started executable whose output is collected by a thread."""
+
+    def __init__(self, cmd, env, ready: str) -> None:
+        self.p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
+                                  stderr=subprocess.STDOUT, text=True)
+        self.lines = []
+        self.ready = threading.Event()
+        self._marker = ready
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        for line in self.p.stdout:
+            self.lines.append(line)
+            if self._marker in line:
+                self.ready.set()
+
+    def stop(self, signum: int, timeout: float = 15.0) -> int:
+        self.p.send_signal(signum)
+        try:
+            rc = self.p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.p.kill()
+            rc = self.p.wait()
+        self._thread.join(timeout=5.0)
+        return rc
+
+    @property
+    def output(self) -> str:
+        return ''.join(self.lines)
+
+
+def _args(exe: str, i: int):
+    """Arguments that keep round i's process apart from the background stack."""
+    args = ['--ros-args', '-r', f'__node:={exe}_sig{i}']
+    if exe == 'mock_hardware':
+        args += ['-r', f'__ns:=/sig{i}']
+    if exe == 'serial_driver':
+        args += ['-p', f'port:=/nonexistent/uwmanip_sig{i}']
+    return args
+
+
+@pytest.fixture(scope='module')
+def stack(install, tmp_path_factory):
+    """A mock arm (real time) and a trajectory node streaming in a domain of their own."""
+    from conftest import next_domain_id
+    domain = next_domain_id()
+    lib = install / 'uwmanip' / 'lib' / 'uwmanip'
+    env = ros2_run_env(install, domain)
+    procs = [Proc([str(lib / name)], env, READY[name]) for name in ('mock_hardware',
+                                                                    'trajectory')]
+    assert all(p.ready.wait(30.0) for p in procs), [p.output for p in procs]
+    yield lib, env, domain
+    for p in procs:
+        p.stop(signal.SIGINT)
+
+
+@pytest.mark.parametrize('exe', sorted(READY))
+def test_every_sigint_and_sigterm_ends_with_exit_code_0(stack, exe):
+    lib, env, _ = stack
+    rng = random.Random(exe)
+    failures = []
+    done = 0
+    while done < ROUNDS:
+        batch = range(done, min(ROUNDS, done + PARALLEL))
+        procs = [(i, Proc([str(lib / exe)] + _args(exe, i), env, READY[exe])) for i in batch]
+        for i, p in procs:
+            assert p.ready.wait(30.0), f'{exe} round {i} never came up:\n{p.output}'
+        time.sleep(rng.uniform(0.0, 0.3))  # land the signal at different moments
+        for i, p in procs:
+            signum = signal.SIGINT if i % 2 == 0 else signal.SIGTERM
+            rc = p.stop(signum)
+            if rc != 0 or 'Traceback' in p.output:
+                failures.append(f'round {i} ({signal.Signals(signum).name}): rc {rc}\n'
+                                f'{p.output[-2000:]}')
+        done += len(procs)
+    assert not failures, f'{len(failures)} of {ROUNDS} stops failed:\n' + '\n'.join(failures)
+
+
+@pytest.mark.parametrize('exe', sorted(READY))
+def test_node_and_namespace_remaps_rename_only_that_node(stack, exe, tmp_path):
+    lib, env, domain = stack
+    args = ['--ros-args', '-r', '__node:=renamed', '-r', '__ns:=/remapped']
+    if exe == 'serial_driver':
+        args += ['-p', 'port:=/nonexistent/uwmanip_remap']
+    p = Proc([str(lib / exe)] + args, env, READY[exe])
+    h = Harness(domain)
+    try:
+        assert p.ready.wait(30.0), p.output
+        probe = h.node('probe')
+        deadline = time.monotonic() + 10.0
+        names = []
+        while time.monotonic() < deadline:
+            names = probe.get_node_names_and_namespaces()
+            if ('renamed', '/remapped') in names:
+                break
+            h.spin_for(0.1)
+        ours = [(n, ns) for n, ns in names if ns == '/remapped']
+        assert ('renamed', '/remapped') in ours, names
+        # exactly one node carries the name; a hot-path helper is named after it
+        assert [n for n, _ in ours].count('renamed') == 1, ours
+        assert all(n == 'renamed' or n.startswith('renamed_') for n, _ in ours), ours
+    finally:
+        h.close()
+        rc = p.stop(signal.SIGINT)
+    assert rc == 0, p.output

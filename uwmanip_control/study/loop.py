@@ -1,0 +1,141 @@
+"""The study's simulation loop: plant + one law at 1 ms, with the link's rate and latency.
+
+The plant is integrated by RK4 at ``plant_dt`` (1 ms); the controller samples every
+``control_period`` (a whole number of plant steps, 1 ms by default, 18.75 ms for a 9600 bps
+link) and its torque is applied ``latency`` later, held constant (zero-order hold).  No
+rclpy.
+"""
+
+import concurrent.futures
+from dataclasses import dataclass, replace
+import math
+import os
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from uwmanip_control.core import metrics
+from uwmanip_control.core.sliding_mode import ControllerConfig, Law, SlidingModeController
+from uwmanip_control.study.scenarios import JOINT_NAMES, rmse_floor, Scenario
+from uwmanip_driver.mock.plant import ArmParameters, quantise, UnderwaterArm
+from uwmanip_driver.mock.waves import WaveField
+
+
+@dataclass
+class RunResult:
+    """Time series at the plant rate; arrays have shape (samples, joints)."""
+
+    law: Law
+    t: np.ndarray
+    q_ref: np.ndarray
+    q: np.ndarray
+    tau: np.ndarray
+    s: np.ndarray
+    config: ControllerConfig
+
+
+def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
+             control_period: Optional[float] = None, latency: float = 0.0,
+             duration: Optional[float] = None, seed: Optional[int] = None,
+             config: Optional[ControllerConfig] = None,
+             quantise_counts: Optional[int] = None,
+             arm_params: Optional[ArmParameters] = None,
+             measured_torque: bool = False) -> RunResult:
+    """Run one law on the scenario; the controller only sees measured q, qd and time."""
+    duration = scenario.duration if duration is None else duration
+    waves = None
+    if scenario.waves is not None:
+        wp = scenario.waves if seed is None else replace(scenario.waves, seed=seed)
+        waves = WaveField(wp, grid_step=plant_dt / 2.0)
+    params = arm_params or ArmParameters(uncertainty=scenario.uncertainty)
+    arm = UnderwaterArm(params, waves)
+    if config is None:
+        config = ControllerConfig.create(2, law=law, **scenario.gains.get(law, {}))
+    ctrl = SlidingModeController(config)
+    period = plant_dt if control_period is None else control_period
+    every = max(1, int(round(period / plant_dt)))
+    lag = int(round(latency / plant_dt))
+    n = int(round(duration / plant_dt))
+    ref = scenario.reference
+    state = (float(scenario.q0[0]), float(scenario.q0[1]), 0.0, 0.0)
+    rows: List = []
+    record = rows.append
+    tau = (0.0, 0.0)
+    pending: List = []  # (apply_at_step, torque) for the latency
+    s_last = [0.0, 0.0]
+    interval_sum = [0.0, 0.0]  # applied torque integrated since the last sample
+    step = arm.step_applied
+    saturate = arm.saturate
+    control = ctrl.step
+    sample = ref.sample
+    finite = math.isfinite
+    for k in range(n):
+        t = k * plant_dt
+        p, v, a = sample(t)
+        if k % every == 0:
+            q = (state[0], state[1])
+            if quantise_counts:
+                q = (quantise(q[0], quantise_counts), quantise(q[1], quantise_counts))
+            measured = None
+            if measured_torque and k:
+                measured = [x / every for x in interval_sum]
+            interval_sum = [0.0, 0.0]
+            out = control(t, q, (state[2], state[3]), p, v, a, measured)
+            s_last = out.s
+            if lag:
+                pending.append((k + lag, out.tau))
+            else:
+                tau = out.tau
+        while pending and pending[0][0] <= k:
+            tau = pending.pop(0)[1]
+        applied = saturate(tau)
+        interval_sum[0] += applied[0]
+        interval_sum[1] += applied[1]
+        record((t, p[0], p[1], state[0], state[1], applied[0], applied[1], s_last[0],
+                s_last[1]))
+        state = step(t, state, applied, plant_dt)
+        if not finite(state[2] + state[3]):
+            raise FloatingPointError(f'{law.value}: the simulation diverged at t={t:.3f} s')
+    data = np.array(rows).reshape(-1, 9)
+    t_arr, qr_arr, q_arr = data[:, 0], data[:, 1:3], data[:, 3:5]
+    tau_arr, s_arr = data[:, 5:7], data[:, 7:9]
+    return RunResult(law, t_arr, qr_arr, q_arr, tau_arr, s_arr, config)
+
+
+STATE_FRAME_BYTES = 18  # protocol.py: STATE frame on the wire
+COMMAND_FRAME_BYTES = 9  # protocol.py: COMMAND frame on the wire
+HOST_COMPUTE_S = 0.0005  # driver + controller time between the two frames
+
+
+def link_timing(baud: int) -> Dict:
+    """Control period and sample-to-torque latency of the RS232 link at ``baud`` (8N1).
+
+    State frames stream back to back, so a sample is one frame old when its last byte
+    arrives; the command frame then takes its own wire time to reach the servos.
+    """
+    byte = 10.0 / baud
+    period = STATE_FRAME_BYTES * byte
+    return {'control_period': period,
+            'latency': period + HOST_COMPUTE_S + COMMAND_FRAME_BYTES * byte,
+            'measured_torque': True}
+
+
+def result_metrics(run: RunResult) -> Dict:
+    return metrics.summarise(run.t, run.q_ref, run.q, run.tau, JOINT_NAMES)
+
+
+def compare(scenario: Scenario, laws: Optional[Sequence[Law]] = None, jobs: int = 0,
+            **kwargs) -> Tuple[Dict, Dict[Law, RunResult]]:
+    """Run the laws (in ``jobs`` processes, 0 = one per core); (metrics, runs by law)."""
+    laws = list(laws or scenario.laws)
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(laws)))
+    if jobs > 1:
+        with concurrent.futures.ProcessPoolExecutor(jobs) as pool:
+            futures = {law: pool.submit(simulate, scenario, law, **kwargs) for law in laws}
+            runs = {law: f.result() for law, f in futures.items()}
+    else:
+        runs = {law: simulate(scenario, law, **kwargs) for law in laws}
+    out = {'scenario': scenario.name,
+           'controllers': {law.label: result_metrics(run) for law, run in runs.items()},
+           'rmse_floor_rad': rmse_floor(scenario)}
+    return out, runs

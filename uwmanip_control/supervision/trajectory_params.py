@@ -1,0 +1,47 @@
+"""The trajectory node's parameters: specs, and the validated settings made from them.  Pure."""
+
+import math
+from typing import Any, Dict
+
+from uwmanip_control.core import hardware
+from uwmanip_control.core.params import DISTINCT_NAMES, names, ParamSpec, validate_all
+from uwmanip_control.core.trajectory import ProfileKind, setpoint_from, sine_from
+
+TWO_PI = 2.0 * math.pi
+
+SPECS = [
+    ParamSpec('joints', list(hardware.JOINT_NAMES), 'joint names of the reference',
+              check=DISTINCT_NAMES),
+    ParamSpec('profile', ProfileKind.SINE.value, 'reference profile',
+              choices=tuple(k.value for k in ProfileKind)),
+    ParamSpec('amplitude', [0.6, 0.2], 'sine amplitude', 'rad', 0.0, TWO_PI, per_joint=True),
+    ParamSpec('frequency', 1.0, 'sine angular frequency', 'rad/s', 0.0, 100.0,
+              per_joint=True),
+    ParamSpec('phase', -10.0, 'sine phase: q = offset + amplitude sin(frequency t + phase)',
+              'rad', -1e6, 1e6, per_joint=True),
+    ParamSpec('offset', 0.0, 'sine offset', 'rad', -TWO_PI, TWO_PI, per_joint=True),
+    ParamSpec('target', [math.pi / 2, math.pi / 2], 'setpoint target', 'rad', -TWO_PI, TWO_PI,
+              per_joint=True),
+    ParamSpec('move_duration', 2.0, 'duration of the quintic setpoint move', 's', 0.0, 3600.0),
+    ParamSpec('rate_hz', 100.0, 'publication rate', 'Hz', 0.1, 10000.0),
+    ParamSpec('blend_time', 1.0, 'blend time of profile changes', 's', 0.0, 3600.0),
+    ParamSpec('start_time', -1.0, 'clock time of t = 0 of the profile; < 0: the first tick',
+              's', -1.0, 1e12),
+]
+NAMES = names(SPECS)
+
+
+class Settings:
+    """Validated trajectory settings built from parameter values (ParameterError if not)."""
+
+    def __init__(self, values: Dict[str, Any]) -> None:
+        v = validate_all(SPECS, values)
+        self.values = v
+        self.joints = v['joints']
+        n = len(self.joints)
+        self.kind = ProfileKind.parse(v['profile'])
+        self.sine = sine_from(n, v['amplitude'], v['frequency'], v['phase'], v['offset'])
+        self.setpoint = setpoint_from([0.0] * n, v['target'], v['move_duration'], 0.0)
+        self.rate_hz: float = v['rate_hz']
+        self.blend_time: float = v['blend_time']
+        self.start_time: float = v['start_time']
