@@ -54,7 +54,7 @@ def harness(domain_id):
 
 @pytest.fixture(scope='session')
 def install(tmp_path_factory):
-    """The package built and installed by colcon once per session; its install base."""
+    """Build and install the package with colcon once per session; return the install base."""
     base = tmp_path_factory.mktemp('colcon')
     listed = subprocess.run([sys.executable, '-m', 'colcon', 'list', '--base-paths', REPO],
                             capture_output=True, text=True, check=True).stdout

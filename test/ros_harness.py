@@ -79,7 +79,7 @@ DiagRecorder = DiagnosticsReader
 
 
 def ros2_run_env(install, domain_id):
-    """What sourcing install/setup.bash gives `ros2 run`: the package on the paths."""
+    """Return what sourcing install/setup.bash gives `ros2 run`: the package on the paths."""
     env = dict(os.environ)
     site = glob.glob(str(install / 'uwmanip' / 'lib' / 'python3*' / 'site-packages'))
     assert site, 'no site-packages in the install'

@@ -6,10 +6,10 @@ import math
 import pytest
 
 from uwmanip_control.core.params import defaults
+from uwmanip_control.core.rejects import Rejected, RejectLog
 from uwmanip_control.supervision.controller_params import Settings, SPECS
 from uwmanip_control.supervision.controller_supervisor import ControllerSupervisor
 from uwmanip_control.supervision.feedback import FeedbackMonitor
-from uwmanip_control.supervision.rejects import Rejected, RejectLog
 
 NAMES = ['joint1', 'joint2']
 
@@ -207,3 +207,22 @@ def test_feedback_monitor_reports_loss_and_resumption_once():
     assert fb.check(0.2) and not fb.check(0.3)
     assert fb.sample(0.4) and not fb.sample(0.41)
     assert fb.timeouts == 1
+
+
+def test_the_first_command_starts_from_the_torque_the_arm_holds():
+    sup, clock = make(), Clock()
+    reference(sup, clock, (1.0, 0.5))
+    step = sample(sup, clock, q=(1.0, 0.5), effort=(5.0, 1.0))
+    assert step.out.tau == pytest.approx([5.0, 1.0], abs=1e-12)  # e = e_dot = 0: no kick
+
+
+def test_a_new_law_after_a_joints_change_starts_from_the_measured_torque():
+    sup, clock = make(), Clock()
+    for _ in range(10):
+        sample(sup, clock, q=(0.2, 0.1), effort=(3.0, 0.5))
+    values = defaults(SPECS)
+    values['joints'] = ['shoulder', 'elbow']
+    sup.apply(Settings(values))
+    reference(sup, clock, (0.2, 0.1), names=['shoulder', 'elbow'])
+    step = sample(sup, clock, q=(0.2, 0.1), effort=(9.0, 2.1), names=['shoulder', 'elbow'])
+    assert step.out.tau == pytest.approx([9.0, 2.1], abs=1e-12)

@@ -6,6 +6,7 @@ import os
 import pytest
 
 from uwmanip_control.core.hardware import ServoMode
+from uwmanip_control.core.rejects import Rejected
 from uwmanip_driver.mock.mock_arm import MockArm, MockSettings
 from uwmanip_driver.mock.pty_link import PtyLink, PtyPathError
 from uwmanip_driver.mock.runtime import MockRuntime
@@ -84,3 +85,26 @@ def test_the_pty_link_replaces_a_stale_pty_link_and_removes_only_its_own(tmp_pat
     os.symlink('/dev/pts/888888', path)
     link.stop()
     assert os.readlink(path) == '/dev/pts/888888'
+
+
+def test_commands_resume_torque_mode_after_a_hold():
+    rt = runtime(command_timeout=0.05)
+    rt.command([2.0, 1.0])
+    for _ in range(60):
+        rt.step()
+    assert rt.arm.mode is ServoMode.HOLD
+    rt.command([2.0, 1.0])
+    rt.step()
+    assert rt.arm.mode is ServoMode.TORQUE and rt.arm.applied == [2.0, 1.0]
+
+
+@pytest.mark.parametrize('tau,reason', [
+    ([1.0], 'wrong_length'), ([1.0, 2.0, 3.0], 'wrong_length'),
+    ([float('nan'), 0.0], 'non_finite'), ([0.0, float('inf')], 'non_finite')])
+def test_bad_commands_are_refused_counted_and_change_nothing(tau, reason):
+    rt = runtime()
+    rt.command([1.0, 1.0])
+    with pytest.raises(Rejected):
+        rt.command(tau, now=0.0)
+    assert rt.rejects.counts == {reason: 1} and rt.arm.command_tau == [1.0, 1.0]
+    assert any(reason in text for _, text in rt.drain_log())

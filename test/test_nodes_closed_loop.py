@@ -24,7 +24,9 @@ TOLERANCE = 0.05
 def stack(h, law, namespace=None, extra=None):
     # /clock is global: each simulated stack gets its own (README, Known limitations).
     remap = {'/clock': f'{namespace}/clock'} if namespace else None
-    mock = h.add(MockHardwareNode, {'mode': 'lockstep'}, namespace=namespace, remap=remap)
+    # A generous lockstep timeout: the loop steps on commands only, whatever the load.
+    mock = h.add(MockHardwareNode, {'mode': 'lockstep', 'lockstep_timeout': 2.0},
+                 namespace=namespace, remap=remap)
     # In one process the test's own threads share a GIL with three nodes: allow 1 s of
     # feedback silence so a stall of the test machine is not taken for a lost arm.
     ctrl = h.add(ControllerNode, dict({'use_sim_time': True, 'law': law, 'feedback_timeout': 1.0,
@@ -40,9 +42,9 @@ class ErrorRecorder:
         self.e = []
         self.t = []
         deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
-        node.create_subscription(JointState, topic, self._cb, deep)
+        node.create_subscription(JointState, topic, self.on_message, deep)
 
-    def _cb(self, msg):
+    def on_message(self, msg):
         self.t.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
         self.e.append(list(msg.position))
 

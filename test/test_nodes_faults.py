@@ -140,7 +140,7 @@ def test_mock_holds_position_when_commands_time_out(harness):
 
 
 def test_law_switch_mid_run_is_bumpless(harness):
-    mock = harness.add(MockHardwareNode, {'mode': 'lockstep'})
+    mock = harness.add(MockHardwareNode, {'mode': 'lockstep', 'lockstep_timeout': 2.0})
     ctrl = harness.add(ControllerNode, {'use_sim_time': True})
     harness.add(TrajectoryNode, {'use_sim_time': True, 'start_time': 0.0})
     probe = harness.node('probe')

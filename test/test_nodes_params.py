@@ -38,11 +38,13 @@ def test_valid_gains_are_applied_and_change_the_torque(harness):
 
 
 @pytest.mark.parametrize('name,value,reason', [
-    ('k1', -1.0, 'k1[0]=-1.0 is invalid: must be in (0, inf]'),
+    ('k1', -1.0, 'k1[0]=-1.0 is invalid: must be in (0, inf)'),
     ('delta', 1.5, 'delta[0]=1.5 is invalid: must be in (0, 1)'),
     ('law', 'pid', "law='pid' is invalid: must be one of smc, nrlsmc, tde_smc, tde_nrlsmc"),
     ('mbar', [0.1, 0.1, 0.1], 'exactly 2 numbers (one per joint)'),
-    ('c', math.nan, 'c[0]=nan is invalid: must be a finite real number'),
+    ('c', math.nan, 'c[0]=nan is invalid: must be a finite number in (0, inf)'),
+    ('torque_limits', [28.0, 12.0], 'torque_limits[1]=12.0 is invalid: must be in (0, 11]'),
+    ('torque_limits', [28.0], 'exactly 2 numbers (one per joint)'),
     ('torque_limits', [28.0, 0.0], 'torque_limits[1]=0.0 is invalid'),
     ('delay_samples', 0, 'out of range'),
     ('inertia_bounds', [1.0, 0.5, 0.1, 0.2], 'min <= max'),
@@ -113,7 +115,8 @@ def test_bad_yaml_values_and_unknown_keys_refuse_to_start(harness, tmp_path):
 def test_descriptors_state_units_and_ranges(harness):
     ctrl = harness.add(ControllerNode)
     d = ctrl.describe_parameter('c')
-    assert '[1/s]' in d.description and '> 0' in d.description and d.dynamic_typing
+    assert '[1/s]' in d.description and d.dynamic_typing
+    assert d.additional_constraints == 'per joint, each in (0, inf)'
     assert ctrl.describe_parameter('delay_samples').integer_range[0].from_value == 1
     fb = ctrl.describe_parameter('feedback_timeout').floating_point_range[0]
     assert (fb.from_value, fb.to_value) == (0.001, 10.0)

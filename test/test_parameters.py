@@ -8,7 +8,7 @@ from hypothesis import given, strategies as st
 import pytest
 
 from uwmanip_control.core.params import defaults, ParamSpec, validate, validate_all
-from uwmanip_control.core.params_file import load_settings, node_values
+from uwmanip_control.core.params_file import config_path, load_settings, node_values
 from uwmanip_control.core.sliding_mode import ControllerConfig
 from uwmanip_control.core.validation import ParameterError
 from uwmanip_control.supervision import controller_params, trajectory_params
@@ -57,8 +57,8 @@ def test_the_mock_spec_defaults_are_the_cores():
 
 @pytest.mark.parametrize('name,value,fragment', [
     ('delta', 1.0, '(0, 1)'), ('delta', 0.0, '(0, 1)'), ('c', -1.0, '(0, inf)'),
-    ('torque_limits', [28.0], 'exactly 2 numbers'), ('torque_limits', 1e9, '28 / 11'),
-    ('torque_limits', [28.0, 12.0], '28 / 11'), ('mbar', [0.1, math.nan], 'finite'),
+    ('torque_limits', [28.0], 'exactly 2 numbers'), ('torque_limits', 1e9, '(0, 28]'),
+    ('torque_limits', [28.0, 12.0], '(0, 11]'), ('mbar', [0.1, math.nan], 'finite'),
     ('law', 'pid', 'one of smc'), ('law', 1, 'a string'), ('delay_samples', 0, '[1, 1000]'),
     ('delay_samples', 1.5, 'an integer'), ('feedback_timeout', 0.0, '[0.001, 10]'),
     ('joints', ['a', 'a'], 'distinct'), ('inertia_bounds', [1.0, 0.5, 0.1, 0.2], 'min <= max'),
@@ -114,3 +114,11 @@ def test_every_spec_has_units_or_is_dimensionless_and_a_meaning():
     for module in NODES.values():
         for spec in module.SPECS:
             assert spec.description and spec.rule, spec.name
+
+
+def test_shipped_configs_are_found_with_nothing_sourced(monkeypatch):
+    monkeypatch.delenv('AMENT_PREFIX_PATH', raising=False)
+    path = config_path('serial_link.yaml')
+    assert os.path.isfile(path) and path.endswith(os.path.join('config', 'serial_link.yaml'))
+    with pytest.raises(FileNotFoundError, match='no_such.yaml'):
+        config_path('no_such.yaml')

@@ -34,14 +34,14 @@ class Proc:
                                   stderr=subprocess.STDOUT, text=True)
         self.lines = []
         self.ready = threading.Event()
-        self._marker = ready
-        self._thread = threading.Thread(target=self._read, daemon=True)
-        self._thread.start()
+        self.marker = ready
+        self.reader = threading.Thread(target=self.read_lines, daemon=True)
+        self.reader.start()
 
-    def _read(self) -> None:
+    def read_lines(self) -> None:
         for line in self.p.stdout:
             self.lines.append(line)
-            if self._marker in line:
+            if self.marker in line:
                 self.ready.set()
 
     def stop(self, signum: int, timeout: float = 15.0) -> int:
@@ -51,7 +51,7 @@ class Proc:
         except subprocess.TimeoutExpired:
             self.p.kill()
             rc = self.p.wait()
-        self._thread.join(timeout=5.0)
+        self.reader.join(timeout=5.0)
         return rc
 
     @property

@@ -13,27 +13,30 @@ ROOT = os.path.join(os.path.dirname(__file__), '..')
 README = open(os.path.join(ROOT, 'README.md')).read()
 
 
-@pytest.mark.parametrize('module,section', [
+NODE_SECTIONS = pytest.mark.parametrize('module,section', [
     (controller_node, '### controller'), (trajectory_node, '### trajectory'),
     (mock_hardware_node, '### mock_hardware'), (serial_driver_node, '### serial_driver')])
-def test_every_parameter_is_documented_in_its_section(module, section):
-    start = README.index(section)
+
+
+def _section(head: str) -> str:
+    """Return the README text from ``head`` to the next third-level heading."""
+    start = README.index(head)
     end = README.find('\n### ', start + 1)
-    text = README[start:end if end > 0 else None]
+    return README[start:end if end > 0 else None]
+
+
+@NODE_SECTIONS
+def test_every_parameter_is_documented_in_its_section(module, section):
+    text = _section(section)
     for spec in module.SPECS:
         assert f'| `{spec.name}` |' in text, spec.name
         assert ('read-only' in text.split(f'| `{spec.name}` |')[1].split('\n')[0]) == \
             spec.read_only, spec.name
 
 
-@pytest.mark.parametrize('module,section', [
-    (controller_node, '### controller'), (trajectory_node, '### trajectory'),
-    (mock_hardware_node, '### mock_hardware'), (serial_driver_node, '### serial_driver')])
+@NODE_SECTIONS
 def test_each_parameter_table_is_the_one_the_specs_make(module, section):
-    start = README.index(section)
-    end = README.find('\n### ', start + 1)
-    text = README[start:end if end > 0 else None]
-    assert markdown_table(module.SPECS) in text, (
+    assert markdown_table(module.SPECS) in _section(section), (
         f'the {section} table differs from the specs: regenerate it with '
         'uwmanip_control.core.params.markdown_table')
 

@@ -6,8 +6,8 @@ import math
 import pytest
 
 from uwmanip_control.core.params import defaults
+from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.core.validation import ParameterError
-from uwmanip_control.supervision.rejects import Rejected
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.supervision.driver_params import Settings, SPECS
 from uwmanip_driver.supervision.servo_host import ServoHost

@@ -24,9 +24,9 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from uwmanip_control.core.metrics import percentile
+from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.ros import diagnostics, hot_path, parameters, process, realtime
 from uwmanip_control.ros.qos import QOS
-from uwmanip_control.supervision.rejects import Rejected
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.link.serial_transport import SerialTransport
 from uwmanip_driver.supervision.driver_params import NAMES, Settings, SPECS

@@ -88,6 +88,17 @@ class ParamSpec:
             return h[min(i, len(h) - 1)]
         return h
 
+    def element_range(self, i: int) -> str:
+        """Return the range of element i in interval notation (its own bound per joint)."""
+        if self.low is None and self.high is None:
+            return ''
+        hi = self.high_for(i)
+        lo_s = '-inf' if self.low is None else f'{self.low:g}'
+        hi_s = 'inf' if hi is None or math.isinf(hi) else f'{hi:g}'
+        lb = '(' if self.low_open or self.low is None else '['
+        hb = ')' if self.high_open or hi is None or math.isinf(hi) else ']'
+        return f'{lb}{lo_s}, {hi_s}{hb}'
+
     @property
     def range_text(self) -> str:
         """The range in interval notation, '' when unbounded."""
@@ -134,14 +145,16 @@ def defaults(specs: Iterable[ParamSpec]) -> Dict[str, Any]:
 
 
 def _number(spec: ParamSpec, label: str, v: Any, i: int, whole: Any) -> float:
+    bound = spec.element_range(i)
+    rule = f'a finite number in {bound}' if bound else 'a finite number'
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ParameterError(label, whole, f'a finite number, {spec.rule}')
+        raise ParameterError(label, whole, rule)
     x = float(v)
     lo, hi = spec.low, spec.high_for(i)
     if lo is not None and (x < lo or (spec.low_open and x == lo)):
-        raise ParameterError(label, v, spec.rule)
+        raise ParameterError(label, v, f'in {bound}')
     if hi is not None and (x > hi or (spec.high_open and x == hi)):
-        raise ParameterError(label, v, spec.rule)
+        raise ParameterError(label, v, f'in {bound}')
     return x
 
 
@@ -247,7 +260,7 @@ def _fmt(value: Any) -> str:
 
 
 def markdown_table(specs: Iterable[ParamSpec]) -> str:
-    """The README's parameter table, generated from the specs (a test holds them equal)."""
+    """Make the README's parameter table from the specs (a test holds them equal)."""
     rows = ['| parameter | type | default | units | rule | runtime | meaning |',
             '|---|---|---|---|---|---|---|']
     for s in specs:

@@ -25,13 +25,11 @@ def config_path(name: str) -> str:
     """
     places = []
     try:
-        from ament_index_python.packages import (PackageNotFoundError,
-                                                 get_package_share_directory)
-        try:
-            places.append(os.path.join(get_package_share_directory(PACKAGE), 'config'))
-        except PackageNotFoundError:
-            pass
-    except ImportError:
+        from ament_index_python.packages import get_package_share_directory
+        # PackageNotFoundError (a KeyError) when not installed, OSError when no
+        # AMENT_PREFIX_PATH is set (nothing sourced).
+        places.append(os.path.join(get_package_share_directory(PACKAGE), 'config'))
+    except (ImportError, LookupError, OSError):
         pass
     places.append(os.path.join(sys.prefix, 'share', PACKAGE, 'config'))
     here = os.path.dirname(os.path.abspath(__file__))

@@ -1,6 +1,5 @@
 """Diagnostics helpers: rejection counters, windowed statistics, DiagnosticStatus."""
 
-import math
 import statistics
 import time
 from typing import Any, Dict, List, Optional
@@ -22,28 +21,6 @@ def log(logger, level: str, text: str) -> None:
         logger.warning(text)
     else:
         logger.info(text)
-
-
-class RejectCounter:
-    """Counts rejected inputs by reason and logs each reason at most every ``period`` s."""
-
-    def __init__(self, node: Node, period: float = 2.0) -> None:
-        self._node = node
-        self._period = period
-        self.counts: Dict[str, int] = {}
-        self._last_log: Dict[str, float] = {}
-
-    def reject(self, reason: str, detail: str) -> None:
-        self.counts[reason] = self.counts.get(reason, 0) + 1
-        now = time.monotonic()
-        if now - self._last_log.get(reason, -math.inf) >= self._period:
-            self._last_log[reason] = now
-            self._node.get_logger().warning(
-                f'rejected message ({reason}, {self.counts[reason]} so far): {detail}')
-
-    @property
-    def total(self) -> int:
-        return sum(self.counts.values())
 
 
 class WindowStats:

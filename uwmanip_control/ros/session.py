@@ -1,5 +1,7 @@
-"""One public helper for driving ROS 2 from Python: a private context with an executor and
-bounded spinning, a diagnostics reader, and spawning / stopping executables.
+"""One public helper for driving ROS 2 from Python.
+
+A private context with an executor and bounded spinning, a diagnostics reader, and
+spawning / stopping executables.
 
 The test harness (``test/ros_harness.py``) and the ROS benchmarks (``study/ros_bench.py``,
 ``study/link_bench.py``) are built on it.  Nothing here spins without a deadline.
@@ -60,7 +62,7 @@ class Session:
         return node
 
     def node(self, name: str) -> Node:
-        """A plain node in this context, spun with the others."""
+        """Create a plain node in this context, spun with the others."""
         n = rclpy.create_node(name, context=self.context)
         self.executor.add_node(n)
         self.nodes.append(n)

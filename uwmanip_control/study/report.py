@@ -4,8 +4,8 @@ import os
 from typing import Dict, List
 
 from uwmanip_control.core.sliding_mode import Law
-from uwmanip_control.study.scenarios import JOINT_NAMES, PAPER_HOLDING_BAND_NM, \
-    PAPER_TRACKING, Scenario
+from uwmanip_control.study.scenarios import (JOINT_NAMES, PAPER_HOLDING_BAND_NM, PAPER_TRACKING,
+                                             Scenario)
 
 
 def format_table(result: Dict) -> str:

@@ -61,7 +61,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _load(path: str):
-    """The controller settings of a params file, or None after printing why not."""
+    """Load the controller settings of a params file, or print why not and return None."""
     from uwmanip_control.supervision.controller_params import from_yaml
     try:
         return from_yaml(path)

@@ -97,5 +97,5 @@ class Settings:
 
 
 def from_yaml(path: str) -> Settings:
-    """The controller's settings from a params file, as the node loads them."""
+    """Load the controller's settings from a params file, as the node loads them."""
     return load_settings(path, 'controller', SPECS, Settings)

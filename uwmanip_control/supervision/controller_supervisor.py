@@ -18,13 +18,12 @@ from collections import deque
 import math
 from typing import Deque, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
-from uwmanip_control.core.sliding_mode import ControlOutput, SampleRejected, \
-    SlidingModeController
+from uwmanip_control.core.rejects import Rejected, RejectLog
+from uwmanip_control.core.sliding_mode import ControlOutput, SampleRejected, SlidingModeController
 from uwmanip_control.supervision.controller_params import Settings
 from uwmanip_control.supervision.feedback import FeedbackMonitor
 from uwmanip_control.supervision.joint_map import JointMap
 from uwmanip_control.supervision.reference import ReferenceTracker
-from uwmanip_control.supervision.rejects import Rejected, RejectLog
 from uwmanip_control.supervision.samples import JointSample, ReferencePoint
 
 MAX_PERIODS = 100_000  # sample periods kept between two diagnostics reads
@@ -54,6 +53,7 @@ class ControllerSupervisor:
         self._recent_refs: Deque[tuple] = deque(maxlen=RECENT_REFERENCES)
         self._last_stamp: Optional[float] = None
         self._stopped = False
+        self._fresh = True  # the next accepted sample is the law's first: start from effort
         self.counters: Dict[str, int] = {'saturated': 0, 'commands': 0, 'restarts': 0}
         self._log: List[Tuple[str, str]] = []
         self.sample_periods: List[float] = []  # stamp differences since the last drain [s]
@@ -88,6 +88,7 @@ class ControllerSupervisor:
         old, self._settings = self._settings, settings
         if settings.joints != old.joints:
             self.core = SlidingModeController(settings.config)
+            self._fresh = True
             self._joints = JointMap(settings.joints)
             self._ref_joints = JointMap(settings.joints, reason='reference_joint_names')
             self.reference.clear()
@@ -141,6 +142,12 @@ class ControllerSupervisor:
             self.core.reset(sample.effort)
             self._log.append(('info', 'joint_states are back: TDE restarted from '
                               f'{"the measured" if sample.effort else "the last"} torque'))
+        elif self._fresh and sample.effort is not None:
+            # The law's first sample (start-up, or a new law after `joints` changed): the
+            # buffers start from the torque the arm applies now, so the first command is
+            # that torque plus Mbar u, not Mbar u alone.
+            self.core.reset(sample.effort)
+        self._fresh = False
         if self._last_stamp is not None and len(self.sample_periods) < MAX_PERIODS:
             self.sample_periods.append(stamp - self._last_stamp)
         self._last_stamp = stamp

@@ -7,7 +7,7 @@ The index of each name list is cached (name lists repeat on every message).
 
 from typing import Dict, List, Optional, Sequence, Tuple
 
-from uwmanip_control.supervision.rejects import Rejected
+from uwmanip_control.core.rejects import Rejected
 
 CACHE_SIZE = 64  # distinct name lists remembered
 MAX_NAMES = 64  # a message naming more joints than this is refused without a look

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import math
 from typing import List, Optional, Sequence
 
-from uwmanip_control.supervision.rejects import Rejected
+from uwmanip_control.core.rejects import Rejected
 
 
 def _finite(xs: Sequence[float]) -> bool:

@@ -17,7 +17,6 @@ only decides when.  Every mode does what the servo controllers do when commands 
 ``~/reset`` (std_srvs/Trigger) puts the arm back to its initial state.
 """
 
-import math
 import threading
 import time
 import traceback
@@ -32,6 +31,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from uwmanip_control.core.hardware import ServoMode
+from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.ros import diagnostics, hot_path, parameters, process, realtime
 from uwmanip_control.ros.qos import QOS
 from uwmanip_driver.mock.mock_arm import MockArm
@@ -55,7 +55,6 @@ class MockHardwareNode(Node):
         self.dt = 1.0 / self.settings.rate_hz
         self.runtime = MockRuntime(MockArm(self.settings.arm, self.dt))
         self._advance_lock = threading.RLock()  # lockstep: one whole step per advance
-        self.rejects = diagnostics.RejectCounter(self)
         self._stopping = threading.Event()
         self._thread: Optional[threading.Thread] = None
         self._started = False
@@ -116,6 +115,11 @@ class MockHardwareNode(Node):
         return self.runtime.steps
 
     @property
+    def rejects(self):
+        """Rejected commands by reason (``counts``, ``total``)."""
+        return self.runtime.rejects
+
+    @property
     def started(self) -> bool:
         """Lockstep: the simulated clock runs (somebody listens and somebody commands)."""
         return self._started
@@ -143,15 +147,12 @@ class MockHardwareNode(Node):
 
     # ------------------------------------------------------------------ commands
     def _on_command(self, msg: Float64MultiArray) -> None:
-        data = list(msg.data)
-        if len(data) != 2:
-            self.rejects.reject('wrong_length', f'{len(data)} values, expected 2 '
-                                f'({self.settings.joints})')
+        try:
+            self.runtime.command(msg.data, time.monotonic())
+        except Rejected:
+            for level, text in self.runtime.drain_log():
+                diagnostics.log(self.get_logger(), level, text)
             return
-        if not all(math.isfinite(x) for x in data):
-            self.rejects.reject('non_finite', 'NaN or Inf in the command')
-            return
-        self.runtime.command(data)
         if self.settings.mode == 'lockstep' and self._started:
             self._advance()
 

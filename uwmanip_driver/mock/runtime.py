@@ -6,9 +6,12 @@ last reset); every access goes through ``lock``, so a mode's thread and the node
 callbacks never see half a step.
 """
 
+import math
 import threading
 from typing import Callable, List, Sequence, Tuple
 
+from uwmanip_control.core.hardware import N_JOINTS
+from uwmanip_control.core.rejects import Rejected, RejectLog
 from uwmanip_driver.mock.mock_arm import MockArm, MockSettings
 
 
@@ -21,16 +24,40 @@ class MockRuntime:
         self.lock = threading.RLock()
         self.steps = 0
         self.late = 0  # real-time ticks that ran more than periodic.LATE_S late
+        self.rejects = RejectLog()
+        self._log: List[Tuple[str, str]] = []
 
     @property
     def sim_time(self) -> float:
         """Simulated time [s]."""
         return self.steps * self.dt
 
-    def command(self, tau: Sequence[float]) -> None:
-        """Take a torque command [N m] received now (at the current simulated time)."""
+    def command(self, tau: Sequence[float], now: float = 0.0) -> None:
+        """Take a torque command [N m] received now (at the current simulated time).
+
+        Raises Rejected for a command of the wrong length or with NaN/Inf, counted in
+        ``rejects`` by reason; ``now`` [s] (the caller's steady clock) throttles the log.
+        """
+        data = list(tau)
+        err = None
+        if len(data) != N_JOINTS:
+            err = Rejected('wrong_length', f'{len(data)} values, expected {N_JOINTS}')
+        elif not all(isinstance(x, (int, float)) and math.isfinite(x) for x in data):
+            err = Rejected('non_finite', 'NaN or Inf in the command')
+        if err is not None:
+            with self.lock:
+                text = self.rejects.record(err, now)
+                if text is not None:
+                    self._log.append(('warn', text))
+            raise err
         with self.lock:
-            self.arm.command(tau, self.sim_time)
+            self.arm.command(data, self.sim_time)
+
+    def drain_log(self) -> List[Tuple[str, str]]:
+        """(level, text) lines to log since the last call."""
+        with self.lock:
+            out, self._log = self._log, []
+        return out
 
     def step(self, advance: Callable[[float], None] = None) -> float:
         """Advance one plant step from the current time; return the new time [s].

@@ -3,8 +3,7 @@
 from typing import Any, Dict, List
 
 from uwmanip_control.core import hardware
-from uwmanip_control.core.params import Check, names, ParamSpec, TWO_DISTINCT_NAMES, \
-    validate_all
+from uwmanip_control.core.params import Check, names, ParamSpec, TWO_DISTINCT_NAMES, validate_all
 from uwmanip_control.core.validation import ParameterError
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.link.serial_transport import Backoff

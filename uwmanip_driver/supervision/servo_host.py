@@ -15,7 +15,7 @@ import math
 from typing import Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 from uwmanip_control.core.hardware import ServoMode
-from uwmanip_control.supervision.rejects import Rejected, RejectLog
+from uwmanip_control.core.rejects import Rejected, RejectLog
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.supervision.driver_params import Settings
 
