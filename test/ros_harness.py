@@ -44,12 +44,14 @@ class FakeArm:
         self.node.create_subscription(Float64MultiArray, 'effort_controller/commands',
                                       lambda m: self.commands.append(list(m.data)), QOS)
         self.q, self.qd = list(q), list(qd)
-        self.t = 1.0
+        # Stamps in the node's clock (ROS time), as a real arm's would be.
+        self.t = self.node.get_clock().now().nanoseconds * 1e-9
 
     def reference(self, p, v=(0.0, 0.0), a=(0.0, 0.0), names=('joint1', 'joint2')):
         msg = JointTrajectory(joint_names=list(names), points=[JointTrajectoryPoint(
             positions=list(p), velocities=list(v), accelerations=list(a))])
-        msg.header.stamp.sec, msg.header.stamp.nanosec = int(self.t), 0
+        msg.header.stamp.sec = int(self.t)
+        msg.header.stamp.nanosec = int(round((self.t - int(self.t)) * 1e9))
         self.ref_pub.publish(msg)
 
     def state(self, dt=0.001, effort=(), names=('joint1', 'joint2'), q=None, qd=None,

@@ -3,6 +3,7 @@ safety section, without ROS."""
 
 import math
 
+import numpy as np
 import pytest
 
 from uwmanip_control.core.params import defaults
@@ -70,19 +71,76 @@ def test_feedback_loss_stops_commanding_reports_error_and_resumes_from_the_measu
     assert step.out.restarted and sup.state()[0] == 'ok'
 
 
-def test_reference_loss_holds_the_last_point_with_zero_velocity_and_warns():
-    sup, clock = make(reference_timeout=0.2), Clock()
+def test_reference_loss_comes_to_rest_without_a_step_and_warns():
+    sup, clock = make(reference_timeout=0.2, reference_horizon=0.05), Clock()
     reference(sup, clock, (0.5, 0.1), v=(1.0, 0.0), a=(0.0, 0.0))
-    step = sample(sup, clock, q=(0.5, 0.1), dt=0.01)
-    assert step.v == [1.0, 0.0] and step.p[0] == pytest.approx(0.51)  # extrapolated
-    for _ in range(25):
-        step = sample(sup, clock, q=(0.5, 0.1), dt=0.01)
-    assert step.p == [0.5, 0.1] and step.v == [0.0, 0.0] and step.a == [0.0, 0.0]
+    trace = [sample(sup, clock, q=(0.5, 0.1), dt=0.01) for _ in range(40)]
+    p = np.array([s.p for s in trace])
+    v = np.array([s.v for s in trace])
+    assert trace[0].v == [1.0, 0.0] and trace[0].p[0] == pytest.approx(0.51)  # extrapolated
+    # No runaway and no snap: it travels |v| (horizon + tau) = 0.1 rad and stops there.
+    assert p[-1, 0] == pytest.approx(0.6, abs=1e-4) and abs(v[-1, 0]) < 1e-3
+    assert np.max(np.abs(np.diff(p[:, 0]))) <= 0.01 + 1e-12  # never more than v dt a step
+    assert np.all(np.diff(p[:, 0]) >= 0.0) and np.all(np.diff(v[:, 0]) <= 1e-12)
     assert sup.state() == ('warn', 'reference timed out: holding the last point')
     assert sup.counts()['reference_timeouts'] == 1
-    reference(sup, clock, (0.6, 0.1))
-    assert sup.state()[0] == 'ok'
-    assert ('info', 'reference is back') in sup.drain_log()
+
+
+def test_a_long_reference_timeout_cannot_make_the_reference_run_away():
+    sup, clock = make(reference_timeout=3600.0), Clock()
+    reference(sup, clock, (0.0, 0.0), v=(1.0, -1.0), a=(5.0, 5.0))
+    for _ in range(300):
+        step = sample(sup, clock, dt=0.01)  # 3 s of silence
+    reach = 1.0 * 0.05 + 0.5 * 5.0 * 0.05 ** 2  # the horizon's own travel
+    assert abs(step.p[0]) <= reach + 1.25 * 0.05 + 1e-9 and abs(step.v[0]) < 1e-9
+
+
+def test_a_stream_that_resumes_is_joined_without_a_step():
+    sup, clock = make(reference_timeout=0.1, blend_time=0.2), Clock()
+    reference(sup, clock, (0.3, 0.3))
+    for _ in range(30):
+        last = sample(sup, clock, dt=0.01)
+    assert sup.reference.timed_out
+    reference(sup, clock, (0.8, 0.3))  # a restarted trajectory node, 0.5 rad away
+    steps = [sample(sup, clock, dt=0.01) for _ in range(200)]
+    p = [last.p[0]] + [s.p[0] for s in steps]
+    assert abs(p[1] - p[0]) < 0.01  # no step
+    assert p[-1] == pytest.approx(0.8, abs=1e-3)  # joined the new stream
+    assert max(abs(b - a) for a, b in zip(p, p[1:])) < 0.03
+
+
+def test_stale_future_and_implausible_points_are_refused_and_counted():
+    sup, clock = make(reference_timeout=0.5), Clock()
+    assert not reference(sup, clock, (0.1, 0.1), v=(1.0, 0.0), stamp=clock.stamp - 100.0)
+    assert not reference(sup, clock, (0.1, 0.1), stamp=clock.stamp + 5.0)
+    assert not reference(sup, clock, (1e9, 0.0))
+    assert not reference(sup, clock, (0.0, 0.0), v=(1e308, 0.0))
+    assert not reference(sup, clock, (0.0, 0.0), a=(0.0, 1e4))
+    c = sup.counts()
+    assert c['rejected_reference_stale'] == 1 and c['rejected_reference_future'] == 1
+    assert c['rejected_reference_implausible'] == 3 and not sup.has_reference
+    assert reference(sup, clock, (0.1, 0.1), stamp=clock.stamp - 0.4)  # old but not stale
+
+
+def test_one_sample_stamped_in_the_future_cannot_stop_the_loop():
+    sup, clock = make(), Clock()
+    assert sample(sup, clock) is not None
+    clock.advance(0.001)
+    bad = sup.on_joint_state(NAMES, [0.0, 0.0], [0.0, 0.0], [], clock.stamp + 1e6, clock.now,
+                             clock.stamp)
+    assert bad is None and sup.counts()['rejected_future_stamp'] == 1
+    assert all(sup.on_joint_state(NAMES, [0.0, 0.0], [0.0, 0.0], [], clock.stamp + k * 0.001,
+                                  clock.now, clock.stamp + k * 0.001) is not None
+               for k in range(1, 20))
+
+
+@pytest.mark.parametrize('effort', [(1e9, 0.0), (math.nan, 0.0), (0.0, -math.inf)])
+def test_an_implausible_effort_is_counted_and_the_own_command_used(effort):
+    sup, clock = make(), Clock()
+    sample(sup, clock, effort=(2.0, 1.0))
+    step = sample(sup, clock, effort=effort)
+    assert step is not None and all(abs(x) <= 28.0 for x in step.out.tau)
+    assert sup.counts()['rejected_effort_implausible'] == 1
 
 
 @pytest.mark.parametrize('kwargs,reason', [
@@ -133,8 +191,8 @@ def test_a_trajectory_without_points_is_rejected():
 
 def test_the_copy_from_the_second_subscription_is_applied_once():
     sup, clock = make(), Clock()
-    assert reference(sup, clock, (0.2, 0.2), stamp=5.0)
-    assert not reference(sup, clock, (0.2, 0.2), stamp=5.0)
+    assert reference(sup, clock, (0.2, 0.2), stamp=clock.stamp)
+    assert not reference(sup, clock, (0.2, 0.2), stamp=clock.stamp)
     assert sup.rejects.total == 0
 
 

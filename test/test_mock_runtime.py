@@ -108,3 +108,34 @@ def test_bad_commands_are_refused_counted_and_change_nothing(tau, reason):
         rt.command(tau, now=0.0)
     assert rt.rejects.counts == {reason: 1} and rt.arm.command_tau == [1.0, 1.0]
     assert any(reason in text for _, text in rt.drain_log())
+
+
+def test_the_commander_guard_reports_a_conflict_once_and_its_end():
+    from uwmanip_control.core.commanders import CommanderGuard
+    g = CommanderGuard()
+    assert g.update(1) is None and g.allows
+    assert g.update(2) == 'conflict' and not g.allows
+    assert g.update(3) is None and not g.allows
+    assert g.update(1) == 'resolved' and g.allows
+    assert g.update(0) is None and g.conflicts == 1
+
+
+def test_a_pty_link_whose_plant_fails_reports_it(tmp_path):
+    import threading
+    rt = runtime()
+    failed = threading.Event()
+    reasons = []
+
+    def on_failure(why):
+        reasons.append(why)
+        failed.set()
+
+    def diverge(advance=None):
+        raise FloatingPointError('mock arm diverged')
+    link = PtyLink(rt, str(tmp_path / 'uwarm'), 9600, on_failure=on_failure)
+    try:
+        rt.step = diverge
+        assert failed.wait(5.0)
+        assert 'FloatingPointError' in reasons[0] and link.error == reasons[0]
+    finally:
+        link.stop()

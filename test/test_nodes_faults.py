@@ -43,7 +43,7 @@ def test_feedback_loss_stops_commanding_and_resumes_without_a_kick(harness):
     assert ctrl.counters['restarts'] >= 2
 
 
-def test_reference_loss_holds_the_last_point_with_zero_velocity(harness):
+def test_reference_loss_comes_to_rest_smoothly_and_is_reported(harness):
     ctrl = harness.add(ControllerNode, {'reference_timeout': 0.1})
     arm = FakeArm(harness)
     used = []
@@ -51,17 +51,18 @@ def test_reference_loss_holds_the_last_point_with_zero_velocity(harness):
                                  lambda m: used.append(m.points[0]), QOS)
     connect(harness, arm, ctrl)
     assert harness.spin_until(lambda: ctrl.count_subscribers('~/reference') > 0, 5.0)
-    arm.reference((0.4, 0.3), v=(0.5, -0.5), a=(1.0, 1.0))
+    arm.reference((0.4, 0.3), v=(0.5, -0.5), a=(0.0, 0.0))
     harness.spin_until(lambda: ctrl.has_reference, 5.0)
     arm.exchange(dt=0.01)
     assert harness.spin_until(lambda: used, 2.0)
     assert used[-1].velocities[0] != 0.0  # extrapolated while fresh
-    harness.spin_for(0.2)
-    arm.exchange()
+    harness.spin_for(0.3)
+    arm.exchange(dt=0.5)  # half a second of silence in the samples' stamps too
     assert harness.spin_until(lambda: len(used) >= 2, 2.0)
     pt = used[-1]
-    assert list(pt.positions) == pytest.approx([0.4, 0.3])
-    assert list(pt.velocities) == [0.0, 0.0] and list(pt.accelerations) == [0.0, 0.0]
+    # At rest, and no further than |v| * (horizon + tau) = 0.5 * 0.1 rad from the point.
+    assert max(abs(x) for x in pt.velocities) < 1e-3
+    assert list(pt.positions) == pytest.approx([0.45, 0.25], abs=1e-3)
     assert ctrl.counters['reference_timeouts'] == 1
 
 
@@ -179,3 +180,30 @@ def test_law_switch_mid_run_is_bumpless(harness):
         own = np.max(steps[k + 500:k + 1000], axis=0)
         assert np.all(after <= 1.2 * own + 0.5), (ts, after, own)
     assert ctrl.core.config.law.value == 'tde_nrlsmc'
+
+
+def test_a_second_commander_makes_the_mock_hold_until_one_remains(harness):
+    mock = harness.add(MockHardwareNode, {'mode': 'realtime', 'waves_enabled': False,
+                                          'initial_positions': [1.0, 0.5]})
+    diag = DiagRecorder(harness.node('probe'))
+    first = harness.node('commander_a')
+    second = harness.node('commander_b')
+    pub_a = first.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+    hold = list(mock.arm.arm.holding_torque((1.0, 0.5)))
+    assert harness.spin_until(lambda: mock.commanders.publishers == 1, 5.0)
+    pub_a.publish(Float64MultiArray(data=hold))
+    assert harness.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 2.0)
+    pub_b = second.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+    assert harness.spin_until(lambda: mock.commanders.conflict, 5.0)
+    for _ in range(20):
+        pub_a.publish(Float64MultiArray(data=hold))
+        pub_b.publish(Float64MultiArray(data=[-x for x in hold]))
+        harness.spin_for(0.005)
+    assert mock.arm.mode is ServoMode.HOLD  # neither commander reaches the actuators
+    assert harness.spin_until(lambda: diag.find('mock arm') is not None and
+                              diag.find('mock arm').level == DiagnosticStatus.ERROR, 3.0)
+    second.destroy_publisher(pub_b)
+    assert harness.spin_until(lambda: not mock.commanders.conflict, 5.0)
+    pub_a.publish(Float64MultiArray(data=hold))
+    assert harness.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 2.0)
+    assert mock.commanders.conflicts == 1

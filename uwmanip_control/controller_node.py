@@ -57,6 +57,7 @@ class ControllerNode(Node):
         self._pub_tau = self.create_publisher(JointState, '~/torque_applied', QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self._study_joints: List[str] = []
+        self._other_commanders = 0
         # joint_states is served by its own thread (hot_path.HotPath); ``_lock`` serialises
         # it with the reference, parameter changes and the watchdog.
         self._lock = threading.Lock()
@@ -138,9 +139,9 @@ class ControllerNode(Node):
         t_recv = time.perf_counter()
         st = msg.header.stamp
         with self._lock:
-            step = self.supervisor.on_joint_state(msg.name, msg.position, msg.velocity,
-                                                  msg.effort, st.sec + st.nanosec * 1e-9,
-                                                  time.monotonic())
+            step = self.supervisor.on_joint_state(
+                msg.name, msg.position, msg.velocity, msg.effort, st.sec + st.nanosec * 1e-9,
+                time.monotonic(), self.get_clock().now().nanoseconds * 1e-9)
             self._flush_log()
             if step is None:
                 return
@@ -187,6 +188,12 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ safety
     def _tick(self) -> None:
+        others = self.count_publishers('effort_controller/commands') - 1
+        if others > 0 and not self._other_commanders:
+            self.get_logger().warning(f'{others} other publisher(s) on '
+                                      'effort_controller/commands: the arm refuses commands '
+                                      'and holds until one commander remains')
+        self._other_commanders = max(others, 0)
         with self._lock:
             self.supervisor.tick(time.monotonic())
             self._flush_log()
@@ -218,8 +225,11 @@ class ControllerNode(Node):
                 values['latency_p99_ms'] = lat['p99'] * 1e3
                 values['latency_max_ms'] = lat['max'] * 1e3
             values.update(self.supervisor.counts())
+            values['other_commanders'] = self._other_commanders
             periods = self.supervisor.drain_sample_periods()
             settings = self.settings
+        if self._other_commanders and level == 'ok':
+            level, message = 'warn', 'another publisher on effort_controller/commands'
         if periods:
             dt = statistics.median(periods)
             if dt > 0.0:

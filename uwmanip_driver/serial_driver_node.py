@@ -14,6 +14,7 @@ reconnect (``link/serial_transport.py``), the host side of the protocol
 from collections import deque
 import threading
 import time
+import traceback
 from typing import Any, Deque, Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -23,6 +24,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
+from uwmanip_control.core.commanders import CommanderGuard
 from uwmanip_control.core.metrics import percentile
 from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.ros import diagnostics, hot_path, parameters, process, realtime
@@ -34,6 +36,7 @@ from uwmanip_driver.supervision.servo_host import ServoHost
 
 __all__ = ['SerialDriverNode', 'main', 'NAMES', 'SPECS', 'Settings']
 
+COMMANDER_CHECK_S = 0.1  # [s] how often the command topic's publishers are counted
 LATENCY_HISTORY = 3000  # frames (about a minute at 53 Hz) behind latency_p99_ms_recent
 
 
@@ -52,6 +55,7 @@ class SerialDriverNode(Node):
         self._latency = diagnostics.WindowStats()
         self._latency_recent: Deque[float] = deque(maxlen=LATENCY_HISTORY)
         self._stop = threading.Event()
+        self.failure: Optional[str] = None  # why the reader thread died
         self.js_pub = self.create_publisher(JointState, 'joint_states', QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self._hot: Optional[hot_path.HotPath] = hot_path.HotPath(
@@ -62,7 +66,9 @@ class SerialDriverNode(Node):
         self.create_service(SetBool, '~/gripper', self._srv_gripper)
         self.create_service(Trigger, '~/clear_faults', self._srv_clear)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.commanders = CommanderGuard()
         self.create_timer(0.02, self._watchdog, clock=steady)
+        self.create_timer(COMMANDER_CHECK_S, self._check_commanders, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
         self._reader = threading.Thread(target=self._read_loop, daemon=True,
@@ -109,6 +115,17 @@ class SerialDriverNode(Node):
             self.get_logger().error(text + '; reconnecting with backoff')
 
     def _read_loop(self) -> None:
+        try:
+            self._read_frames()
+        except (ArithmeticError, OSError, ValueError, RuntimeError) as err:
+            # Say so and end the process (run() exits non-zero): the servos hold on their own
+            # command timeout, and a driver that looks alive but reads nothing is worse.
+            self.failure = f'{type(err).__name__}: {err}'
+            self.get_logger().fatal(f'the serial reader failed, shutting down:\n'
+                                    f'{traceback.format_exc()}')
+            self.context.try_shutdown()
+
+    def _read_frames(self) -> None:
         realtime.raise_thread_priority(self, self.settings.rt_priority, 'the serial reader')
         t = self.transport
         while not self._stop.is_set():
@@ -136,7 +153,20 @@ class SerialDriverNode(Node):
                 self._latency_recent.append(lat)
 
     # ------------------------------------------------------------------ commands
+    def _check_commanders(self) -> None:
+        event = self.commanders.update(self.count_publishers('effort_controller/commands'))
+        if event == 'conflict':
+            with self._lock:
+                self.host.hold(time.monotonic())
+            self.get_logger().error(
+                f'{self.commanders.publishers} publishers on effort_controller/commands: '
+                'sent HOLD; refusing all commands until one remains')
+        elif event == 'resolved':
+            self.get_logger().info('one commander again: commands accepted')
+
     def _on_command(self, msg: Float64MultiArray) -> None:
+        if not self.commanders.allows:
+            return
         with self._lock:
             try:
                 self.host.command(list(msg.data), time.monotonic())
@@ -230,8 +260,14 @@ class SerialDriverNode(Node):
             values['latency_recent_frames'] = len(recent)
         values.update(counters)
         values.update(servo)
+        values['commanders'] = self.commanders.publishers
+        values['commander_conflicts'] = self.commanders.conflicts
+        if self.commanders.conflict:
+            level, message = 'error', f'{self.commanders.publishers} commanders: holding'
         if not t.connected:
             level, message = 'error', f'link down: {t.last_error}'
+        if self.failure is not None:
+            level, message = 'error', f'the serial reader died: {self.failure}'
         diagnostics.publish_status(self, self.diag_pub, 'servo link', 'uwmanip-rs232', level,
                                    message, values)
 

@@ -24,6 +24,13 @@ MAX_POSITION_RAD = 4.0 * math.pi  # [rad] +-2 turns either way: the arm's cables
 COUNTS_PER_REV = 800_000  # output encoder: 2000 p/rev x4 quadrature x100 reduction
 RAD_PER_COUNT = 2.0 * math.pi / COUNTS_PER_REV  # 7.854e-6 rad
 
+# What a reference or a feedback sample may plausibly carry; beyond these a message is
+# refused as corrupt or hostile, never followed.
+MAX_REFERENCE_VELOCITY = MAX_SPEED_RAD_S  # [rad/s] no actuator can follow a faster one
+MAX_REFERENCE_ACCEL = 100.0  # [rad/s^2] about 20x the paper's Eq. 21 peak
+MAX_EFFORT_NM = 2.0 * max(PEAK_TORQUE_NM)  # [N m] a measured torque beyond this is corrupt
+MAX_CLOCK_SKEW_S = 1.0  # [s] a stamp further ahead of the node's clock is refused
+
 # Effective joint inertia about each joint [kg m^2], (min, max), the range the discrete-time
 # check assumes: the paper's arm in water (added mass included), M11 spanning 0.82-2.27 over
 # q2 and M22 = 0.194 (the mock's plant), widened by +-10 % for the Section 4.3 uncertainty.

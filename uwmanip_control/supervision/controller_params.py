@@ -58,10 +58,13 @@ SPECS = [
               choices=('effort', 'command')),
     ParamSpec('feedback_timeout', 0.1, 'joint_states silence that stops commanding and '
               'restarts TDE', 's', 0.001, 10.0),
-    ParamSpec('reference_timeout', 0.5, 'reference silence after which the last point is held '
-              'with zero velocity and acceleration', 's', 0.001, 3600.0),
-    ParamSpec('blend_time', 0.2, 'time constant of the bumpless transfer on law/gain changes',
-              's', 0.0, 10.0),
+    ParamSpec('reference_timeout', 0.5, 'reference silence reported as a timeout (WARN); the '
+              'reference has come to rest by then', 's', 0.001, 3600.0),
+    ParamSpec('reference_horizon', 0.05, 'how far past its stamp a reference point is '
+              'extrapolated; then it comes to rest with this time constant', 's', 0.0, 1.0),
+    ParamSpec('blend_time', 0.2, 'time constant of the bumpless transfer on law/gain changes '
+              'and of joining a reference stream that resumed after a timeout', 's', 0.0,
+              10.0),
     ParamSpec('inertia_bounds', [b for pair in hardware.INERTIA_BOUNDS_KGM2 for b in pair],
               'effective joint inertia range for the discrete-time check; empty = unknown',
               'kg m^2', check=INERTIA_BOUNDS),
@@ -84,6 +87,8 @@ class Settings:
         n = len(self.joints)
         self.feedback_timeout: float = v['feedback_timeout']
         self.reference_timeout: float = v['reference_timeout']
+        self.reference_horizon: float = v['reference_horizon']
+        self.blend_time: float = v['blend_time']
         self.config = ControllerConfig.create(
             n, law=Law.parse(v['law']), delay_samples=v['delay_samples'],
             accel_cutoff_hz=v['accel_cutoff_hz'], max_gap=self.feedback_timeout,

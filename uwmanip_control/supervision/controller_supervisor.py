@@ -18,6 +18,7 @@ from collections import deque
 import math
 from typing import Deque, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
+from uwmanip_control.core import hardware
 from uwmanip_control.core.rejects import Rejected, RejectLog
 from uwmanip_control.core.sliding_mode import ControlOutput, SampleRejected, SlidingModeController
 from uwmanip_control.supervision.controller_params import Settings
@@ -39,6 +40,16 @@ class Step(NamedTuple):
     a: List[float]
 
 
+def _plausible_reference(point: ReferencePoint) -> None:
+    """Refuse a point no arm could follow (Rejected 'reference_implausible')."""
+    for what, values, bound in (('position', point.p, hardware.MAX_POSITION_RAD),
+                                ('velocity', point.v, hardware.MAX_REFERENCE_VELOCITY),
+                                ('acceleration', point.a, hardware.MAX_REFERENCE_ACCEL)):
+        worst = max(abs(x) for x in values)
+        if worst > bound:
+            raise Rejected('reference_implausible', f'{what} {worst:.6g} beyond {bound:.6g}')
+
+
 class ControllerSupervisor:
     """The controller's behaviour: feed it messages and ticks, publish what it returns."""
 
@@ -48,13 +59,15 @@ class ControllerSupervisor:
         self.rejects = RejectLog()
         self._joints = JointMap(settings.joints)
         self._ref_joints = JointMap(settings.joints, reason='reference_joint_names')
-        self.reference = ReferenceTracker(settings.reference_timeout)
+        self.reference = ReferenceTracker(settings.reference_timeout,
+                                          settings.reference_horizon, settings.blend_time)
         self.feedback = FeedbackMonitor(settings.feedback_timeout)
         self._recent_refs: Deque[tuple] = deque(maxlen=RECENT_REFERENCES)
         self._last_stamp: Optional[float] = None
         self._stopped = False
         self._fresh = True  # the next accepted sample is the law's first: start from effort
-        self.counters: Dict[str, int] = {'saturated': 0, 'commands': 0, 'restarts': 0}
+        self.counters: Dict[str, int] = {'saturated': 0, 'commands': 0, 'restarts': 0,
+                                         'joints_changes': 0}
         self._log: List[Tuple[str, str]] = []
         self.sample_periods: List[float] = []  # stamp differences since the last drain [s]
 
@@ -89,12 +102,18 @@ class ControllerSupervisor:
         if settings.joints != old.joints:
             self.core = SlidingModeController(settings.config)
             self._fresh = True
+            self.counters['joints_changes'] += 1
+            self._log.append(('warn', f'joints changed {old.joints} -> {settings.joints}: the '
+                              'command order changed; the law restarts from the measured '
+                              'torque at the next sample'))
             self._joints = JointMap(settings.joints)
             self._ref_joints = JointMap(settings.joints, reason='reference_joint_names')
             self.reference.clear()
         else:
             self.core.set_config(settings.config)
         self.reference.timeout = settings.reference_timeout
+        self.reference.horizon = settings.reference_horizon
+        self.reference.blend_time = settings.blend_time
         self.feedback.timeout = settings.feedback_timeout
 
     # ------------------------------------------------------------------ inputs
@@ -106,7 +125,7 @@ class ControllerSupervisor:
 
         Returns True when the point was accepted.
         """
-        key = (stamp, tuple(names), tuple(positions))
+        key = (stamp, tuple(names), tuple(positions), tuple(velocities), tuple(accelerations))
         if stamp and key in self._recent_refs:
             return False  # the same point through the other subscription
         self._recent_refs.append(key)
@@ -116,6 +135,14 @@ class ControllerSupervisor:
                 raise Rejected('reference_empty', 'JointTrajectory without points')
             point = ReferencePoint.parse(idx, len(names), positions, velocities,
                                          accelerations, stamp if stamp else clock_now)
+            age = clock_now - point.stamp
+            if age > self._settings.reference_timeout:
+                raise Rejected('reference_stale', f'stamp {point.stamp:.3f} s is {age:.3f} s '
+                               f'old (reference_timeout {self._settings.reference_timeout} s)')
+            if age < -hardware.MAX_CLOCK_SKEW_S:
+                raise Rejected('reference_future', f'stamp {point.stamp:.3f} s is {-age:.3f} s '
+                               f'ahead of the clock (at most {hardware.MAX_CLOCK_SKEW_S} s)')
+            _plausible_reference(point)
         except Rejected as err:
             self._reject(err, now)
             return False
@@ -125,11 +152,18 @@ class ControllerSupervisor:
 
     def on_joint_state(self, names: Sequence[str], position: Sequence[float],
                        velocity: Sequence[float], effort: Sequence[float], stamp: float,
-                       now: float) -> Optional[Step]:
-        """Run one step on a JointState at steady time ``now`` [s]; the step, or None."""
+                       now: float, clock_now: Optional[float] = None) -> Optional[Step]:
+        """Run one step on a JointState at steady time ``now`` [s]; the step, or None.
+
+        ``clock_now`` [s]: the node's clock (ROS time); a stamp more than MAX_CLOCK_SKEW_S
+        ahead of it is refused, so one bad stamp cannot make every later sample look stale.
+        """
         try:
             idx = self._joints.index(names)
             sample = JointSample.parse(idx, len(names), position, velocity, effort, stamp)
+            if clock_now is not None and stamp > clock_now + hardware.MAX_CLOCK_SKEW_S:
+                raise Rejected('future_stamp', f'stamp {stamp:.6f} s is {stamp - clock_now:.3f}'
+                               f' s ahead of the clock (at most {hardware.MAX_CLOCK_SKEW_S} s)')
             if self._last_stamp is not None and stamp <= self._last_stamp:
                 raise Rejected('stale_stamp', f'stamp {stamp:.6f} s does not follow '
                                f'{self._last_stamp:.6f} s')
@@ -138,6 +172,11 @@ class ControllerSupervisor:
             return None
         if self._stopped:
             return None
+        if sample.effort_refused:
+            # The sample is used, with the law's own command in place of the bad effort.
+            self._reject(Rejected('effort_implausible', 'effort NaN/Inf or beyond '
+                                  f'{hardware.MAX_EFFORT_NM:g} N m: paired with the own '
+                                  'command instead'), now)
         if self.feedback.sample(now):
             self.core.reset(sample.effort)
             self._log.append(('info', 'joint_states are back: TDE restarted from '

@@ -1,11 +1,23 @@
 """The reference the law follows between reference messages.  Pure.
 
-The last point is extrapolated to each sample time, second order, for at most ``timeout``
-[s] past its stamp.  When no point has arrived for ``timeout`` [s] of the caller's steady
-clock, the last point's position is held with zero velocity and acceleration until a new
-point arrives.  Before the first point the reference is wherever the arm is.
+Between points the reference moves on from the last one, and can never run away or snap:
+
+* for ``horizon`` [s] past the point's stamp it is extrapolated second order:
+  p + v h + a h^2 / 2, v + a h, a;
+* after that it comes to rest smoothly: from the state (p_H, v_H) reached at the horizon,
+  p = p_H + v_H tau (1 - exp(-(h - H) / tau)), v = v_H exp(-(h - H) / tau),
+  a = -(v_H / tau) exp(-(h - H) / tau), with tau = ``horizon``, so position and velocity
+  are continuous and the reference travels at most |v_H| tau further;
+* when no point has arrived for ``timeout`` [s] of the caller's steady clock, that is
+  reported (a WARN, counted) and the reference goes on resting where it stands;
+* a point that arrives after a timeout (a restarted trajectory node) is blended in: the
+  difference between the held reference and the new one, in position and velocity, decays
+  with ``blend_time`` [s], so the new stream is joined without a step.
+
+Before the first point the reference is wherever the arm is.
 """
 
+import math
 from typing import List, Optional, Sequence, Tuple
 
 from uwmanip_control.supervision.samples import ReferencePoint
@@ -13,13 +25,33 @@ from uwmanip_control.supervision.samples import ReferencePoint
 Triple = Tuple[List[float], List[float], List[float]]
 
 
+def evaluate(point: ReferencePoint, t: float, horizon: float) -> Triple:
+    """Return the reference (p, v, a) of ``point`` at time ``t`` [s] (see module docstring)."""
+    h = max(t - point.stamp, 0.0)
+    e = min(h, horizon)
+    p = [point.p[i] + e * (point.v[i] + 0.5 * e * point.a[i]) for i in range(len(point.p))]
+    v = [point.v[i] + e * point.a[i] for i in range(len(point.p))]
+    if h <= horizon or horizon <= 0.0:
+        if horizon <= 0.0:
+            return list(point.p), [0.0] * len(p), [0.0] * len(p)
+        return p, v, list(point.a)
+    tau = horizon
+    decay = math.exp(-(h - horizon) / tau)
+    return ([p[i] + v[i] * tau * (1.0 - decay) for i in range(len(p))],
+            [v[i] * decay for i in range(len(p))],
+            [-v[i] / tau * decay for i in range(len(p))])
+
+
 class ReferenceTracker:
     """Holds the latest reference point and evaluates it at sample times."""
 
-    def __init__(self, timeout: float) -> None:
-        self.timeout = timeout  # [s]
+    def __init__(self, timeout: float, horizon: float = 0.05, blend_time: float = 0.2) -> None:
+        self.timeout = timeout  # [s] silence reported as a timeout
+        self.horizon = horizon  # [s] extrapolation, then the decay time constant
+        self.blend_time = blend_time  # [s] joining a new stream after a timeout
         self._point: Optional[ReferencePoint] = None
         self._received = 0.0  # steady time [s] the point arrived
+        self._offset: Optional[Tuple[List[float], List[float], float]] = None
         self.timed_out = False
         self.timeouts = 0
 
@@ -31,15 +63,41 @@ class ReferenceTracker:
     def clear(self) -> None:
         """Forget the point: the next sample holds where the arm is."""
         self._point = None
+        self._offset = None
         self.timed_out = False
 
     def offer(self, point: ReferencePoint, now: float) -> bool:
-        """Take a new point at steady time ``now`` [s]; True when it ends a timeout."""
+        """Take a new point at steady time ``now`` [s]; True when it ends a timeout.
+
+        After a timeout the new stream is blended in from where the held reference stands.
+        """
+        back = self.timed_out
+        if back and self._point is not None and self.blend_time > 0.0:
+            t = point.stamp
+            held = self._at(t)
+            new = evaluate(point, t, self.horizon)
+            self._offset = ([held[0][i] - new[0][i] for i in range(len(new[0]))],
+                            [held[1][i] - new[1][i] for i in range(len(new[1]))], t)
         self._point = point
         self._received = now
-        back = self.timed_out
         self.timed_out = False
         return back
+
+    def _at(self, t: float) -> Triple:
+        p, v, a = evaluate(self._point, t, self.horizon)
+        if self._offset is not None:
+            dp, dv, t0 = self._offset
+            s = max(t - t0, 0.0)
+            k = math.exp(-s / self.blend_time)
+            if k < 1e-9:
+                self._offset = None
+            else:
+                # offset(s) = (dp + (dp / T + dv) s) exp(-s / T): starts at dp with rate dv
+                # and dies out; its derivative is added to the velocity.
+                T = self.blend_time
+                p = [p[i] + (dp[i] + (dp[i] / T + dv[i]) * s) * k for i in range(len(p))]
+                v = [v[i] + (dv[i] - (dp[i] / T + dv[i]) * s / T) * k for i in range(len(v))]
+        return p, v, a
 
     def at(self, t: float, q: Sequence[float], now: float) -> Tuple[Triple, bool]:
         """Evaluate the reference (p, v, a) for sample time ``t`` [s].
@@ -47,20 +105,14 @@ class ReferenceTracker:
         ``q`` [rad] is where the arm is, ``now`` [s] the steady time; the flag is True when
         this call found the timeout.
         """
-        ref = self._point
-        if ref is None:  # nothing received yet: hold where the arm is
+        if self._point is None:  # nothing received yet: hold where the arm is
             n = len(q)
-            self._point = ref = ReferencePoint(t, list(q), [0.0] * n, [0.0] * n)
+            self._point = ReferencePoint(t, list(q), [0.0] * n, [0.0] * n)
             self._received = now
-            return (ref.p, ref.v, ref.a), False
-        if now - self._received > self.timeout:
-            found = not self.timed_out
-            if found:
-                self.timed_out = True
-                self.timeouts += 1
-            n = len(ref.p)
-            return (ref.p, [0.0] * n, [0.0] * n), found
-        h = min(max(t - ref.stamp, 0.0), self.timeout)
-        p = [ref.p[i] + h * (ref.v[i] + 0.5 * h * ref.a[i]) for i in range(len(ref.p))]
-        v = [ref.v[i] + h * ref.a[i] for i in range(len(ref.p))]
-        return (p, v, ref.a), False
+            return (list(q), [0.0] * n, [0.0] * n), False
+        found = False
+        if now - self._received > self.timeout and not self.timed_out:
+            self.timed_out = True
+            self.timeouts += 1
+            found = True
+        return self._at(t), found

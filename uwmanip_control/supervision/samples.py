@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import math
 from typing import List, Optional, Sequence
 
+from uwmanip_control.core.hardware import MAX_EFFORT_NM
 from uwmanip_control.core.rejects import Rejected
 
 
@@ -28,6 +29,7 @@ class JointSample:
     q: List[float]
     qd: List[float]
     effort: Optional[List[float]]
+    effort_refused: bool = False  # the message carried an effort, NaN/Inf or implausible
 
     @classmethod
     def parse(cls, idx: Sequence[int], n_names: int, position: Sequence[float],
@@ -43,9 +45,9 @@ class JointSample:
         if not (_finite(q) and _finite(qd)):
             raise Rejected('non_finite', 'NaN or Inf in position or velocity')
         eff = [effort[i] for i in idx] if len(effort) else None
-        if eff is not None and not _finite(eff):
-            eff = None
-        return cls(stamp, q, qd, eff)
+        refused = eff is not None and not (_finite(eff) and
+                                           all(abs(x) <= MAX_EFFORT_NM for x in eff))
+        return cls(stamp, q, qd, None if refused else eff, refused)
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from uwmanip_control.core.commanders import CommanderGuard
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.ros import diagnostics, hot_path, parameters, process, realtime
@@ -42,6 +43,7 @@ from uwmanip_driver.mock.runtime import MockRuntime
 
 __all__ = ['MockHardwareNode', 'main', 'NAMES', 'SPECS', 'Settings']
 
+COMMANDER_CHECK_S = 0.1  # [s] how often the command topic's publishers are counted
 RESYNC_NS = int(RESYNC_S * 1e9)  # real time: a stamp this far from the clock re-anchors
 
 
@@ -69,7 +71,8 @@ class MockHardwareNode(Node):
         self.create_service(Trigger, '~/reset', self._on_reset)
         parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
         if self.settings.serial_port:
-            self.link = PtyLink(self.runtime, self.settings.serial_port, self.settings.baud)
+            self.link = PtyLink(self.runtime, self.settings.serial_port, self.settings.baud,
+                                on_failure=self._worker_failed)
             self.link.faults = self.settings.faults
             self.create_service(Trigger, '~/disconnect', self._on_disconnect)
         else:
@@ -89,6 +92,9 @@ class MockHardwareNode(Node):
                 self._thread = threading.Thread(target=self._realtime_loop, daemon=True,
                                                 name='mock_hardware_rt')
                 self._thread.start()
+        self.commanders = CommanderGuard()
+        if not self.settings.serial_port:
+            self.create_timer(COMMANDER_CHECK_S, self._check_commanders, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         where = f'serial {self.settings.serial_port}' if self.settings.serial_port \
             else self.settings.mode
@@ -146,7 +152,20 @@ class MockHardwareNode(Node):
         return response
 
     # ------------------------------------------------------------------ commands
+    def _check_commanders(self) -> None:
+        event = self.commanders.update(self.count_publishers('effort_controller/commands'))
+        if event == 'conflict':
+            with self.lock:
+                self.arm.enter_hold()
+            self.get_logger().error(
+                f'{self.commanders.publishers} publishers on effort_controller/commands: '
+                'refusing all commands and holding position until one remains')
+        elif event == 'resolved':
+            self.get_logger().info('one commander again: commands accepted')
+
     def _on_command(self, msg: Float64MultiArray) -> None:
+        if not self.commanders.allows:
+            return  # counted in commanders; the servos hold
         try:
             self.runtime.command(msg.data, time.monotonic())
         except Rejected:
@@ -199,12 +218,16 @@ class MockHardwareNode(Node):
         try:
             run_periodic(self.dt, self._stopping, self._realtime_tick)
         except (ArithmeticError, ValueError, RuntimeError) as err:
-            # The plant diverged or a step failed: say so, and end the process (run() exits
-            # non-zero) rather than leave a node that looks alive and steps nothing.
-            self.failure = f'{type(err).__name__}: {err}'
-            self.get_logger().fatal(f'the 1 kHz loop failed, shutting down:\n'
-                                    f'{traceback.format_exc()}')
-            self.context.try_shutdown()
+            self._worker_failed(f'{type(err).__name__}: {err}\n{traceback.format_exc()}')
+
+    def _worker_failed(self, why: str) -> None:
+        """Report a dead worker thread and end the process (run() exits non-zero).
+
+        Better than a node that looks alive and steps nothing.
+        """
+        self.failure = why.split('\n', 1)[0]
+        self.get_logger().fatal(f'a worker thread failed, shutting down:\n{why}')
+        self.context.try_shutdown()
 
     def _realtime_tick(self, now: float, late: bool) -> None:
         self.runtime.late += late
@@ -262,8 +285,13 @@ class MockHardwareNode(Node):
             level, message = 'warn', 'servos disabled'
         elif mode is ServoMode.FAULT:
             level, message = 'error', 'servo fault'
+        values['commanders'] = self.commanders.publishers
+        values['commander_conflicts'] = self.commanders.conflicts
+        if self.commanders.conflict:
+            level, message = 'error', (f'{self.commanders.publishers} commanders: holding, '
+                                       'commands refused')
         if self.failure is not None:
-            level, message = 'error', f'the 1 kHz loop died: {self.failure}'
+            level, message = 'error', f'a worker thread died: {self.failure}'
         diagnostics.publish_status(self, self.diag_pub, 'mock arm', 'uwmanip-mock', level,
                                    message, values)
 

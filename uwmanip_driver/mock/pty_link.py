@@ -19,8 +19,9 @@ import os
 import random
 import threading
 import time
+import traceback
 import tty
-from typing import Dict
+from typing import Callable, Dict, Optional
 
 from uwmanip_driver.mock.firmware import ServoFirmware
 from uwmanip_driver.mock.periodic import run_periodic
@@ -48,8 +49,11 @@ class LinkFaults:
 class PtyLink:
     """The firmware on a pty linked at ``path``, paced at ``baud``, over a MockRuntime."""
 
-    def __init__(self, runtime: MockRuntime, path: str, baud: int) -> None:
+    def __init__(self, runtime: MockRuntime, path: str, baud: int,
+                 on_failure: Optional[Callable[[str], None]] = None) -> None:
         self.runtime = runtime
+        self.on_failure = on_failure  # called from the link's thread if it dies
+        self.error: Optional[str] = None
         self.path = path
         self.byte_time = 10.0 / baud
         self.firmware = ServoFirmware(runtime.arm)
@@ -116,7 +120,12 @@ class PtyLink:
 
     # ------------------------------------------------------------------ the loop
     def _loop(self) -> None:
-        run_periodic(self.runtime.dt, self._stop, self._tick)
+        try:
+            run_periodic(self.runtime.dt, self._stop, self._tick)
+        except (ArithmeticError, OSError, ValueError, RuntimeError) as err:
+            self.error = f'{type(err).__name__}: {err}\n{traceback.format_exc()}'
+            if self.on_failure is not None:
+                self.on_failure(self.error)
 
     def _tick(self, now: float, late: bool) -> None:
         rt = self.runtime
