@@ -284,3 +284,10 @@ def test_a_new_law_after_a_joints_change_starts_from_the_measured_torque():
     reference(sup, clock, (0.2, 0.1), names=['shoulder', 'elbow'])
     step = sample(sup, clock, q=(0.2, 0.1), effort=(9.0, 2.1), names=['shoulder', 'elbow'])
     assert step.out.tau == pytest.approx([9.0, 2.1], abs=1e-12)
+
+
+@pytest.mark.parametrize('q,qd', [((1e9, 0.0), (0.0, 0.0)), ((0.0, 0.0), (0.0, 1e6))])
+def test_an_implausible_state_is_refused_and_counted(q, qd):
+    sup, clock = make(), Clock()
+    assert sample(sup, clock, q=q, qd=qd) is None
+    assert sup.counts()['rejected_implausible_state'] == 1

@@ -200,7 +200,7 @@ class ControllerSupervisor:
         except SampleRejected as err:
             self._reject(Rejected('rejected_sample', str(err)), now)
             return None
-        if not all(math.isfinite(x) for x in out.tau):
+        if not all(math.isfinite(x) for x in out.tau + out.tau_command + out.h_hat + out.s):
             self._reject(Rejected('non_finite_output', 'the law produced NaN/Inf; restarting'),
                          now)
             self.core.reset([0.0] * len(sample.q))

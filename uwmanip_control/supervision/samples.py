@@ -8,8 +8,11 @@ from dataclasses import dataclass
 import math
 from typing import List, Optional, Sequence
 
-from uwmanip_control.core.hardware import MAX_EFFORT_NM
+from uwmanip_control.core.hardware import MAX_EFFORT_NM, MAX_POSITION_RAD, MAX_SPEED_RAD_S
 from uwmanip_control.core.rejects import Rejected
+
+
+MAX_SAMPLE_VELOCITY = 2.0 * MAX_SPEED_RAD_S  # [rad/s] beyond twice the actuators' speed
 
 
 def _finite(xs: Sequence[float]) -> bool:
@@ -44,6 +47,10 @@ class JointSample:
         qd = [velocity[i] for i in idx]
         if not (_finite(q) and _finite(qd)):
             raise Rejected('non_finite', 'NaN or Inf in position or velocity')
+        if any(abs(x) > MAX_POSITION_RAD for x in q) or \
+                any(abs(x) > MAX_SAMPLE_VELOCITY for x in qd):
+            raise Rejected('implausible_state', f'position beyond {MAX_POSITION_RAD:.4g} rad or '
+                           f'velocity beyond {MAX_SAMPLE_VELOCITY:.4g} rad/s')
         eff = [effort[i] for i in idx] if len(effort) else None
         refused = eff is not None and not (_finite(eff) and
                                            all(abs(x) <= MAX_EFFORT_NM for x in eff))
