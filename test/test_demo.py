@@ -1,6 +1,7 @@
 """The main job, shortened: processes, rosbag2 output, metrics, plots."""
 
 import json
+import math
 import os
 
 import pytest
@@ -15,7 +16,12 @@ def test_demo_runs_records_a_bag_and_reports(tmp_path, capsys, domain_id, monkey
     assert 'TDE-NRLSMC' in out and 'study RMSE' in out
     summary = json.loads((tmp_path / 'closed_loop.json').read_text())
     res = summary['controllers']['TDE-NRLSMC']
-    assert res['joints'][0]['rmse_rad'] > 0.0
+    # The loop tracks as the study does: the arm rises to the reference (a controller that
+    # refused the reference, e.g. on a clock mismatch, would leave rise time undefined).
+    # Over 1.5 s the RMSE is mostly the reaching phase; the study's rise is 0.47-0.49 s.
+    for j in res['joints']:
+        assert math.isfinite(j['rise_time_s']) and 0.3 < j['rise_time_s'] < 0.7, j
+        assert 0.0 < j['rmse_rad'] < 0.2, j
     assert os.path.getsize(tmp_path / 'closed_loop.png') > 20000
     # The bag is a rosbag2 that `ros2 bag` (here: the rosbags reader) can open.
     from rosbags.highlevel import AnyReader

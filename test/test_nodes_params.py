@@ -120,3 +120,10 @@ def test_descriptors_state_units_and_ranges(harness):
     assert ctrl.describe_parameter('delay_samples').integer_range[0].from_value == 1
     fb = ctrl.describe_parameter('feedback_timeout').floating_point_range[0]
     assert (fb.from_value, fb.to_value) == (0.001, 10.0)
+
+
+def test_trajectory_start_time_is_fixed_at_start(harness):
+    harness.add(TrajectoryNode, {'start_time': 5.0})
+    client = AsyncParameterClient(harness.node('probe'), 'trajectory')
+    (r,) = set_params(harness, client, [Parameter('start_time', value=10.0)])
+    assert not r.successful and 'read-only' in r.reason

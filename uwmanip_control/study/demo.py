@@ -182,7 +182,8 @@ class DemoLoop:
         self._nodes.append(recorder_node)
         self.recorder = Recorder(recorder_node, self.bag)
         controller = ControllerNode(context=context,
-                                    parameter_overrides=params(law_overrides(self.law)))
+                                    parameter_overrides=params(dict(
+                                        law_overrides(self.law), use_sim_time=True)))
         self._nodes += [TrajectoryNode(context=context, parameter_overrides=params(
             {'use_sim_time': True, 'start_time': 0.0})), controller]
         for n in self._nodes:

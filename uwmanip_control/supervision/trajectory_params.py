@@ -25,8 +25,9 @@ SPECS = [
     ParamSpec('move_duration', 2.0, 'duration of the quintic setpoint move', 's', 0.0, 3600.0),
     ParamSpec('rate_hz', 100.0, 'publication rate', 'Hz', 0.1, 10000.0),
     ParamSpec('blend_time', 1.0, 'blend time of profile changes', 's', 0.0, 3600.0),
-    ParamSpec('start_time', -1.0, 'clock time of t = 0 of the profile; < 0: the first tick',
-              's', -1.0, 1e12),
+    ParamSpec('start_time', -1.0, 'clock time of t = 0 of the profile; < 0: the first tick '
+              '(fixed at start: a new t = 0 would jump the reference)', 's', -1.0, 1e12,
+              read_only=True),
 ]
 NAMES = names(SPECS)
 
