@@ -133,3 +133,15 @@ def test_node_and_namespace_remaps_rename_only_that_node(stack, exe, tmp_path):
         h.close()
         rc = p.stop(signal.SIGINT)
     assert rc == 0, p.output
+
+
+@pytest.mark.parametrize('mode', ['executor', 'events'])
+def test_the_public_hot_path_backends_stop_cleanly_too(stack, mode):
+    lib, env, _ = stack
+    env = dict(env, UWMANIP_HOT_PATH=mode)
+    for i, signum in enumerate((signal.SIGINT, signal.SIGTERM, signal.SIGINT, signal.SIGTERM)):
+        p = Proc([str(lib / 'controller'), '--ros-args', '-r', f'__node:=ctrl_{mode}{i}'], env,
+                 READY['controller'])
+        assert p.ready.wait(30.0), p.output
+        rc = p.stop(signum)
+        assert rc == 0 and 'Traceback' not in p.output, p.output
