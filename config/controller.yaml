@@ -17,7 +17,7 @@
     accel_cutoff_hz: 0.0       # [Hz] 0 = no filter
     feedback_timeout: 0.1      # [s]
     reference_timeout: 0.5     # [s] silence reported as a timeout
-    reference_horizon: 0.05    # [s] extrapolation past a point, then the rest time constant
+    reference_horizon: 0.1     # [s] extrapolation past a point, then the rest time constant
     blend_time: 0.2            # [s] bumpless transfer time constant
     inertia_bounds: [0.74, 2.5, 0.17, 0.22]  # [kg m^2] for the discrete-time check
     check_latency: 0.0         # [s] sample-to-torque latency for the discrete-time check

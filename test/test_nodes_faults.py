@@ -44,7 +44,7 @@ def test_feedback_loss_stops_commanding_and_resumes_without_a_kick(harness):
 
 
 def test_reference_loss_comes_to_rest_smoothly_and_is_reported(harness):
-    ctrl = harness.add(ControllerNode, {'reference_timeout': 0.1})
+    ctrl = harness.add(ControllerNode, {'reference_timeout': 0.1, 'reference_horizon': 0.05})
     arm = FakeArm(harness)
     used = []
     arm.node.create_subscription(JointTrajectory, '/controller/reference',
@@ -60,9 +60,9 @@ def test_reference_loss_comes_to_rest_smoothly_and_is_reported(harness):
     arm.exchange(dt=0.5)  # half a second of silence in the samples' stamps too
     assert harness.spin_until(lambda: len(used) >= 2, 2.0)
     pt = used[-1]
-    # At rest, and no further than |v| * (horizon + tau) = 0.5 * 0.1 rad from the point.
-    assert max(abs(x) for x in pt.velocities) < 1e-3
-    assert list(pt.positions) == pytest.approx([0.45, 0.25], abs=1e-3)
+    # At rest, |v| horizon + 2 |v| tau = 0.5 * 0.15 rad from the point, no further.
+    assert max(abs(x) for x in pt.velocities) < 2e-3
+    assert list(pt.positions) == pytest.approx([0.475, 0.225], abs=1e-3)
     assert ctrl.counters['reference_timeouts'] == 1
 
 

@@ -4,10 +4,11 @@ Between points the reference moves on from the last one, and can never run away 
 
 * for ``horizon`` [s] past the point's stamp it is extrapolated second order:
   p + v h + a h^2 / 2, v + a h, a;
-* after that it comes to rest smoothly: from the state (p_H, v_H) reached at the horizon,
-  p = p_H + v_H tau (1 - exp(-(h - H) / tau)), v = v_H exp(-(h - H) / tau),
-  a = -(v_H / tau) exp(-(h - H) / tau), with tau = ``horizon``, so position and velocity
-  are continuous and the reference travels at most |v_H| tau further;
+* after that it comes to rest smoothly: from the state (p_H, v_H, a_H) reached at the
+  horizon, with s = h - H, tau = ``horizon`` and c = a_H + v_H / tau,
+  v = (v_H + c s) exp(-s / tau), a = (a_H - c s / tau) exp(-s / tau) and p its integral,
+  so position, velocity and acceleration (hence the law's torque) are continuous and the
+  reference travels at most 2 |v_H| tau + |a_H| tau^2 further;
 * when no point has arrived for ``timeout`` [s] of the caller's steady clock, that is
   reported (a WARN, counted) and the reference goes on resting where it stands;
 * a point that arrives after a timeout (a restarted trajectory node) is blended in: the
@@ -27,25 +28,32 @@ Triple = Tuple[List[float], List[float], List[float]]
 
 def evaluate(point: ReferencePoint, t: float, horizon: float) -> Triple:
     """Return the reference (p, v, a) of ``point`` at time ``t`` [s] (see module docstring)."""
+    n = len(point.p)
+    if horizon <= 0.0:
+        return list(point.p), [0.0] * n, [0.0] * n
     h = max(t - point.stamp, 0.0)
     e = min(h, horizon)
-    p = [point.p[i] + e * (point.v[i] + 0.5 * e * point.a[i]) for i in range(len(point.p))]
-    v = [point.v[i] + e * point.a[i] for i in range(len(point.p))]
-    if h <= horizon or horizon <= 0.0:
-        if horizon <= 0.0:
-            return list(point.p), [0.0] * len(p), [0.0] * len(p)
-        return p, v, list(point.a)
+    p = [point.p[i] + e * (point.v[i] + 0.5 * e * point.a[i]) for i in range(n)]
+    v = [point.v[i] + e * point.a[i] for i in range(n)]
+    a = list(point.a)
+    if h <= horizon:
+        return p, v, a
+    # Come to rest with position, velocity and acceleration continuous at the horizon:
+    # v(s) = (v_H + c s) exp(-s / tau), c = a_H + v_H / tau.
     tau = horizon
-    decay = math.exp(-(h - horizon) / tau)
-    return ([p[i] + v[i] * tau * (1.0 - decay) for i in range(len(p))],
-            [v[i] * decay for i in range(len(p))],
-            [-v[i] / tau * decay for i in range(len(p))])
+    s = h - horizon
+    k = math.exp(-s / tau)
+    c = [a[i] + v[i] / tau for i in range(n)]
+    return ([p[i] + v[i] * tau * (1.0 - k) + c[i] * tau * tau * (1.0 - k * (1.0 + s / tau))
+             for i in range(n)],
+            [(v[i] + c[i] * s) * k for i in range(n)],
+            [(a[i] - c[i] * s / tau) * k for i in range(n)])
 
 
 class ReferenceTracker:
     """Holds the latest reference point and evaluates it at sample times."""
 
-    def __init__(self, timeout: float, horizon: float = 0.05, blend_time: float = 0.2) -> None:
+    def __init__(self, timeout: float, horizon: float = 0.1, blend_time: float = 0.2) -> None:
         self.timeout = timeout  # [s] silence reported as a timeout
         self.horizon = horizon  # [s] extrapolation, then the decay time constant
         self.blend_time = blend_time  # [s] joining a new stream after a timeout
