@@ -113,11 +113,60 @@ def test_bad_commands_are_refused_counted_and_change_nothing(tau, reason):
 def test_the_commander_guard_reports_a_conflict_once_and_its_end():
     from uwmanip_control.core.commanders import CommanderGuard
     g = CommanderGuard()
-    assert g.update(1) is None and g.allows
-    assert g.update(2) == 'conflict' and not g.allows
-    assert g.update(3) is None and not g.allows
-    assert g.update(1) == 'resolved' and g.allows
-    assert g.update(0) is None and g.conflicts == 1
+    assert g.update(1, 0.0) is None and g.allows
+    assert g.update(2, 0.1) == 'conflict' and not g.allows and '2 publishers' in g.reason
+    assert g.update(3, 0.2) is None and not g.on_command()
+    assert g.update(1, 0.3) == 'resolved' and g.on_command()
+    assert g.update(0, 0.4) is None and g.conflicts == 1
+
+
+def _run_guard(g, t0: float, seconds: float, states_hz: int, commands_per_state: int):
+    """Feed ``g`` a fake second of traffic per call, updating every 0.1 s; the events."""
+    events = []
+    for k in range(int(seconds * 10)):
+        for _ in range(states_hz // 10):
+            g.on_state()
+            for _ in range(commands_per_state):
+                g.on_command()
+        events.append(g.update(1, t0 + 0.1 * (k + 1)))
+    return [e for e in events if e]
+
+
+def test_one_commander_at_the_state_rate_is_no_conflict():
+    from uwmanip_control.core.commanders import CommanderGuard
+    for rate in (50, 1000):  # about the serial link, the 1 kHz mock
+        g = CommanderGuard()
+        g.update(1, 0.0)
+        assert _run_guard(g, 0.0, 5.0, rate, 1) == [] and g.allows
+        assert g.command_rate_hz == pytest.approx(rate, rel=0.01)
+
+
+@pytest.mark.parametrize('rate', [50, 1000])
+def test_a_command_rate_above_the_state_rate_is_a_second_commander(rate):
+    """One publisher in the graph but two answers per state: conflict, then resolved."""
+    from uwmanip_control.core.commanders import CommanderGuard, RATE_WINDOW_S
+    g = CommanderGuard()
+    g.update(1, 0.0)
+    events = _run_guard(g, 0.0, 2.0, rate, 2)
+    assert events == ['conflict'] and not g.allows
+    assert 'commands at' in g.reason and g.state_rate_hz == pytest.approx(rate, rel=0.01)
+    # Still doubled: the conflict holds; back to one answer per state: resolved within
+    # two windows (the first clean window ends it).
+    assert _run_guard(g, 2.0, 1.0, rate, 2) == [] and not g.allows
+    assert _run_guard(g, 3.0, 2 * RATE_WINDOW_S, rate, 1) == ['resolved'] and g.allows
+    assert g.conflicts == 1
+
+
+def test_commands_with_no_state_samples_beyond_the_slack_are_a_conflict():
+    from uwmanip_control.core.commanders import CommanderGuard, RATE_SLACK
+    g = CommanderGuard()
+    g.update(1, 0.0)
+    for _ in range(RATE_SLACK):
+        g.on_command()
+    assert g.update(1, 1.0) is None  # a start-up burst within the slack
+    for _ in range(100):
+        g.on_command()
+    assert g.update(1, 2.0) == 'conflict'
 
 
 def test_a_pty_link_whose_plant_fails_reports_it(tmp_path):

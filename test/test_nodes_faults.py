@@ -207,3 +207,28 @@ def test_a_second_commander_makes_the_mock_hold_until_one_remains(harness):
     pub_a.publish(Float64MultiArray(data=hold))
     assert harness.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 2.0)
     assert mock.commanders.conflicts == 1
+
+
+def test_commands_faster_than_the_state_rate_make_the_mock_hold(harness):
+    """One publisher in the graph answering every sample twice (two laws behind one relay)."""
+    mock = harness.add(MockHardwareNode, {'mode': 'realtime', 'waves_enabled': False,
+                                          'initial_positions': [1.0, 0.5]})
+    relay = harness.node('relay')
+    pub = relay.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+    hold = list(mock.arm.arm.holding_torque((1.0, 0.5)))
+    answers = {'per_state': 1}
+
+    def answer(_msg):
+        for _ in range(answers['per_state']):
+            pub.publish(Float64MultiArray(data=hold))
+    relay.create_subscription(JointState, 'joint_states', answer, QOS)
+    harness.spin_for(2.5)  # more than two windows at one answer per state
+    assert mock.commanders.conflicts == 0 and mock.arm.mode is ServoMode.TORQUE
+    answers['per_state'] = 2
+    assert harness.spin_until(lambda: mock.commanders.conflict, 5.0)
+    assert mock.commanders.publishers == 1 and 'commands at' in mock.commanders.reason
+    harness.spin_for(0.2)
+    assert mock.arm.mode is ServoMode.HOLD
+    answers['per_state'] = 1
+    assert harness.spin_until(lambda: not mock.commanders.conflict, 5.0)
+    assert harness.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 2.0)

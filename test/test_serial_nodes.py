@@ -182,3 +182,36 @@ def test_port_and_baud_are_read_only(link):
     for name, value in (('port', '/dev/ttyS0'), ('baud', 115200)):
         (r,) = drv.set_parameters([Parameter(name, value=value)])
         assert not r.successful and 'read-only' in r.reason
+
+
+def test_a_second_commander_makes_the_driver_send_hold(link):
+    """Two publishers, then one publisher answering each sample twice: HOLD, commands refused."""
+    h, mock, drv = link
+    rec = Recorder(h.node('observer'))
+    relay = h.node('relay')
+    pub = relay.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+    answers = {'per_state': 1}
+
+    def answer(_msg):
+        hold = list(mock.arm.arm.holding_torque(mock.arm.state[:2]))
+        for _ in range(answers['per_state']):
+            pub.publish(Float64MultiArray(data=hold))
+    relay.create_subscription(JointState, 'joint_states', answer, QOS)
+    assert h.spin_until(lambda: drv.counters['commands_sent'] > 20, 10.0)
+    assert mock.arm.mode is ServoMode.TORQUE and drv.commanders.conflicts == 0
+    second = h.node('commander_b')
+    other = second.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+    assert h.spin_until(lambda: drv.commanders.conflict, 5.0)
+    assert h.spin_until(lambda: mock.arm.mode is ServoMode.HOLD, 2.0)
+    sent = drv.counters['commands_sent']
+    h.spin_for(0.5)
+    assert drv.counters['commands_sent'] == sent  # refused while two command
+    assert h.spin_until(lambda: rec.values('servo link')[0] is not None and
+                        rec.values('servo link')[0].level == DiagnosticStatus.ERROR, 3.0)
+    second.destroy_publisher(other)
+    assert h.spin_until(lambda: not drv.commanders.conflict, 5.0)
+    assert h.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 3.0)
+    answers['per_state'] = 2  # 2 x 53 Hz of commands against 53 Hz of state
+    assert h.spin_until(lambda: drv.commanders.conflict, 5.0)
+    assert 'commands at' in drv.commanders.reason and drv.commanders.conflicts == 2
+    assert h.spin_until(lambda: mock.arm.mode is ServoMode.HOLD, 2.0)

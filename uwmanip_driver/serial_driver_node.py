@@ -24,10 +24,10 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
-from uwmanip_control.core.commanders import CommanderGuard
 from uwmanip_control.core.metrics import percentile
 from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.ros import diagnostics, hot_path, parameters, process, realtime
+from uwmanip_control.ros.commanders import CommanderWatch
 from uwmanip_control.ros.qos import QOS
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.link.serial_transport import SerialTransport
@@ -36,7 +36,6 @@ from uwmanip_driver.supervision.servo_host import ServoHost
 
 __all__ = ['SerialDriverNode', 'main', 'NAMES', 'SPECS', 'Settings']
 
-COMMANDER_CHECK_S = 0.1  # [s] how often the command topic's publishers are counted
 LATENCY_HISTORY = 3000  # frames (about a minute at 53 Hz) behind latency_p99_ms_recent
 
 
@@ -66,9 +65,9 @@ class SerialDriverNode(Node):
         self.create_service(SetBool, '~/gripper', self._srv_gripper)
         self.create_service(Trigger, '~/clear_faults', self._srv_clear)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.commanders = CommanderGuard()
+        self._commander_watch = CommanderWatch(self, self._hold, 'sent HOLD')
+        self.commanders = self._commander_watch.guard
         self.create_timer(0.02, self._watchdog, clock=steady)
-        self.create_timer(COMMANDER_CHECK_S, self._check_commanders, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
         self._reader = threading.Thread(target=self._read_loop, daemon=True,
@@ -140,6 +139,7 @@ class SerialDriverNode(Node):
             t_recv = time.perf_counter()
             with self._lock:
                 readings = self.host.feed(data, time.monotonic())
+                self.commanders.on_state(len(readings))
                 self._flush_log()
                 joints = self.settings.joints
             for r in readings:
@@ -153,19 +153,12 @@ class SerialDriverNode(Node):
                 self._latency_recent.append(lat)
 
     # ------------------------------------------------------------------ commands
-    def _check_commanders(self) -> None:
-        event = self.commanders.update(self.count_publishers('effort_controller/commands'))
-        if event == 'conflict':
-            with self._lock:
-                self.host.hold(time.monotonic())
-            self.get_logger().error(
-                f'{self.commanders.publishers} publishers on effort_controller/commands: '
-                'sent HOLD; refusing all commands until one remains')
-        elif event == 'resolved':
-            self.get_logger().info('one commander again: commands accepted')
+    def _hold(self) -> None:
+        with self._lock:
+            self.host.hold(time.monotonic())
 
     def _on_command(self, msg: Float64MultiArray) -> None:
-        if not self.commanders.allows:
+        if not self.commanders.on_command():
             return
         with self._lock:
             try:
@@ -260,10 +253,7 @@ class SerialDriverNode(Node):
             values['latency_recent_frames'] = len(recent)
         values.update(counters)
         values.update(servo)
-        values['commanders'] = self.commanders.publishers
-        values['commander_conflicts'] = self.commanders.conflicts
-        if self.commanders.conflict:
-            level, message = 'error', f'{self.commanders.publishers} commanders: holding'
+        level, message = self._commander_watch.report(values, level, message)
         if not t.connected:
             level, message = 'error', f'link down: {t.last_error}'
         if self.failure is not None:

@@ -2,12 +2,13 @@
 
 Every input a node refuses (a malformed message, an implausible value) raises ``Rejected``
 with a short machine-readable ``reason`` (the diagnostics key ``rejected_<reason>``) and a
-human ``detail``.  ``RejectLog`` counts them by reason and says when a log line is due, at
-most once per ``period`` seconds of the caller's clock per reason.
+human ``detail``.  ``RejectLog`` counts them by reason and queues a log line at most once per
+``period`` seconds of the caller's clock per reason; the pure layers queue their other lines
+there too (``note``), and the node logs whatever ``drain`` returns.
 """
 
 import math
-from typing import Dict, Optional
+from typing import Dict, List, Optional, Tuple
 
 MAX_DETAIL = 200  # [characters] a rejection's detail is cut to this in logs
 
@@ -24,12 +25,29 @@ class Rejected(ValueError):
 
 
 class RejectLog:
-    """Counts rejections by reason; ``record`` returns a log line when one is due."""
+    """Counts rejections by reason and queues the (level, text) lines the node should log."""
 
     def __init__(self, period: float = 2.0) -> None:
         self.period = period  # [s] at most one log line per reason per period
         self.counts: Dict[str, int] = {}
         self._last_log: Dict[str, float] = {}
+        self._lines: List[Tuple[str, str]] = []
+
+    def refuse(self, err: Rejected, now: float) -> Rejected:
+        """Count ``err`` at time ``now`` [s], queue its line when due; return it to raise."""
+        text = self.record(err, now)
+        if text is not None:
+            self._lines.append(('warn', text))
+        return err
+
+    def note(self, level: str, text: str) -> None:
+        """Queue a line to log; level: info | warn | error."""
+        self._lines.append((level, text))
+
+    def drain(self) -> List[Tuple[str, str]]:
+        """(level, text) lines queued since the last call."""
+        out, self._lines = self._lines, []
+        return out
 
     def record(self, err: Rejected, now: float) -> Optional[str]:
         """Count ``err`` at time ``now`` [s]; the text to log, or None while throttled."""

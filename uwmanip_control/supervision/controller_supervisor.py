@@ -68,7 +68,6 @@ class ControllerSupervisor:
         self._fresh = True  # the next accepted sample is the law's first: start from effort
         self.counters: Dict[str, int] = {'saturated': 0, 'commands': 0, 'restarts': 0,
                                          'joints_changes': 0}
-        self._log: List[Tuple[str, str]] = []
         self.sample_periods: List[float] = []  # stamp differences since the last drain [s]
 
     # ------------------------------------------------------------------ state
@@ -87,13 +86,10 @@ class ControllerSupervisor:
 
     def drain_log(self) -> List[Tuple[str, str]]:
         """(level, text) lines to log since the last call; level: info | warn | error."""
-        out, self._log = self._log, []
-        return out
+        return self.rejects.drain()
 
     def _reject(self, err: Rejected, now: float) -> None:
-        text = self.rejects.record(err, now)
-        if text is not None:
-            self._log.append(('warn', text))
+        self.rejects.refuse(err, now)
 
     # ------------------------------------------------------------------ settings
     def apply(self, settings: Settings) -> None:
@@ -103,9 +99,9 @@ class ControllerSupervisor:
             self.core = SlidingModeController(settings.config)
             self._fresh = True
             self.counters['joints_changes'] += 1
-            self._log.append(('warn', f'joints changed {old.joints} -> {settings.joints}: the '
+            self.rejects.note('warn', f'joints changed {old.joints} -> {settings.joints}: the '
                               'command order changed; the law restarts from the measured '
-                              'torque at the next sample'))
+                              'torque at the next sample')
             self._joints = JointMap(settings.joints)
             self._ref_joints = JointMap(settings.joints, reason='reference_joint_names')
             self.reference.clear()
@@ -147,7 +143,7 @@ class ControllerSupervisor:
             self._reject(err, now)
             return False
         if self.reference.offer(point, now):
-            self._log.append(('info', 'reference is back'))
+            self.rejects.note('info', 'reference is back')
         return True
 
     def on_joint_state(self, names: Sequence[str], position: Sequence[float],
@@ -179,8 +175,8 @@ class ControllerSupervisor:
                                   'command instead'), now)
         if self.feedback.sample(now):
             self.core.reset(sample.effort)
-            self._log.append(('info', 'joint_states are back: TDE restarted from '
-                              f'{"the measured" if sample.effort else "the last"} torque'))
+            self.rejects.note('info', 'joint_states are back: TDE restarted from '
+                              f'{"the measured" if sample.effort else "the last"} torque')
         elif self._fresh and sample.effort is not None:
             # The law's first sample (start-up, or a new law after `joints` changed): the
             # buffers start from the torque the arm applies now, so the first command is
@@ -192,8 +188,8 @@ class ControllerSupervisor:
         self._last_stamp = stamp
         (p, v, a), timed_out = self.reference.at(stamp, sample.q, now)
         if timed_out:
-            self._log.append(('warn', f'reference silent for > {self.reference.timeout} s: '
-                              'holding the last point with zero velocity and acceleration'))
+            self.rejects.note('warn', f'reference silent for > {self.reference.timeout} s: '
+                              'holding the last point with zero velocity and acceleration')
         try:
             out = self.core.step(stamp, sample.q, sample.qd, p, v, a,
                                  sample.effort if self._settings.use_effort else None)
@@ -218,9 +214,9 @@ class ControllerSupervisor:
             return False
         self._last_stamp = None
         self.core.reset()
-        self._log.append(('error', f'joint_states silent for > {self.feedback.timeout} s: '
+        self.rejects.note('error', f'joint_states silent for > {self.feedback.timeout} s: '
                           'stopped commanding (the servos hold position on their command '
-                          'timeout); TDE reset'))
+                          'timeout); TDE reset')
         return True
 
     def stop(self) -> None:

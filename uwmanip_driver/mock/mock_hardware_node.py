@@ -34,6 +34,7 @@ from uwmanip_control.core.commanders import CommanderGuard
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.ros import diagnostics, hot_path, parameters, process, realtime
+from uwmanip_control.ros.commanders import CommanderWatch
 from uwmanip_control.ros.qos import QOS
 from uwmanip_driver.mock.mock_arm import MockArm
 from uwmanip_driver.mock.mock_params import NAMES, Settings, SPECS
@@ -43,7 +44,6 @@ from uwmanip_driver.mock.runtime import MockRuntime
 
 __all__ = ['MockHardwareNode', 'main', 'NAMES', 'SPECS', 'Settings']
 
-COMMANDER_CHECK_S = 0.1  # [s] how often the command topic's publishers are counted
 RESYNC_NS = int(RESYNC_S * 1e9)  # real time: a stamp this far from the clock re-anchors
 
 
@@ -70,6 +70,12 @@ class MockHardwareNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_service(Trigger, '~/reset', self._on_reset)
         parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
+        # The arm's side of the command topic (in serial mode the driver is).
+        self._commander_watch: Optional[CommanderWatch] = None
+        self.commanders: Optional[CommanderGuard] = None
+        if not self.settings.serial_port:
+            self._commander_watch = CommanderWatch(self, self._hold, 'holding position')
+            self.commanders = self._commander_watch.guard
         if self.settings.serial_port:
             self.link = PtyLink(self.runtime, self.settings.serial_port, self.settings.baud,
                                 on_failure=self._worker_failed)
@@ -92,9 +98,6 @@ class MockHardwareNode(Node):
                 self._thread = threading.Thread(target=self._realtime_loop, daemon=True,
                                                 name='mock_hardware_rt')
                 self._thread.start()
-        self.commanders = CommanderGuard()
-        if not self.settings.serial_port:
-            self.create_timer(COMMANDER_CHECK_S, self._check_commanders, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         where = f'serial {self.settings.serial_port}' if self.settings.serial_port \
             else self.settings.mode
@@ -152,20 +155,13 @@ class MockHardwareNode(Node):
         return response
 
     # ------------------------------------------------------------------ commands
-    def _check_commanders(self) -> None:
-        event = self.commanders.update(self.count_publishers('effort_controller/commands'))
-        if event == 'conflict':
-            with self.lock:
-                self.arm.enter_hold()
-            self.get_logger().error(
-                f'{self.commanders.publishers} publishers on effort_controller/commands: '
-                'refusing all commands and holding position until one remains')
-        elif event == 'resolved':
-            self.get_logger().info('one commander again: commands accepted')
+    def _hold(self) -> None:
+        with self.lock:
+            self.arm.enter_hold()
 
     def _on_command(self, msg: Float64MultiArray) -> None:
-        if not self.commanders.allows:
-            return  # counted in commanders; the servos hold
+        if not self.commanders.on_command():
+            return  # a second commander: the servos hold
         try:
             self.runtime.command(msg.data, time.monotonic())
         except Rejected:
@@ -181,6 +177,7 @@ class MockHardwareNode(Node):
         msg = JointState(name=self.settings.joints, position=q, velocity=qd, effort=eff)
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
         self.js_pub.publish(msg)
+        self.commanders.on_state()
 
     def _advance(self) -> None:
         """Lockstep: one plant step, then /clock and joint_states at the new time.
@@ -285,11 +282,8 @@ class MockHardwareNode(Node):
             level, message = 'warn', 'servos disabled'
         elif mode is ServoMode.FAULT:
             level, message = 'error', 'servo fault'
-        values['commanders'] = self.commanders.publishers
-        values['commander_conflicts'] = self.commanders.conflicts
-        if self.commanders.conflict:
-            level, message = 'error', (f'{self.commanders.publishers} commanders: holding, '
-                                       'commands refused')
+        if self._commander_watch is not None:
+            level, message = self._commander_watch.report(values, level, message)
         if self.failure is not None:
             level, message = 'error', f'a worker thread died: {self.failure}'
         diagnostics.publish_status(self, self.diag_pub, 'mock arm', 'uwmanip-mock', level,

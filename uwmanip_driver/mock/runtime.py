@@ -25,7 +25,6 @@ class MockRuntime:
         self.steps = 0
         self.late = 0  # real-time ticks that ran more than periodic.LATE_S late
         self.rejects = RejectLog()
-        self._log: List[Tuple[str, str]] = []
 
     @property
     def sim_time(self) -> float:
@@ -46,18 +45,14 @@ class MockRuntime:
             err = Rejected('non_finite', 'NaN or Inf in the command')
         if err is not None:
             with self.lock:
-                text = self.rejects.record(err, now)
-                if text is not None:
-                    self._log.append(('warn', text))
-            raise err
+                raise self.rejects.refuse(err, now)
         with self.lock:
             self.arm.command(data, self.sim_time)
 
     def drain_log(self) -> List[Tuple[str, str]]:
         """(level, text) lines to log since the last call."""
         with self.lock:
-            out, self._log = self._log, []
-        return out
+            return self.rejects.drain()
 
     def step(self, advance: Callable[[float], None] = None) -> float:
         """Advance one plant step from the current time; return the new time [s].

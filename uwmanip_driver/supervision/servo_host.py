@@ -57,12 +57,10 @@ class ServoHost:
         self.counters: Dict[str, int] = {'state_frames': 0, 'commands_sent': 0,
                                          'commands_clamped': 0, 'holds_sent': 0,
                                          'state_timeouts': 0, 'faults_seen': 0}
-        self._log: List[Tuple[str, str]] = []
 
     def drain_log(self) -> List[Tuple[str, str]]:
         """(level, text) lines to log since the last call; level: info | warn | error."""
-        out, self._log = self._log, []
-        return out
+        return self.rejects.drain()
 
     # ------------------------------------------------------------------ output
     def _send(self, kind: p.FrameType, now: float, payload: p.Payload = p.Empty()) -> bool:
@@ -100,10 +98,7 @@ class ServoHost:
         else:
             err = None
         if err is not None:
-            text = self.rejects.record(err, now)
-            if text is not None:
-                self._log.append(('warn', text))
-            raise err
+            raise self.rejects.refuse(err, now)
         clamped = [max(-lim, min(lim, x)) for x, lim in zip(torques, s.torque_limits)]
         if clamped != list(torques):
             self.counters['commands_clamped'] += 1
@@ -123,10 +118,7 @@ class ServoHost:
         hi = max(self.settings.gripper_open, self.settings.gripper_closed)
         if not (math.isfinite(position) and lo <= position <= hi):
             err = Rejected('gripper_range', f'{position} outside [{lo}, {hi}] rad')
-            text = self.rejects.record(err, now)
-            if text is not None:
-                self._log.append(('warn', text))
-            raise err
+            raise self.rejects.refuse(err, now)
         return self._send(p.FrameType.GRIPPER, now, p.Gripper(position))
 
     def enable(self, on: bool, now: float) -> bool:
@@ -152,8 +144,8 @@ class ServoHost:
                 self._on_status(frame.payload)
             elif frame.kind is p.FrameType.VERSION:
                 self.version = frame.payload
-                self._log.append(('info', f'servo firmware {frame.payload.firmware}, '
-                                  f'protocol {frame.payload.protocol}'))
+                self.rejects.note('info', f'servo firmware {frame.payload.firmware}, '
+                                  f'protocol {frame.payload.protocol}')
         return out
 
     def _on_state(self, st: p.State, now: float) -> JointReading:
@@ -172,8 +164,8 @@ class ServoHost:
         if any(status.faults) and (old is None or old.faults != status.faults):
             names = [f'{n}: {p.Fault(f)!r}' for n, f in
                      zip(self.settings.joints + ['gripper'], status.faults) if f]
-            self._log.append(('error', f'servo fault {", ".join(names)}; clear with '
-                              '~/clear_faults after fixing the cause'))
+            self.rejects.note('error', f'servo fault {", ".join(names)}; clear with '
+                              '~/clear_faults after fixing the cause')
 
     # ------------------------------------------------------------------ time
     def tick(self, now: float) -> None:
@@ -184,15 +176,15 @@ class ServoHost:
             if self.hold(now):
                 self._hold_sent = True
                 self.counters['holds_sent'] += 1
-                self._log.append(('warn', f'no commands for > {s.command_timeout} s: told '
-                                  'the servos to hold position'))
+                self.rejects.note('warn', f'no commands for > {s.command_timeout} s: told '
+                                  'the servos to hold position')
         if now - self._last_tx > s.heartbeat_period:
             self._send(p.FrameType.HEARTBEAT, now)
         if self._last_state > -math.inf and now - self._last_state > s.state_timeout:
             if not self.state_timed_out:
                 self.state_timed_out = True
                 self.counters['state_timeouts'] += 1
-                self._log.append(('error', f'no STATE frame for > {s.state_timeout} s'))
+                self.rejects.note('error', f'no STATE frame for > {s.state_timeout} s')
         else:
             self.state_timed_out = False
 
