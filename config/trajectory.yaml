@@ -12,3 +12,5 @@
     rate_hz: 100.0             # [Hz]
     blend_time: 1.0            # [s]
     start_time: -1.0           # [s] < 0: t = 0 at the first tick
+    start_from: profile        # profile | reference (join the controller's held reference)
+    start_wait: 2.0            # [s] start_from reference: wait this long, then the profile

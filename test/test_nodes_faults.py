@@ -12,11 +12,12 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
-from trajectory_msgs.msg import JointTrajectory
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ros_harness import connect, DiagRecorder, FakeArm, set_params
 from uwmanip_control.controller_node import ControllerNode
 from uwmanip_control.core.hardware import ServoMode
+from uwmanip_control.core.trajectory import SineProfile
 from uwmanip_control.ros.qos import QOS
 from uwmanip_control.trajectory_node import TrajectoryNode
 from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
@@ -232,3 +233,47 @@ def test_commands_faster_than_the_state_rate_make_the_mock_hold(harness):
     answers['per_state'] = 1
     assert harness.spin_until(lambda: not mock.commanders.conflict, 5.0)
     assert harness.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 2.0)
+
+
+def _reference_recorder(node):
+    got = []
+    node.create_subscription(
+        JointTrajectory, 'reference',
+        lambda m: got.append((list(m.points[0].positions), list(m.points[0].velocities))), QOS)
+    return got
+
+
+def test_a_trajectory_started_from_the_reference_joins_the_held_point(harness):
+    """start_from reference: the first point is the controller's, then a smooth blend."""
+    probe = harness.node('held_reference')
+    held = probe.create_publisher(JointTrajectory, 'controller/reference', QOS)
+
+    def publish_held():
+        held.publish(JointTrajectory(
+            joint_names=['joint2', 'joint1'],  # taken by name
+            points=[JointTrajectoryPoint(positions=[-0.5, 1.0], velocities=[0.0, 0.3],
+                                         accelerations=[0.0, 0.0])]))
+    probe.create_timer(0.01, publish_held)
+    got = _reference_recorder(probe)
+    traj = harness.add(TrajectoryNode, {'start_from': 'reference', 'blend_time': 1.0})
+    assert harness.spin_until(lambda: len(got) > 150, 10.0)
+    assert traj.started_from.value == 'reference' and not traj.waiting
+    p0, v0 = got[0]
+    assert p0 == pytest.approx([1.0, -0.5], abs=0.01) and v0 == pytest.approx([0.3, 0.0],
+                                                                              abs=0.01)
+    p = np.array([g[0] for g in got])
+    assert np.max(np.abs(np.diff(p, axis=0))) < 0.03  # no step at 100 Hz (Eq. 21 at t = 0
+    # is 0.33 rad from this point)
+    # After the blend it is the profile (Eq. 21).
+    t = traj.profile_time()
+    assert traj.generator.sample(t)[0] == pytest.approx(SineProfile().sample(t)[0])
+
+
+def test_a_trajectory_with_no_reference_to_join_starts_from_the_profile(harness):
+    got = _reference_recorder(harness.node('observer'))
+    traj = harness.add(TrajectoryNode, {'start_from': 'reference', 'start_wait': 0.5})
+    harness.spin_for(0.3)
+    assert got == [] and traj.waiting
+    assert harness.spin_until(lambda: len(got) > 0, 5.0)
+    assert got[0][0] == pytest.approx(SineProfile().sample(0.0)[0], abs=0.01)
+    assert traj.started_from.value == 'profile'

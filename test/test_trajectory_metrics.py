@@ -8,8 +8,9 @@ import pytest
 
 from uwmanip_control.core import metrics, stability
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
-from uwmanip_control.core.trajectory import (HoldProfile, QuinticMove, ReferenceGenerator,
-                                             setpoint_from, sine_from, SineProfile)
+from uwmanip_control.core.trajectory import (HoldProfile, point_in_order, QuinticMove,
+                                             ReferenceGenerator, setpoint_from, sine_from,
+                                             SineProfile)
 from uwmanip_control.core.validation import ParameterError
 
 
@@ -60,6 +61,37 @@ def test_switching_profiles_never_jumps(t_switch, kind):
     assert np.allclose(np.gradient(v, dt, axis=0)[2:-2], a[2:-2], atol=2e-2)
     # After the blend the new profile alone remains.
     assert gen.sample(t_switch + 1.5)[0] == pytest.approx(new.sample(t_switch + 1.5)[0])
+
+
+finite = st.floats(-3.0, 3.0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(finite, min_size=6, max_size=6), st.floats(0.0, 20.0))
+def test_beginning_from_a_held_point_joins_it_and_then_the_profile(held, t0):
+    """A restarted trajectory node starts at the controller's point (p, v, a), no step."""
+    point = (held[0:2], held[2:4], held[4:6])
+    gen = ReferenceGenerator(SineProfile(), blend_time=1.0)
+    gen.begin_from(t0, point)
+    start = gen.sample(t0)
+    for k in range(3):
+        assert start[k] == pytest.approx(point[k], abs=1e-12)
+    p, v, a, dt = derivative_checks(gen, t0, t0 + 1.5)
+    assert np.allclose(np.gradient(p, dt, axis=0)[2:-2], v[2:-2], atol=5e-3)
+    assert np.allclose(np.gradient(v, dt, axis=0)[2:-2], a[2:-2], atol=5e-2)
+    assert gen.sample(t0 + 1.2)[0] == pytest.approx(SineProfile().sample(t0 + 1.2)[0])
+    with pytest.raises(ParameterError):
+        gen.begin_from(t0, ([0.0], [0.0], [0.0]))
+
+
+def test_a_held_point_is_taken_by_name_or_not_at_all():
+    joints = ['joint1', 'joint2']
+    assert point_in_order(['joint2', 'joint1'], [2.0, 1.0], [0.2, 0.1], [], joints) == \
+        ([1.0, 2.0], [0.1, 0.2], [0.0, 0.0])
+    assert point_in_order(['joint1'], [1.0], [], [], joints) is None  # a joint missing
+    assert point_in_order(joints, [1.0], [], [], joints) is None  # lengths differ
+    assert point_in_order(joints, [1.0, 2.0], [0.0], [], joints) is None
+    assert point_in_order(joints, [1.0, math.nan], [], [], joints) is None
 
 
 def test_bad_profile_values_are_refused():

@@ -5,9 +5,13 @@ positions [rad], velocities [rad/s] and accelerations [rad/s^2] at the stamp tim
 Profiles: ``sine`` (Eq. 21 by default), ``setpoint`` (a quintic rest-to-rest move to
 ``target`` in ``move_duration``, from wherever the reference is) and ``hold``.  Changing the
 profile or any of its values at runtime blends the reference over ``blend_time`` with no jump
-in position, velocity or acceleration.
+in position, velocity or acceleration.  With ``start_from: reference`` the node first waits
+(``start_wait``) for the point the controller holds on ``controller/reference`` and begins
+there, blending into the profile over ``blend_time``: a restarted node joins the running
+reference with no step.
 """
 
+import time
 from typing import Any, Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -15,13 +19,15 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from uwmanip_control.core.trajectory import (HoldProfile, ProfileKind, ReferenceGenerator,
-                                             setpoint_from)
+from uwmanip_control.core.trajectory import (HoldProfile, Point, point_in_order, ProfileKind,
+                                             ReferenceGenerator, setpoint_from, StartFrom)
 from uwmanip_control.ros import diagnostics, parameters, process
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 from uwmanip_control.supervision.trajectory_params import NAMES, Settings, SPECS
 
 __all__ = ['TrajectoryNode', 'main', 'NAMES', 'SPECS', 'Settings']
+
+REFERENCE_SOURCE = 'controller/reference'  # the controller's held reference (remappable)
 
 
 class TrajectoryNode(Node):
@@ -40,9 +46,39 @@ class TrajectoryNode(Node):
         self.create_timer(1.0, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
-        self._tick()  # t = 0 goes out at once (latched), not one period late
+        self.started_from: Optional[StartFrom] = None  # set when the first point goes out
+        self._start_point: Optional[Point] = None
+        self._wait_until = time.monotonic() + self.settings.start_wait
+        self._source = None
         self.get_logger().info(f'profile {self.settings.kind.value} on {self.settings.joints} '
                                f'at {self.settings.rate_hz:g} Hz')
+        if self.settings.start_from is StartFrom.REFERENCE:
+            self._source = self.create_subscription(JointTrajectory, REFERENCE_SOURCE,
+                                                    self._on_source, QOS)
+        self._tick()  # t = 0 goes out at once (latched), not one period late
+
+    @property
+    def waiting(self) -> bool:
+        """True while start_from is reference and neither it nor start_wait has come."""
+        return self._source is not None
+
+    def _on_source(self, msg: JointTrajectory) -> None:
+        if self._source is None or not msg.points:
+            return
+        pt = msg.points[0]
+        point = point_in_order(msg.joint_names, pt.positions, pt.velocities,
+                               pt.accelerations, self.settings.joints)
+        if point is None:
+            return  # not our joints (or malformed): keep waiting
+        self._start_point = point
+        self._stop_waiting()
+        self.get_logger().info(f'starting from the held reference {point[0]} rad')
+        self._tick()
+
+    def _stop_waiting(self) -> None:
+        if self._source is not None:
+            self.destroy_subscription(self._source)
+            self._source = None
 
     def profile_time(self) -> float:
         """Profile time t [s] of now."""
@@ -77,10 +113,22 @@ class TrajectoryNode(Node):
         self.get_logger().info(f'profile {new.kind.value} from t = {t:.3f} s')
 
     def _tick(self) -> None:
+        if self._source is not None:
+            if time.monotonic() < self._wait_until:
+                return
+            self._stop_waiting()
+            self.get_logger().warning(f'no {REFERENCE_SOURCE} within start_wait '
+                                      f'({self.settings.start_wait:g} s): starting from the '
+                                      'profile')
         t = self.profile_time()
         if self.generator is None:
             self.generator = ReferenceGenerator(self._profile(self.settings, t, None),
                                                 self.settings.blend_time)
+            self.started_from = StartFrom.PROFILE
+            if self._start_point is not None:
+                self.generator.begin_from(t, self._start_point)
+                self._start_point = None
+                self.started_from = StartFrom.REFERENCE
         p, v, a = self.generator.sample(t)
         msg = JointTrajectory(joint_names=self.settings.joints,
                               points=[JointTrajectoryPoint(positions=p, velocities=v,
@@ -92,10 +140,12 @@ class TrajectoryNode(Node):
     def _publish_diagnostics(self) -> None:
         rate = float(self._published - self._last_count)
         self._last_count = self._published
-        diagnostics.publish_status(self, self.diag_pub, 'trajectory', 'uwmanip', 'ok',
-                                   f'profile {self.settings.kind.value}',
+        message = f'waiting for {REFERENCE_SOURCE}' if self.waiting \
+            else f'profile {self.settings.kind.value}'
+        started = self.started_from.value if self.started_from is not None else ''
+        diagnostics.publish_status(self, self.diag_pub, 'trajectory', 'uwmanip', 'ok', message,
                                    {'profile': self.settings.kind.value, 'publish_rate_hz': rate,
-                                    'published': self._published})
+                                    'published': self._published, 'started_from': started})
 
 
 def main(args: Optional[List[str]] = None) -> int:

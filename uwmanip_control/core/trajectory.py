@@ -10,11 +10,18 @@ and acceleration) is carried as a quadratic and faded out by a quintic smoothste
 from dataclasses import dataclass
 import enum
 import math
-from typing import List, Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 from uwmanip_control.core.validation import in_range, ParameterError, per_joint
 
 Point = Tuple[List[float], List[float], List[float]]  # positions, velocities, accelerations
+
+
+class StartFrom(str, enum.Enum):
+    """Where the trajectory node's reference begins, by its parameter value."""
+
+    PROFILE = 'profile'  # the profile's own value at t = 0
+    REFERENCE = 'reference'  # the reference the controller holds, blended into the profile
 
 
 class ProfileKind(str, enum.Enum):
@@ -129,6 +136,18 @@ class ReferenceGenerator:
                     a[i] += da[i] * w + 2.0 * dP * dw + P * ddw
         return p, v, a
 
+    def begin_from(self, t: float, point: Point) -> None:
+        """Start at time t [s] from ``point`` (p, v, a) and blend into the profile.
+
+        The difference to the profile is faded out over ``blend_time`` as in ``switch``, so a
+        node started next to a running reference joins it with no step.
+        """
+        new = self.profile.sample(t)
+        if any(len(point[k]) != len(new[0]) for k in range(3)):
+            raise ParameterError('joints', len(point[0]), f'{len(new[0])} joints in every point')
+        self._t_switch = t
+        self._delta = tuple([float(o) - n for o, n in zip(point[k], new[k])] for k in range(3))
+
     def switch(self, t: float, profile) -> None:
         """Make ``profile`` active from time t [s] with a continuous reference."""
         old = self.sample(t)
@@ -138,6 +157,29 @@ class ReferenceGenerator:
             raise ParameterError('joints', len(new[0]), f'{len(old[0])} joints in every profile')
         self._t_switch = t
         self._delta = tuple([o - n for o, n in zip(old[k], new[k])] for k in range(3))
+
+
+def point_in_order(names: Sequence[str], positions: Sequence[float],
+                   velocities: Sequence[float], accelerations: Sequence[float],
+                   joints: Sequence[str]) -> Optional[Point]:
+    """Return the point (p, v, a) of a first trajectory point, in the order of ``joints``.
+
+    None unless every joint is named, positions match the names and velocities and
+    accelerations are empty (taken as 0) or match too, all finite.
+    """
+    n = len(names)
+    if len(positions) != n or len(velocities) not in (0, n) or len(accelerations) not in (0, n):
+        return None
+    index = {n: i for i, n in enumerate(names)}
+    if any(j not in index for j in joints):
+        return None
+    out = []
+    for values in (positions, velocities, accelerations):
+        col = [float(values[index[j]]) if len(values) else 0.0 for j in joints]
+        if not all(math.isfinite(x) for x in col):
+            return None
+        out.append(col)
+    return out[0], out[1], out[2]
 
 
 def sine_from(n: int, amplitude, frequency, phase, offset) -> SineProfile:

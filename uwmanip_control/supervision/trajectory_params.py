@@ -5,7 +5,7 @@ from typing import Any, Dict
 
 from uwmanip_control.core import hardware
 from uwmanip_control.core.params import DISTINCT_NAMES, names, ParamSpec, validate_all
-from uwmanip_control.core.trajectory import ProfileKind, setpoint_from, sine_from
+from uwmanip_control.core.trajectory import ProfileKind, setpoint_from, sine_from, StartFrom
 
 TWO_PI = 2.0 * math.pi
 
@@ -28,6 +28,14 @@ SPECS = [
     ParamSpec('start_time', -1.0, 'clock time of t = 0 of the profile; < 0: the first tick '
               '(fixed at start: a new t = 0 would jump the reference)', 's', -1.0, 1e12,
               read_only=True),
+    ParamSpec('start_from', StartFrom.PROFILE.value,
+              'where the reference begins: profile = the profile at t = 0; reference = the '
+              'point the controller holds (controller/reference), blended into the profile '
+              'over blend_time, so a restarted node joins with no step',
+              choices=tuple(k.value for k in StartFrom), read_only=True),
+    ParamSpec('start_wait', 2.0, 'start_from reference: how long to wait for the '
+              "controller's reference before starting from the profile (warned)", 's', 0.0,
+              60.0, read_only=True),
 ]
 NAMES = names(SPECS)
 
@@ -46,3 +54,5 @@ class Settings:
         self.rate_hz: float = v['rate_hz']
         self.blend_time: float = v['blend_time']
         self.start_time: float = v['start_time']
+        self.start_from = StartFrom(v['start_from'])
+        self.start_wait: float = v['start_wait']
