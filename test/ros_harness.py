@@ -2,6 +2,8 @@
 
 import glob
 import os
+import subprocess
+import threading
 
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -92,3 +94,36 @@ def ros2_run_env(install, domain_id):
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONUNBUFFERED'] = '1'
     return env
+
+
+class Proc:
+    """A started executable whose output is collected by a thread."""
+
+    def __init__(self, cmd, env, ready: str) -> None:
+        self.p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
+                                  stderr=subprocess.STDOUT, text=True)
+        self.lines = []
+        self.ready = threading.Event()
+        self.marker = ready
+        self.reader = threading.Thread(target=self.read_lines, daemon=True)
+        self.reader.start()
+
+    def read_lines(self) -> None:
+        for line in self.p.stdout:
+            self.lines.append(line)
+            if self.marker in line:
+                self.ready.set()
+
+    def stop(self, signum: int, timeout: float = 15.0) -> int:
+        self.p.send_signal(signum)
+        try:
+            rc = self.p.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.p.kill()
+            rc = self.p.wait()
+        self.reader.join(timeout=5.0)
+        return rc
+
+    @property
+    def output(self) -> str:
+        return ''.join(self.lines)

@@ -8,13 +8,11 @@ stream at 1 kHz / 100 Hz in the same domain, so the signal lands while callbacks
 import os
 import random
 import signal
-import subprocess
-import threading
 import time
 
 import pytest
 
-from ros_harness import Harness, ros2_run_env
+from ros_harness import Harness, Proc, ros2_run_env
 
 ROUNDS = int(os.environ.get('UWMANIP_SIGNAL_ROUNDS', '50'))
 PARALLEL = 2  # processes signalled at once (2 cores)
@@ -24,39 +22,6 @@ READY = {  # a line each node logs once it is up
     'serial_driver': 'serial driver on',
     'mock_hardware': 'mock arm:',
 }
-
-
-class Proc:
-    """A started executable whose output is collected by a thread."""
-
-    def __init__(self, cmd, env, ready: str) -> None:
-        self.p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
-                                  stderr=subprocess.STDOUT, text=True)
-        self.lines = []
-        self.ready = threading.Event()
-        self.marker = ready
-        self.reader = threading.Thread(target=self.read_lines, daemon=True)
-        self.reader.start()
-
-    def read_lines(self) -> None:
-        for line in self.p.stdout:
-            self.lines.append(line)
-            if self.marker in line:
-                self.ready.set()
-
-    def stop(self, signum: int, timeout: float = 15.0) -> int:
-        self.p.send_signal(signum)
-        try:
-            rc = self.p.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            self.p.kill()
-            rc = self.p.wait()
-        self.reader.join(timeout=5.0)
-        return rc
-
-    @property
-    def output(self) -> str:
-        return ''.join(self.lines)
 
 
 def _args(exe: str, i: int):

@@ -1,0 +1,163 @@
+"""Attacks from another process on the colcon-installed executables, started as `ros2 run` does.
+
+The mock arm (real time, waves off, held at 1.0 / 0.5 rad where gravity needs about
+9 / 2 N m) and a controller run as processes; this test process is the attacker and the
+observer.  Each case reproduces a failure of the hostile-input review and holds its fix.
+"""
+
+import signal
+import time
+
+from diagnostic_msgs.msg import DiagnosticStatus
+import numpy as np
+import pytest
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from ros_harness import DiagRecorder, Harness, Proc, ros2_run_env
+from uwmanip_control.ros.qos import QOS
+
+HELD = '[1.0, 0.5]'  # [rad] initial joint angles, 0 = hanging down
+MOCK_READY = 'mock arm:'
+CONTROLLER_READY = 'tde_nrlsmc on'
+
+
+class Observer:
+    """Joint states (receive time, effort) and the controller's applied torques."""
+
+    def __init__(self, h: Harness) -> None:
+        node = h.node('observer')
+        deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+        self.js = []
+        self.applied = []
+        node.create_subscription(JointState, 'joint_states',
+                                 lambda m: self.js.append((time.monotonic(), list(m.effort))),
+                                 deep)
+        node.create_subscription(JointState, '/controller/torque_applied',
+                                 lambda m: self.applied.append((time.monotonic(),
+                                                                list(m.effort))), deep)
+        self.diag = DiagRecorder(node)
+        self.node = node
+
+
+@pytest.fixture
+def stack(install, domain_id):
+    lib = install / 'uwmanip' / 'lib' / 'uwmanip'
+    env = ros2_run_env(install, domain_id)
+    procs = [Proc([str(lib / 'mock_hardware'), '--ros-args', '-p', 'waves_enabled:=false',
+                   '-p', f'initial_positions:={HELD}'], env, MOCK_READY)]
+    assert procs[0].ready.wait(30.0), procs[0].output
+    h = Harness(domain_id)
+    obs = Observer(h)
+
+    def start_controller(*args: str) -> Proc:
+        p = Proc([str(lib / 'controller'), *args], env, CONTROLLER_READY)
+        procs.append(p)
+        assert p.ready.wait(30.0), p.output
+        return p
+    try:
+        yield h, obs, start_controller
+    finally:
+        h.close()
+        for p in procs:
+            if p.p.poll() is None:
+                p.stop(signal.SIGINT)
+
+
+def _commanding(h: Harness, obs: Observer, timeout: float = 20.0) -> None:
+    n = len(obs.applied)
+    assert h.spin_until(lambda: len(obs.applied) > n + 500, timeout), 'no commands'
+
+
+def test_a_controller_killed_and_restarted_starts_from_the_held_torque(stack):
+    """kill -9, the servos hold, restart: the first command is the holding torque, no step.
+
+    Before the fix the restarted law began from Mbar u alone: the applied torque stepped
+    by the whole holding torque (-9.0 / -2.1 N m in the review).
+    """
+    h, obs, start_controller = stack
+    first = start_controller()
+    _commanding(h, obs)
+    h.spin_for(2.0)  # settled at the arm's first position
+    first.p.kill()
+    first.p.wait(timeout=10.0)
+    t_kill = time.monotonic()
+    h.spin_for(1.0)  # the mock's servos hold on their 0.1 s command timeout
+    t_restart = time.monotonic()
+    start_controller()
+    _commanding(h, obs)
+    t_first = min(t for t, _ in obs.applied if t > t_restart)
+    holding = np.array([e for t, e in obs.js if t_kill + 0.5 < t < t_first and len(e) == 2])
+    assert len(holding) > 100
+    held = holding[-1]
+    assert np.all(np.abs(held) > 0.3), held  # the servos hold against gravity
+    # The first command the observer saw is the measured torque plus Mbar u (u ~ 0: the
+    # reference holds where the arm is), not Mbar u alone.
+    first_tau = np.array(next(e for t, e in obs.applied if t == t_first))
+    assert np.all(np.abs(first_tau - held) < 0.25 * np.abs(held) + 0.1), (first_tau, held)
+    eff = np.array([e for t, e in obs.js if t > t_first - 0.3 and len(e) == 2])
+    steps = np.max(np.abs(np.diff(eff, axis=0)), axis=0)
+    assert np.all(steps < 0.25 * np.abs(held) + 0.1), (steps, held)  # 1 ms samples
+
+
+def test_one_future_stamped_sample_from_another_process_stops_nothing(stack):
+    """One JointState 1e6 s ahead: refused and counted; the real samples go on being served."""
+    h, obs, start_controller = stack
+    start_controller()
+    _commanding(h, obs)
+    attacker = h.node('attacker').create_publisher(JointState, 'joint_states', QOS)
+    assert h.spin_until(lambda: obs.diag.value('mock arm', 'command_timeouts') is not None, 5.0)
+    timeouts = obs.diag.value('mock arm', 'command_timeouts')
+    msg = JointState(name=['joint1', 'joint2'], position=[1.0, 0.5], velocity=[0.0, 0.0])
+    msg.header.stamp.sec = int(time.time() + 1e6)
+    assert h.spin_until(lambda: attacker.get_subscription_count() >= 2, 5.0)
+    attacker.publish(msg)
+    assert h.spin_until(lambda: (obs.diag.value('controller', 'rejected_future_stamp') or 0)
+                        >= 1, 5.0)
+    _commanding(h, obs)
+    h.spin_for(1.2)  # one more diagnostics period
+    # Never silent for the mock's 0.1 s command timeout (before the fix: 108-114 ms).
+    assert obs.diag.value('mock arm', 'command_timeouts') == timeouts
+
+
+def test_a_second_controller_process_makes_the_arm_hold_until_it_goes(stack):
+    h, obs, start_controller = stack
+    start_controller()
+    _commanding(h, obs)
+    second = start_controller('--ros-args', '-r', '__node:=controller2')
+
+    def mock_level():
+        st = obs.diag.find('mock arm')
+        return (st.level, st.message) if st else (None, '')
+    assert h.spin_until(lambda: mock_level()[0] == DiagnosticStatus.ERROR and
+                        'second commander' in mock_level()[1], 10.0), mock_level()
+    assert obs.diag.values('mock arm')[1]['servo_mode'] == 'HOLD'
+    mine = '/controller: controller'
+    assert h.spin_until(lambda: (obs.diag.value(mine, 'other_commanders') or 0) >= 1, 5.0)
+    assert second.stop(signal.SIGINT) == 0
+    assert h.spin_until(lambda: mock_level()[0] == DiagnosticStatus.OK, 10.0), mock_level()
+    assert obs.diag.values('mock arm')[1]['servo_mode'] == 'TORQUE'
+
+
+def test_a_huge_joint_state_from_another_process_does_not_stall_the_loop(stack):
+    """10^5 names: refused and counted at once; the loop never misses the command timeout."""
+    h, obs, start_controller = stack
+    start_controller()
+    _commanding(h, obs)
+    attacker = h.node('attacker').create_publisher(JointState, 'joint_states', QOS)
+    assert h.spin_until(lambda: attacker.get_subscription_count() >= 2, 5.0)
+    assert h.spin_until(lambda: obs.diag.value('mock arm', 'command_timeouts') is not None, 5.0)
+    timeouts = obs.diag.value('mock arm', 'command_timeouts')
+    n = 100_000
+    huge = JointState(name=[f'j{i}' for i in range(n)], position=[0.0] * n,
+                      velocity=[0.0] * n)
+    huge.header.stamp.sec = int(time.time())
+    for _ in range(5):
+        attacker.publish(huge)
+        h.spin_for(0.05)
+    assert h.spin_until(lambda: (obs.diag.value('controller', 'rejected') or 0) >= 5, 10.0)
+    _commanding(h, obs)
+    # The mock, the judge of command silence, never timed out.  (This process's own gaps
+    # say little: it spends tens of ms serialising each 10^5-name message.)
+    h.spin_for(1.2)
+    assert obs.diag.value('mock arm', 'command_timeouts') == timeouts
