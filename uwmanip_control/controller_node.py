@@ -30,7 +30,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from uwmanip_control.core import stability
+from uwmanip_control.core import hardware, stability
 from uwmanip_control.ros import diagnostics, hot_path, parameters, process
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 from uwmanip_control.supervision.controller_params import NAMES, Settings, SPECS
@@ -57,6 +57,8 @@ class ControllerNode(Node):
         self._pub_tau = self.create_publisher(JointState, '~/torque_applied', QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self._study_joints: List[str] = []
+        self._clock_cache = 0.0
+        self._clock_now()
         self._other_commanders = 0
         # joint_states is served by its own thread (hot_path.HotPath); ``_lock`` serialises
         # it with the reference, parameter changes and the watchdog.
@@ -135,13 +137,24 @@ class ControllerNode(Node):
                 self.get_clock().now().nanoseconds * 1e-9, has_point=bool(msg.points))
             self._flush_log()
 
+    def _clock_now(self) -> float:
+        """Read the node's clock [s] (ROS time: simulated under use_sim_time) into the cache."""
+        self._clock_cache = self.get_clock().now().nanoseconds * 1e-9
+        return self._clock_cache
+
     def _on_joint_state(self, msg: JointState) -> None:
         t_recv = time.perf_counter()
         st = msg.header.stamp
+        stamp = st.sec + st.nanosec * 1e-9
+        # The future-stamp check needs the clock only for a stamp ahead of the cached reading
+        # (refreshed by the watchdog): a clock read costs 5 us, a tenth of the law's step.
+        clock_now = self._clock_cache
+        if stamp > clock_now + hardware.MAX_CLOCK_SKEW_S:
+            clock_now = self._clock_now()
         with self._lock:
             step = self.supervisor.on_joint_state(
-                msg.name, msg.position, msg.velocity, msg.effort, st.sec + st.nanosec * 1e-9,
-                time.monotonic(), self.get_clock().now().nanoseconds * 1e-9)
+                msg.name, msg.position, msg.velocity, msg.effort, stamp, time.monotonic(),
+                clock_now)
             self._flush_log()
             if step is None:
                 return
@@ -188,6 +201,7 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ safety
     def _tick(self) -> None:
+        self._clock_now()
         others = self.count_publishers('effort_controller/commands') - 1
         if others > 0 and not self._other_commanders:
             self.get_logger().warning(f'{others} other publisher(s) on '
