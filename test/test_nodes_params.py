@@ -4,13 +4,15 @@ import math
 import os
 
 import pytest
-from rclpy.parameter import Parameter
+from rcl_interfaces.msg import ParameterEvent
+from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
 from ros_harness import connect, FakeArm, set_params
 from uwmanip_control.controller_node import ControllerNode
 from uwmanip_control.core.sliding_mode import Law
 from uwmanip_control.core.validation import ParameterError
+from uwmanip_control.ros.qos import PARAMETERS_QOS
 from uwmanip_control.trajectory_node import TrajectoryNode
 from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
 
@@ -127,3 +129,35 @@ def test_trajectory_start_time_is_fixed_at_start(harness):
     client = AsyncParameterClient(harness.node('probe'), 'trajectory')
     (r,) = set_params(harness, client, [Parameter('start_time', value=10.0)])
     assert not r.successful and 'read-only' in r.reason
+
+
+@pytest.mark.parametrize('node_cls,name,change', [
+    (ControllerNode, 'controller', Parameter('law', value='tde_smc')),
+    (TrajectoryNode, 'trajectory', Parameter('profile', value='hold')),
+    (MockHardwareNode, 'mock_hardware', Parameter('waves_enabled', value=False)),
+])
+def test_every_value_is_latched_on_the_parameters_topic(harness, node_cls, name, change):
+    """~/parameters: every current value, for a late subscriber, and again after a change."""
+    node = harness.add(node_cls, {'mode': 'lockstep'} if name == 'mock_hardware' else {})
+    harness.spin_for(0.2)
+    events = []
+    late = harness.node('late_recorder')
+    late.create_subscription(ParameterEvent, f'/{name}/parameters', events.append,
+                             PARAMETERS_QOS)
+    assert harness.spin_until(lambda: len(events) >= 1, 5.0)
+    first = {p.name: parameter_value_to_python(p.value) for p in events[0].new_parameters}
+    declared = set(node.list_parameters([], 0).names)
+    assert set(first) == declared and events[0].node == f'/{name}'
+    assert 'use_sim_time' in first
+    client = AsyncParameterClient(late, name)
+    (r,) = set_params(harness, client, [change])
+    assert r.successful
+    assert harness.spin_until(lambda: len(events) >= 2, 5.0)
+    last = {p.name: parameter_value_to_python(p.value) for p in events[-1].new_parameters}
+    assert last[change.name] == change.value
+    assert {k: v for k, v in last.items() if k != change.name} == \
+        {k: v for k, v in first.items() if k != change.name}
+    (r,) = set_params(harness, client, [Parameter(change.name, value=1e9)])  # refused
+    assert not r.successful
+    harness.spin_for(0.2)
+    assert len(events) == 2

@@ -4,13 +4,14 @@ import math
 from typing import Any, Callable, Dict, Iterable, List, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+                                ParameterEvent, SetParametersResult)
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from uwmanip_control.core.params import ParamSpec
 from uwmanip_control.core.validation import ParameterError
+from uwmanip_control.ros.qos import PARAMETERS_QOS
 
 # Parameters every rclpy node has, accepted in a params file.
 STANDARD_PARAMETERS = {'use_sim_time', 'start_type_description_service'}
@@ -86,6 +87,9 @@ def install_parameter_handlers(node: Node, names: Sequence[str],
                                apply: Callable[[Dict[str, Any]], None]) -> None:
     """Validate every change as a whole (``check`` raises ValueError), then ``apply`` it.
 
+    Every accepted change, and the start, publish the node's complete parameter set on
+    ``~/parameters`` (latched), so a bag of the run holds the values of every moment.
+
     ``check`` receives the node's current values with the proposed ones merged in, so a
     rule that spans two parameters sees the other's current value even when ``ros2 param
     set`` changes one at a time.  A rejection returns one SetParametersResult whose reason
@@ -106,9 +110,23 @@ def install_parameter_handlers(node: Node, names: Sequence[str],
             return SetParametersResult(successful=False, reason=str(err))
         return SetParametersResult(successful=True)
 
+    publisher = node.create_publisher(ParameterEvent, '~/parameters', PARAMETERS_QOS)
+
     def post_set(params: List[Parameter]) -> None:
         if any(p.name in watched for p in params):
             apply(current_values(node, names))
+        publish_parameters(node, publisher)
 
     node.add_on_set_parameters_callback(on_set)
     node.add_post_set_parameters_callback(post_set)
+    publish_parameters(node, publisher)
+
+
+def publish_parameters(node: Node, publisher) -> None:
+    """Publish every parameter of ``node`` with its current value, stamped with its clock."""
+    names = sorted(node.list_parameters([], 0).names)
+    msg = ParameterEvent(node=node.get_fully_qualified_name(),
+                         new_parameters=[p.to_parameter_msg() for p in
+                                         node.get_parameters(names)])
+    msg.stamp = node.get_clock().now().to_msg()
+    publisher.publish(msg)

@@ -11,3 +11,7 @@ QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
 REFERENCE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                            history=HistoryPolicy.KEEP_LAST,
                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Each node's complete parameter set on ``~/parameters`` (rcl_interfaces/ParameterEvent with
+# every current value in ``new_parameters``), latched: a recorder that starts late still gets
+# the values in force, and ``ros2 bag record`` keeps every change.
+PARAMETERS_QOS = REFERENCE_QOS

@@ -1,0 +1,249 @@
+"""A recorded run as arrays, cut into segments, with the paper's metrics per segment.  Pure.
+
+The input is what any recorder of the standard topics holds (``bag_io`` reads it from a
+rosbag2); nothing here knows the plant.  Definitions (README, "Analysing bags"):
+
+* **Samples** are the JointState stamps [s].  The **error** at a sample is e = q_r - q, the
+  reference q_r evaluated at that stamp from the reference messages: the latest point
+  stamped at or before it, extrapolated to second order (p + v dt + a dt^2 / 2) for at most
+  ``REFERENCE_HORIZON_S``, held beyond.  Samples before the first reference point are left
+  out.  ``reference='controller'`` takes the law's own reference (``controller/reference``,
+  stamped with the sample it was used for) instead.
+* **Torque**: the controller's applied torque (``controller/torque_applied``, by stamp) where
+  recorded, else the JointState effort (the arm's applied torque).
+* **Segments**: a new segment starts where the controller's parameter set
+  (``controller/parameters``) changes the law or a gain (any value except
+  ``IGNORED_PARAMETERS``); the law and gains in force are reported with it.
+* Rise time, overshoot and RMSE: ``core.metrics`` over the segment, its time starting at 0;
+  ``rmse_from_s`` / ``rmse_to_s`` narrow the RMSE window only.  Chattering and mean torque
+  over the segment's last 20 %.  Saturation share: the share of samples with |tau| at the
+  torque limit in force (``torque_limits``, else the actuators' peaks).
+* **Sample rate** [Hz]: (samples - 1) / span; **jitter**: the standard deviation of the
+  stamp differences [ms].  **Feedback timeouts**: stamp gaps longer than the controller's
+  ``feedback_timeout``; **reference timeouts**: gaps of the reference stream longer than
+  ``reference_timeout`` (defaults 0.1 s and 0.5 s when no parameters were recorded).
+"""
+
+from dataclasses import dataclass, field
+import math
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from uwmanip_control.core import hardware, metrics
+
+REFERENCE_HORIZON_S = 0.1  # [s] a reference point is extrapolated for at most this long
+IGNORED_PARAMETERS = frozenset({'publish_study_topics', 'check_latency', 'inertia_bounds',
+                                'use_sim_time', 'start_type_description_service'})
+DEFAULT_FEEDBACK_TIMEOUT_S = 0.1
+DEFAULT_REFERENCE_TIMEOUT_S = 0.5
+MIN_SAMPLES = 3  # a segment with fewer samples has no metrics
+
+
+class RecordingError(ValueError):
+    """A recording that cannot be analysed; the message says what is missing."""
+
+
+@dataclass
+class Series:
+    """Stamped rows: ``t`` [s] shape (n,), ``values`` a dict of arrays shape (n, joints)."""
+
+    t: np.ndarray
+    values: Dict[str, np.ndarray]
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+@dataclass
+class Recording:
+    """What a run's bag holds, in the joints' order (joint names from the JointStates)."""
+
+    joints: List[str]
+    states: Series  # position [rad], velocity [rad/s], effort [N m] (or absent)
+    reference: Optional[Series] = None  # trajectory's: position, velocity, acceleration
+    law_reference: Optional[Series] = None  # controller/reference: position
+    torque: Optional[Series] = None  # controller/torque_applied: effort [N m]
+    parameters: List[Tuple[float, Dict[str, Any]]] = field(default_factory=list)
+    notes: List[str] = field(default_factory=list)
+
+
+@dataclass
+class Segment:
+    """A stretch of constant law and gains: [t_start, t_end] [s] in sample stamps."""
+
+    index: int
+    t_start: float
+    t_end: float
+    parameters: Dict[str, Any]
+
+    @property
+    def law(self) -> str:
+        return str(self.parameters.get('law', 'unknown'))
+
+
+def _law_key(params: Dict[str, Any]) -> Tuple:
+    return tuple(sorted((k, repr(v)) for k, v in params.items() if k not in IGNORED_PARAMETERS))
+
+
+def segments(rec: Recording) -> List[Segment]:
+    """Cut the run where the controller's law or gains change (one segment without them)."""
+    t = rec.states.t
+    if len(t) == 0:
+        raise RecordingError('no joint_states samples')
+    t0, t1 = float(t[0]), float(t[-1])
+    events = sorted(rec.parameters, key=lambda e: e[0])
+    out: List[Segment] = []
+    current: Dict[str, Any] = {}
+    start = t0
+    for stamp, params in events:
+        if not current:
+            current = dict(params)
+            continue
+        if _law_key(params) == _law_key(current):
+            current = dict(params)  # an ignored value changed: same segment
+            continue
+        if t0 < stamp < t1 and stamp > start:
+            out.append(Segment(len(out), start, stamp, current))
+            start = stamp
+        current = dict(params)
+    out.append(Segment(len(out), start, t1, current))
+    return out
+
+
+def reference_at(ref: Series, t: np.ndarray,
+                 horizon: float = REFERENCE_HORIZON_S) -> Tuple[np.ndarray, np.ndarray]:
+    """The reference position at stamps ``t`` [s] and a mask of the stamps it covers."""
+    idx = np.searchsorted(ref.t, t, side='right') - 1
+    covered = idx >= 0
+    idx = np.clip(idx, 0, None)
+    dt = np.clip(t - ref.t[idx], 0.0, horizon)[:, None]
+    p = ref.values['position'][idx]
+    v = ref.values.get('velocity')
+    a = ref.values.get('acceleration')
+    out = p + (v[idx] * dt if v is not None else 0.0) + \
+        (0.5 * a[idx] * dt * dt if a is not None else 0.0)
+    return out, covered
+
+
+def _match(series: Series, key: str, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """Rows of ``series`` stamped exactly at ``t`` (to the nanosecond) and the mask of hits."""
+    ns = np.round(series.t * 1e9).astype(np.int64)
+    want = np.round(t * 1e9).astype(np.int64)
+    order = np.argsort(ns, kind='stable')
+    ns_sorted = ns[order]
+    pos = np.clip(np.searchsorted(ns_sorted, want), 0, max(len(ns) - 1, 0))
+    hit = (len(ns) > 0) & (ns_sorted[pos] == want) if len(ns) else np.zeros(len(t), bool)
+    rows = series.values[key][order][pos] if len(ns) else np.zeros((len(t), 0))
+    return rows, hit
+
+
+def _limits(params: Dict[str, Any], n: int) -> np.ndarray:
+    lim = params.get('torque_limits')
+    if lim is None:
+        return np.array(hardware.PEAK_TORQUE_NM[:n], dtype=float)
+    if isinstance(lim, (int, float)):
+        return np.full(n, float(lim))
+    return np.array(list(lim)[:n], dtype=float)
+
+
+def _gaps(t: np.ndarray, limit: float) -> int:
+    return int(np.sum(np.diff(t) > limit)) if len(t) > 1 else 0
+
+
+def _none_if_nan(x: float) -> Optional[float]:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def analyse(rec: Recording, reference: str = 'trajectory',
+            rmse_from_s: Optional[float] = None,
+            rmse_to_s: Optional[float] = None) -> List[Dict[str, Any]]:
+    """Metrics of every segment (see the module's definitions); NaN is reported as None."""
+    n_j = len(rec.joints)
+    t_all = rec.states.t
+    q_all = rec.states.values['position']
+    if reference == 'controller':
+        if rec.law_reference is None:
+            raise RecordingError('no controller/reference messages (needed by '
+                                 '--reference controller)')
+        q_ref_all, covered = _match(rec.law_reference, 'position', t_all)
+    else:
+        if rec.reference is None:
+            raise RecordingError('no reference messages')
+        q_ref_all, covered = reference_at(rec.reference, t_all)
+    if rec.torque is not None:
+        tau_all, has_tau = _match(rec.torque, 'effort', t_all)
+    elif 'effort' in rec.states.values:
+        tau_all, has_tau = rec.states.values['effort'], np.ones(len(t_all), bool)
+    else:
+        tau_all, has_tau = np.zeros_like(q_all), np.zeros(len(t_all), bool)
+    out = []
+    cuts = segments(rec)
+    for seg in cuts:
+        inside = (t_all >= seg.t_start) & (t_all <= seg.t_end)
+        if seg.index + 1 < len(cuts):
+            inside &= t_all < seg.t_end  # a sample at the cut belongs to the next segment
+        sel = inside & covered
+        t = t_all[sel]
+        result: Dict[str, Any] = {'segment': seg.index, 'law': seg.law,
+                                  't_start_s': seg.t_start, 't_end_s': seg.t_end,
+                                  'samples': int(np.sum(sel))}
+        if len(t) < MIN_SAMPLES:
+            result['joints'] = [{'name': j, 'rise_time_s': None, 'overshoot_rad': None,
+                                 'rmse_rad': None} for j in rec.joints]
+            result['note'] = f'{len(t)} samples with a reference: no metrics'
+            out.append(result)
+            continue
+        tr = t - t[0]
+        q, q_ref = q_all[sel], q_ref_all[sel]
+        with_tau = sel & has_tau
+        tau, t_tau = tau_all[with_tau], t_all[with_tau] - t[0]
+        e = q_ref - q
+        window = np.ones(len(tr), bool)
+        if rmse_from_s is not None:
+            window &= tr >= rmse_from_s
+        if rmse_to_s is not None:
+            window &= tr <= rmse_to_s
+        joints = []
+        for j, name in enumerate(rec.joints):
+            joints.append({
+                'name': name,
+                'rise_time_s': _none_if_nan(metrics.rise_time(tr, e[:, j])),
+                'overshoot_rad': metrics.overshoot(e[:, j]),
+                'rmse_rad': metrics.rmse(e[window, j]) if np.any(window) else None})
+        result['joints'] = joints
+        if len(tau) >= MIN_SAMPLES:
+            result.update(metrics.chattering(t_tau, tau))
+            lim = _limits(seg.parameters, n_j)
+            result['saturation_share'] = [float(np.mean(np.abs(tau[:, j]) >= lim[j] * (1 - 1e-9)))
+                                          for j in range(n_j)]
+        dt = np.diff(t_all[inside])
+        span = float(t_all[inside][-1] - t_all[inside][0]) if np.any(inside) else 0.0
+        result['sample_rate_hz'] = (int(np.sum(inside)) - 1) / span if span > 0 else None
+        result['sample_jitter_ms'] = float(np.std(dt) * 1e3) if len(dt) else None
+        fb = float(seg.parameters.get('feedback_timeout', DEFAULT_FEEDBACK_TIMEOUT_S))
+        rt = float(seg.parameters.get('reference_timeout', DEFAULT_REFERENCE_TIMEOUT_S))
+        result['feedback_timeouts'] = _gaps(t_all[inside], fb)
+        if rec.reference is not None:
+            rin = (rec.reference.t >= seg.t_start) & (rec.reference.t <= seg.t_end)
+            result['reference_timeouts'] = _gaps(rec.reference.t[rin], rt)
+        result['rmse_window_s'] = [rmse_from_s, rmse_to_s]
+        result['parameters'] = dict(sorted(seg.parameters.items()))
+        out.append(result)
+    return out
+
+
+def expected_count(t: Sequence[float]) -> int:
+    """How many messages a periodic stream stamped ``t`` [s] held: gaps counted by period.
+
+    The period is the median stamp difference; a gap of k periods stands for k - 1 lost
+    messages.  Used to report how much of a stream a recorder got.
+    """
+    t = np.asarray(t, dtype=float)
+    if len(t) < 3:
+        return len(t)
+    d = np.diff(np.sort(t))
+    period = float(np.median(d))
+    if period <= 0.0:
+        return len(t)
+    return int(len(t) + np.sum(np.maximum(np.round(d / period) - 1, 0)))
