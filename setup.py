@@ -12,8 +12,8 @@ ROS_FROM_PYPI = [
     'ros-rmw-fastrtps-cpp==8.4.3',
     'ros-jazzy-common-interfaces==5.3.6',
 ]
-DEMO = ['rosbags']  # uwmanip-demo writes rosbag2 files without the ros2 CLI
-TEST = DEMO + ['pytest', 'hypothesis', 'wheel', 'flake8', 'flake8-quotes',
+DEMO = ['rosbags']  # uwmanip-demo, -analyze, -experiment: rosbag2 without the ros2 CLI
+TEST = DEMO + ['mcap', 'pytest', 'hypothesis', 'wheel', 'flake8', 'flake8-quotes',
                'flake8-import-order', 'flake8-builtins', 'flake8-comprehensions',
                'flake8-blind-except', 'pydocstyle']
 
@@ -45,6 +45,8 @@ setup(
             'uwmanip-sim = uwmanip_control.study.sim:main',
             'uwmanip-bench = uwmanip_control.study.bench:main',
             'uwmanip-demo = uwmanip_control.study.demo:main',
+            'uwmanip-analyze = uwmanip_control.study.analyze:main',
+            'uwmanip-experiment = uwmanip_control.study.experiment:main',
         ],
     },
 )

@@ -106,6 +106,10 @@ def _recording(bag: str, raw: Dict[str, List], topics: Dict[str, str]) -> Record
     if not states:
         raise BagError(bag, f'{topics["states"]} holds no messages (an empty bag?)')
     joints = list(states[0][1].name)
+    events = [parameter_values(ev) for _, ev in raw['parameters']]
+    order = next((e['joints'] for e in events if 'joints' in e), None)
+    if order and sorted(order) == sorted(joints):
+        joints = list(order)  # the controller's command order
     n = len(joints)
     if n == 0:
         raise BagError(bag, f'the first {topics["states"]} message names no joints')

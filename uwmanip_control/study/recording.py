@@ -113,7 +113,7 @@ def segments(rec: Recording) -> List[Segment]:
 
 def reference_at(ref: Series, t: np.ndarray,
                  horizon: float = REFERENCE_HORIZON_S) -> Tuple[np.ndarray, np.ndarray]:
-    """The reference position at stamps ``t`` [s] and a mask of the stamps it covers."""
+    """Return the reference position at stamps ``t`` [s] and a mask of the stamps it covers."""
     idx = np.searchsorted(ref.t, t, side='right') - 1
     covered = idx >= 0
     idx = np.clip(idx, 0, None)
@@ -155,11 +155,20 @@ def _none_if_nan(x: float) -> Optional[float]:
     return None if x is None or not math.isfinite(x) else float(x)
 
 
-def analyse(rec: Recording, reference: str = 'trajectory',
-            rmse_from_s: Optional[float] = None,
-            rmse_to_s: Optional[float] = None) -> List[Dict[str, Any]]:
-    """Metrics of every segment (see the module's definitions); NaN is reported as None."""
-    n_j = len(rec.joints)
+@dataclass
+class Aligned:
+    """A recording on its sample stamps: t [s], q_ref and q [rad], tau [N m], with masks."""
+
+    t: np.ndarray
+    q_ref: np.ndarray
+    q: np.ndarray
+    covered: np.ndarray  # samples with a reference
+    tau: np.ndarray
+    has_tau: np.ndarray  # samples with a torque
+
+
+def align(rec: Recording, reference: str = 'trajectory') -> Aligned:
+    """Evaluate reference and torque at every sample (see the module's definitions)."""
     t_all = rec.states.t
     q_all = rec.states.values['position']
     if reference == 'controller':
@@ -177,12 +186,27 @@ def analyse(rec: Recording, reference: str = 'trajectory',
         tau_all, has_tau = rec.states.values['effort'], np.ones(len(t_all), bool)
     else:
         tau_all, has_tau = np.zeros_like(q_all), np.zeros(len(t_all), bool)
+    return Aligned(t_all, q_ref_all, q_all, covered, tau_all, has_tau)
+
+
+def in_segment(t: np.ndarray, seg: Segment, last: bool) -> np.ndarray:
+    """Mask of the stamps of ``seg``; a stamp at a cut belongs to the later segment."""
+    inside = (t >= seg.t_start) & (t <= seg.t_end)
+    return inside if last else inside & (t < seg.t_end)
+
+
+def analyse(rec: Recording, reference: str = 'trajectory',
+            rmse_from_s: Optional[float] = None,
+            rmse_to_s: Optional[float] = None) -> List[Dict[str, Any]]:
+    """Metrics of every segment (see the module's definitions); NaN is reported as None."""
+    n_j = len(rec.joints)
+    al = align(rec, reference)
+    t_all, q_all, q_ref_all, covered = al.t, al.q, al.q_ref, al.covered
+    tau_all, has_tau = al.tau, al.has_tau
     out = []
     cuts = segments(rec)
     for seg in cuts:
-        inside = (t_all >= seg.t_start) & (t_all <= seg.t_end)
-        if seg.index + 1 < len(cuts):
-            inside &= t_all < seg.t_end  # a sample at the cut belongs to the next segment
+        inside = in_segment(t_all, seg, seg.index + 1 == len(cuts))
         sel = inside & covered
         t = t_all[sel]
         result: Dict[str, Any] = {'segment': seg.index, 'law': seg.law,

@@ -1,0 +1,247 @@
+"""uwmanip-analyze on bags written by hand from known signals, with no nodes involved.
+
+Each bag holds a 1 kHz run of two joints whose error, reference and torque are known in
+closed form, and a law change in the middle: the analysis must give the metrics computed
+directly from those arrays, exactly, in MCAP and in sqlite3, and refuse bad bags with one
+line and exit code 2.
+"""
+
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Parameter, ParameterEvent, ParameterType, ParameterValue
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from uwmanip_control.core import metrics
+from uwmanip_control.study import analyze
+
+JOINTS = ['joint1', 'joint2']
+T0 = 1000.0  # [s] first stamp
+RATE = 1000.0  # [Hz]
+DURATION = 4.0  # [s]
+SWITCH = 2.5  # [s] after T0: the law changes from tde_nrlsmc to smc
+
+
+def _stamp(msg, t: float) -> None:
+    ns = int(round(t * 1e9))
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+
+
+def _param(name, value):
+    if isinstance(value, str):
+        v = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+    elif isinstance(value, list) and isinstance(value[0], str):
+        v = ParameterValue(type=ParameterType.PARAMETER_STRING_ARRAY, string_array_value=value)
+    elif isinstance(value, list):
+        v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=value)
+    else:
+        v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
+    return Parameter(name=name, value=v)
+
+
+def _event(t: float, law: str, k1: float) -> ParameterEvent:
+    ev = ParameterEvent(node='/controller', new_parameters=[
+        _param('law', law), _param('joints', JOINTS), _param('k1', k1),
+        _param('torque_limits', [28.0, 11.0]),
+        _param('feedback_timeout', 0.1), _param('publish_study_topics', 'x')])
+    ns = int(round(t * 1e9))
+    ev.stamp.sec, ev.stamp.nanosec = divmod(ns, 1_000_000_000)
+    return ev
+
+
+def signals():
+    """Known arrays: t [s], q_ref, q [rad], tau [N m], each (samples, 2)."""
+    t = T0 + np.arange(int(DURATION * RATE)) / RATE
+    tr = t - T0
+    q_ref = np.stack([0.5 * np.sin(tr), 0.2 * np.sin(tr)], axis=1)
+    e = np.stack([0.3 * np.exp(-tr / 0.2) * np.cos(6.0 * tr),
+                  -0.1 * np.exp(-tr / 0.4)], axis=1)
+    tau = np.stack([10.0 * np.sin(3.0 * tr) + 40.0 * (tr < 0.1), np.cos(5.0 * tr)], axis=1)
+    tau[:, 0] = np.clip(tau[:, 0], -28.0, 28.0)  # 100 ms saturated on joint 1
+    return t, q_ref, q_ref - e, tau
+
+
+_DTYPES = {'double': np.float64, 'float': np.float32, 'int64': np.int64, 'int32': np.int32,
+           'boolean': np.bool_, 'octet': np.uint8, 'uint8': np.uint8}
+
+
+def to_store(msg, store):
+    """The rosbags typestore twin of an rclpy message (rosbags serialises it exactly).
+
+    rclpy's serialize_message returns its buffer with a few bytes of slack at the end, which
+    rosbags' strict reader refuses; messages taken from the wire carry none.
+    """
+    module = type(msg).__module__.split('.')
+    cls = store.types[f'{module[0]}/msg/{type(msg).__name__}']
+    fields = {}
+    for name, kind in msg.get_fields_and_field_types().items():
+        v = getattr(msg, name)
+        if kind.startswith('sequence<'):
+            inner = kind[len('sequence<'):-1]
+            if inner in _DTYPES:
+                fields[name] = np.array(list(v), dtype=_DTYPES[inner])
+            elif inner == 'string':
+                fields[name] = list(v)
+            else:
+                fields[name] = [to_store(x, store) for x in v]
+        elif '/' in kind:
+            fields[name] = to_store(v, store)
+        else:
+            fields[name] = v
+    return cls(**fields)
+
+
+def write_bag(path: str, storage: str = 'mcap', skip=(), states: bool = True) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    t, q_ref, q, tau = signals()
+    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+    w = Writer(path, version=9, storage_plugin=plugin)
+    w.open()
+    conns = {}
+    for topic, kind in (('/joint_states', 'sensor_msgs/msg/JointState'),
+                        ('/reference', 'trajectory_msgs/msg/JointTrajectory'),
+                        ('/controller/torque_applied', 'sensor_msgs/msg/JointState'),
+                        ('/controller/parameters', 'rcl_interfaces/msg/ParameterEvent')):
+        if topic not in skip:
+            conns[topic] = w.add_connection(topic, kind, typestore=store)
+
+    def put(topic, msg, t_log):
+        if topic in conns:
+            raw = store.serialize_cdr(to_store(msg, store), conns[topic].msgtype)
+            w.write(conns[topic], int(round(t_log * 1e9)), bytes(raw))
+    put('/controller/parameters', _event(T0 - 1.0, 'tde_nrlsmc', 3.0), T0 - 1.0)
+    for k in range(len(t) if states else 0):
+        if abs(t[k] - (T0 + SWITCH)) < 0.5 / RATE:
+            put('/controller/parameters', _event(t[k], 'smc', 8.0), t[k])
+        tr = t[k] - T0
+        ref = JointTrajectory(joint_names=JOINTS, points=[JointTrajectoryPoint(
+            positions=list(q_ref[k]), velocities=[0.5 * math.cos(tr), 0.2 * math.cos(tr)],
+            accelerations=[-0.5 * math.sin(tr), -0.2 * math.sin(tr)])])
+        _stamp(ref, t[k])
+        put('/reference', ref, t[k])
+        js = JointState(name=list(reversed(JOINTS)), position=list(q[k][::-1]),
+                        velocity=[0.0, 0.0], effort=[0.0, 0.0])  # joints taken by name
+        _stamp(js, t[k])
+        put('/joint_states', js, t[k])
+        ta = JointState(name=JOINTS, effort=list(tau[k]))
+        _stamp(ta, t[k])
+        put('/controller/torque_applied', ta, t[k])
+    w.close()
+
+
+def expected():
+    """The metrics of each segment computed straight from the known arrays."""
+    t, q_ref, q, tau = signals()
+    out = []
+    for sel in (t < T0 + SWITCH - 0.5 / RATE, t >= T0 + SWITCH - 0.5 / RATE):
+        ts = t[sel] - t[sel][0]
+        m = metrics.summarise(ts, q_ref[sel], q[sel], tau[sel], JOINTS)
+        m['saturation_share'] = [float(np.mean(np.abs(tau[sel][:, j]) >= lim * (1 - 1e-9)))
+                                 for j, lim in enumerate((28.0, 11.0))]
+        out.append(m)
+    return out
+
+
+@pytest.fixture(scope='module', params=['mcap', 'sqlite3'])
+def bag(request, tmp_path_factory):
+    path = str(tmp_path_factory.mktemp(request.param) / 'run')
+    write_bag(path, request.param)
+    return path
+
+
+def run_json(capsys, *args):
+    assert analyze.main([*args, '--json']) == 0
+    out = capsys.readouterr().out
+    assert out.count('\n') == 1  # exactly one object
+    return json.loads(out)
+
+
+def test_known_signals_give_the_known_metrics_exactly(bag, capsys):
+    runs = run_json(capsys, bag)['runs']
+    assert [(r['segment'], r['law']) for r in runs] == [(0, 'tde_nrlsmc'), (1, 'smc')]
+    assert runs[0]['parameters']['k1'] == 3.0 and runs[1]['parameters']['k1'] == 8.0
+    assert runs[1]['t_start_s'] == pytest.approx(T0 + SWITCH, abs=1e-6)
+    for r, want in zip(runs, expected()):
+        assert r['bag'] == bag
+        for got_j, want_j in zip(r['joints'], want['joints']):
+            assert got_j['name'] == want_j['name']
+            for key in ('rise_time_s', 'overshoot_rad', 'rmse_rad'):
+                w = want_j[key]
+                assert (got_j[key] is None) if math.isnan(w) else got_j[key] == pytest.approx(
+                    w, rel=1e-12, abs=1e-15), key
+        for key in ('torque_pk_pk_steady_nm', 'torque_mean_steady_nm', 'saturation_share'):
+            assert r[key] == pytest.approx(want[key], rel=1e-12, abs=1e-15), key
+        assert r['sample_rate_hz'] == pytest.approx(RATE, rel=1e-6)
+        assert r['feedback_timeouts'] == 0 and r['reference_timeouts'] == 0
+    assert runs[0]['saturation_share'][0] == pytest.approx(0.1 / SWITCH, abs=2e-3)
+
+
+def test_rmse_window_narrows_only_the_rmse(bag, capsys):
+    whole = run_json(capsys, bag)['runs'][0]
+    late = run_json(capsys, bag, '--from', '1.0', '--to', '2.0')['runs'][0]
+    t, q_ref, q, _ = signals()
+    sel = (t - T0 >= 1.0) & (t - T0 <= 2.0)
+    assert late['joints'][0]['rmse_rad'] == pytest.approx(
+        metrics.rmse((q_ref - q)[sel, 0]), rel=1e-12)
+    assert late['joints'][0]['rise_time_s'] == whole['joints'][0]['rise_time_s']
+
+
+def test_markdown_tables_and_plots(bag, capsys, tmp_path):
+    assert analyze.main([bag, '--plot', str(tmp_path / 'plots')]) == 0
+    out = capsys.readouterr().out
+    for title in ('## Tracking (Tables 4 and 6)', '## Chattering (Table 5)', '## Run quality',
+                  '## Law and gains in force'):
+        assert title in out
+    assert '| tde_nrlsmc |' in out and '| smc |' in out
+    for name in ('tracking', 'errors', 'torques'):
+        path = tmp_path / 'plots' / f'{name}.png'
+        assert path.stat().st_size > 10_000
+        assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_a_gap_in_the_samples_is_a_feedback_timeout(tmp_path, capsys):
+    from uwmanip_control.study.recording import Recording, Series, analyse
+    t = np.concatenate([np.arange(0, 1, 0.001), np.arange(1.2, 2, 0.001)])
+    zeros = np.zeros((len(t), 1))
+    rec = Recording(['j'], Series(t, {'position': zeros, 'effort': zeros}),
+                    reference=Series(np.array([0.0]), {'position': np.zeros((1, 1))}))
+    (r,) = analyse(rec)
+    assert r['feedback_timeouts'] == 1 and r['law'] == 'unknown'
+
+
+def _bad(capsys, path) -> str:
+    assert analyze.main([str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count('\n') == 0 and 'Traceback' not in err
+    assert str(path) in err
+    return err
+
+
+def test_bad_bags_give_one_line_and_exit_code_2(tmp_path, capsys):
+    assert 'no such bag' in _bad(capsys, tmp_path / 'nothing')
+    write_bag(str(tmp_path / 'empty'), states=False, skip=('/controller/parameters',))
+    assert 'no messages' in _bad(capsys, tmp_path / 'empty')
+    write_bag(str(tmp_path / 'no_states'), skip=('/joint_states',))
+    assert 'no /joint_states' in _bad(capsys, tmp_path / 'no_states')
+    write_bag(str(tmp_path / 'no_reference'), skip=('/reference',))
+    assert 'no reference' in _bad(capsys, tmp_path / 'no_reference')
+    write_bag(str(tmp_path / 'cut'))
+    (mcap_file,) = [f for f in os.listdir(tmp_path / 'cut') if f.endswith('.mcap')]
+    data = (tmp_path / 'cut' / mcap_file).read_bytes()
+    (tmp_path / 'cut' / mcap_file).write_bytes(data[:len(data) // 2])
+    assert 'truncated or corrupted' in _bad(capsys, tmp_path / 'cut')
+
+
+def test_bad_options_exit_2(bag, capsys):
+    with pytest.raises(SystemExit) as e:
+        analyze.main([bag, '--from', '2', '--to', '1'])
+    assert e.value.code == 2
+    with pytest.raises(SystemExit) as e:
+        analyze.main([bag, '--from', 'nan'])
+    assert e.value.code == 2
