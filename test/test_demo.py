@@ -4,9 +4,16 @@ import json
 import math
 import os
 
+import numpy as np
 import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.interfaces import QosDurability
+from rosbags.typesys import get_typestore, Stores
+from sensor_msgs.msg import JointState
 
-from uwmanip_control.study import demo
+from uwmanip_control.core.sliding_mode import Law
+from uwmanip_control.ros.qos import QOS
+from uwmanip_control.study import analyze, demo
 
 
 def test_demo_runs_records_a_bag_and_reports(tmp_path, capsys, domain_id, monkeypatch):
@@ -24,8 +31,6 @@ def test_demo_runs_records_a_bag_and_reports(tmp_path, capsys, domain_id, monkey
         assert 0.0 < j['rmse_rad'] < 0.2, j
     assert os.path.getsize(tmp_path / 'closed_loop.png') > 20000
     # The bag is a rosbag2 that `ros2 bag` (here: the rosbags reader) can open.
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
     with AnyReader([tmp_path / 'bag_tde_nrlsmc'],
                    default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         topics = {c.topic: c.msgcount for c in reader.connections}
@@ -43,3 +48,45 @@ def test_demo_refuses_without_loopback_discovery(monkeypatch):
     monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE')
     with pytest.raises(SystemExit, match='LOCALHOST'):
         demo.main(['--duration', '1'])
+
+
+def test_a_demo_bag_round_trips_through_uwmanip_analyze(tmp_path, capsys, domain_id,
+                                                        monkeypatch):
+    """Live errors = the bag's analysis within 1 %; QoS, simulated log times, parameters."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    bag = tmp_path / 'bag'
+    loop = demo.DemoLoop(Law.TDE_NRLSMC, str(bag))
+    loop.start()
+    live = []
+    loop.node.create_subscription(JointState, '/controller/error',
+                                  lambda m: live.append(list(m.position)), QOS)
+    try:
+        loop.spin_until(2.0, progress_every=10.0)
+    finally:
+        loop.stop()
+    assert analyze.main([str(bag), '--json']) == 0
+    (run,) = json.loads(capsys.readouterr().out)['runs']
+    assert run['law'] == 'tde_nrlsmc' and run['parameters']['k1'] == 3.0  # Table 3
+    e = np.array(live)
+    assert abs(run['samples'] - len(e)) <= 5  # the observer joined within a few samples
+    for j, joint in enumerate(run['joints']):
+        rmse_live = float(np.sqrt(np.mean(e[:, j] ** 2)))
+        assert joint['rmse_rad'] == pytest.approx(rmse_live, rel=0.01), joint
+    assert run['sample_rate_hz'] == pytest.approx(1000.0, rel=0.01)  # simulated time
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        # Log times are simulated: 2 s of simulated run is a 2 s bag, whatever the wall time.
+        assert reader.duration * 1e-9 == pytest.approx(2.0, abs=0.1)
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        qos = {c.topic: c.ext.offered_qos_profiles for c in reader.connections}
+    assert qos['/reference'][0].durability is QosDurability.TRANSIENT_LOCAL
+    assert qos['/controller/parameters'][0].durability is QosDurability.TRANSIENT_LOCAL
+    assert qos['/joint_states'][0].durability is QosDurability.VOLATILE
+    assert counts['/joint_states'] == loop.recorder.counts['/joint_states']
+    # An independent reader: the MCAP library sees the same topics and counts.
+    mcap_reader = pytest.importorskip('mcap.reader')
+    (name,) = [f for f in os.listdir(bag) if f.endswith('.mcap')]
+    with open(bag / name, 'rb') as f:
+        summary = mcap_reader.make_reader(f).get_summary()
+    by_topic = {summary.channels[cid].topic: n
+                for cid, n in summary.statistics.channel_message_counts.items()}
+    assert by_topic == counts

@@ -19,7 +19,6 @@ import sys
 import time
 from typing import Dict, List, Optional, Sequence
 
-import numpy as np
 
 from uwmanip_control.core import metrics
 from uwmanip_control.core.sliding_mode import Law
@@ -35,6 +34,9 @@ TOPICS = {
     '/controller/tde_estimate': 'sensor_msgs/msg/JointState',
     '/controller/torque_command': 'sensor_msgs/msg/JointState',
     '/controller/torque_applied': 'sensor_msgs/msg/JointState',
+    '/controller/parameters': 'rcl_interfaces/msg/ParameterEvent',
+    '/trajectory/parameters': 'rcl_interfaces/msg/ParameterEvent',
+    '/mock_hardware/parameters': 'rcl_interfaces/msg/ParameterEvent',
     '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
     '/clock': 'rosgraph_msgs/msg/Clock',
 }
@@ -56,87 +58,15 @@ def executable(name: str) -> str:
     raise SystemExit(f'uwmanip-demo: executable {name!r} not found (install the package)')
 
 
-class Recorder:
-    """Writes the raw CDR messages of TOPICS into a rosbag2 (MCAP), as ``ros2 bag record``.
-
-    The callbacks only write; the metrics are read back from the bag afterwards, so the
-    recorder keeps up with the 1 kHz loop and loses nothing.
-    """
-
-    def __init__(self, node, path: str) -> None:
-        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-        from rclpy.serialization import deserialize_message
-        from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.typesys import Stores, get_typestore
-        from rosgraph_msgs.msg import Clock
-
-        from uwmanip_control.ros.hot_path import HotPath
-        self._deser = deserialize_message
-        self._clock_type = Clock
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                         history=HistoryPolicy.KEEP_LAST)
-        store = get_typestore(Stores.ROS2_JAZZY)
-        self.path = path
-        self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
-        self.writer.open()
-        self.conns = {}
-        self.counts: Dict[str, int] = {}
-        self.sim_time = 0.0
-        topics = []
-        for topic, msgtype in TOPICS.items():
-            self.conns[topic] = self.writer.add_connection(topic, msgtype, typestore=store)
-            topics.append((_message_class(msgtype), topic,
-                           lambda raw, tp=topic: self._on(tp, raw), qos, True))
-        # All subscriptions on one wait-set thread: an executor could not keep up with
-        # eleven topics at 1 kHz.
-        self._hot = HotPath(node, topics, suffix='bag')
-
-    def _on(self, topic: str, raw: bytes) -> None:
-        self.writer.write(self.conns[topic], time.time_ns(), raw)
-        n = self.counts.get(topic, 0) + 1
-        self.counts[topic] = n
-        if topic == '/clock' and n % 50 == 0:
-            c = self._deser(raw, self._clock_type).clock
-            self.sim_time = c.sec + c.nanosec * 1e-9
-
-    def close(self) -> None:
-        self._hot.close()
-        self.writer.close()
-
-
 def read_series(bag: str):
-    """(t, q_ref, q, tau) from a bag, aligned on the controller's samples by stamp."""
-    from pathlib import Path
-
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-    wanted = ('/joint_states', '/controller/reference', '/controller/torque_applied')
-    data: Dict[str, Dict[int, tuple]] = {w: {} for w in wanted}
-    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        conns = [c for c in reader.connections if c.topic in wanted]
-        for conn, _, raw in reader.messages(connections=conns):
-            m = reader.deserialize(raw, conn.msgtype)
-            key = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-            if conn.topic == '/joint_states':
-                data[conn.topic][key] = tuple(m.position[:2])
-            elif conn.topic == '/controller/reference':
-                data[conn.topic][key] = tuple(m.points[0].positions[:2])
-            else:
-                data[conn.topic][key] = tuple(m.effort[:2])
-    keys = sorted(set(data[wanted[0]]) & set(data[wanted[1]]) & set(data[wanted[2]]))
-    if not keys:
+    """(t, q_ref, q, tau) from a demo bag on the law's own samples (controller/reference)."""
+    from uwmanip_control.study.bag_io import read_bag
+    from uwmanip_control.study.recording import align
+    al = align(read_bag(bag), reference='controller')
+    keep = al.covered & al.has_tau
+    if not keep.any():
         raise RuntimeError(f'{bag}: no samples with joint state, reference and torque')
-    t = np.array(keys) * 1e-9
-    q = np.array([data[wanted[0]][k] for k in keys])
-    q_ref = np.array([data[wanted[1]][k] for k in keys])
-    tau = np.array([data[wanted[2]][k] for k in keys])
-    return t, q_ref, q, tau
-
-
-def _message_class(msgtype: str):
-    pkg, _, name = msgtype.split('/')
-    module = __import__(f'{pkg}.msg', fromlist=[name])
-    return getattr(module, name)
+    return al.t[keep], al.q_ref[keep], al.q[keep], al.tau[keep]
 
 
 def law_overrides(law: Law) -> Dict:
@@ -156,10 +86,15 @@ class DemoLoop:
     def __init__(self, law: Law, bag: str) -> None:
         self.law = law
         self.bag = bag
-        self.recorder: Optional[Recorder] = None
+        self.recorder = None  # study.bag_writer.BagRecorder while running
         self._nodes: List = []
         self._context = None
         self._executor = None
+
+    @property
+    def node(self):
+        """The recorder's node (a plain rclpy node in the loop's context), once started."""
+        return self._nodes[0] if self._nodes else None
 
     def start(self) -> None:
         """Bring up the nodes; the arm starts once the controller holds the t = 0 point."""
@@ -168,6 +103,7 @@ class DemoLoop:
         from rclpy.parameter import Parameter
 
         from uwmanip_control.controller_node import ControllerNode
+        from uwmanip_control.study.bag_writer import BagRecorder
         from uwmanip_control.trajectory_node import TrajectoryNode
         from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
 
@@ -180,7 +116,7 @@ class DemoLoop:
         self._executor = executor = SingleThreadedExecutor(context=context)
         recorder_node = rclpy.create_node('uwmanip_demo_recorder', context=context)
         self._nodes.append(recorder_node)
-        self.recorder = Recorder(recorder_node, self.bag)
+        self.recorder = BagRecorder(recorder_node, self.bag, TOPICS, sim_time=True)
         controller = ControllerNode(context=context,
                                     parameter_overrides=params(dict(
                                         law_overrides(self.law), use_sim_time=True)))
