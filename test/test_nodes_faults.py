@@ -277,3 +277,19 @@ def test_a_trajectory_with_no_reference_to_join_starts_from_the_profile(harness)
     assert harness.spin_until(lambda: len(got) > 0, 5.0)
     assert got[0][0] == pytest.approx(SineProfile().sample(0.0)[0], abs=0.01)
     assert traj.started_from.value == 'profile'
+
+
+def test_restart_begins_the_profile_again_with_no_step(harness):
+    """~/restart: t = 0 again, joined from the current reference over blend_time."""
+    got = _reference_recorder(harness.node('observer'))
+    traj = harness.add(TrajectoryNode, {'blend_time': 0.5})
+    harness.spin_for(1.5)
+    client = harness.nodes[0].create_client(Trigger, '/trajectory/restart')
+    n_before = len(got)
+    assert harness.call(client, Trigger.Request()).success
+    assert traj.restarts == 1 and traj.profile_time() < 0.1
+    assert harness.spin_until(lambda: len(got) > n_before + 80, 5.0)
+    p = np.array([g[0] for g in got])
+    assert np.max(np.abs(np.diff(p, axis=0))) < 0.03  # 100 Hz, no step at the restart
+    t = traj.profile_time()
+    assert t < 1.5 and traj.generator.sample(t)[0] == pytest.approx(SineProfile().sample(t)[0])

@@ -17,6 +17,7 @@ from typing import Any, Dict, List, Optional
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from uwmanip_control.core.trajectory import (HoldProfile, Point, point_in_order, ProfileKind,
@@ -46,6 +47,8 @@ class TrajectoryNode(Node):
         self.create_timer(1.0, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
+        self.create_service(Trigger, '~/restart', self._srv_restart)
+        self.restarts = 0
         self.started_from: Optional[StartFrom] = None  # set when the first point goes out
         self._start_point: Optional[Point] = None
         self._wait_until = time.monotonic() + self.settings.start_wait
@@ -111,6 +114,34 @@ class TrajectoryNode(Node):
         self.generator.blend_time = new.blend_time
         self.generator.switch(t, self._profile(new, t, current))
         self.get_logger().info(f'profile {new.kind.value} from t = {t:.3f} s')
+
+    def restart(self) -> None:
+        """Begin the configured profile at t = 0 now, joining from the current reference.
+
+        The reference keeps its position, velocity and acceleration at this instant and
+        blends into the profile over ``blend_time``: repeated runs of one experiment start
+        the same profile from its beginning with no step.
+        """
+        if self.generator is None:
+            return  # not started yet: the first tick begins at t = 0 anyway
+        t = self.profile_time()
+        current = self.generator.sample(t)
+        self._t0 = self.get_clock().now().nanoseconds * 1e-9
+        self.generator = ReferenceGenerator(self._profile(self.settings, 0.0, current[0]),
+                                            self.settings.blend_time)
+        self.generator.begin_from(0.0, current)
+        self.restarts += 1
+        self.get_logger().info(f'profile {self.settings.kind.value} restarted at t = 0')
+        self._tick()
+
+    def _srv_restart(self, request, response):
+        if self.waiting:
+            response.success, response.message = False, f'waiting for {REFERENCE_SOURCE}'
+            return response
+        self.restart()
+        response.success = True
+        response.message = f'profile {self.settings.kind.value} restarted at t = 0'
+        return response
 
     def _tick(self) -> None:
         if self._source is not None:
