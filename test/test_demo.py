@@ -13,7 +13,7 @@ from sensor_msgs.msg import JointState
 
 from uwmanip_control.core.sliding_mode import Law
 from uwmanip_control.ros.qos import QOS
-from uwmanip_control.study import analyze, demo
+from uwmanip_control.study import analyze, demo, experiment
 
 
 def test_demo_runs_records_a_bag_and_reports(tmp_path, capsys, domain_id, monkeypatch):
@@ -90,3 +90,13 @@ def test_a_demo_bag_round_trips_through_uwmanip_analyze(tmp_path, capsys, domain
     by_topic = {summary.channels[cid].topic: n
                 for cid, n in summary.statistics.channel_message_counts.items()}
     assert by_topic == counts
+
+
+def test_the_experiment_demo_path_runs_in_process_and_reports(tmp_path, capsys, domain_id,
+                                                              monkeypatch):
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    assert experiment.main(['--demo', '--law', 'tde_smc', '--duration', '1',
+                            '--out', str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert '## Tracking (Tables 4 and 6)' in out and '| tde_smc |' in out
+    assert (tmp_path / 'bag_tde_smc' / 'metadata.yaml').exists()

@@ -55,6 +55,7 @@ class SerialDriverNode(Node):
         self._latency_recent: Deque[float] = deque(maxlen=LATENCY_HISTORY)
         self._stop = threading.Event()
         self.failure: Optional[str] = None  # why the reader thread died
+        self.published = 0  # joint_states messages published
         self.js_pub = self.create_publisher(JointState, 'joint_states', QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self._hot: Optional[hot_path.HotPath] = hot_path.HotPath(
@@ -148,6 +149,7 @@ class SerialDriverNode(Node):
                     msg.effort = r.effort
                 msg.header.stamp = self.get_clock().now().to_msg()
                 self.js_pub.publish(msg)
+                self.published += 1
                 lat = time.perf_counter() - t_recv
                 self._latency.add(lat)
                 self._latency_recent.append(lat)
@@ -240,7 +242,7 @@ class SerialDriverNode(Node):
                 'wire_limit_state_hz': s.baud / 10.0 / p.frame_bytes(p.FrameType.STATE),
                 'reconnects': t.reconnects, 'link_failures': t.failures,
                 'lost_state_frames': dec.lost.get(p.FrameType.STATE, 0),
-                'rejected': self.host.rejects.total}
+                'rejected': self.host.rejects.total, 'joint_states_published': self.published}
             values.update(dec.errors)
             level, message, servo = self.host.state()
             counters = dict(self.host.counters)

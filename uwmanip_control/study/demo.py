@@ -93,7 +93,7 @@ class DemoLoop:
 
     @property
     def node(self):
-        """The recorder's node (a plain rclpy node in the loop's context), once started."""
+        """Return the recorder's rclpy node once started (None before): the loop's context."""
         return self._nodes[0] if self._nodes else None
 
     def start(self) -> None:

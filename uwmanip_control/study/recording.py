@@ -271,3 +271,20 @@ def expected_count(t: Sequence[float]) -> int:
     if period <= 0.0:
         return len(t)
     return int(len(t) + np.sum(np.maximum(np.round(d / period) - 1, 0)))
+
+
+def counted_share(stamps: Sequence[float],
+                  counter: Sequence[Tuple[float, float]]) -> Optional[Tuple[int, int]]:
+    """Return (recorded, published) of a stream between the first and last counter reading.
+
+    ``counter``: (stamp [s], messages published so far) from the publisher's diagnostics;
+    ``stamps``: the recorded messages' stamps.  Exact but for a message or two at each end
+    (a message stamped just before a reading may be counted after it).  None with fewer
+    than two readings.
+    """
+    if len(counter) < 2:
+        return None
+    ordered = sorted(counter)
+    (t0, v0), (t1, v1) = ordered[0], ordered[-1]
+    t = np.asarray(stamps, dtype=float)
+    return int(np.sum((t > t0) & (t <= t1))), int(round(v1 - v0))

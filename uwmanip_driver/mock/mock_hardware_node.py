@@ -64,6 +64,7 @@ class MockHardwareNode(Node):
         self._last_step_wall = time.monotonic()
         self._anchor_ns: Optional[int] = None  # real time: ROS time [ns] of sim time 0
         self._steps_at_diag = 0
+        self.published = 0  # joint_states messages published
         self.link: Optional[PtyLink] = None
         self._hot: Optional[hot_path.HotPath] = None
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
@@ -177,6 +178,7 @@ class MockHardwareNode(Node):
         msg = JointState(name=self.settings.joints, position=q, velocity=qd, effort=eff)
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
         self.js_pub.publish(msg)
+        self.published += 1
         self.commanders.on_state()
 
     def _advance(self) -> None:
@@ -269,7 +271,8 @@ class MockHardwareNode(Node):
                       'steps': steps, 'step_rate_hz': float(steps - self._steps_at_diag),
                       'late_periods': rt.late, 'command_timeouts': arm.timeouts,
                       'commands': arm.commands, 'saturations': arm.saturations,
-                      'rejected': self.rejects.total, 'sim_time_s': rt.sim_time}
+                      'rejected': self.rejects.total, 'sim_time_s': rt.sim_time,
+                      'joint_states_published': self.published}
         self._steps_at_diag = steps
         for reason, count in sorted(self.rejects.counts.items()):
             values[f'rejected_{reason}'] = count

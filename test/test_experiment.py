@@ -1,0 +1,154 @@
+"""uwmanip-experiment against a stack of separate processes: the serial chain at 9600 bps.
+
+mock_hardware (firmware on a pty), serial_driver, controller (serial_link.yaml) and
+trajectory run as ``ros2 run`` starts them; the experiment runs in another process too.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from rclpy.parameter_client import AsyncParameterClient
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import get_typestore, Stores
+from sensor_msgs.msg import JointState
+
+from ros_harness import Harness, Proc, ros2_run_env
+from uwmanip_control.ros.qos import QOS
+
+REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
+CONFIG = os.path.join(REPO, 'config')
+
+
+@pytest.fixture
+def serial_stack(install, domain_id, tmp_path):
+    lib = install / 'uwmanip' / 'lib' / 'uwmanip'
+    env = ros2_run_env(install, domain_id)
+    port = str(tmp_path / 'uwarm')
+    cmds = [
+        ([str(lib / 'mock_hardware'), '--ros-args', '-p', f'serial_port:={port}',
+          '-p', 'baud:=9600'], 'mock arm:'),
+        ([str(lib / 'serial_driver'), '--ros-args', '-p', f'port:={port}'], 'serial driver on'),
+        ([str(lib / 'controller'), '--ros-args', '--params-file',
+          os.path.join(CONFIG, 'serial_link.yaml')], 'on ['),
+        ([str(lib / 'trajectory')], 'profile sine on'),
+    ]
+    procs = []
+    try:
+        for cmd, ready in cmds:
+            procs.append(Proc(cmd, env, ready))
+            assert procs[-1].ready.wait(30.0), procs[-1].output
+        yield lib, env, domain_id
+    finally:
+        for p in reversed(procs):
+            if p.p.poll() is None:
+                p.stop(signal.SIGINT)
+
+
+def _experiment(lib, env, *args) -> subprocess.Popen:
+    return subprocess.Popen([str(lib / 'uwmanip-experiment'), *args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_two_laws_on_the_serial_chain_are_recorded_completely_and_analysed(serial_stack,
+                                                                           tmp_path):
+    lib, env, domain = serial_stack
+    out = tmp_path / 'exp'
+    h = Harness(domain)
+    live = []  # /controller/error as it happened, 53 Hz, in this process
+    h.node('observer').create_subscription(
+        JointState, '/controller/error',
+        lambda m: live.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
+                               list(m.position))), QOS)
+    try:
+        exp = _experiment(lib, env, '--law', 'tde_nrlsmc', '--law', 'tde_smc',
+                          '--duration', '6', '--rest', '2', '--out', str(out),
+                          '--progress', '2')
+        deadline = time.monotonic() + 120.0
+        while exp.poll() is None and time.monotonic() < deadline:
+            h.spin_for(0.1)
+        stdout, stderr = exp.communicate(timeout=10)
+    finally:
+        h.close()
+    assert exp.returncode == 0, stdout + stderr
+    assert stdout.count('complete') >= 4 and 'INCOMPLETE' not in stdout, stdout
+    assert 't = ' in stdout  # progress
+    assert '## Tracking (Tables 4 and 6)' in stdout and '| tde_smc |' in stdout
+    for law in ('tde_nrlsmc', 'tde_smc'):
+        assert (out / f'bag_{law}' / 'metadata.yaml').exists()
+    # The bag's analysis equals the live errors of the same samples within 1 %.
+    proc = subprocess.run([str(lib / 'uwmanip-analyze'), str(out / 'bag_tde_nrlsmc'),
+                           '--json'], env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    (run,) = json.loads(proc.stdout)['runs']
+    assert run['law'] == 'tde_nrlsmc'
+    assert run['sample_rate_hz'] == pytest.approx(9600 / 10 / 18, rel=0.1)
+    stamps = np.array([t for t, _ in live])
+    sel = (stamps >= run['t_start_s']) & (stamps <= run['t_end_s'])
+    e = np.array([x for _, x in live])[sel]
+    assert abs(len(e) - run['samples']) <= 2
+    for j, joint in enumerate(run['joints']):
+        assert joint['rmse_rad'] == pytest.approx(float(np.sqrt(np.mean(e[:, j] ** 2))),
+                                                  rel=0.01)
+    # The bag holds the documented topics, QoS and every parameter set.
+    with AnyReader([out / 'bag_tde_nrlsmc'],
+                   default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    for topic in ('/joint_states', '/reference', '/controller/torque_applied',
+                  '/controller/parameters', '/trajectory/parameters',
+                  '/serial_driver/parameters', '/diagnostics'):
+        assert counts.get(topic, 0) > 0, (topic, counts)
+
+
+def test_ctrl_c_leaves_the_bag_readable_and_the_reference_holding(serial_stack, tmp_path):
+    lib, env, domain = serial_stack
+    out = tmp_path / 'exp'
+    exp = _experiment(lib, env, '--law', 'tde_nrlsmc', '--duration', '30', '--rest', '1',
+                      '--out', str(out), '--progress', '1')
+    h = Harness(domain)
+    try:
+        deadline = time.monotonic() + 60.0
+        while not (out / 'bag_tde_nrlsmc').exists() and time.monotonic() < deadline:
+            h.spin_for(0.2)
+        h.spin_for(3.0)
+        exp.send_signal(signal.SIGINT)
+        stdout, stderr = exp.communicate(timeout=30)
+        assert exp.returncode == 130, stdout + stderr
+        assert 'closed (readable)' in stderr and 'profile hold' in stderr
+        client = AsyncParameterClient(h.node('probe'), 'trajectory')
+        assert client.wait_for_services(timeout_sec=5.0)
+        future = client.get_parameters(['profile'])
+        assert h.spin_until(future.done, 5.0)
+        assert future.result().values[0].string_value == 'hold'
+    finally:
+        h.close()
+    with AnyReader([out / 'bag_tde_nrlsmc'],
+                   default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        n = sum(c.msgcount for c in reader.connections if c.topic == '/joint_states')
+    assert n > 50
+
+
+def test_no_stack_is_refused_with_one_line(install, domain_id, tmp_path):
+    env = ros2_run_env(install, domain_id)
+    lib = install / 'uwmanip' / 'lib' / 'uwmanip'
+    done = subprocess.run([str(lib / 'uwmanip-experiment'), '--wait', '1', '--out',
+                           str(tmp_path)], env=env, capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 2
+    err = done.stderr.strip()
+    assert err.count('\n') == 0 and 'no diagnostics from /controller' in err, err
+
+
+def test_bad_options_are_refused(install, domain_id, tmp_path):
+    env = ros2_run_env(install, domain_id)
+    lib = install / 'uwmanip' / 'lib' / 'uwmanip'
+    for args in (['--duration', '0'], ['--law', 'pid'], ['--gains', 'tde_smc']):
+        done = subprocess.run([str(lib / 'uwmanip-experiment'), *args, '--out',
+                               str(tmp_path)], env=env, capture_output=True, text=True,
+                              timeout=60)
+        assert done.returncode == 2, (args, done.stderr)
+        assert 'Traceback' not in done.stderr

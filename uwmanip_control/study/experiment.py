@@ -1,0 +1,352 @@
+"""``uwmanip-experiment``: the four-law comparison on the running system, one bag per law.
+
+Against whatever stack is running in this domain (the mock in real time, the serial chain
+with the mock firmware on a pty, or the real arm), started with ``ros2 run``:
+
+1. checks the stack: diagnostics from the controller and from the arm (``mock arm`` or
+   ``servo link``) within ``--wait``, none at ERROR, and the parameter services of the
+   controller and the trajectory; it refuses to start otherwise (exit code 2);
+2. per law: brings the reference to the profile's start point with a quintic move and rests
+   there (``--rest``), switches ``law`` (and the gains of ``--gains LAW=FILE``) through the
+   parameter services, starts a bag, restarts the profile at t = 0 (``trajectory
+   ~/restart``), runs it for ``--duration`` and closes the bag;
+3. reports the share of the stamped streams it recorded (``/joint_states``,
+   ``/controller/torque_applied``) against what their publishers say they published (their
+   diagnostics counters, recorded in the bag), and calls a run complete only at >= 99 %;
+4. ends at the start point with the controller's law and gains as they were, and prints the
+   ``uwmanip-analyze`` tables of the bags.
+
+Ctrl-C stops at once: the bag is closed (readable), the reference holds where it stands
+(profile ``hold``), so the arm holds.  ``--demo`` runs today's in-process path instead (the
+1 kHz mock in lockstep, recorded in the same process).
+
+Exit codes: 0 all runs complete; 1 a run incomplete (its bag and report still written);
+2 bad options or no healthy stack; 130 interrupted.
+"""
+
+import argparse
+import math
+import os
+import shutil
+import signal
+import sys
+import time
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+from uwmanip_control.core.sliding_mode import Law
+
+COMPLETE_SHARE = 0.99  # a run is complete when this share of each stamped stream is recorded
+STAMPED = ('joint_states', 'controller/torque_applied')
+ARM_STATUS = ('mock arm', 'servo link')
+MOVE_S = 3.0  # [s] at most, the quintic move to the start point within the rest
+
+
+def topics(ns: str) -> Dict[str, str]:
+    """Return the recorded topics under namespace ``ns`` ({name: type})."""
+    from uwmanip_control.study.demo import TOPICS
+    prefix = '/' + ns.strip('/') if ns.strip('/') else ''
+    out = {}
+    for name, kind in TOPICS.items():
+        if name in ('/clock', '/diagnostics'):
+            out[name] = kind
+        else:
+            out[prefix + name] = kind
+    out[prefix + '/serial_driver/parameters'] = 'rcl_interfaces/msg/ParameterEvent'
+    return out
+
+
+class ExperimentError(RuntimeError):
+    """The stack is missing, unhealthy, or refused a step; the message says which."""
+
+
+class Experiment:
+    """The client side: parameters, the trajectory restart, bags, health."""
+
+    def __init__(self, ns: str = '', wait: float = 10.0) -> None:
+        from rclpy.parameter_client import AsyncParameterClient
+        from std_srvs.srv import Trigger
+
+        from uwmanip_control.ros.session import DiagnosticsReader, Session
+        self.ns = '/' + ns.strip('/') if ns.strip('/') else ''
+        self.session = Session()
+        self.node = self.session.node('uwmanip_experiment')
+        self.diag = DiagnosticsReader(self.node)
+        self.controller = AsyncParameterClient(self.node, f'{self.ns}/controller')
+        self.trajectory = AsyncParameterClient(self.node, f'{self.ns}/trajectory')
+        self.restart_client = self.node.create_client(Trigger, f'{self.ns}/trajectory/restart')
+        self._trigger = Trigger
+        self.wait = wait
+
+    # ------------------------------------------------------------------ health
+    def status(self, what: str):
+        for name, st in self.diag.last.items():
+            if name.startswith(f'{self.ns}/') and name.endswith(f': {what}'):
+                return st
+        return None
+
+    def check(self) -> str:
+        """Wait for a healthy stack; the arm's status name, or ExperimentError."""
+        from diagnostic_msgs.msg import DiagnosticStatus
+        s = self.session
+        s.spin_until(lambda: self.status('controller') is not None and
+                     any(self.status(a) is not None for a in ARM_STATUS), self.wait)
+        ctrl = self.status('controller')
+        arm = next((a for a in ARM_STATUS if self.status(a) is not None), None)
+        if ctrl is None:
+            raise ExperimentError(f'no diagnostics from {self.ns}/controller within '
+                                  f'{self.wait:g} s: is the stack running (ros2 run uwmanip '
+                                  'controller, trajectory and mock_hardware or serial_driver) '
+                                  'in this ROS_DOMAIN_ID?')
+        if arm is None:
+            raise ExperimentError(f'no diagnostics from the arm (mock_hardware or '
+                                  f'serial_driver) within {self.wait:g} s')
+        for what, st in (('controller', ctrl), (arm, self.status(arm))):
+            if st.level == DiagnosticStatus.ERROR:
+                raise ExperimentError(f'{st.name} reports ERROR: {st.message}')
+        for client, name in ((self.controller, 'controller'), (self.trajectory, 'trajectory')):
+            if not client.wait_for_services(timeout_sec=self.wait):
+                raise ExperimentError(f'no parameter services of {self.ns}/{name}')
+        if not self.restart_client.wait_for_service(timeout_sec=self.wait):
+            raise ExperimentError(f'no {self.ns}/trajectory/restart service')
+        return arm
+
+    # ------------------------------------------------------------------ parameters
+    def get(self, client, names: Sequence[str]) -> Dict[str, Any]:
+        from rclpy.parameter import parameter_value_to_python
+        future = client.get_parameters(list(names))
+        if not self.session.spin_until(future.done, 5.0):
+            raise ExperimentError('a parameter read timed out')
+        values = future.result().values
+        return {n: parameter_value_to_python(v) for n, v in zip(names, values)}
+
+    def set_values(self, client, values: Dict[str, Any], what: str) -> None:
+        from rclpy.parameter import Parameter
+        future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+        if not self.session.spin_until(future.done, 5.0):
+            raise ExperimentError(f'setting {what} timed out')
+        for (name, _), r in zip(values.items(), future.result().results):
+            if not r.successful:
+                raise ExperimentError(f'{what} refused {name}: {r.reason}')
+
+    def restart(self) -> None:
+        future = self.restart_client.call_async(self._trigger.Request())
+        if not self.session.spin_until(future.done, 5.0) or not future.result().success:
+            raise ExperimentError('the trajectory refused ~/restart')
+
+    def close(self) -> None:
+        self.session.close()
+
+
+def start_point(values: Dict[str, Any]) -> Tuple[List[float], str]:
+    """Return the trajectory's profile at t = 0: (positions [rad], profile name)."""
+    from uwmanip_control.supervision.trajectory_params import Settings
+    s = Settings(values)
+    if s.kind.value == 'sine':
+        return s.sine.sample(0.0)[0], 'sine'
+    raise ExperimentError(f"the trajectory's profile is {s.kind.value!r}: the experiment runs "
+                          "the sine profile (Eq. 21 by default); set profile sine first")
+
+
+def recorded_share(bag: str, ns: str) -> Dict[str, Tuple[int, int]]:
+    """{topic: (recorded, published)} of the stamped streams in ``bag``.
+
+    Published counts come from the publishers' diagnostics recorded in the same bag
+    (``joint_states_published`` of the arm, ``commands`` of the controller, one
+    torque_applied each); a stream without them is judged by its stamp gaps instead.
+    """
+    from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+
+    from uwmanip_control.study.recording import counted_share, expected_count
+    prefix = '/' + ns.strip('/') if ns.strip('/') else ''
+    wanted = {f'{prefix}/{t}' for t in STAMPED}
+    sources = {f'{prefix}/joint_states': (tuple(f': {a}' for a in ARM_STATUS),
+                                          'joint_states_published'),
+               f'{prefix}/controller/torque_applied': ((': controller',), 'commands')}
+    stamps: Dict[str, List[float]] = {t: [] for t in wanted}
+    counters: Dict[str, List[Tuple[float, float]]] = {t: [] for t in wanted}
+    with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        conns = [c for c in reader.connections if c.topic in wanted or c.topic == '/diagnostics']
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            if conn.topic != '/diagnostics':
+                stamps[conn.topic].append(t)
+                continue
+            for st in msg.status:
+                for topic, (suffixes, key) in sources.items():
+                    if st.name.startswith(f'{prefix}/') and st.name.endswith(suffixes):
+                        for kv in st.values:
+                            if kv.key == key:
+                                counters[topic].append((t, float(kv.value)))
+    out = {}
+    for topic, v in stamps.items():
+        if v:
+            out[topic] = counted_share(v, counters[topic]) or (len(v), expected_count(v))
+    return out
+
+
+def run_live(args) -> int:
+    from uwmanip_control.core.params_file import node_values
+    from uwmanip_control.study.bag_writer import BagRecorder
+    from uwmanip_control.supervision import controller_params, trajectory_params
+    gains = {}
+    for item in args.gains or []:
+        law, _, path = item.partition('=')
+        if law not in [x.value for x in Law] or not path:
+            print(f'uwmanip-experiment: --gains {item!r}: use LAW=FILE with LAW one of '
+                  f'{", ".join(x.value for x in Law)}', file=sys.stderr)
+            return 2
+        try:
+            gains[law] = node_values(path, 'controller')
+        except (OSError, ValueError) as err:
+            print(f'uwmanip-experiment: --gains {path}: {err}', file=sys.stderr)
+            return 2
+    exp = Experiment(args.namespace, args.wait)
+    recorder: Optional[BagRecorder] = None
+    bags: List[str] = []
+    incomplete: List[str] = []
+    original: Dict[str, Any] = {}
+    try:
+        arm = exp.check()
+        traj_values = exp.get(exp.trajectory, trajectory_params.NAMES)
+        start, profile = start_point(traj_values)
+        original = exp.get(exp.controller, controller_params.NAMES)
+        to_start = {'profile': 'setpoint', 'target': start,
+                    'move_duration': min(MOVE_S, args.rest)}
+        print(f'uwmanip experiment: {", ".join(args.law)} against {exp.ns or "/"} ({arm}), '
+              f'{args.duration:g} s each, rest {args.rest:g} s; start point '
+              f'{[round(x, 4) for x in start]} rad', flush=True)
+        for law in args.law:
+            print(f'{law}: to the start point, rest {args.rest:g} s', flush=True)
+            exp.set_values(exp.trajectory, to_start, 'trajectory')
+            exp.session.spin_for(args.rest)
+            exp.set_values(exp.controller, dict(gains.get(law, {}), law=law), 'controller')
+            bag = os.path.join(args.out, f'bag_{law}')
+            if os.path.exists(bag):
+                shutil.rmtree(bag)
+            recorder = BagRecorder(exp.node, bag, topics(args.namespace), args.storage)
+            exp.session.spin_for(0.5)  # subscriptions matched, latched values in
+            exp.set_values(exp.trajectory, {'profile': profile}, 'trajectory')
+            exp.restart()
+            t0 = time.monotonic()
+            next_report = args.progress
+            while time.monotonic() - t0 < args.duration:
+                exp.session.spin_for(min(0.1, args.duration - (time.monotonic() - t0)))
+                if time.monotonic() - t0 >= next_report:
+                    n = recorder.counts.get(f'{exp.ns}/joint_states', 0)
+                    print(f'  {law:<11} t = {time.monotonic() - t0:5.1f} / '
+                          f'{args.duration:g} s, {n} joint states recorded', flush=True)
+                    next_report += args.progress
+            recorder.close()
+            recorder = None
+            bags.append(bag)
+            for topic, (got, want) in recorded_share(bag, args.namespace).items():
+                share = min(got / want, 1.0) if want else 1.0
+                verdict = 'complete' if share >= COMPLETE_SHARE else 'INCOMPLETE'
+                print(f'  {law:<11} {topic}: recorded {got} of {want} ({100 * share:.1f} %) '
+                      f'{verdict}', flush=True)
+                if share < COMPLETE_SHARE:
+                    incomplete.append(f'{law} {topic}')
+        exp.set_values(exp.trajectory, to_start, 'trajectory')
+        restore = {k: original[k] for k in ('law',) + tuple(_gain_keys(gains))}
+        exp.set_values(exp.controller, restore, 'controller')
+        print(f'done: the arm holds the start point; controller law {original["law"]} again',
+              flush=True)
+    except ExperimentError as err:
+        print(f'uwmanip-experiment: {err}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        if recorder is not None:
+            recorder.close()
+            print(f'interrupted: {recorder.path} closed (readable)', file=sys.stderr)
+            recorder = None
+        try:
+            exp.set_values(exp.trajectory, {'profile': 'hold'}, 'trajectory')
+            print('interrupted: the reference holds where it stood (trajectory profile hold)',
+                  file=sys.stderr)
+        except ExperimentError as err:
+            print(f'interrupted: could not set profile hold: {err}', file=sys.stderr)
+        return 130
+    finally:
+        if recorder is not None:
+            recorder.close()
+        exp.close()
+    return _report(args, bags, incomplete)
+
+
+def _gain_keys(gains: Dict[str, Dict[str, Any]]) -> List[str]:
+    keys = set()
+    for values in gains.values():
+        keys |= set(values)
+    return sorted(keys - {'law'})
+
+
+def _report(args, bags: List[str], incomplete: List[str]) -> int:
+    from uwmanip_control.study.analyze import analyse_bags, markdown
+    from uwmanip_control.study.bag_io import BagError
+    try:
+        runs = analyse_bags(bags, ns=args.namespace)
+    except BagError as err:
+        print(f'uwmanip-experiment: {err}', file=sys.stderr)
+        return 2
+    print()
+    print(markdown(runs), end='')
+    if incomplete:
+        print(f'\nINCOMPLETE (< {100 * COMPLETE_SHARE:g} % recorded): {", ".join(incomplete)}; '
+              'at 1 kHz record in the same process (--demo) or with ros2 bag record')
+        return 1
+    return 0
+
+
+def run_demo(args) -> int:
+    from uwmanip_control.study import demo
+    demo.check_environment()
+    bags = []
+    for law in args.law:
+        res = demo.run_law(Law(law), args.duration, args.out)
+        bags.append(res['bag'])
+    return _report(args, bags, [])
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    p = argparse.ArgumentParser(prog='uwmanip-experiment', description=__doc__.split('\n')[0])
+    p.add_argument('--law', action='append', choices=[x.value for x in Law],
+                   help='law to run (repeatable); default: all four')
+    p.add_argument('--duration', type=float, default=30.0, help='seconds per law')
+    p.add_argument('--rest', type=float, default=5.0, help='seconds at the start point')
+    p.add_argument('--gains', action='append', metavar='LAW=FILE',
+                   help="a params file of the controller's gains for one law (repeatable)")
+    p.add_argument('--out', default='experiment', help='folder of the bags')
+    p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap')
+    p.add_argument('--namespace', default='', help='the stack namespace, e.g. /arm1')
+    p.add_argument('--wait', type=float, default=10.0, help='seconds to wait for the stack')
+    p.add_argument('--progress', type=float, default=5.0, help='seconds between progress lines')
+    p.add_argument('--demo', action='store_true',
+                   help='run the 1 kHz mock in this process (lockstep) instead of a stack')
+    args = p.parse_args(argv)
+    for name in ('duration', 'rest', 'wait', 'progress'):
+        v = getattr(args, name)
+        if not (math.isfinite(v) and v > 0.0):
+            p.error(f'--{name} must be a finite number > 0')
+    args.law = args.law or [x.value for x in Law]
+    try:
+        import rosbags  # noqa: F401
+    except ImportError:
+        print('uwmanip-experiment: needs the rosbags package (pip install rosbags)',
+              file=sys.stderr)
+        return 2
+    os.makedirs(args.out, exist_ok=True)
+    # SIGTERM stops like Ctrl-C: the bag is closed and the arm left holding.
+    signal.signal(signal.SIGTERM, _interrupt)
+    return run_demo(args) if args.demo else run_live(args)
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+if __name__ == '__main__':
+    sys.exit(main())
