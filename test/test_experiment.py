@@ -65,13 +65,22 @@ def test_two_laws_on_the_serial_chain_are_recorded_completely_and_analysed(seria
         lambda m: live.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
                                list(m.position))), QOS)
     try:
+        gains = tmp_path / 'tde_smc_gains.yaml'
+        gains.write_text('/**/controller:\n  ros__parameters:\n    k2: 4.5\n')
         exp = _experiment(lib, env, '--law', 'tde_nrlsmc', '--law', 'tde_smc',
-                          '--duration', '6', '--rest', '2', '--out', str(out),
-                          '--progress', '2')
+                          '--gains', f'tde_smc={gains}', '--duration', '6', '--rest', '2',
+                          '--out', str(out), '--progress', '2')
         deadline = time.monotonic() + 120.0
         while exp.poll() is None and time.monotonic() < deadline:
             h.spin_for(0.1)
         stdout, stderr = exp.communicate(timeout=10)
+        # The controller's own gains are back after the experiment.
+        client = AsyncParameterClient(h.node('probe'), 'controller')
+        assert client.wait_for_services(timeout_sec=5.0)
+        future = client.get_parameters(['k2', 'law'])
+        assert h.spin_until(future.done, 5.0)
+        k2, law = future.result().values
+        assert k2.double_value == 6.0 and law.string_value == 'tde_nrlsmc'
     finally:
         h.close()
     assert exp.returncode == 0, stdout + stderr
@@ -85,7 +94,10 @@ def test_two_laws_on_the_serial_chain_are_recorded_completely_and_analysed(seria
                            '--json'], env=env, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     (run,) = json.loads(proc.stdout)['runs']
-    assert run['law'] == 'tde_nrlsmc'
+    assert run['law'] == 'tde_nrlsmc' and run['parameters']['k2'] == 6.0
+    proc_smc = subprocess.run([str(lib / 'uwmanip-analyze'), str(out / 'bag_tde_smc'),
+                               '--json'], env=env, capture_output=True, text=True, timeout=60)
+    assert json.loads(proc_smc.stdout)['runs'][0]['parameters']['k2'] == 4.5  # --gains
     assert run['sample_rate_hz'] == pytest.approx(9600 / 10 / 18, rel=0.1)
     stamps = np.array([t for t, _ in live])
     sel = (stamps >= run['t_start_s']) & (stamps <= run['t_end_s'])

@@ -37,7 +37,7 @@ from uwmanip_control.core.sliding_mode import Law
 
 COMPLETE_SHARE = 0.99  # a run is complete when this share of each stamped stream is recorded
 STAMPED = ('joint_states', 'controller/torque_applied')
-ARM_STATUS = ('mock arm', 'servo link')
+ARM_STATUS = ('servo link', 'mock arm')  # the driver is the arm's side when both run
 MOVE_S = 3.0  # [s] at most, the quintic move to the start point within the rest
 
 
@@ -166,7 +166,8 @@ def recorded_share(bag: str, ns: str) -> Dict[str, Tuple[int, int]]:
                                           'joint_states_published'),
                f'{prefix}/controller/torque_applied': ((': controller',), 'commands')}
     stamps: Dict[str, List[float]] = {t: [] for t in wanted}
-    counters: Dict[str, List[Tuple[float, float]]] = {t: [] for t in wanted}
+    # topic -> status name -> readings: one publisher's counter per status
+    counters: Dict[str, Dict[str, List[Tuple[float, float]]]] = {t: {} for t in wanted}
     with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         conns = [c for c in reader.connections if c.topic in wanted or c.topic == '/diagnostics']
         for conn, _, raw in reader.messages(connections=conns):
@@ -180,11 +181,16 @@ def recorded_share(bag: str, ns: str) -> Dict[str, Tuple[int, int]]:
                     if st.name.startswith(f'{prefix}/') and st.name.endswith(suffixes):
                         for kv in st.values:
                             if kv.key == key:
-                                counters[topic].append((t, float(kv.value)))
+                                counters[topic].setdefault(st.name, []).append(
+                                    (t, float(kv.value)))
     out = {}
     for topic, v in stamps.items():
-        if v:
-            out[topic] = counted_share(v, counters[topic]) or (len(v), expected_count(v))
+        if not v:
+            continue
+        shares = [counted_share(v, readings) for readings in counters[topic].values()]
+        shares = [x for x in shares if x is not None and x[1] > 0]
+        # The publisher of the stream is the one whose counter moved most.
+        out[topic] = max(shares, key=lambda x: x[1]) if shares else (len(v), expected_count(v))
     return out
 
 

@@ -271,8 +271,9 @@ class MockHardwareNode(Node):
                       'steps': steps, 'step_rate_hz': float(steps - self._steps_at_diag),
                       'late_periods': rt.late, 'command_timeouts': arm.timeouts,
                       'commands': arm.commands, 'saturations': arm.saturations,
-                      'rejected': self.rejects.total, 'sim_time_s': rt.sim_time,
-                      'joint_states_published': self.published}
+                      'rejected': self.rejects.total, 'sim_time_s': rt.sim_time}
+            if self.link is None:  # serial mode publishes no joint_states (the driver does)
+                values['joint_states_published'] = self.published
         self._steps_at_diag = steps
         for reason, count in sorted(self.rejects.counts.items()):
             values[f'rejected_{reason}'] = count
