@@ -124,7 +124,7 @@ def test_mock_holds_position_when_commands_time_out(harness):
     assert mock.arm.mode is ServoMode.TORQUE
     harness.spin_for(0.5)
     assert mock.arm.mode is ServoMode.HOLD and mock.arm.timeouts == 1
-    q_hold = list(mock.arm.hold.target)
+    q_hold = list(mock.arm.hold.targets)
     harness.spin_for(1.0)
     assert mock.arm.state[0] == pytest.approx(q_hold[0], abs=2e-3)
     assert mock.arm.state[1] == pytest.approx(q_hold[1], abs=2e-3)

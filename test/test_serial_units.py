@@ -75,29 +75,80 @@ def test_a_lost_device_is_noticed_and_not_raised():
     assert t.write(b'x') is False
 
 
-def firmware():
+def firmware(**kw):
     arm = MockArm(MockSettings(waves=None, command_timeout=0.1), 0.001)
-    return ServoFirmware(arm), arm
+    return ServoFirmware(arm, **kw), arm
+
+
+def enabled_firmware(**kw):
+    fw, arm = firmware(**kw)
+    fw.receive(p.encode(p.FrameType.ENABLE, 0, p.Enable(0b111)), 0.0)
+    return fw, arm
+
+
+def test_firmware_powers_up_disabled_with_no_ack():
+    fw, arm = firmware()
+    assert arm.mode is ServoMode.DISABLED
+    st = fw.sample(0.0)
+    assert st.applied_fraction is None and st.modes == (ServoMode.DISABLED,) * 2
+    fw.receive(p.encode(p.FrameType.COMMAND, 0, p.Command((2.0, 1.0))), 0.0)
+    assert arm.command_tau is None  # disabled channels ignore commands
+    fw.receive(p.encode(p.FrameType.ENABLE, 0, p.Enable(0b001)), 0.0)  # per channel
+    assert arm.modes == [ServoMode.HOLD, ServoMode.DISABLED]
+    fw.receive(p.encode(p.FrameType.ENABLE, 1, p.Enable(0b001)), 0.0)  # again: no change
+    assert arm.modes == [ServoMode.HOLD, ServoMode.DISABLED]
+    fw.receive(p.encode(p.FrameType.COMMAND, 1, p.Command((2.0, 1.0))), 0.01)
+    assert arm.modes == [ServoMode.TORQUE, ServoMode.DISABLED]
+    assert fw.sample(0.02).applied_fraction is not None
 
 
 def test_firmware_applies_commands_and_holds_on_timeout():
-    fw, arm = firmware()
+    fw, arm = enabled_firmware()
     fw.receive(p.encode(p.FrameType.COMMAND, 5, p.Command((2.0, 1.0))), 0.0)
     assert arm.command_tau == [2.0, 1.0] and arm.mode is ServoMode.TORQUE
     for k in range(300):
         fw.step(k * 0.001)
     assert arm.mode is ServoMode.HOLD and arm.timeouts == 1
     st = fw.sample(0.3)
-    assert st.mode is p.StateMode.HOLD
+    assert st.modes == (ServoMode.HOLD, ServoMode.HOLD) and not st.in_torque
     fw.receive(p.encode(p.FrameType.ENABLE, 0, p.Enable(0)), 0.3)
     assert arm.mode is ServoMode.DISABLED
     fw.receive(p.encode(p.FrameType.VERSION_REQUEST, 0), 0.3)
     (ver,) = p.StreamDecoder().feed(fw.next_frame(0.3))
-    assert ver.payload == p.Version(p.PROTOCOL_VERSION, (1, 0))
+    assert ver.payload == p.Version(p.PROTOCOL_VERSION, (2, 0))
+
+
+def test_estop_latches_until_release():
+    fw, arm = enabled_firmware()
+    fw.receive(p.encode(p.FrameType.COMMAND, 0, p.Command((2.0, 1.0))), 0.0)
+    fw.receive(p.encode(p.FrameType.ESTOP, 0, p.Estop(p.EstopAction.HOLD)), 0.01)
+    assert arm.mode is ServoMode.HOLD and fw.sample(0.02).estop
+    fw.receive(p.encode(p.FrameType.COMMAND, 1, p.Command((2.0, 1.0))), 0.02)
+    fw.receive(p.encode(p.FrameType.ENABLE, 1, p.Enable(0)), 0.02)
+    assert arm.mode is ServoMode.HOLD  # both ignored while latched
+    fw.receive(p.encode(p.FrameType.RELEASE, 0), 0.03)
+    assert arm.mode is ServoMode.HOLD and not fw.sample(0.04).estop  # holds until commanded
+    fw.receive(p.encode(p.FrameType.COMMAND, 2, p.Command((2.0, 1.0))), 0.04)
+    assert arm.mode is ServoMode.TORQUE
+    fw.receive(p.encode(p.FrameType.ESTOP, 1, p.Estop(p.EstopAction.DISABLE)), 0.05)
+    assert arm.mode is ServoMode.DISABLED
+
+
+def test_torque_pushing_past_a_position_limit_is_refused():
+    fw, arm = enabled_firmware(position_limits=((-1.0, 0.005), (-2.0, 2.0)))
+    fw.receive(p.encode(p.FrameType.COMMAND, 0, p.Command((5.0, 0.0))), 0.0)
+    assert arm.modes == [ServoMode.HOLD, ServoMode.TORQUE]  # q1 = 0.01 > 0.005, pushed out
+    st = fw.sample(0.01)
+    assert st.limits == (True, False)
+    (status,) = [f for f in p.StreamDecoder().feed(fw.next_frame(0.01))
+                 if f.kind is p.FrameType.STATUS]
+    assert status.payload.faults[0] & p.Fault.LIMIT_HIT
+    fw.receive(p.encode(p.FrameType.COMMAND, 1, p.Command((-5.0, 0.0))), 0.02)
+    assert arm.modes == [ServoMode.TORQUE, ServoMode.TORQUE]  # inward: allowed
 
 
 def test_firmware_reports_the_share_of_the_interval_under_the_new_command():
-    fw, arm = firmware()
+    fw, arm = enabled_firmware()
     fw.receive(p.encode(p.FrameType.COMMAND, 1, p.Command((1.0, 1.0))), 0.0)
     fw.sample(0.0)
     fw.receive(p.encode(p.FrameType.COMMAND, 2, p.Command((3.0, 3.0))), 0.015)
@@ -105,7 +156,8 @@ def test_firmware_reports_the_share_of_the_interval_under_the_new_command():
     assert st.ack == 2 and st.applied_fraction == pytest.approx(0.25)
     # The host rebuilds the mean torque over the interval from its own commands.
     assert p.applied_torque(st, {1: [1.0, 1.0], 2: [3.0, 3.0]}) == pytest.approx([1.5, 1.5])
-    assert p.applied_torque(p.State((0, 0), (0, 0), mode=p.StateMode.HOLD), {}) is None
+    held = p.State((0, 0), (0, 0), modes=(ServoMode.HOLD, ServoMode.HOLD))
+    assert p.applied_torque(held, {}) is None
 
 
 def test_firmware_counts_what_it_could_not_read():

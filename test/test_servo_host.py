@@ -5,6 +5,7 @@ import math
 
 import pytest
 
+from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.params import defaults
 from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.core.validation import ParameterError
@@ -37,8 +38,13 @@ def make(**overrides):
     return ServoHost(Settings(values), wire.write), wire
 
 
-def state_bytes(seq, ack=0, fraction=1.0, mode=None, q=(0.1, 0.2), faults=(0, 0)):
-    return p.encode(p.FrameType.STATE, seq, p.State(q, (0.0, 0.0), faults, ack, fraction, mode))
+TORQUE = (ServoMode.TORQUE, ServoMode.TORQUE)
+
+
+def state_bytes(seq, ack=0, fraction=1.0, modes=TORQUE, q=(0.1, 0.2), limits=(False, False),
+                estop=False):
+    return p.encode(p.FrameType.STATE, seq, p.State(q, (0.0, 0.0), modes, limits, estop,
+                                                    False, ack, fraction))
 
 
 def test_link_up_asks_the_version_then_enables():
@@ -129,9 +135,11 @@ def test_effort_is_the_acknowledged_command_and_empty_while_holding():
     host.command([4.0, 3.0], 0.01)  # seq 1
     (r,) = host.feed(state_bytes(0, ack=1, fraction=0.5), 0.02)
     assert r.effort == pytest.approx([3.0, 2.0], abs=2e-3)
-    (r,) = host.feed(state_bytes(1, ack=1, mode=p.StateMode.HOLD), 0.04)
-    assert r.effort is None
-    (r,) = host.feed(state_bytes(2, ack=200), 0.06)  # never sent: unknown
+    (r,) = host.feed(state_bytes(1, ack=1, modes=(ServoMode.HOLD, ServoMode.TORQUE)), 0.04)
+    assert r.effort is None  # one channel holds: the applied torque is the drive's
+    (r,) = host.feed(state_bytes(2, ack=1, fraction=None), 0.05)
+    assert r.effort is None  # no command acknowledged yet (power-up)
+    (r,) = host.feed(state_bytes(3, ack=200), 0.06)  # never sent: unknown
     assert r.effort is None
 
 
@@ -182,3 +190,29 @@ def test_sequence_numbers_count_per_frame_type_and_wrap():
     assert seqs[:3] == [0, 1, 2] and seqs[256] == 0
     host.hold(1.0)
     assert wire.frames[-1].seq == 0  # HOLD has its own counter
+
+
+def test_a_servo_of_another_protocol_major_is_refused():
+    host, wire = make()
+    host.link_up(0.0)
+    host.feed(p.encode(p.FrameType.VERSION, 0, p.Version((1, 0), (1, 0))), 0.01)
+    assert host.incompatible and 'protocol 1.0' in host.incompatible
+    assert wire.frames[-1].kind is p.FrameType.ENABLE and wire.frames[-1].payload.mask == 0
+    with pytest.raises(Rejected):
+        host.command([1.0, 1.0], 0.02)
+    assert host.rejects.counts['incompatible_servo'] == 1
+    host.enable(True, 0.03)
+    assert wire.frames[-1].payload.mask == 0  # never enabled
+    assert host.state()[0] == 'error' and any(lvl == 'error' for lvl, _ in host.drain_log())
+
+
+def test_estop_and_release_frames_and_the_latched_flag():
+    host, wire = make()
+    assert host.estop(p.EstopAction.DISABLE, 0.0) and host.release(0.1)
+    assert wire.kinds()[-2:] == [p.FrameType.ESTOP, p.FrameType.RELEASE]
+    assert wire.frames[-2].payload.action is p.EstopAction.DISABLE
+    (r,) = host.feed(state_bytes(0, estop=True, limits=(False, True),
+                                 modes=(ServoMode.HOLD, ServoMode.HOLD)), 0.2)
+    assert r.limits == (False, True)
+    level, message, values = host.state()
+    assert values['estop_latched'] and values['joint2_limit'] and level == 'warn'

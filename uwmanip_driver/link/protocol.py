@@ -23,7 +23,7 @@ from uwmanip_control.core import hardware
 SYNC = 0xA5
 HEADER = 3  # SYNC, TYPE, SEQ
 CRC_BYTES = 2
-PROTOCOL_VERSION = (1, 0)
+PROTOCOL_VERSION = (2, 0)  # a host refuses a servo of another major version
 
 # Fixed-point scaling (positions in output encoder counts, hardware.COUNTS_PER_REV).
 RAD_PER_COUNT = hardware.RAD_PER_COUNT  # 7.854e-6 rad
@@ -40,18 +40,26 @@ N_JOINTS = hardware.N_JOINTS
 
 
 class FrameType(enum.IntEnum):
-    """TYPE byte.  0x1_: servo to host; 0x2_: host to servo."""
+    """TYPE byte: codewords of the extended Hamming (8, 4) code, pairwise >= 4 bits apart.
 
-    STATE = 0x10
-    STATUS = 0x11
-    VERSION = 0x12
-    COMMAND = 0x20
-    ENABLE = 0x21
-    HOLD = 0x22
-    GRIPPER = 0x23
-    HEARTBEAT = 0x24
-    VERSION_REQUEST = 0x25
-    CLEAR_FAULTS = 0x26
+    TYPE fixes the frame's length, so a TYPE turned into another valid TYPE would make the
+    CRC cover a different span; with 4 bits between any two codes no error of up to 3 bits
+    can do that, and within the span CRC-16/CCITT detects every error of up to 3 bits.
+    0x00 and 0xFF (a stuck line) are not used; 0xD2 and 0xE1 are spare.
+    """
+
+    STATE = 0x1E
+    STATUS = 0x2D
+    VERSION = 0x33
+    COMMAND = 0x4B
+    ENABLE = 0x55
+    HOLD = 0x66
+    GRIPPER = 0x78
+    HEARTBEAT = 0x87
+    VERSION_REQUEST = 0x99
+    CLEAR_FAULTS = 0xAA
+    ESTOP = 0xB4
+    RELEASE = 0xCC
 
 
 class Fault(enum.IntFlag):
@@ -63,24 +71,26 @@ class Fault(enum.IntFlag):
     LIMIT_HIT = 0x8
 
 
-class StateMode(enum.IntEnum):
-    """Values of the STATE fraction byte above FRACTION_STEPS.
+class EstopAction(enum.IntEnum):
+    """ESTOP payload: what every channel does while the stop is latched."""
 
-    The servos are not following torque commands, so no command was applied over the
-    interval.
-    """
-
-    HOLD = 251
-    DISABLED = 252
-    FAULT = 253
+    HOLD = 0  # hold position with the drive's own loop
+    DISABLE = 1  # no torque (the brake, if any, engages)
 
 
 FRACTION_STEPS = 250  # fraction byte 0..250 = applied fraction in steps of 1/250
+NO_ACK = 255  # fraction byte: no COMMAND applied since power-up (ack means nothing)
+
+# STATE flags byte: bits 0-1 mode ch 0, bits 2-3 mode ch 1 (ServoMode values), then these.
+FLAG_LIMIT = (0x10, 0x20)  # channel 0, 1 past its position limit (outward torque refused)
+FLAG_ESTOP = 0x40  # an emergency stop is latched (until RELEASE)
+FLAG_FAULT = 0x80  # a fault bit is set on some channel (the bits are in STATUS)
 
 PAYLOAD_BYTES = {
     FrameType.STATE: 13, FrameType.STATUS: 10, FrameType.VERSION: 4,
     FrameType.COMMAND: 4, FrameType.ENABLE: 1, FrameType.HOLD: 0, FrameType.GRIPPER: 2,
     FrameType.HEARTBEAT: 0, FrameType.VERSION_REQUEST: 0, FrameType.CLEAR_FAULTS: 0,
+    FrameType.ESTOP: 1, FrameType.RELEASE: 0,
 }
 
 
@@ -94,24 +104,33 @@ def crc16(data: bytes) -> int:
     return binascii.crc_hqx(data, 0xFFFF)
 
 
+TORQUE_MODES = (hardware.ServoMode.TORQUE, hardware.ServoMode.TORQUE)
+
+
 @dataclass(frozen=True)
 class State:
-    """Servo to host, streamed back to back.
+    """Servo to host, streamed back to back; the sample is taken when the frame starts.
 
-    positions [rad] (0 = hanging down), velocities [rad/s], faults per joint (Fault bits),
-    ack: SEQ of the newest COMMAND in force at the end of the interval, applied_fraction:
-    the share [0, 1] of the interval since the previous STATE during which that command was
-    in force (the rest ran on the command before it); mode: None in torque mode, else the
-    StateMode (hold, disabled, fault) and no command was applied.  The sample is taken when
-    the frame starts to go out.
+    positions [rad] (0 = hanging down), velocities [rad/s]; modes: the ServoMode of channel
+    0 and 1 at the sample; limits: channel past its position limit; estop: a stop latched;
+    fault: some fault bit set (which, in STATUS); ack: SEQ of the newest COMMAND in force;
+    applied_fraction: the share [0, 1] of the interval since the previous STATE during which
+    ``ack`` was in force, or None before any COMMAND was applied (power-up).
     """
 
     positions: Tuple[float, float]
     velocities: Tuple[float, float]
-    faults: Tuple[int, int] = (0, 0)
+    modes: Tuple[int, int] = TORQUE_MODES
+    limits: Tuple[bool, bool] = (False, False)
+    estop: bool = False
+    fault: bool = False
     ack: int = 0
-    applied_fraction: float = 1.0
-    mode: Optional[StateMode] = None
+    applied_fraction: Optional[float] = 1.0
+
+    @property
+    def in_torque(self) -> bool:
+        """Both channels follow torque commands."""
+        return all(m == hardware.ServoMode.TORQUE for m in self.modes)
 
 
 @dataclass(frozen=True)
@@ -152,11 +171,31 @@ class Gripper:
 
 
 @dataclass(frozen=True)
+class Estop:
+    """Host to servo: stop every channel now and latch it until RELEASE."""
+
+    action: EstopAction = EstopAction.HOLD
+
+
+@dataclass(frozen=True)
 class Empty:
-    """HOLD, HEARTBEAT, VERSION_REQUEST and CLEAR_FAULTS carry no payload."""
+    """HOLD, HEARTBEAT, VERSION_REQUEST, CLEAR_FAULTS and RELEASE carry no payload."""
 
 
-Payload = Union[State, Status, Version, Command, Enable, Gripper, Empty]
+Payload = Union[State, Status, Version, Command, Enable, Gripper, Estop, Empty]
+
+
+def state_flags(st: State) -> int:
+    """Return the STATE flags byte of ``st``."""
+    flags = (int(st.modes[0]) & 0x3) | ((int(st.modes[1]) & 0x3) << 2)
+    for i in range(N_JOINTS):
+        if st.limits[i]:
+            flags |= FLAG_LIMIT[i]
+    if st.estop:
+        flags |= FLAG_ESTOP
+    if st.fault:
+        flags |= FLAG_FAULT
+    return flags
 
 
 def _i24(v: int) -> bytes:
@@ -179,9 +218,9 @@ def encode(kind: FrameType, seq: int, payload: Payload = Empty()) -> bytes:
         body = b''.join(_i24(_q(p.positions[i], RAD_PER_COUNT, -(1 << 23), (1 << 23) - 1)) +
                         struct.pack('<h', _q(p.velocities[i], VEL_LSB, -32768, 32767))
                         for i in range(N_JOINTS))
-        frac = int(p.mode) if p.mode is not None else \
+        frac = NO_ACK if p.applied_fraction is None else \
             _q(p.applied_fraction, 1.0 / FRACTION_STEPS, 0, FRACTION_STEPS)
-        body += bytes([(p.faults[0] & 0xF) | ((p.faults[1] & 0xF) << 4), p.ack & 0xFF, frac])
+        body += bytes([state_flags(p), p.ack & 0xFF, frac])
     elif kind is FrameType.STATUS:
         p = payload
         body = bytes(list(p.modes) + list(p.faults)) + struct.pack(
@@ -194,6 +233,8 @@ def encode(kind: FrameType, seq: int, payload: Payload = Empty()) -> bytes:
         body = bytes([payload.mask & 0x07])
     elif kind is FrameType.GRIPPER:
         body = struct.pack('<h', _q(payload.position, GRIPPER_LSB, -32768, 32767))
+    elif kind is FrameType.ESTOP:
+        body = bytes([int(payload.action)])
     else:
         body = b''
     frame = bytes([SYNC, int(kind), seq & 0xFF]) + body
@@ -217,16 +258,14 @@ def decode_payload(kind: FrameType, body: bytes) -> Payload:
         if any(abs(x) > MAX_VELOCITY for x in vel):
             raise Invalid(f'velocity {vel} beyond +-{MAX_VELOCITY} rad/s')
         frac = body[12]
-        if frac > FRACTION_STEPS:
-            try:
-                mode = StateMode(frac)
-            except ValueError:
-                raise Invalid(f'fraction byte {frac} is neither a fraction nor a mode') \
-                    from None
-            return State((pos[0], pos[1]), (vel[0], vel[1]), (body[10] & 0xF, body[10] >> 4),
-                         body[11], 0.0, mode)
-        return State((pos[0], pos[1]), (vel[0], vel[1]), (body[10] & 0xF, body[10] >> 4),
-                     body[11], frac / FRACTION_STEPS)
+        if FRACTION_STEPS < frac < NO_ACK:
+            raise Invalid(f'fraction byte {frac} is neither a fraction nor NO_ACK')
+        flags = body[10]
+        return State((pos[0], pos[1]), (vel[0], vel[1]),
+                     (hardware.ServoMode(flags & 0x3), hardware.ServoMode((flags >> 2) & 0x3)),
+                     (bool(flags & FLAG_LIMIT[0]), bool(flags & FLAG_LIMIT[1])),
+                     bool(flags & FLAG_ESTOP), bool(flags & FLAG_FAULT), body[11],
+                     None if frac == NO_ACK else frac / FRACTION_STEPS)
     if kind is FrameType.STATUS:
         modes = tuple(body[0:3])
         if any(m > hardware.ServoMode.FAULT for m in modes):
@@ -253,6 +292,11 @@ def decode_payload(kind: FrameType, body: bytes) -> Payload:
         if abs(pos) > MAX_GRIPPER:
             raise Invalid(f'gripper target {pos} beyond +-{MAX_GRIPPER} rad')
         return Gripper(pos)
+    if kind is FrameType.ESTOP:
+        try:
+            return Estop(EstopAction(body[0]))
+        except ValueError:
+            raise Invalid(f'estop action {body[0]} unknown') from None
     return Empty()
 
 
@@ -343,21 +387,27 @@ class StreamDecoder:
         return sum(v for k, v in self.errors.items() if k != ErrorKind.GARBAGE_BYTES.value)
 
 
-def applied_torque(state: State, commands: dict) -> Optional[List[float]]:
+def applied_torque(state: State, commands: dict,
+                   previous: Optional[State] = None) -> Optional[List[float]]:
     """Host side: the mean torque [N m] over the interval a STATE reports.
 
-    From the commands this host sent (seq -> torques); None when the servos were not in
-    torque mode or the commands are not known.
+    From the commands this host sent (seq -> torques): f tau(ack) + (1 - f) tau(older), the
+    older command being the one the previous STATE acknowledged (``ack - 1`` when that
+    STATE was lost).  None when a channel is not in torque mode, no command was applied
+    yet, the interval began outside torque mode, or a command is not known.
     """
-    if state.mode is not None:
+    f = state.applied_fraction
+    if f is None or not state.in_torque:
         return None
     newest = commands.get(state.ack)
     if newest is None:
         return None
-    f = state.applied_fraction
     if f >= 1.0:
         return list(newest)
-    older = commands.get((state.ack - 1) & 0xFF)
+    if previous is not None and (previous.applied_fraction is None or not previous.in_torque):
+        return None  # the rest of the interval ran under the drive's own hold loop
+    older_seq = previous.ack if previous is not None else (state.ack - 1) & 0xFF
+    older = commands.get(older_seq)
     if older is None:
         return None
     return [f * newest[i] + (1.0 - f) * older[i] for i in range(len(newest))]
@@ -365,7 +415,8 @@ def applied_torque(state: State, commands: dict) -> Optional[List[float]]:
 
 SERVO_TO_HOST = {FrameType.STATE, FrameType.STATUS, FrameType.VERSION}
 HOST_TO_SERVO = {FrameType.COMMAND, FrameType.ENABLE, FrameType.HOLD, FrameType.GRIPPER,
-                 FrameType.HEARTBEAT, FrameType.VERSION_REQUEST, FrameType.CLEAR_FAULTS}
+                 FrameType.HEARTBEAT, FrameType.VERSION_REQUEST, FrameType.CLEAR_FAULTS,
+                 FrameType.ESTOP, FrameType.RELEASE}
 
 
 def link_budget(bauds=(9600, 19200, 57600, 115200)) -> List[Dict]:

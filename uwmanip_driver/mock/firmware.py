@@ -1,43 +1,54 @@
 """The servo controllers' firmware, as the mock arm plays it on the serial link.  Pure.
 
-Speaks ``protocol.py``: streams STATE frames back to back, applies each COMMAND on receipt,
-obeys ENABLE / HOLD / GRIPPER / CLEAR_FAULTS / VERSION_REQUEST, sends STATUS at 1 Hz and on
-change, and enforces the same command timeout as the topic mock (hold position locally).
-Time t [s] is always passed in.
+Speaks ``protocol.py`` version 2 (PROTOCOL.md): powers up with every channel disabled and
+no command acknowledged, streams STATE frames back to back, applies each COMMAND on receipt
+to the channels that are enabled, obeys ENABLE per channel, HOLD, GRIPPER, CLEAR_FAULTS,
+VERSION_REQUEST, and ESTOP (latched: COMMAND and ENABLE are ignored until RELEASE), sends
+STATUS at 1 Hz and on change, holds on its own command timeout and on host silence, and
+refuses torque that pushes a joint further past its position limit (that channel holds and
+reports LIMIT).  Time t [s] is always passed in.
 """
 
-from typing import List
+from typing import List, Optional, Sequence, Tuple
 
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.mock.mock_arm import MockArm
 
-FIRMWARE_VERSION = (1, 0)
+FIRMWARE_VERSION = (2, 0)
 GRIPPER_SPEED = 1.0  # [rad/s] worm-gear gripper travel speed
-MODE_BYTE = {ServoMode.HOLD: p.StateMode.HOLD, ServoMode.DISABLED: p.StateMode.DISABLED,
-             ServoMode.FAULT: p.StateMode.FAULT}
+NO_LIMITS = ((-p.MAX_POSITION, p.MAX_POSITION),) * p.N_JOINTS
 
 
 class ServoFirmware:
-    """Firmware logic around a MockArm."""
+    """Firmware logic around a MockArm.
 
-    def __init__(self, arm: MockArm, host_timeout: float = 0.5,
-                 status_period: float = 1.0) -> None:
+    ``position_limits``: (lower, upper) [rad] per channel; past one, torque pushing further
+    out is refused: the channel holds where it is and STATE reports LIMIT until a command
+    pushes it back in.
+    """
+
+    def __init__(self, arm: MockArm, host_timeout: float = 0.5, status_period: float = 1.0,
+                 position_limits: Sequence[Tuple[float, float]] = NO_LIMITS) -> None:
         self.arm = arm
         self.host_timeout = host_timeout
         self.status_period = status_period
+        self.position_limits = [tuple(x) for x in position_limits]
         self.decoder = p.StreamDecoder(accept=p.HOST_TO_SERVO)
         self.gripper_position = 0.0
         self.gripper_target = 0.0
-        self.gripper_enabled = True
+        self.gripper_enabled = False
+        self.estop: Optional[p.EstopAction] = None  # latched until RELEASE
+        self.limit_hit = [False] * p.N_JOINTS
         self._tx_seq = dict.fromkeys(p.SERVO_TO_HOST, 0)
         self._queue: List[bytes] = []
         self._last_status = -1e9
         self._last_status_key = None
         self._last_host = None  # time of the last valid frame from the host
-        self._cmd_seq = 0
+        self._cmd_seq: Optional[int] = None  # None: no COMMAND applied since power-up
         self._cmd_time = -1e9
         self._prev_sample = None
+        arm.mode = ServoMode.DISABLED  # power-up: every channel disabled, no torque
 
     def _send(self, kind: p.FrameType, payload) -> bytes:
         seq = self._tx_seq[kind]
@@ -50,30 +61,62 @@ class ServoFirmware:
             self._last_host = t
             kind = frame.kind
             if kind is p.FrameType.COMMAND:
-                if self.arm.mode in (ServoMode.TORQUE, ServoMode.HOLD):
-                    self.arm.command(frame.payload.torques, t)
-                    self._cmd_seq = frame.seq
-                    self._cmd_time = t
+                self._command(frame.payload.torques, frame.seq, t)
             elif kind is p.FrameType.ENABLE:
-                mask = frame.payload.mask
-                self.arm.set_enabled(bool(mask & 0b011))
-                self.gripper_enabled = bool(mask & 0b100)
+                if self.estop is None:
+                    mask = frame.payload.mask
+                    self.arm.set_channels([bool(mask & (1 << i)) for i in range(p.N_JOINTS)])
+                    self.gripper_enabled = bool(mask & 0b100)
             elif kind is p.FrameType.HOLD:
                 self.arm.enter_hold()
+            elif kind is p.FrameType.ESTOP:
+                self.estop = frame.payload.action
+                if self.estop is p.EstopAction.DISABLE:
+                    self.arm.set_enabled(False)
+                else:
+                    self.arm.enter_hold()
+            elif kind is p.FrameType.RELEASE:
+                self.estop = None  # channels stay holding (or disabled) until commanded
             elif kind is p.FrameType.GRIPPER:
                 self.gripper_target = frame.payload.position
             elif kind is p.FrameType.CLEAR_FAULTS:
                 self.arm.faults = [0, 0]
-                if self.arm.mode is ServoMode.FAULT:
-                    self.arm.mode = ServoMode.HOLD
+                self.arm.modes = [ServoMode.HOLD if m is ServoMode.FAULT else m
+                                  for m in self.arm.modes]
             elif kind is p.FrameType.VERSION_REQUEST:
                 self._queue.append(self._send(p.FrameType.VERSION, p.Version(
                     p.PROTOCOL_VERSION, FIRMWARE_VERSION)))
+
+    def _outward(self, i: int, tau: float) -> bool:
+        lo, hi = self.position_limits[i]
+        q = self.arm.state[i]
+        return (q >= hi and tau > 0.0) or (q <= lo and tau < 0.0)
+
+    def _command(self, torques: Sequence[float], seq: int, t: float) -> None:
+        if self.estop is not None:
+            return  # latched: only RELEASE ends it
+        if not any(m in (ServoMode.TORQUE, ServoMode.HOLD) for m in self.arm.modes):
+            return
+        self.arm.command(torques, t)
+        self._cmd_seq = seq
+        self._cmd_time = t
+        self._check_limits()
+
+    def _check_limits(self) -> None:
+        """Hold a channel past its limit whose torque pushes further out."""
+        tau = self.arm.command_tau
+        for i in range(p.N_JOINTS):
+            outward = tau is not None and self._outward(i, tau[i])
+            if outward and self.arm.modes[i] is ServoMode.TORQUE:
+                self.arm.enter_hold(channels=[i])
+            lo, hi = self.position_limits[i]
+            self.limit_hit[i] = not (lo < self.arm.state[i] < hi)
 
     def step(self, t: float) -> None:
         """One plant step of the arm's dt from t [s]."""
         if self._last_host is not None and t - self._last_host > self.host_timeout:
             self.arm.enter_hold(reason_timeout=self.arm.mode is ServoMode.TORQUE)
+        self._check_limits()
         self.arm.step(t)
         if self.gripper_enabled:
             d = self.gripper_target - self.gripper_position
@@ -81,10 +124,12 @@ class ServoFirmware:
             self.gripper_position += max(-move, min(move, d))
 
     def _status(self) -> p.Status:
-        mode = int(self.arm.mode)
         grip = int(ServoMode.TORQUE if self.gripper_enabled else ServoMode.DISABLED)
-        return p.Status((mode, mode, grip), (self.arm.faults[0], self.arm.faults[1], 0),
-                        self.gripper_position, self.decoder.error_total)
+        faults = [f | (int(p.Fault.LIMIT_HIT) if hit else 0)
+                  for f, hit in zip(self.arm.faults, self.limit_hit)]
+        return p.Status((int(self.arm.modes[0]), int(self.arm.modes[1]), grip),
+                        (faults[0], faults[1], 0), self.gripper_position,
+                        self.decoder.error_total)
 
     def next_frame(self, t: float) -> bytes:
         """Return the next frame to put on the wire when the line goes idle at t [s]."""
@@ -99,15 +144,20 @@ class ServoFirmware:
         return self._send(p.FrameType.STATE, self.sample(t))
 
     def sample(self, t: float) -> p.State:
-        """STATE at t: measured joints and which command ran over the last interval."""
+        """STATE at t: measured joints, modes, and which command ran over the last interval.
+
+        The fraction is the share of [previous sample, t] since the newest COMMAND arrived
+        (1 when it arrived before the previous sample); None before any COMMAND.
+        """
         q, qd, _ = self.arm.measure()
         prev, self._prev_sample = self._prev_sample, t
-        mode = MODE_BYTE.get(self.arm.mode)
-        if mode is not None:
-            fraction = 0.0
+        if self._cmd_seq is None:
+            fraction = None
         elif prev is None or self._cmd_time <= prev:
             fraction = 1.0
         else:
             fraction = max(0.0, min(1.0, (t - self._cmd_time) / max(t - prev, 1e-9)))
-        return p.State((q[0], q[1]), (qd[0], qd[1]), (self.arm.faults[0], self.arm.faults[1]),
-                       self._cmd_seq, fraction, mode)
+        return p.State((q[0], q[1]), (qd[0], qd[1]),
+                       (int(self.arm.modes[0]), int(self.arm.modes[1])),
+                       (self.limit_hit[0], self.limit_hit[1]), self.estop is not None,
+                       any(self.arm.faults), self._cmd_seq or 0, fraction)

@@ -79,11 +79,9 @@ class MockArm:
         """Take new settings; the arm keeps its state."""
         settings.validate()
         self.settings = settings
-        target = self.hold.target
-        integ = list(self.hold._integral)
+        targets, integrals = list(self.hold.targets), list(self.hold.integrals)
         self._build()
-        if target:
-            self.hold.target, self.hold._integral = target, integ
+        self.hold.targets, self.hold.integrals = targets, integrals
 
     def reset(self) -> None:
         """Back to the initial state, at rest, servos as at power-up."""
@@ -93,66 +91,109 @@ class MockArm:
         self.command_time = -math.inf
         self.applied = [0.0, 0.0]
         self.hold.release()
-        self.mode = ServoMode.TORQUE if self.settings.start_enabled else ServoMode.DISABLED
+        first = ServoMode.TORQUE if self.settings.start_enabled else ServoMode.DISABLED
+        self.modes: List[ServoMode] = [first, first]  # per channel
         self.faults = [0, 0]
         self.timeouts = 0
         self.saturations = 0
+        self.speed_limited = 0  # steps the drives capped a joint at the actuators' speed
         self.commands = 0
 
+    @property
+    def mode(self) -> ServoMode:
+        """The arm's mode: the channels' when they agree, else the most restrictive."""
+        if self.modes[0] == self.modes[1]:
+            return self.modes[0]
+        for m in (ServoMode.FAULT, ServoMode.HOLD, ServoMode.DISABLED):
+            if m in self.modes:
+                return m
+        return ServoMode.TORQUE
+
+    @mode.setter
+    def mode(self, value: ServoMode) -> None:
+        self.modes = [ServoMode(value)] * len(self.modes)
+
     def command(self, tau: Sequence[float], t: float) -> None:
-        """Take a torque command [N m] received at time t [s]."""
+        """Take a torque command [N m] received at time t [s].
+
+        Channels holding position return to torque mode; disabled or faulted ones ignore it.
+        """
         self.command_tau = [float(x) for x in tau]
         self.command_time = t
         self.commands += 1
-        if self.mode is ServoMode.HOLD and self.hold.active:
-            self.hold.release()  # commands are back: torque mode again
-            self.mode = ServoMode.TORQUE
+        for i, m in enumerate(self.modes):
+            if m is ServoMode.HOLD:
+                self.hold.release([i])  # commands are back: torque mode again
+                self.modes[i] = ServoMode.TORQUE
 
-    def enter_hold(self, reason_timeout: bool = False) -> None:
-        """Safe state: latch the current position and hold it."""
-        if self.mode is ServoMode.DISABLED:
+    def enter_hold(self, reason_timeout: bool = False,
+                   channels: Optional[Sequence[int]] = None) -> None:
+        """Safe state: latch the current position of each enabled channel and hold it."""
+        chosen = [i for i in (range(len(self.modes)) if channels is None else channels)
+                  if self.modes[i] is not ServoMode.DISABLED]
+        if not chosen:
             return
-        if not self.hold.active:
-            self.hold.engage(self.state[:2], self.applied)
+        self.hold.engage(self.state[:2], self.applied, chosen)
         if reason_timeout:
             self.timeouts += 1
-        self.command_tau = None
-        if self.mode is not ServoMode.FAULT:
-            self.mode = ServoMode.HOLD
+        if channels is None:
+            self.command_tau = None
+        for i in chosen:
+            if self.modes[i] is not ServoMode.FAULT:
+                self.modes[i] = ServoMode.HOLD
 
     def set_enabled(self, enabled: bool) -> None:
-        if enabled:
-            if self.mode in (ServoMode.DISABLED,):
-                self.mode = ServoMode.HOLD
-                self.hold.engage(self.state[:2], [0.0, 0.0])
-        else:
-            self.mode = ServoMode.DISABLED
-            self.hold.release()
+        self.set_channels([enabled] * len(self.modes))
+
+    def set_channels(self, enabled: Sequence[bool]) -> None:
+        """Enable (a disabled channel starts holding where it is) or disable each channel.
+
+        An enabled channel that is enabled again keeps its mode.
+        """
+        for i, on in enumerate(enabled):
+            if on and self.modes[i] is ServoMode.DISABLED:
+                self.modes[i] = ServoMode.HOLD
+                self.hold.engage(self.state[:2], [0.0, 0.0], [i])
+            elif not on:
+                self.modes[i] = ServoMode.DISABLED
+                self.hold.release([i])
+        if all(m is ServoMode.DISABLED for m in self.modes):
             self.command_tau = None
 
     def torque_now(self, t: float) -> List[float]:
-        """Return the torque [N m] the servos apply from t: command, hold or nothing."""
-        if self.mode is ServoMode.DISABLED:
-            return [0.0, 0.0]
-        if self.mode is ServoMode.TORQUE:
-            if self.command_tau is None or t - self.command_time > self.settings.command_timeout:
-                if self.command_tau is not None or self.commands:
-                    self.enter_hold(reason_timeout=True)
-                else:
-                    return [0.0, 0.0]  # never commanded: no torque yet
-            else:
-                return list(self.command_tau)
+        """Return the torque [N m] each servo applies from t: command, hold or nothing."""
+        if ServoMode.TORQUE in self.modes:
+            timed_out = self.command_tau is None or \
+                t - self.command_time > self.settings.command_timeout
+            if timed_out and (self.command_tau is not None or self.commands):
+                self.enter_hold(reason_timeout=True,
+                                channels=[i for i, m in enumerate(self.modes)
+                                          if m is ServoMode.TORQUE])
         q = self.state
-        return self.hold.torque(q[:2], q[2:], self.dt)
+        hold = self.hold.torque(q[:2], q[2:], self.dt)
+        out = []
+        for i, m in enumerate(self.modes):
+            if m is ServoMode.DISABLED:
+                out.append(0.0)
+            elif m is ServoMode.TORQUE:
+                out.append(self.command_tau[i] if self.command_tau is not None else 0.0)
+            else:
+                out.append(hold[i])
+        return out
 
     def step(self, t: float) -> None:
-        """Advance one dt from time t [s]."""
+        """Advance one dt from time t [s]; the drives cap each joint at the actuators' speed."""
         tau = self.torque_now(t)
         sat = self.arm.saturate(tau)
         if sat[0] != tau[0] or sat[1] != tau[1]:
             self.saturations += 1
         self.applied = list(sat)
-        self.state = self.arm.step(t, self.state, sat, self.dt)
+        q1, q2, v1, v2 = self.arm.step(t, self.state, sat, self.dt)
+        vmax = hardware.MAX_SPEED_RAD_S
+        if abs(v1) > vmax or abs(v2) > vmax:
+            self.speed_limited += 1
+            v1, v2 = (max(-vmax, min(vmax, v)) for v in (v1, v2))
+        self.state = (q1, q2, v1, v2)
         if not all(math.isfinite(x) for x in self.state):
             raise FloatingPointError(f'mock arm diverged at t={t:.3f} s')
 

@@ -8,7 +8,7 @@ kick the arm.
 """
 
 from dataclasses import dataclass
-from typing import List, Sequence
+from typing import Iterable, List, Optional, Sequence
 
 
 @dataclass(frozen=True)
@@ -21,34 +21,50 @@ class HoldGains:
 
 
 class PositionHold:
-    """Position hold for n joints; torques saturate at ``limits`` [N m]."""
+    """Position hold per joint (each engaged on its own); torques saturate at ``limits``."""
 
     def __init__(self, limits: Sequence[float], gains: HoldGains = HoldGains()) -> None:
         self.limits = list(limits)
         self.gains = gains
-        self.target: List[float] = []
-        self._integral: List[float] = []
+        n = len(self.limits)
+        self.targets: List[Optional[float]] = [None] * n  # [rad] per joint, None = released
+        self.integrals: List[float] = [0.0] * n  # [N m]
 
     @property
     def active(self) -> bool:
-        return bool(self.target)
+        """Some joint is held."""
+        return any(t is not None for t in self.targets)
 
-    def engage(self, q: Sequence[float], tau_now: Sequence[float]) -> None:
-        """Latch position q [rad]; start the integrator at the applied torque [N m]."""
-        self.target = list(q)
-        self._integral = list(tau_now)
+    def holds(self, i: int) -> bool:
+        return self.targets[i] is not None
 
-    def release(self) -> None:
-        self.target = []
-        self._integral = []
+    def engage(self, q: Sequence[float], tau_now: Sequence[float],
+               joints: Optional[Iterable[int]] = None) -> None:
+        """Latch position q [rad] of ``joints`` (all by default) not held yet.
+
+        The integrator starts at the applied torque [N m], so the switch does not kick.
+        """
+        for i in range(len(self.limits)) if joints is None else joints:
+            if self.targets[i] is None:
+                self.targets[i] = float(q[i])
+                self.integrals[i] = float(tau_now[i])
+
+    def release(self, joints: Optional[Iterable[int]] = None) -> None:
+        for i in range(len(self.limits)) if joints is None else joints:
+            self.targets[i] = None
+            self.integrals[i] = 0.0
 
     def torque(self, q: Sequence[float], qd: Sequence[float], dt: float) -> List[float]:
-        """Hold torque [N m] for the next dt [s]."""
+        """Hold torque [N m] of each joint for the next dt [s]; 0 where released."""
         g = self.gains
         out = []
         for i, lim in enumerate(self.limits):
-            err = self.target[i] - q[i]
-            integ = min(max(self._integral[i] + g.ki * err * dt, -lim), lim)
-            self._integral[i] = integ
+            target = self.targets[i]
+            if target is None:
+                out.append(0.0)
+                continue
+            err = target - q[i]
+            integ = min(max(self.integrals[i] + g.ki * err * dt, -lim), lim)
+            self.integrals[i] = integ
             out.append(min(max(g.kp * err - g.kd * qd[i] + integ, -lim), lim))
         return out

@@ -6,7 +6,8 @@ Pure: bytes and times in, frames and joint readings out.
 STATE's ack gives the torque applied over its interval, sends HOLD once when commands stop
 for ``command_timeout``, a HEARTBEAT when nothing else went out for ``heartbeat_period``,
 and flags a state timeout when no STATE arrived for ``state_timeout``.  The link-up
-sequence is VERSION_REQUEST then ENABLE.  ``write(frame) -> bool`` is the transport's write,
+sequence is VERSION_REQUEST then ENABLE; a servo of another protocol major version is
+refused (never enabled or commanded).  ``write(frame) -> bool`` is the transport's write,
 passed in; times ``now`` [s] are the caller's steady clock.
 """
 
@@ -26,14 +27,16 @@ ENABLE_ALL = 0b111  # shoulder, elbow, gripper
 class JointReading(NamedTuple):
     """One STATE in joint order.
 
-    q [rad], qd [rad/s], effort [N m] (None while the servos are not in torque mode, or when
-    the acknowledged command is unknown), faults per joint.
+    q [rad], qd [rad/s], effort [N m] (None until a command is acknowledged, while a servo
+    is not in torque mode, or when the acknowledged command is unknown), faults per joint
+    (the latest STATUS bits), limits: joint past its position limit (the STATE's LIMIT).
     """
 
     q: List[float]
     qd: List[float]
     effort: Optional[List[float]]
     faults: Tuple[int, int]
+    limits: Tuple[bool, bool] = (False, False)
 
 
 class ServoHost:
@@ -52,7 +55,10 @@ class ServoHost:
         self._hold_sent = False
         self.enabled = settings.enable_on_start
         self.status: Optional[p.Status] = None
+        self.last_state: Optional[p.State] = None
+        self._last_state_seq: Optional[int] = None
         self.version: Optional[p.Version] = None
+        self.incompatible: Optional[str] = None  # why the servo's protocol is refused
         self.state_timed_out = False
         self.counters: Dict[str, int] = {'state_frames': 0, 'commands_sent': 0,
                                          'commands_clamped': 0, 'holds_sent': 0,
@@ -90,7 +96,9 @@ class ServoHost:
         Raises Rejected (wrong length, NaN/Inf); returns False when the write failed.
         """
         s = self.settings
-        if len(torques) != p.N_JOINTS:
+        if self.incompatible is not None:
+            err = Rejected('incompatible_servo', self.incompatible)
+        elif len(torques) != p.N_JOINTS:
             err = Rejected('wrong_length', f'{len(torques)} values, expected {p.N_JOINTS} '
                            f'({s.joints})')
         elif not all(math.isfinite(x) for x in torques):
@@ -122,9 +130,17 @@ class ServoHost:
         return self._send(p.FrameType.GRIPPER, now, p.Gripper(position))
 
     def enable(self, on: bool, now: float) -> bool:
-        """ENABLE every actuator (they start holding) or none."""
-        self.enabled = bool(on)
+        """ENABLE every actuator (they start holding) or none; never a refused servo."""
+        self.enabled = bool(on) and self.incompatible is None
         return self._send(p.FrameType.ENABLE, now, p.Enable(ENABLE_ALL if self.enabled else 0))
+
+    def estop(self, action: p.EstopAction, now: float) -> bool:
+        """Send ESTOP: the servos hold (or disable) and ignore COMMAND until RELEASE."""
+        return self._send(p.FrameType.ESTOP, now, p.Estop(action))
+
+    def release(self, now: float) -> bool:
+        """Send RELEASE: the latched stop ends; the servos hold until the next COMMAND."""
+        return self._send(p.FrameType.RELEASE, now)
 
     def clear_faults(self, now: float) -> bool:
         return self._send(p.FrameType.CLEAR_FAULTS, now)
@@ -139,25 +155,41 @@ class ServoHost:
         out = []
         for frame in self.decoder.feed(data):
             if frame.kind is p.FrameType.STATE:
-                out.append(self._on_state(frame.payload, now))
+                out.append(self._on_state(frame.payload, frame.seq, now))
             elif frame.kind is p.FrameType.STATUS:
                 self._on_status(frame.payload)
             elif frame.kind is p.FrameType.VERSION:
-                self.version = frame.payload
-                self.rejects.note('info', f'servo firmware {frame.payload.firmware}, '
-                                  f'protocol {frame.payload.protocol}')
+                self._on_version(frame.payload, now)
         return out
 
-    def _on_state(self, st: p.State, now: float) -> JointReading:
+    def _on_version(self, version: p.Version, now: float) -> None:
+        self.version = version
+        if version.protocol[0] != p.PROTOCOL_VERSION[0]:
+            self.incompatible = (f'the servo speaks protocol {version.protocol[0]}.'
+                                 f'{version.protocol[1]}, this driver '
+                                 f'{p.PROTOCOL_VERSION[0]}.x: refusing to enable or command '
+                                 'it (update the firmware or the driver)')
+            self.rejects.note('error', self.incompatible)
+            self.enable(False, now)
+            return
+        self.rejects.note('info', f'servo firmware {version.firmware}, protocol '
+                          f'{version.protocol}')
+
+    def _on_state(self, st: p.State, seq: int, now: float) -> JointReading:
         ids = self.settings.servo_ids
-        eff = p.applied_torque(st, self._sent)
+        consecutive = self._last_state_seq is not None and \
+            seq == (self._last_state_seq + 1) & 0xFF
+        eff = p.applied_torque(st, self._sent, self.last_state if consecutive else None)
+        self.last_state, self._last_state_seq = st, seq
         self._last_state = now
         self.counters['state_frames'] += 1
-        if any(st.faults):
+        if st.fault:
             self.counters['faults_seen'] += 1
+        faults = self.status.faults if self.status is not None else (0, 0, 0)
         return JointReading([st.positions[i] for i in ids], [st.velocities[i] for i in ids],
                             [eff[i] for i in ids] if eff is not None else None,
-                            (st.faults[ids[0]], st.faults[ids[1]]))
+                            (faults[ids[0]], faults[ids[1]]),
+                            (st.limits[ids[0]], st.limits[ids[1]]))
 
     def _on_status(self, status: p.Status) -> None:
         old, self.status = self.status, status
@@ -204,6 +236,17 @@ class ServoHost:
                 level, message = 'error', 'servo fault'
             elif any(m == ServoMode.HOLD for m in st.modes[:2]):
                 level, message = 'warn', 'servos holding position'
+        st = self.last_state
+        if st is not None:
+            for n, i in zip(self.settings.joints, self.settings.servo_ids):
+                values[f'{n}_limit'] = st.limits[i]
+            values['estop_latched'] = st.estop
+            if st.estop and level != 'error':
+                level, message = 'warn', 'emergency stop latched in the servos'
+            elif any(st.limits) and level == 'ok':
+                level, message = 'warn', 'a joint is at its position limit'
         if self.state_timed_out:
             level, message = 'error', 'no STATE frames'
+        if self.incompatible is not None:
+            level, message = 'error', self.incompatible
         return level, message, values
