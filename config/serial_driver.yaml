@@ -13,7 +13,11 @@
     heartbeat_period: 0.1      # [s]
     reconnect_initial: 0.1     # [s] first reconnect delay
     reconnect_max: 5.0         # [s] cap of the doubling backoff
-    enable_on_start: true
+    enable_on_start: false     # the arm stays disabled until ~/enable (true for the mock)
     rt_priority: 50            # SCHED_FIFO priority of the reader thread (0 = normal)
     gripper_open: 0.0          # [rad]
     gripper_closed: 1.5        # [rad]
+    position_offsets: [0.0, 0.0]  # [rad] servo angle at each joint's zero (~/set_zero)
+    directions: [1, 1]         # +1 / -1: the servo's sign in the joint convention
+    gripper_offset: 0.0        # [rad]
+    gripper_direction: 1

@@ -32,7 +32,8 @@ def serial_stack(install, domain_id, tmp_path):
     cmds = [
         ([str(lib / 'mock_hardware'), '--ros-args', '-p', f'serial_port:={port}',
           '-p', 'baud:=9600'], 'mock arm:'),
-        ([str(lib / 'serial_driver'), '--ros-args', '-p', f'port:={port}'], 'serial driver on'),
+        ([str(lib / 'serial_driver'), '--ros-args', '-p', f'port:={port}', '-p',
+          'enable_on_start:=true'], 'serial driver on'),
         ([str(lib / 'controller'), '--ros-args', '--params-file',
           os.path.join(CONFIG, 'serial_link.yaml')], 'on ['),
         ([str(lib / 'trajectory')], 'profile sine on'),

@@ -30,8 +30,8 @@ def link(domain_id, tmp_path):
     h = Harness(domain_id)
     path = str(tmp_path / 'uwarm')
     mock = h.add(MockHardwareNode, {'serial_port': path, 'baud': 9600, 'waves_enabled': True})
-    drv = h.add(SerialDriverNode, {'port': path, 'reconnect_initial': 0.05,
-                                   'reconnect_max': 0.4})
+    drv = h.add(SerialDriverNode, {'port': path, 'enable_on_start': True,
+                                   'reconnect_initial': 0.05, 'reconnect_max': 0.4})
     h.path = path
     yield h, mock, drv
     h.close()
@@ -215,3 +215,23 @@ def test_a_second_commander_makes_the_driver_send_hold(link):
     assert h.spin_until(lambda: drv.commanders.conflict, 5.0)
     assert 'commands at' in drv.commanders.reason and drv.commanders.conflicts == 2
     assert h.spin_until(lambda: mock.arm.mode is ServoMode.HOLD, 2.0)
+
+
+def test_set_zero_over_the_link_makes_the_current_pose_zero(link):
+    h, mock, drv = link
+    rec = Recorder(h.node('observer'))
+    assert h.spin_until(lambda: drv.counters['state_frames'] > 20 and drv.status is not None,
+                        10.0)
+    client = h.nodes[-1].create_client(Trigger, '/serial_driver/set_zero')
+    r = h.call(client, Trigger.Request())
+    assert r.success and 'position_offsets' in r.message, r.message
+    assert drv.settings.position_offsets == pytest.approx(list(mock.arm.state[:2]), abs=2e-3)
+    n = len(rec.js)
+    assert h.spin_until(lambda: len(rec.js) > n + 10, 3.0)
+    assert np.allclose(rec.js[-1].position, [0.0, 0.0], atol=2e-3)  # the servos hold here
+    pub = h.nodes[-1].create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+    h.spin_until(lambda: pub.get_subscription_count() > 0, 3.0)
+    pub.publish(Float64MultiArray(data=[0.0, 0.0]))
+    assert h.spin_until(lambda: drv.counters['commands_sent'] >= 1, 3.0)
+    r = h.call(client, Trigger.Request())
+    assert not r.success and 'torque is being commanded' in r.message

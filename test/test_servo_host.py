@@ -48,11 +48,11 @@ def state_bytes(seq, ack=0, fraction=1.0, modes=TORQUE, q=(0.1, 0.2), limits=(Fa
 
 
 def test_link_up_asks_the_version_then_enables():
-    host, wire = make()
+    host, wire = make(enable_on_start=True)
     host.link_up(0.0)
     assert wire.kinds() == [p.FrameType.VERSION_REQUEST, p.FrameType.ENABLE]
     assert wire.frames[1].payload.mask == 0b111
-    host, wire = make(enable_on_start=False)
+    host, wire = make()  # the default: the arm stays disabled until ~/enable
     host.link_up(0.0)
     assert wire.frames[1].payload.mask == 0
 
@@ -216,3 +216,35 @@ def test_estop_and_release_frames_and_the_latched_flag():
     assert r.limits == (False, True)
     level, message, values = host.state()
     assert values['estop_latched'] and values['joint2_limit'] and level == 'warn'
+
+
+def test_calibration_maps_servo_angles_to_the_joint_convention_both_ways():
+    host, wire = make(position_offsets=[0.5, -0.25], directions=[-1, 1], gripper_offset=0.2,
+                      gripper_direction=-1)
+    assert host.command([2.0, 1.0], 0.0)
+    assert wire.frames[-1].payload.torques == pytest.approx((-2.0, 1.0))  # servo's sign
+    raw = p.encode(p.FrameType.STATE, 0, p.State((0.7, 0.25), (0.3, -0.1), TORQUE,
+                                                 (False, False), False, False, 0, 1.0))
+    (r,) = host.feed(raw, 0.01)
+    assert r.q == pytest.approx([-(0.7 - 0.5), 0.25 + 0.25], abs=1e-5)
+    assert r.qd == pytest.approx([-0.3, -0.1], abs=1e-3)
+    assert r.effort == pytest.approx([2.0, 1.0], abs=2e-3)  # back in the joint's sign
+    assert host.gripper(1.0, 0.02)
+    assert wire.frames[-1].payload.position == pytest.approx(-1.0 + 0.2)
+
+
+def test_set_zero_measures_the_offsets_and_is_refused_while_commanding():
+    host, _ = make()
+    with pytest.raises(Rejected):
+        host.zero(0.0)  # nothing heard yet
+    host.feed(p.encode(p.FrameType.STATUS, 0, p.Status((2, 2, 0), (0, 0, 0), 0.3, 0)), 0.0)
+    held = (ServoMode.HOLD, ServoMode.HOLD)
+    host.feed(p.encode(p.FrameType.STATE, 0, p.State((0.12, -0.05), (0.0, 0.0), held,
+                                                     applied_fraction=None)), 0.0)
+    zero = host.zero(0.01)
+    assert zero['position_offsets'] == pytest.approx([0.12, -0.05], abs=1e-5)
+    assert zero['gripper_offset'] == pytest.approx(0.3)
+    host.command([0.0, 0.0], 0.02)
+    with pytest.raises(Rejected, match='torque is being commanded'):
+        host.zero(0.03)
+    assert host.rejects.counts['zero_while_commanding'] == 1

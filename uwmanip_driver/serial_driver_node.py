@@ -20,6 +20,7 @@ from typing import Any, Deque, Dict, List, Optional
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
@@ -65,6 +66,7 @@ class SerialDriverNode(Node):
         self.create_service(SetBool, '~/enable', self._srv_enable)
         self.create_service(SetBool, '~/gripper', self._srv_gripper)
         self.create_service(Trigger, '~/clear_faults', self._srv_clear)
+        self.create_service(Trigger, '~/set_zero', self._srv_set_zero)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._commander_watch = CommanderWatch(self, self._hold, 'sent HOLD')
         self.commanders = self._commander_watch.guard
@@ -196,6 +198,30 @@ class SerialDriverNode(Node):
         with self._lock:
             response.success = self.host.clear_faults(time.monotonic())
         response.message = 'faults cleared' if response.success else 'link down'
+        return response
+
+    def _srv_set_zero(self, request, response):
+        """Make the current pose zero: offsets measured, applied, and reported for the YAML."""
+        with self._lock:
+            try:
+                zero = self.host.zero(time.monotonic())
+            except Rejected as err:
+                response.success, response.message = False, err.detail
+                self._flush_log()
+                return response
+        offsets = [float(x) for x in zero['position_offsets']]
+        results = self.set_parameters([
+            Parameter('position_offsets', value=offsets),
+            Parameter('gripper_offset', value=float(zero['gripper_offset']))])
+        refused = [r.reason for r in results if not r.successful]
+        if refused:
+            response.success, response.message = False, '; '.join(refused)
+            return response
+        response.success = True
+        response.message = (f'zero set; put in serial_driver.yaml: position_offsets: '
+                            f'[{offsets[0]:.6f}, {offsets[1]:.6f}], gripper_offset: '
+                            f'{zero["gripper_offset"]:.4f}')
+        self.get_logger().info(response.message)
         return response
 
     # ------------------------------------------------------------------ safety

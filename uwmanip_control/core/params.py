@@ -281,5 +281,13 @@ def _distinct_names(count: Optional[int]) -> Check:
     return Check(rule, fn)
 
 
+def _signs(name: str, value, n: int):
+    items = value if isinstance(value, list) else [value]
+    if not items or any(isinstance(x, bool) or x not in (1, -1) for x in items):
+        raise ParameterError(name, value, '+1 or -1 each')
+    return value
+
+
+SIGNS = Check('+1 or -1 each', _signs)
 DISTINCT_NAMES = _distinct_names(None)
 TWO_DISTINCT_NAMES = _distinct_names(2)

@@ -3,12 +3,14 @@
 from typing import Any, Dict, List
 
 from uwmanip_control.core import hardware
-from uwmanip_control.core.params import Check, names, ParamSpec, TWO_DISTINCT_NAMES, validate_all
+from uwmanip_control.core.params import (Check, names, ParamSpec, SIGNS, TWO_DISTINCT_NAMES,
+                                         validate_all)
 from uwmanip_control.core.validation import ParameterError
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.link.serial_transport import Backoff
 
 PEAKS = hardware.PEAK_TORQUE_NM
+MAX_OFFSET = p.MAX_POSITION  # [rad] a servo angle the STATE frame can carry
 
 
 def _permutation(name: str, value: List[int], n: int) -> List[int]:
@@ -38,12 +40,23 @@ SPECS = [
               0.01, 1.0),
     ParamSpec('reconnect_initial', 0.1, 'first reconnect delay', 's', 0.01, 10.0),
     ParamSpec('reconnect_max', 5.0, 'reconnect delay cap (doubling backoff)', 's', 0.01, 60.0),
-    ParamSpec('enable_on_start', True, 'send ENABLE when the link comes up'),
+    ParamSpec('enable_on_start', False, 'send ENABLE when the link comes up; false on the real '
+              'arm (enable with ~/enable after checking it), true for the mock'),
     ParamSpec('rt_priority', 50, 'SCHED_FIFO priority of the serial reader thread; 0 = normal '
               'scheduling; needs CAP_SYS_NICE (or rtprio limits), else it warns', '-', 0, 99,
               read_only=True),
     ParamSpec('gripper_open', 0.0, 'gripper position for open', 'rad', -10.0, 10.0),
     ParamSpec('gripper_closed', 1.5, 'gripper position for closed', 'rad', -10.0, 10.0),
+    ParamSpec('position_offsets', [0.0, 0.0], "calibration: each joint's servo angle at its "
+              'zero (the link hanging straight down), so q = direction (q_servo - offset); '
+              '~/set_zero measures them', 'rad', -MAX_OFFSET, MAX_OFFSET, length=p.N_JOINTS),
+    ParamSpec('directions', [1, 1], 'calibration: +1 where the servo counts the way the '
+              'joint convention does (positive counter-clockwise, raising the link forward), '
+              '-1 where it counts the other way; applies to position, velocity, effort and '
+              'torque', length=p.N_JOINTS, check=SIGNS),
+    ParamSpec('gripper_offset', 0.0, "calibration: the gripper servo's angle at gripper 0",
+              'rad', -10.0, 10.0),
+    ParamSpec('gripper_direction', 1, 'calibration: +1 or -1, as directions', check=SIGNS),
 ]
 NAMES = names(SPECS)
 
@@ -73,5 +86,9 @@ class Settings:
         self.rt_priority: int = v['rt_priority']
         self.gripper_open: float = v['gripper_open']
         self.gripper_closed: float = v['gripper_closed']
+        self.position_offsets: List[float] = v['position_offsets']
+        self.directions: List[int] = v['directions']
+        self.gripper_offset: float = v['gripper_offset']
+        self.gripper_direction: int = v['gripper_direction']
         self.port: str = v['port']
         self.baud: int = v['baud']

@@ -112,7 +112,7 @@ class ServoHost:
             self.counters['commands_clamped'] += 1
         channel = [0.0] * p.N_JOINTS
         for j, ch in enumerate(s.servo_ids):
-            channel[ch] = clamped[j]
+            channel[ch] = s.directions[j] * clamped[j]  # servo sign convention
         if not self._send(p.FrameType.COMMAND, now, p.Command(tuple(channel))):
             return False
         self._last_cmd = now
@@ -127,7 +127,9 @@ class ServoHost:
         if not (math.isfinite(position) and lo <= position <= hi):
             err = Rejected('gripper_range', f'{position} outside [{lo}, {hi}] rad')
             raise self.rejects.refuse(err, now)
-        return self._send(p.FrameType.GRIPPER, now, p.Gripper(position))
+        s = self.settings
+        raw = s.gripper_direction * position + s.gripper_offset
+        return self._send(p.FrameType.GRIPPER, now, p.Gripper(raw))
 
     def enable(self, on: bool, now: float) -> bool:
         """ENABLE every actuator (they start holding) or none; never a refused servo."""
@@ -186,10 +188,42 @@ class ServoHost:
         if st.fault:
             self.counters['faults_seen'] += 1
         faults = self.status.faults if self.status is not None else (0, 0, 0)
-        return JointReading([st.positions[i] for i in ids], [st.velocities[i] for i in ids],
-                            [eff[i] for i in ids] if eff is not None else None,
-                            (faults[ids[0]], faults[ids[1]]),
-                            (st.limits[ids[0]], st.limits[ids[1]]))
+        d, off = self.settings.directions, self.settings.position_offsets
+        return JointReading(
+            [d[j] * (st.positions[i] - off[j]) for j, i in enumerate(ids)],
+            [d[j] * st.velocities[i] for j, i in enumerate(ids)],
+            [d[j] * eff[i] for j, i in enumerate(ids)] if eff is not None else None,
+            (faults[ids[0]], faults[ids[1]]), (st.limits[ids[0]], st.limits[ids[1]]))
+
+    def gripper_position(self) -> Optional[float]:
+        """The gripper's position [rad] in the joint convention (latest STATUS), or None."""
+        if self.status is None:
+            return None
+        s = self.settings
+        return s.gripper_direction * (self.status.gripper_position - s.gripper_offset)
+
+    def commanding(self, now: float) -> bool:
+        """Torque is being commanded: a COMMAND within command_timeout or a servo in torque."""
+        recent = now - self._last_cmd <= self.settings.command_timeout
+        st = self.last_state
+        return recent or (st is not None and any(m == ServoMode.TORQUE for m in st.modes))
+
+    def zero(self, now: float) -> Dict[str, object]:
+        """Calibration values that make the current pose zero; raises Rejected.
+
+        {'position_offsets': [rad per joint], 'gripper_offset': rad}, the servo angles now
+        (to put in the params file).  Refused while torque is commanded or with no STATE.
+        """
+        if self.commanding(now):
+            raise self.rejects.refuse(Rejected('zero_while_commanding', 'set_zero refused: '
+                                               'torque is being commanded; stop the '
+                                               'controller and let the servos hold'), now)
+        st = self.last_state
+        if st is None or self.status is None:
+            raise self.rejects.refuse(Rejected('zero_without_state', 'set_zero refused: no '
+                                               'STATE and STATUS from the servos yet'), now)
+        return {'position_offsets': [st.positions[i] for i in self.settings.servo_ids],
+                'gripper_offset': self.status.gripper_position}
 
     def _on_status(self, status: p.Status) -> None:
         old, self.status = self.status, status
@@ -230,7 +264,7 @@ class ServoHost:
             for n, mode, fault in zip(self.settings.joints + ['gripper'], st.modes, st.faults):
                 values[f'{n}_mode'] = ServoMode(mode).name
                 values[f'{n}_faults'] = repr(p.Fault(fault)) if fault else 'none'
-            values['gripper_position_rad'] = st.gripper_position
+            values['gripper_position_rad'] = self.gripper_position()
             values['servo_rx_errors'] = st.rx_errors
             if any(st.faults):
                 level, message = 'error', 'servo fault'
