@@ -32,3 +32,4 @@
     fault_drop_prob: 0.0
     fault_stall: false
     fault_disconnect_s: 1.0    # [s] how long ~/disconnect unplugs the device
+    estop_action: hold         # topic mode, emergency stop: hold | disable

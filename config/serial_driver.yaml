@@ -21,3 +21,4 @@
     directions: [1, 1]         # +1 / -1: the servo's sign in the joint convention
     gripper_offset: 0.0        # [rad]
     gripper_direction: 1
+    estop_action: hold         # emergency stop: hold | disable (the ESTOP frame)

@@ -294,3 +294,35 @@ def test_an_implausible_state_is_refused_and_counted(q, qd):
     sup, clock = make(), Clock()
     assert sample(sup, clock, q=q, qd=qd) is None
     assert sup.counts()['rejected_implausible_state'] == 1
+
+
+def test_an_emergency_stop_stops_commanding_and_resumes_from_the_measured_torque():
+    sup, clock = make(feedback_timeout=0.1), Clock()
+    reference(sup, clock, (1.0, 0.5))
+    for _ in range(20):
+        assert sample(sup, clock, q=(1.0, 0.5), effort=(12.0, 2.0)) is not None
+    sup.set_estop(True)
+    for _ in range(300):  # 0.3 s of samples: none commanded, no feedback timeout
+        assert sample(sup, clock, q=(1.0, 0.5), effort=(9.0, 2.1)) is None
+        assert not sup.tick(clock.now)
+    assert sup.state() == ('warn', 'emergency stop: not commanding')
+    assert sup.counts()['estops'] == 1 and sup.counts()['feedback_timeouts'] == 0
+    sup.set_estop(False)
+    step = sample(sup, clock, q=(1.0, 0.5), effort=(9.0, 2.1))
+    # The servos held 9.0 / 2.1 N m: the first command is that torque (plus Mbar u ~ 0).
+    assert step.out.tau == pytest.approx([9.0, 2.1], abs=0.05)
+    assert any('emergency stop over' in text for _, text in sup.drain_log())
+
+
+def test_the_estop_latch_ends_only_on_release_while_not_demanded():
+    from uwmanip_control.core.estop import EstopLatch
+    latch = EstopLatch()
+    assert latch.on_demand(True) == 'engaged' and latch.active
+    assert latch.on_demand(True) is None and latch.engagements == 1
+    ok, why = latch.release()
+    assert not ok and 'still true' in why and latch.active
+    latch.on_demand(False)
+    assert latch.active  # never ends by itself
+    assert latch.release()[0] and not latch.active
+    assert latch.trigger('service') == 'engaged' and latch.release()[0]
+    assert latch.engagements == 2

@@ -7,10 +7,14 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
 
 from ros_harness import Harness
 from uwmanip_control.controller_node import ControllerNode
+from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.sliding_mode import Law
+from uwmanip_control.ros.estop import ESTOP_QOS
 from uwmanip_control.study import sim
 from uwmanip_control.trajectory_node import TrajectoryNode
 from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
@@ -98,5 +102,53 @@ def test_two_namespaced_stacks_run_without_cross_talk(domain_id):
         q2 = m2.arm.state[0]
         assert not math.isclose(q1, q2, abs_tol=1e-3)
         assert c1.rejects.total == 0 and c2.rejects.total == 0
+    finally:
+        h.close()
+
+
+def test_an_emergency_stop_mid_motion_holds_and_release_resumes_without_a_torque_step(
+        domain_id):
+    """Stop at 2 s of Eq. 21: the arm holds (0.0004 rad moved in 1 s here); after the
+    release the torque goes on as smoothly as in motion (steps 0.013 / 0.004 N m here,
+    0.021 / 0.006 N m per sample in motion)."""
+    h = Harness(domain_id)
+    try:
+        mock = h.add(MockHardwareNode, {'mode': 'lockstep', 'lockstep_timeout': 0.005})
+        ctrl = h.add(ControllerNode, {'use_sim_time': True, 'feedback_timeout': 1.0,
+                                      'epsilon': 5.0})
+        traj = h.add(TrajectoryNode, {'use_sim_time': True, 'start_time': 0.0})
+        probe = h.node('operator')
+        states = []
+        deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+        probe.create_subscription(JointState, 'joint_states', lambda m: states.append(
+            (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, list(m.position),
+             list(m.effort))), deep)
+        stop = probe.create_publisher(Bool, 'emergency_stop', ESTOP_QOS)
+        release = probe.create_client(Trigger, '/mock_hardware/release')
+        assert h.spin_until(lambda: mock.sim_time >= 2.0, 60.0)
+        stop.publish(Bool(data=True))
+        assert h.spin_until(lambda: mock.estop.active and ctrl.supervisor.estopped and
+                            traj.paused, 5.0)
+        assert mock.arm.mode is ServoMode.HOLD
+        t_stop = mock.sim_time
+        q_stop = np.array(mock.arm.state[:2])
+        assert h.spin_until(lambda: mock.sim_time >= t_stop + 1.0, 60.0)
+        moved = np.abs(np.array(mock.arm.state[:2]) - q_stop)
+        assert np.all(moved < 0.01), moved  # README: holds within 0.01 rad
+        r = h.call(release, Trigger.Request())
+        assert not r.success and 'still true' in r.message
+        stop.publish(Bool(data=False))
+        assert h.spin_until(lambda: not mock.estop.latch.demand, 5.0)
+        h.spin_for(0.2)
+        assert mock.estop.active and ctrl.supervisor.estopped  # latched until released
+        t_release = mock.sim_time
+        assert h.call(release, Trigger.Request()).success
+        assert h.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE and not traj.paused, 5.0)
+        assert h.spin_until(lambda: mock.sim_time >= t_release + 1.0, 60.0)
+        tau = np.array([e for t, _, e in states if t_release - 0.2 <= t <= t_release + 0.5])
+        steps = np.max(np.abs(np.diff(tau, axis=0)), axis=0)
+        moving = np.array([e for t, _, e in states if 1.0 <= t <= 2.0])
+        typical = np.max(np.abs(np.diff(moving, axis=0)), axis=0)
+        assert np.all(steps < np.maximum(2.0 * typical, 0.5)), (steps, typical)
     finally:
         h.close()

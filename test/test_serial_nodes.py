@@ -8,13 +8,14 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Bool, Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from ros_harness import DiagRecorder, Harness
 from uwmanip_control.controller_node import ControllerNode
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.params_file import node_values
+from uwmanip_control.ros.estop import ESTOP_QOS
 from uwmanip_control.ros.qos import QOS
 from uwmanip_control.trajectory_node import TrajectoryNode
 from uwmanip_driver.link import protocol as p
@@ -235,3 +236,36 @@ def test_set_zero_over_the_link_makes_the_current_pose_zero(link):
     assert h.spin_until(lambda: drv.counters['commands_sent'] >= 1, 3.0)
     r = h.call(client, Trigger.Request())
     assert not r.success and 'torque is being commanded' in r.message
+
+
+def test_an_emergency_stop_goes_over_the_link_as_estop_and_release_frames(link):
+    h, mock, drv = link
+    probe = h.node('operator')
+    stop = probe.create_publisher(Bool, 'emergency_stop', ESTOP_QOS)
+    active = []
+    probe.create_subscription(Bool, 'emergency_stop/active', lambda m: active.append(m.data),
+                              ESTOP_QOS)
+    pub = probe.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+    assert h.spin_until(lambda: drv.counters['state_frames'] > 10, 10.0)
+    hold = list(mock.arm.arm.holding_torque(mock.arm.state[:2]))
+    pub.publish(Float64MultiArray(data=hold))
+    assert h.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 3.0)
+    stop.publish(Bool(data=True))
+    assert h.spin_until(lambda: mock.link.firmware.estop is p.EstopAction.HOLD, 3.0)
+    assert h.spin_until(lambda: mock.arm.mode is ServoMode.HOLD and active and active[-1], 3.0)
+    sent = drv.counters['commands_sent']
+    for _ in range(5):
+        pub.publish(Float64MultiArray(data=hold))
+        h.spin_for(0.02)
+    assert drv.counters['commands_sent'] == sent  # refused while stopped
+    assert h.spin_until(lambda: drv.host.last_state is not None and drv.host.last_state.estop,
+                        3.0)  # the servos report the latch
+    client = probe.create_client(Trigger, '/serial_driver/release')
+    assert not h.call(client, Trigger.Request()).success  # the topic is still true
+    stop.publish(Bool(data=False))
+    h.spin_for(0.2)
+    assert h.call(client, Trigger.Request()).success
+    assert h.spin_until(lambda: mock.link.firmware.estop is None and not active[-1], 3.0)
+    assert mock.arm.mode is ServoMode.HOLD  # holding until commanded
+    pub.publish(Float64MultiArray(data=hold))
+    assert h.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 3.0)

@@ -32,6 +32,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from uwmanip_control.core import hardware, stability
 from uwmanip_control.ros import diagnostics, hot_path, parameters, process
+from uwmanip_control.ros.estop import EstopFollower
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 from uwmanip_control.supervision.controller_params import NAMES, Settings, SPECS
 from uwmanip_control.supervision.controller_supervisor import ControllerSupervisor, Step
@@ -73,6 +74,7 @@ class ControllerNode(Node):
         self.create_subscription(JointTrajectory, 'reference', self._on_reference, QOS)
         self._watchdog = self.create_timer(self._watchdog_period(), self._tick,
                                            clock=self._steady)
+        self.estop = EstopFollower(self, self._on_estop)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
         parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
         s = self.settings
@@ -212,6 +214,11 @@ class ControllerNode(Node):
             self.supervisor.tick(time.monotonic())
             self._flush_log()
 
+    def _on_estop(self, stopped: bool) -> None:
+        with self._lock:
+            self.supervisor.set_estop(stopped)
+            self._flush_log()
+
     def safe_stop(self) -> None:
         """Stop commanding: the servos hold position when their command timeout expires."""
         with self._lock:
@@ -240,6 +247,7 @@ class ControllerNode(Node):
                 values['latency_max_ms'] = lat['max'] * 1e3
             values.update(self.supervisor.counts())
             values['other_commanders'] = self._other_commanders
+            values['emergency_stop'] = self.supervisor.estopped
             periods = self.supervisor.drain_sample_periods()
             settings = self.settings
         if self._other_commanders and level == 'ok':

@@ -23,6 +23,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from uwmanip_control.core.trajectory import (HoldProfile, Point, point_in_order, ProfileKind,
                                              ReferenceGenerator, setpoint_from, StartFrom)
 from uwmanip_control.ros import diagnostics, parameters, process
+from uwmanip_control.ros.estop import EstopFollower
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 from uwmanip_control.supervision.trajectory_params import NAMES, Settings, SPECS
 
@@ -49,6 +50,9 @@ class TrajectoryNode(Node):
         parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
         self.create_service(Trigger, '~/restart', self._srv_restart)
         self.restarts = 0
+        self.paused = False  # an emergency stop holds the reference
+        self._pause_t: Optional[float] = None  # profile time [s] at the pause
+        self.estop = EstopFollower(self, self._on_estop)
         self.started_from: Optional[StartFrom] = None  # set when the first point goes out
         self._start_point: Optional[Point] = None
         self._wait_until = time.monotonic() + self.settings.start_wait
@@ -109,6 +113,8 @@ class TrajectoryNode(Node):
         if self.generator is None or new.joints != old.joints:
             self.generator = None
             return
+        if self.paused:
+            return  # the reference holds; the new profile starts when the stop ends
         t = self.profile_time()
         current = self.generator.sample(t)[0]
         self.generator.blend_time = new.blend_time
@@ -134,7 +140,36 @@ class TrajectoryNode(Node):
         self.get_logger().info(f'profile {self.settings.kind.value} restarted at t = 0')
         self._tick()
 
+    def _on_estop(self, stopped: bool) -> None:
+        """Pause: the reference comes to rest where it is; resume: the profile goes on.
+
+        Profile time stands still while paused, and the profile resumes from the held point
+        with a blend over ``blend_time``.
+        """
+        if stopped and not self.paused:
+            self.paused = True
+            if self.generator is not None:
+                t = self.profile_time()
+                self._pause_t = t
+                self.generator.switch(t, HoldProfile(tuple(self.generator.sample(t)[0])))
+            self.get_logger().warning('emergency stop: the reference holds')
+        elif not stopped and self.paused:
+            self.paused = False
+            if self.generator is not None and self._pause_t is not None:
+                t_now = self.profile_time()
+                current = self.generator.sample(t_now)
+                self._t0 += t_now - self._pause_t  # the paused time does not count
+                t = self._pause_t
+                self.generator = ReferenceGenerator(self._profile(self.settings, t, current[0]),
+                                                    self.settings.blend_time)
+                self.generator.begin_from(t, current)
+            self._pause_t = None
+            self.get_logger().info('emergency stop over: the profile resumes')
+
     def _srv_restart(self, request, response):
+        if self.paused:
+            response.success, response.message = False, 'paused by the emergency stop'
+            return response
         if self.waiting:
             response.success, response.message = False, f'waiting for {REFERENCE_SOURCE}'
             return response
@@ -173,10 +208,13 @@ class TrajectoryNode(Node):
         self._last_count = self._published
         message = f'waiting for {REFERENCE_SOURCE}' if self.waiting \
             else f'profile {self.settings.kind.value}'
+        if self.paused:
+            message = 'paused: emergency stop'
         started = self.started_from.value if self.started_from is not None else ''
         diagnostics.publish_status(self, self.diag_pub, 'trajectory', 'uwmanip', 'ok', message,
                                    {'profile': self.settings.kind.value, 'publish_rate_hz': rate,
-                                    'published': self._published, 'started_from': started})
+                                    'published': self._published, 'started_from': started,
+                                    'emergency_stop': self.paused})
 
 
 def main(args: Optional[List[str]] = None) -> int:

@@ -29,6 +29,7 @@ from uwmanip_control.core.metrics import percentile
 from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.ros import diagnostics, hot_path, parameters, process, realtime
 from uwmanip_control.ros.commanders import CommanderWatch
+from uwmanip_control.ros.estop import ArmEstop
 from uwmanip_control.ros.qos import QOS
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.link.serial_transport import SerialTransport
@@ -68,6 +69,7 @@ class SerialDriverNode(Node):
         self.create_service(Trigger, '~/clear_faults', self._srv_clear)
         self.create_service(Trigger, '~/set_zero', self._srv_set_zero)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.estop = ArmEstop(self, self._estop_engage, self._estop_release)
         self._commander_watch = CommanderWatch(self, self._hold, 'sent HOLD')
         self.commanders = self._commander_watch.guard
         self.create_timer(0.02, self._watchdog, clock=steady)
@@ -161,8 +163,16 @@ class SerialDriverNode(Node):
         with self._lock:
             self.host.hold(time.monotonic())
 
+    def _estop_engage(self) -> None:
+        with self._lock:
+            self.host.estop(self.settings.estop_action, time.monotonic())
+
+    def _estop_release(self) -> None:
+        with self._lock:
+            self.host.release(time.monotonic())
+
     def _on_command(self, msg: Float64MultiArray) -> None:
-        if not self.commanders.on_command():
+        if not self.commanders.on_command() or self.estop.active:
             return
         with self._lock:
             try:
@@ -282,6 +292,10 @@ class SerialDriverNode(Node):
         values.update(counters)
         values.update(servo)
         level, message = self._commander_watch.report(values, level, message)
+        values['emergency_stop'] = self.estop.active
+        if self.estop.active:
+            level, message = 'error', f'emergency stop latched ({self.estop.latch.reason})'
+
         if not t.connected:
             level, message = 'error', f'link down: {t.last_error}'
         if self.failure is not None:

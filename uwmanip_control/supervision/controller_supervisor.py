@@ -67,7 +67,8 @@ class ControllerSupervisor:
         self._stopped = False
         self._fresh = True  # the next accepted sample is the law's first: start from effort
         self.counters: Dict[str, int] = {'saturated': 0, 'commands': 0, 'restarts': 0,
-                                         'joints_changes': 0}
+                                         'joints_changes': 0, 'estops': 0}
+        self.estopped = False  # an emergency stop is in force
         self.sample_periods: List[float] = []  # stamp differences since the last drain [s]
 
     # ------------------------------------------------------------------ state
@@ -168,6 +169,10 @@ class ControllerSupervisor:
             return None
         if self._stopped:
             return None
+        if self.estopped:
+            self.feedback.sample(now)  # the feedback is fine; the law is stopped
+            self._last_stamp = stamp
+            return None
         if sample.effort_refused:
             # The sample is used, with the law's own command in place of the bad effort.
             self._reject(Rejected('effort_implausible', 'effort NaN/Inf or beyond '
@@ -219,6 +224,23 @@ class ControllerSupervisor:
                           'timeout); TDE reset')
         return True
 
+    def set_estop(self, stopped: bool) -> None:
+        """Emergency stop: no commands while ``stopped``; then restart from the measured torque.
+
+        Engaging resets TDE; when it ends, the next sample starts the law as at start-up
+        (its buffers at the torque the arm applies then), so there is no kick.
+        """
+        if stopped and not self.estopped:
+            self.estopped = True
+            self.core.reset()
+            self.counters['estops'] += 1
+            self.rejects.note('error', 'emergency stop: not commanding; TDE reset')
+        elif not stopped and self.estopped:
+            self.estopped = False
+            self._fresh = True
+            self.rejects.note('info', 'emergency stop over: the law restarts from the '
+                              'measured torque at the next sample')
+
     def stop(self) -> None:
         """No further commands, whatever arrives (the node is exiting)."""
         self.feedback.force_lost()
@@ -227,6 +249,8 @@ class ControllerSupervisor:
     # ------------------------------------------------------------------ diagnostics
     def state(self) -> Tuple[str, str]:
         """(level, message) of the loop's health: ok | warn | error."""
+        if self.estopped:
+            return 'warn', 'emergency stop: not commanding'
         if self.feedback.lost:
             return 'error', 'no joint_states: not commanding'
         if self.feedback.last is None:

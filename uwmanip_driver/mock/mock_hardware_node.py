@@ -35,6 +35,7 @@ from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.ros import diagnostics, hot_path, parameters, process, realtime
 from uwmanip_control.ros.commanders import CommanderWatch
+from uwmanip_control.ros.estop import ArmEstop
 from uwmanip_control.ros.qos import QOS
 from uwmanip_driver.mock.mock_arm import MockArm
 from uwmanip_driver.mock.mock_params import NAMES, Settings, SPECS
@@ -74,7 +75,9 @@ class MockHardwareNode(Node):
         # The arm's side of the command topic (in serial mode the driver is).
         self._commander_watch: Optional[CommanderWatch] = None
         self.commanders: Optional[CommanderGuard] = None
+        self.estop: Optional[ArmEstop] = None  # serial mode: the driver owns the stop
         if not self.settings.serial_port:
+            self.estop = ArmEstop(self, self._estop_engage, lambda: None)
             self._commander_watch = CommanderWatch(self, self._hold, 'holding position')
             self.commanders = self._commander_watch.guard
         if self.settings.serial_port:
@@ -160,9 +163,20 @@ class MockHardwareNode(Node):
         with self.lock:
             self.arm.enter_hold()
 
+    def _estop_engage(self) -> None:
+        with self.lock:
+            if self.settings.estop_action == 'disable':
+                self.arm.set_enabled(False)
+            else:
+                self.arm.enter_hold()
+
     def _on_command(self, msg: Float64MultiArray) -> None:
         if not self.commanders.on_command():
             return  # a second commander: the servos hold
+        if self.estop.active:
+            if self.settings.mode == 'lockstep' and self._started:
+                self._advance()  # simulated time goes on while the arm holds
+            return
         try:
             self.runtime.command(msg.data, time.monotonic())
         except Rejected:
@@ -288,6 +302,11 @@ class MockHardwareNode(Node):
             level, message = 'error', 'servo fault'
         if self._commander_watch is not None:
             level, message = self._commander_watch.report(values, level, message)
+        if self.estop is not None:
+            values['emergency_stop'] = self.estop.active
+            if self.estop.active:
+                level, message = 'error', f'emergency stop latched ({self.estop.latch.reason})'
+
         if self.failure is not None:
             level, message = 'error', f'a worker thread died: {self.failure}'
         diagnostics.publish_status(self, self.diag_pub, 'mock arm', 'uwmanip-mock', level,

@@ -22,6 +22,8 @@ SPECS = [
               read_only=True),
     ParamSpec('lockstep_timeout', 0.05, 'lockstep: wall time to wait for a command before '
               'stepping anyway', 's', 0.001, 10.0),
+    ParamSpec('estop_action', 'hold', 'topic mode: what the servos do on an emergency stop',
+              choices=('hold', 'disable')),
     ParamSpec('command_timeout', 0.1, 'command silence after which the servos hold position',
               's', 0.001, 10.0),
     ParamSpec('initial_positions', [0.01, 0.01], 'initial joint angles, 0 = hanging down',
@@ -74,6 +76,7 @@ class Settings:
         v = validate_all(SPECS, values)
         self.values = v
         self.mode: str = v['mode']
+        self.estop_action: str = v['estop_action']
         self.joints = v['joints']
         self.rate_hz: float = v['rate_hz']
         self.lockstep_timeout: float = v['lockstep_timeout']

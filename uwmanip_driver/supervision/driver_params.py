@@ -32,6 +32,8 @@ SPECS = [
     ParamSpec('torque_limits', list(PEAKS), 'commands are clamped to these; each at most the '
               'peak of the actuator on its channel (FHA-14C 28, FHA-11C 11)', 'N m', 0.0,
               max(PEAKS), low_open=True, length=p.N_JOINTS),
+    ParamSpec('estop_action', 'hold', 'what the servos do on an emergency stop (the ESTOP '
+              'frame)', choices=tuple(a.name.lower() for a in p.EstopAction)),
     ParamSpec('command_timeout', 0.1, 'command silence after which the driver sends HOLD',
               's', 0.01, 10.0),
     ParamSpec('state_timeout', 0.25, 'STATE silence reported as a link fault', 's', 0.01,
@@ -83,6 +85,7 @@ class Settings:
                                  f'at most reconnect_max = {v["reconnect_max"]} s')
         self.backoff = Backoff(v['reconnect_initial'], v['reconnect_max'])
         self.enable_on_start: bool = v['enable_on_start']
+        self.estop_action = p.EstopAction[v['estop_action'].upper()]
         self.rt_priority: int = v['rt_priority']
         self.gripper_open: float = v['gripper_open']
         self.gripper_closed: float = v['gripper_closed']

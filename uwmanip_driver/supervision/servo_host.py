@@ -196,7 +196,7 @@ class ServoHost:
             (faults[ids[0]], faults[ids[1]]), (st.limits[ids[0]], st.limits[ids[1]]))
 
     def gripper_position(self) -> Optional[float]:
-        """The gripper's position [rad] in the joint convention (latest STATUS), or None."""
+        """Return the gripper position [rad] in the joint convention (latest STATUS), or None."""
         if self.status is None:
             return None
         s = self.settings
