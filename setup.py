@@ -31,7 +31,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml', 'README.md']),
-        ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml'))),
+        ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml') + glob('config/*.urdf'))),
     ],
     install_requires=['setuptools', 'numpy', 'pyserial', 'matplotlib', 'PyYAML'],
     extras_require={'ros': ROS_FROM_PYPI, 'demo': DEMO, 'test': TEST},

@@ -23,3 +23,6 @@
     check_latency: 0.0         # [s] sample-to-torque latency for the discrete-time check
     publish_study_topics: true
     tde_torque_source: effort  # effort (JointState.effort) | command
+    position_limits: [-1.75, 1.75, -2.25, 2.25]  # [rad] soft limits (config/uwmanip.urdf)
+    soft_limit_k_position: 10.0  # [1/s] soft-limit band (URDF safety_controller)
+    soft_limit_k_velocity: 20.0  # [N m s/rad]

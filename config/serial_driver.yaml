@@ -22,3 +22,5 @@
     gripper_offset: 0.0        # [rad]
     gripper_direction: 1
     estop_action: hold         # emergency stop: hold | disable (the ESTOP frame)
+    position_limits: [-1.9, 1.9, -2.4, 2.4]  # [rad] the URDF limits (config/uwmanip.urdf)
+    velocity_limits: [6.073745796940267, 6.073745796940267]  # [rad/s] 58 r/min, the most

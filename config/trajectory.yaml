@@ -14,3 +14,4 @@
     start_time: -1.0           # [s] < 0: t = 0 at the first tick
     start_from: profile        # profile | reference (join the controller's held reference)
     start_wait: 2.0            # [s] start_from reference: wait this long, then the profile
+    position_limits: [-1.75, 1.75, -2.25, 2.25]  # [rad] every profile and target inside

@@ -9,12 +9,15 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ros_harness import Harness
 from uwmanip_control.controller_node import ControllerNode
+from uwmanip_control.core.arm_description import description
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.sliding_mode import Law
 from uwmanip_control.ros.estop import ESTOP_QOS
+from uwmanip_control.ros.qos import QOS
 from uwmanip_control.study import sim
 from uwmanip_control.trajectory_node import TrajectoryNode
 from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
@@ -150,5 +153,39 @@ def test_an_emergency_stop_mid_motion_holds_and_release_resumes_without_a_torque
         moving = np.array([e for t, _, e in states if 1.0 <= t <= 2.0])
         typical = np.max(np.abs(np.diff(moving, axis=0)), axis=0)
         assert np.all(steps < np.maximum(2.0 * typical, 0.5)), (steps, typical)
+    finally:
+        h.close()
+
+
+@pytest.mark.parametrize('gains', [{}, {'k1': 30.0, 'k2': 60.0, 'c': 20.0}])
+def test_a_reference_beyond_the_limit_ends_inside_the_soft_band(domain_id, gains):
+    """An elbow reference at 2.8 rad (beyond its 2.4 rad limit), with the Table 3 gains and
+    with a stiff set: the arm ends inside the soft band (2.228 rad here, gravity holding it
+    just inside 2.25), never past the limit or at the hard stop."""
+    h = Harness(domain_id)
+    try:
+        mock = h.add(MockHardwareNode, {'mode': 'lockstep', 'lockstep_timeout': 2.0,
+                                        'waves_enabled': False,
+                                        'initial_positions': [0.0, 1.5]})
+        ctrl = h.add(ControllerNode, dict({'use_sim_time': True, 'feedback_timeout': 1.0},
+                                          **gains))
+        probe = h.node('bad_reference')
+        pub = probe.create_publisher(JointTrajectory, 'reference', QOS)
+        peak = [0.0]
+
+        def send():
+            msg = JointTrajectory(joint_names=['joint1', 'joint2'], points=[
+                JointTrajectoryPoint(positions=[0.0, 2.8], velocities=[0.0, 0.0],
+                                     accelerations=[0.0, 0.0])])
+            msg.header.stamp = ctrl.get_clock().now().to_msg()
+            pub.publish(msg)
+            peak[0] = max(peak[0], mock.arm.state[1])
+        probe.create_timer(0.01, send)
+        assert h.spin_until(lambda: mock.sim_time >= 4.0, 120.0)
+        soft_hi = description().soft_limits[3]
+        hard_hi = description().position_limits[3]
+        assert ctrl.supervisor.counts()["reference_clamped"] > 0
+        assert peak[0] < hard_hi and mock.arm.stop_contacts == 0, peak
+        assert soft_hi - 0.15 < mock.arm.state[1] <= soft_hi + 0.02, mock.arm.state
     finally:
         h.close()

@@ -239,8 +239,23 @@ def _reference_recorder(node):
     got = []
     node.create_subscription(
         JointTrajectory, 'reference',
-        lambda m: got.append((list(m.points[0].positions), list(m.points[0].velocities))), QOS)
+        lambda m: got.append((list(m.points[0].positions), list(m.points[0].velocities),
+                              m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)), QOS)
     return got
+
+
+def _largest_jump(got) -> float:
+    """Largest gap [rad] between a point and its predecessor moved on by its velocity.
+
+    Zero for a continuous reference whatever the spacing of the messages (a loaded host
+    may space them unevenly); a step shows as its size.
+    """
+    p = np.array([g[0] for g in got])
+    v = np.array([g[1] for g in got])
+    t = np.array([g[2] for g in got])
+    dt = np.diff(t)[:, None]
+    predicted = p[:-1] + 0.5 * (v[:-1] + v[1:]) * dt
+    return float(np.max(np.abs(p[1:] - predicted)))
 
 
 def test_a_trajectory_started_from_the_reference_joins_the_held_point(harness):
@@ -258,12 +273,10 @@ def test_a_trajectory_started_from_the_reference_joins_the_held_point(harness):
     traj = harness.add(TrajectoryNode, {'start_from': 'reference', 'blend_time': 1.0})
     assert harness.spin_until(lambda: len(got) > 150, 10.0)
     assert traj.started_from.value == 'reference' and not traj.waiting
-    p0, v0 = got[0]
+    p0, v0, _ = got[0]
     assert p0 == pytest.approx([1.0, -0.5], abs=0.01) and v0 == pytest.approx([0.3, 0.0],
                                                                               abs=0.01)
-    p = np.array([g[0] for g in got])
-    assert np.max(np.abs(np.diff(p, axis=0))) < 0.03  # no step at 100 Hz (Eq. 21 at t = 0
-    # is 0.33 rad from this point)
+    assert _largest_jump(got) < 0.01  # no step (Eq. 21 at t = 0 is 0.33 rad from here)
     # After the blend it is the profile (Eq. 21).
     t = traj.profile_time()
     assert traj.generator.sample(t)[0] == pytest.approx(SineProfile().sample(t)[0])
@@ -289,7 +302,6 @@ def test_restart_begins_the_profile_again_with_no_step(harness):
     assert harness.call(client, Trigger.Request()).success
     assert traj.restarts == 1 and traj.profile_time() < 0.1
     assert harness.spin_until(lambda: len(got) > n_before + 80, 5.0)
-    p = np.array([g[0] for g in got])
-    assert np.max(np.abs(np.diff(p, axis=0))) < 0.03  # 100 Hz, no step at the restart
+    assert _largest_jump(got) < 0.01  # no step at the restart
     t = traj.profile_time()
     assert t < 1.5 and traj.generator.sample(t)[0] == pytest.approx(SineProfile().sample(t)[0])

@@ -50,11 +50,46 @@ def state_bytes(seq, ack=0, fraction=1.0, modes=TORQUE, q=(0.1, 0.2), limits=(Fa
 def test_link_up_asks_the_version_then_enables():
     host, wire = make(enable_on_start=True)
     host.link_up(0.0)
+    assert wire.kinds() == [p.FrameType.VERSION_REQUEST]  # ENABLE waits for a STATE
+    host.feed(state_bytes(0, fraction=None, modes=(ServoMode.DISABLED,) * 2), 0.02)
     assert wire.kinds() == [p.FrameType.VERSION_REQUEST, p.FrameType.ENABLE]
     assert wire.frames[1].payload.mask == 0b111
     host, wire = make()  # the default: the arm stays disabled until ~/enable
     host.link_up(0.0)
     assert wire.frames[1].payload.mask == 0
+
+
+def test_the_arm_is_not_enabled_outside_its_limits():
+    host, wire = make(enable_on_start=True)
+    host.link_up(0.0)
+    host.feed(state_bytes(0, q=(2.0, 0.0), fraction=None), 0.02)  # joint1 past 1.9 rad
+    assert wire.frames[-1].kind is p.FrameType.ENABLE and wire.frames[-1].payload.mask == 0
+    assert any('outside its limits' in text for _, text in host.drain_log())
+    host.feed(state_bytes(1, q=(1.0, 0.0), fraction=None), 0.04)
+    assert host.enable(True, 0.05) and wire.frames[-1].payload.mask == 0b111
+
+
+def test_torque_pushing_past_a_limit_is_refused_with_a_hold():
+    host, wire = make()
+    host.feed(state_bytes(0, q=(1.95, 0.0)), 0.0)  # past joint1's 1.9 rad
+    with pytest.raises(Rejected, match='past its limit'):
+        host.command([5.0, 0.0], 0.01)
+    assert wire.kinds()[-1] is p.FrameType.HOLD
+    assert host.command([-5.0, 0.0], 0.02)  # back inward: sent
+
+
+def test_overspeed_holds_and_refuses_commands_until_cleared():
+    host, wire = make(velocity_limits=[2.0, 6.0])
+    raw = p.encode(p.FrameType.STATE, 0, p.State((0.1, 0.2), (2.5, 0.0), TORQUE,
+                                                 (False, False), False, False, 0, 1.0))
+    host.feed(raw, 0.0)
+    assert host.overspeed and wire.kinds()[-1] is p.FrameType.HOLD
+    with pytest.raises(Rejected, match='overspeed'):
+        host.command([0.0, 0.0], 0.01)
+    assert host.state()[0] == 'error' and host.counters['overspeeds'] == 1
+    host.clear_faults(0.02)
+    host.feed(state_bytes(1), 0.03)
+    assert host.command([0.0, 0.0], 0.04)
 
 
 def test_commands_are_clamped_to_the_limits_and_sent_in_channel_order():

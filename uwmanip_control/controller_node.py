@@ -6,6 +6,8 @@ Subscribes ``joint_states`` (sensor_msgs/JointState) and ``reference``
 JointGroupEffortController) and, for bags, what the law used and computed:
 
   ~/reference        trajectory_msgs/JointTrajectory  one point: q_r [rad], qd_r, qdd_r
+  ~/reference_joint_states  sensor_msgs/JointState  position = q_r [rad], velocity = qd_r
+                     (a robot_state_publisher on it shows the reference arm in RViz)
   ~/error            sensor_msgs/JointState  position = e [rad], velocity = e_dot [rad/s]
   ~/sliding_surface  sensor_msgs/JointState  velocity = s = c e + e_dot [rad/s]
   ~/tde_estimate     sensor_msgs/JointState  effort = H_hat [N m]
@@ -51,6 +53,7 @@ class ControllerNode(Node):
         self._latency = diagnostics.WindowStats()
         self.cmd_pub = self.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
         self._pub_ref = self.create_publisher(JointTrajectory, '~/reference', QOS)
+        self._pub_ref_js = self.create_publisher(JointState, '~/reference_joint_states', QOS)
         self._pub_err = self.create_publisher(JointState, '~/error', QOS)
         self._pub_s = self.create_publisher(JointState, '~/sliding_surface', QOS)
         self._pub_h = self.create_publisher(JointState, '~/tde_estimate', QOS)
@@ -169,6 +172,7 @@ class ControllerNode(Node):
         """Preallocated study messages (reused every sample; fields are overwritten)."""
         names = self.settings.joints
         self._m_ref = JointTrajectory(joint_names=names, points=[JointTrajectoryPoint()])
+        self._m_ref_js = JointState(name=names)
         self._m_err = JointState(name=names)
         self._m_s = JointState(name=names)
         self._m_h = JointState(name=names)
@@ -185,6 +189,9 @@ class ControllerNode(Node):
         pt.positions, pt.velocities, pt.accelerations = step.p, step.v, step.a
         ref.header.stamp = stamp
         self._pub_ref.publish(ref)
+        m = self._m_ref_js
+        m.header.stamp, m.position, m.velocity = stamp, step.p, step.v
+        self._pub_ref_js.publish(m)
         m = self._m_err
         m.header.stamp, m.position, m.velocity = stamp, out.e, out.e_dot
         self._pub_err.publish(m)

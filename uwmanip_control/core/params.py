@@ -289,5 +289,15 @@ def _signs(name: str, value, n: int):
 
 
 SIGNS = Check('+1 or -1 each', _signs)
+
+
+def _limit_pairs(name: str, value, n: int):
+    if len(value) != 2 * n or any(not value[2 * i] < value[2 * i + 1] for i in range(n)):
+        raise ParameterError(name, value, f'{2 * n} numbers [lower1, upper1, ...] with '
+                             'lower < upper')
+    return value
+
+
+LIMIT_PAIRS = Check('2 numbers per joint [lower1, upper1, ...], lower < upper', _limit_pairs)
 DISTINCT_NAMES = _distinct_names(None)
 TWO_DISTINCT_NAMES = _distinct_names(2)

@@ -220,11 +220,14 @@ class SlidingModeController:
 
     def step(self, t: float, q: Sequence[float], qd: Sequence[float],
              q_r: Sequence[float], qd_r: Sequence[float], qdd_r: Sequence[float],
-             tau_measured: Optional[Sequence[float]] = None) -> ControlOutput:
+             tau_measured: Optional[Sequence[float]] = None,
+             effort_bounds: Optional[Sequence[Tuple[float, float]]] = None) -> ControlOutput:
         """Compute the torque to apply from time t [s] until the next sample.
 
         ``tau_measured`` [N m]: optional torque the arm applied over the interval ending at
         t; TDE then pairs it with that interval's acceleration (``tde.py``).
+        ``effort_bounds``: optional (low, high) [N m] per joint the saturated torque is
+        clamped into (the soft-limit band); the clamped torque is what TDE pairs next.
         """
         n = self.n
         if len(q) != n or len(qd) != n or len(q_r) != n or len(qd_r) != n or len(qdd_r) != n:
@@ -291,6 +294,9 @@ class SlidingModeController:
                 cmd = [cmd[i] + self._offset[i] * decay for i in range(n)]
         lim = cfg.torque_limits
         tau = [min(max(cmd[i], -lim[i]), lim[i]) for i in range(n)]
+        if effort_bounds is not None:  # the soft-limit band (core.joint_limits)
+            tau = [min(max(tau[i], effort_bounds[i][0]), effort_bounds[i][1])
+                   for i in range(n)]
         sat = [tau[i] != cmd[i] for i in range(n)]
         self._tau_applied = tau
         self.tde.record_applied(tau)

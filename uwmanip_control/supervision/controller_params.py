@@ -8,13 +8,17 @@ import math
 from typing import Any, Dict, List
 
 from uwmanip_control.core import hardware
-from uwmanip_control.core.params import Check, DISTINCT_NAMES, names, ParamSpec, validate_all
+from uwmanip_control.core.arm_description import description
+from uwmanip_control.core.joint_limits import pairs, SoftLimits
+from uwmanip_control.core.params import (Check, DISTINCT_NAMES, LIMIT_PAIRS, names, ParamSpec,
+                                         validate_all)
 from uwmanip_control.core.params_file import load_settings
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.core.validation import ParameterError
 
 PEAKS = hardware.PEAK_TORQUE_NM
 INF = math.inf
+ARM = description()  # config/uwmanip.urdf: the soft limits and their gains
 
 
 def _inertia_bounds(name: str, value: List[float], n: int) -> List[float]:
@@ -70,7 +74,18 @@ SPECS = [
               'kg m^2', check=INERTIA_BOUNDS),
     ParamSpec('check_latency', 0.0, 'sample-to-torque latency assumed by the discrete-time '
               'check in the diagnostics (0.0286 on the 9600 bps link)', 's', 0.0, 1.0),
-    ParamSpec('publish_study_topics', True, 'publish ~/reference, ~/error, ~/sliding_surface, '
+    ParamSpec('position_limits', ARM.soft_limits, 'soft position limits [lower1, upper1, ...]: '
+              'the reference is clamped into them, and the soft-limit band (README, joint '
+              'limits) cuts outward torque there; default: the URDF soft limits', 'rad',
+              -hardware.MAX_POSITION_RAD, hardware.MAX_POSITION_RAD, check=LIMIT_PAIRS),
+    ParamSpec('soft_limit_k_position', ARM.joints[0].k_position, 'soft-limit band: position '
+              'gain k_p (the URDF safety_controller k_position)', '1/s', 0.0, 1000.0,
+              low_open=True),
+    ParamSpec('soft_limit_k_velocity', ARM.joints[0].k_velocity, 'soft-limit band: velocity '
+              'gain k_v (the URDF safety_controller k_velocity)', 'N m s/rad', 0.0, 10000.0,
+              low_open=True),
+    ParamSpec('publish_study_topics', True, 'publish ~/reference, ~/reference_joint_states, '
+              '~/error, ~/sliding_surface, '
               '~/tde_estimate, ~/torque_command and ~/torque_applied'),
 ]
 NAMES = names(SPECS)
@@ -99,6 +114,9 @@ class Settings:
         self.publish_study: bool = v['publish_study_topics']
         self.check_latency: float = v['check_latency']
         self.use_effort = v['tde_torque_source'] == 'effort'
+        self.soft_limits = SoftLimits(tuple(pairs(v['position_limits'])),
+                                      v['soft_limit_k_position'], v['soft_limit_k_velocity'],
+                                      hardware.MAX_SPEED_RAD_S)
 
 
 def from_yaml(path: str) -> Settings:

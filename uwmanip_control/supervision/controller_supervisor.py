@@ -19,6 +19,7 @@ import math
 from typing import Deque, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 from uwmanip_control.core import hardware
+from uwmanip_control.core.joint_limits import clamp_reference
 from uwmanip_control.core.rejects import Rejected, RejectLog
 from uwmanip_control.core.sliding_mode import ControlOutput, SampleRejected, SlidingModeController
 from uwmanip_control.supervision.controller_params import Settings
@@ -67,7 +68,8 @@ class ControllerSupervisor:
         self._stopped = False
         self._fresh = True  # the next accepted sample is the law's first: start from effort
         self.counters: Dict[str, int] = {'saturated': 0, 'commands': 0, 'restarts': 0,
-                                         'joints_changes': 0, 'estops': 0}
+                                         'joints_changes': 0, 'estops': 0,
+                                         'reference_clamped': 0}
         self.estopped = False  # an emergency stop is in force
         self.sample_periods: List[float] = []  # stamp differences since the last drain [s]
 
@@ -192,12 +194,18 @@ class ControllerSupervisor:
             self.sample_periods.append(stamp - self._last_stamp)
         self._last_stamp = stamp
         (p, v, a), timed_out = self.reference.at(stamp, sample.q, now)
+        limits = self._settings.soft_limits
+        (p, v, a), clamped = clamp_reference((p, v, a), limits.limits)
+        if clamped:
+            self.counters['reference_clamped'] += 1
         if timed_out:
             self.rejects.note('warn', f'reference silent for > {self.reference.timeout} s: '
                               'holding the last point with zero velocity and acceleration')
         try:
             out = self.core.step(stamp, sample.q, sample.qd, p, v, a,
-                                 sample.effort if self._settings.use_effort else None)
+                                 sample.effort if self._settings.use_effort else None,
+                                 limits.effort_bounds(sample.q, sample.qd,
+                                                      self.core.config.torque_limits))
         except SampleRejected as err:
             self._reject(Rejected('rejected_sample', str(err)), now)
             return None

@@ -4,8 +4,12 @@ import math
 from typing import Any, Dict
 
 from uwmanip_control.core import hardware
-from uwmanip_control.core.params import DISTINCT_NAMES, names, ParamSpec, validate_all
+from uwmanip_control.core.arm_description import description
+from uwmanip_control.core.joint_limits import pairs
+from uwmanip_control.core.params import (DISTINCT_NAMES, LIMIT_PAIRS, names, ParamSpec,
+                                         validate_all)
 from uwmanip_control.core.trajectory import ProfileKind, setpoint_from, sine_from, StartFrom
+from uwmanip_control.core.validation import ParameterError
 
 TWO_PI = 2.0 * math.pi
 
@@ -28,6 +32,10 @@ SPECS = [
     ParamSpec('start_time', -1.0, 'clock time of t = 0 of the profile; < 0: the first tick '
               '(fixed at start: a new t = 0 would jump the reference)', 's', -1.0, 1e12,
               read_only=True),
+    ParamSpec('position_limits', description().soft_limits, 'the range every profile and target '
+              'must stay in [lower1, upper1, ...]; a change leaving it is refused; default: '
+              'the URDF soft limits', 'rad', -hardware.MAX_POSITION_RAD,
+              hardware.MAX_POSITION_RAD, check=LIMIT_PAIRS),
     ParamSpec('start_from', StartFrom.PROFILE.value,
               'where the reference begins: profile = the profile at t = 0; reference = the '
               'point the controller holds (controller/reference), blended into the profile '
@@ -55,4 +63,23 @@ class Settings:
         self.blend_time: float = v['blend_time']
         self.start_time: float = v['start_time']
         self.start_from = StartFrom(v['start_from'])
+        self.position_limits = pairs(v['position_limits'])
+        self._check_limits()
         self.start_wait: float = v['start_wait']
+
+    def _check_limits(self) -> None:
+        """Refuse a sine or a target that leaves ``position_limits``."""
+        for i, (lo, hi) in enumerate(self.position_limits):
+            sine = self.sine
+            low = sine.offset[i] - sine.amplitude[i]
+            high = sine.offset[i] + sine.amplitude[i]
+            if low < lo or high > hi:
+                raise ParameterError('amplitude', list(sine.amplitude),
+                                     f'a sine inside position_limits (joint {i + 1} would '
+                                     f'span [{low:.4g}, {high:.4g}] rad, beyond [{lo:g}, '
+                                     f'{hi:g}])')
+            target = self.setpoint.target[i]
+            if not lo <= target <= hi:
+                raise ParameterError('target', list(self.setpoint.target),
+                                     f'inside position_limits (joint {i + 1}: [{lo:g}, '
+                                     f'{hi:g}] rad)')

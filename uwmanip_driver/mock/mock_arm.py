@@ -11,11 +11,27 @@ from typing import List, Optional, Sequence, Tuple
 import numpy as np
 
 from uwmanip_control.core import hardware
+from uwmanip_control.core.arm_description import description
 from uwmanip_control.core.hardware import ServoMode
+from uwmanip_control.core.joint_limits import pairs
 from uwmanip_control.core.validation import ParameterError
 from uwmanip_driver.mock.plant import ArmParameters, quantise, Uncertainty, UnderwaterArm
 from uwmanip_driver.mock.servo_hold import HoldGains, PositionHold
 from uwmanip_driver.mock.waves import Spectrum, WaveField, WaveParameters
+
+
+STOP_STIFFNESS = 2000.0  # [N m/rad] the mechanical hard stops' contact spring
+STOP_DAMPING = 50.0  # [N m s/rad] and its damper
+HARD_STOPS = tuple(pairs(description().hard_stops))  # [rad] (lower, upper) per joint
+
+
+def stop_torque(q: Sequence[float], qd: Sequence[float]) -> List[float]:
+    """Torque [N m] of the hard stops: a spring-damper while a joint is past its stop."""
+    out = []
+    for (lo, hi), qi, qdi in zip(HARD_STOPS, q, qd):
+        d = qi - hi if qi > hi else (qi - lo if qi < lo else 0.0)
+        out.append(-STOP_STIFFNESS * d - STOP_DAMPING * qdi if d else 0.0)
+    return out
 
 
 @dataclass
@@ -97,6 +113,7 @@ class MockArm:
         self.timeouts = 0
         self.saturations = 0
         self.speed_limited = 0  # steps the drives capped a joint at the actuators' speed
+        self.stop_contacts = 0  # steps a joint was against a mechanical hard stop
         self.commands = 0
 
     @property
@@ -182,13 +199,21 @@ class MockArm:
         return out
 
     def step(self, t: float) -> None:
-        """Advance one dt from time t [s]; the drives cap each joint at the actuators' speed."""
+        """Advance one dt from time t [s].
+
+        The drives cap each joint at the actuators' speed, and the mechanical hard stops
+        (``HARD_STOPS``, beyond the URDF limits) push back as a stiff spring-damper.
+        """
         tau = self.torque_now(t)
         sat = self.arm.saturate(tau)
         if sat[0] != tau[0] or sat[1] != tau[1]:
             self.saturations += 1
         self.applied = list(sat)
-        q1, q2, v1, v2 = self.arm.step(t, self.state, sat, self.dt)
+        contact = stop_torque(self.state[:2], self.state[2:])
+        if any(contact):
+            self.stop_contacts += 1
+        drive = [sat[0] + contact[0], sat[1] + contact[1]]
+        q1, q2, v1, v2 = self.arm.step(t, self.state, drive, self.dt)
         vmax = hardware.MAX_SPEED_RAD_S
         if abs(v1) > vmax or abs(v2) > vmax:
             self.speed_limited += 1

@@ -12,7 +12,8 @@ Conventions
 
 Derivation of what the paper leaves out
 ---------------------------------------
-* Masses 10 / 7 kg and inertias 0.336 / 0.135 kg m^2 are Table 2; l1 = 0.3 m is Table 1.
+* The defaults come from ``config/uwmanip.urdf`` (the arm described once):
+  masses 10 / 7 kg and inertias 0.336 / 0.135 kg m^2 are Table 2; l1 = 0.3 m is Table 1.
   The Table 2 inertias match a uniform rod about its *joint* (m l^2 / 3: 0.30 for link 1),
   so they are read as inertias about the joint axis; link 2's length then follows from
   0.135 = 7 l2^2 / 3, l2 = 0.2405 m.  Centres of mass are at mid-length (the paper's
@@ -38,8 +39,11 @@ import math
 from typing import Optional, Sequence, Tuple
 
 from uwmanip_control.core import hardware
+from uwmanip_control.core.arm_description import description
 from uwmanip_control.core.validation import ParameterError
 from uwmanip_driver.mock.waves import GRAVITY, WaveField
+
+ARM = description()  # config/uwmanip.urdf: masses, inertias, lengths, diameters
 
 State = Tuple[float, float, float, float]  # (q1, q2, qd1, qd2) [rad, rad, rad/s, rad/s]
 
@@ -68,10 +72,11 @@ class Uncertainty:
 class ArmParameters:
     """Physical parameters; defaults are the paper's arm (see module docstring)."""
 
-    masses: Tuple[float, float] = (10.0, 7.0)  # [kg]
-    joint_inertias: Tuple[float, float] = (0.336, 0.135)  # about each joint [kg m^2]
-    lengths: Tuple[float, float] = (0.3, 0.2405)  # [m]
-    diameters: Tuple[float, float] = (0.127, 0.127)  # [m]
+    masses: Tuple[float, float] = tuple(link.mass for link in ARM.links)  # [kg]
+    joint_inertias: Tuple[float, float] = tuple(  # about each joint [kg m^2]
+        round(link.joint_inertia, 9) for link in ARM.links)
+    lengths: Tuple[float, float] = tuple(link.length for link in ARM.links)  # [m]
+    diameters: Tuple[float, float] = tuple(link.diameter for link in ARM.links)  # [m]
     rotor_inertias: Tuple[float, float] = (0.0, 0.0)  # actuator inertia at output [kg m^2]
     rho: float = 1000.0  # water density [kg/m^3]
     c_d: float = 1.1  # drag coefficient [-]

@@ -23,6 +23,8 @@ import traceback
 import tty
 from typing import Callable, Dict, Optional
 
+from uwmanip_control.core.arm_description import description
+from uwmanip_control.core.joint_limits import pairs
 from uwmanip_driver.mock.firmware import ServoFirmware
 from uwmanip_driver.mock.periodic import run_periodic
 from uwmanip_driver.mock.runtime import MockRuntime
@@ -56,7 +58,8 @@ class PtyLink:
         self.error: Optional[str] = None
         self.path = path
         self.byte_time = 10.0 / baud
-        self.firmware = ServoFirmware(runtime.arm)
+        self.firmware = ServoFirmware(runtime.arm, position_limits=pairs(
+            description().position_limits))
         self.faults = LinkFaults()
         self._rng = random.Random(0)
         self._stop = threading.Event()

@@ -3,8 +3,10 @@
 from typing import Any, Dict, List
 
 from uwmanip_control.core import hardware
-from uwmanip_control.core.params import (Check, names, ParamSpec, SIGNS, TWO_DISTINCT_NAMES,
-                                         validate_all)
+from uwmanip_control.core.arm_description import description
+from uwmanip_control.core.joint_limits import pairs
+from uwmanip_control.core.params import (Check, LIMIT_PAIRS, names, ParamSpec, SIGNS,
+                                         TWO_DISTINCT_NAMES, validate_all)
 from uwmanip_control.core.validation import ParameterError
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.link.serial_transport import Backoff
@@ -59,6 +61,14 @@ SPECS = [
     ParamSpec('gripper_offset', 0.0, "calibration: the gripper servo's angle at gripper 0",
               'rad', -10.0, 10.0),
     ParamSpec('gripper_direction', 1, 'calibration: +1 or -1, as directions', check=SIGNS),
+    ParamSpec('position_limits', description().position_limits, 'joint limits [lower1, upper1, '
+              '...]: past one, torque pushing further out is refused (HOLD sent), and the arm '
+              'is not enabled outside them; default: the URDF limits', 'rad',
+              -MAX_OFFSET, MAX_OFFSET, check=LIMIT_PAIRS),
+    ParamSpec('velocity_limits', [hardware.MAX_SPEED_RAD_S] * p.N_JOINTS, 'beyond it a joint '
+              'makes the driver send HOLD and report ERROR until ~/clear_faults; at most the '
+              "actuators' 58 r/min", 'rad/s', 0.0, hardware.MAX_SPEED_RAD_S, low_open=True,
+              length=p.N_JOINTS),
 ]
 NAMES = names(SPECS)
 
@@ -93,5 +103,7 @@ class Settings:
         self.directions: List[int] = v['directions']
         self.gripper_offset: float = v['gripper_offset']
         self.gripper_direction: int = v['gripper_direction']
+        self.position_limits = pairs(v['position_limits'])
+        self.velocity_limits: List[float] = v['velocity_limits']
         self.port: str = v['port']
         self.baud: int = v['baud']

@@ -59,10 +59,14 @@ class ServoHost:
         self._last_state_seq: Optional[int] = None
         self.version: Optional[p.Version] = None
         self.incompatible: Optional[str] = None  # why the servo's protocol is refused
+        self.reading: Optional[JointReading] = None  # the latest STATE, joint convention
+        self.overspeed: Optional[str] = None  # latched until clear_faults
+        self._enable_pending = False  # enable_on_start: at the first STATE, if in limits
         self.state_timed_out = False
         self.counters: Dict[str, int] = {'state_frames': 0, 'commands_sent': 0,
                                          'commands_clamped': 0, 'holds_sent': 0,
-                                         'state_timeouts': 0, 'faults_seen': 0}
+                                         'state_timeouts': 0, 'faults_seen': 0,
+                                         'overspeeds': 0}
 
     def drain_log(self) -> List[Tuple[str, str]]:
         """(level, text) lines to log since the last call; level: info | warn | error."""
@@ -88,7 +92,11 @@ class ServoHost:
         """
         self.decoder.reset_sequence()
         self._send(p.FrameType.VERSION_REQUEST, now)
-        self._send(p.FrameType.ENABLE, now, p.Enable(ENABLE_ALL if self.enabled else 0))
+        if self.enabled:
+            self.enabled = False
+            self._enable_pending = True  # once a STATE shows the joints inside the limits
+        else:
+            self._send(p.FrameType.ENABLE, now, p.Enable(0))
 
     def command(self, torques: Sequence[float], now: float) -> bool:
         """Joint torques [N m] in ``joints`` order: checked, clamped, sent as one COMMAND.
@@ -96,8 +104,14 @@ class ServoHost:
         Raises Rejected (wrong length, NaN/Inf); returns False when the write failed.
         """
         s = self.settings
+        outward = self._outward(torques)
         if self.incompatible is not None:
             err = Rejected('incompatible_servo', self.incompatible)
+        elif self.overspeed is not None:
+            err = Rejected('overspeed', f'{self.overspeed}; ~/clear_faults to resume')
+        elif outward:
+            self.hold(now)
+            err = Rejected('beyond_limit', f'{outward}: HOLD sent instead')
         elif len(torques) != p.N_JOINTS:
             err = Rejected('wrong_length', f'{len(torques)} values, expected {p.N_JOINTS} '
                            f'({s.joints})')
@@ -131,9 +145,39 @@ class ServoHost:
         raw = s.gripper_direction * position + s.gripper_offset
         return self._send(p.FrameType.GRIPPER, now, p.Gripper(raw))
 
+    def _outward(self, torques: Sequence[float]) -> str:
+        """Why ``torques`` push a joint further past its limit ('' when they do not)."""
+        r = self.reading
+        if r is None or len(torques) != p.N_JOINTS:
+            return ''
+        for j, ((lo, hi), q, tau) in enumerate(zip(self.settings.position_limits, r.q,
+                                                   torques)):
+            if (q >= hi and tau > 0.0) or (q <= lo and tau < 0.0):
+                return (f'{self.settings.joints[j]} at {q:.4f} rad is past its limit '
+                        f'[{lo:g}, {hi:g}] and the command pushes it further')
+        return ''
+
+    def outside_limits(self) -> str:
+        """Why the arm may not be enabled now ('' when every joint is inside its limits)."""
+        r = self.reading
+        if r is None:
+            return 'no STATE from the servos yet'
+        for name, (lo, hi), q in zip(self.settings.joints, self.settings.position_limits, r.q):
+            if not lo < q < hi:
+                return f'{name} at {q:.4f} rad is outside its limits [{lo:g}, {hi:g}]'
+        return ''
+
     def enable(self, on: bool, now: float) -> bool:
-        """ENABLE every actuator (they start holding) or none; never a refused servo."""
-        self.enabled = bool(on) and self.incompatible is None
+        """ENABLE every actuator (they start holding) or none.
+
+        Never a refused servo, and never with a joint outside its limits (the reason is
+        logged; move the arm inside by hand, servos disabled).
+        """
+        why = self.incompatible or (self.outside_limits() if on else '')
+        if on and why:
+            self.rejects.note('error', f'not enabling the arm: {why}')
+            on = False
+        self.enabled = bool(on)
         return self._send(p.FrameType.ENABLE, now, p.Enable(ENABLE_ALL if self.enabled else 0))
 
     def estop(self, action: p.EstopAction, now: float) -> bool:
@@ -145,6 +189,8 @@ class ServoHost:
         return self._send(p.FrameType.RELEASE, now)
 
     def clear_faults(self, now: float) -> bool:
+        """Clear the servos' latched faults and the driver's overspeed latch."""
+        self.overspeed = None
         return self._send(p.FrameType.CLEAR_FAULTS, now)
 
     def hold(self, now: float) -> bool:
@@ -189,11 +235,30 @@ class ServoHost:
             self.counters['faults_seen'] += 1
         faults = self.status.faults if self.status is not None else (0, 0, 0)
         d, off = self.settings.directions, self.settings.position_offsets
-        return JointReading(
+        reading = JointReading(
             [d[j] * (st.positions[i] - off[j]) for j, i in enumerate(ids)],
             [d[j] * st.velocities[i] for j, i in enumerate(ids)],
             [d[j] * eff[i] for j, i in enumerate(ids)] if eff is not None else None,
             (faults[ids[0]], faults[ids[1]]), (st.limits[ids[0]], st.limits[ids[1]]))
+        self.reading = reading
+        self._check_speed(reading, now)
+        if self._enable_pending:
+            self._enable_pending = False
+            self.enable(True, now)
+        return reading
+
+    def _check_speed(self, reading: JointReading, now: float) -> None:
+        if self.overspeed is not None:
+            return
+        for name, qd, vmax in zip(self.settings.joints, reading.qd,
+                                  self.settings.velocity_limits):
+            if abs(qd) > vmax:
+                self.overspeed = f'{name} at {qd:.3f} rad/s beyond {vmax:g} rad/s'
+                self.hold(now)
+                self.counters['overspeeds'] += 1
+                self.rejects.note('error', f'overspeed: {self.overspeed}; sent HOLD, commands '
+                                  'refused until ~/clear_faults')
+                return
 
     def gripper_position(self) -> Optional[float]:
         """Return the gripper position [rad] in the joint convention (latest STATUS), or None."""
@@ -279,6 +344,8 @@ class ServoHost:
                 level, message = 'warn', 'emergency stop latched in the servos'
             elif any(st.limits) and level == 'ok':
                 level, message = 'warn', 'a joint is at its position limit'
+        if self.overspeed is not None:
+            level, message = 'error', f'overspeed: {self.overspeed}'
         if self.state_timed_out:
             level, message = 'error', 'no STATE frames'
         if self.incompatible is not None:
