@@ -326,3 +326,11 @@ def test_the_estop_latch_ends_only_on_release_while_not_demanded():
     assert latch.release()[0] and not latch.active
     assert latch.trigger('service') == 'engaged' and latch.release()[0]
     assert latch.engagements == 2
+
+
+def test_a_reference_beyond_the_soft_limits_is_clamped_and_counted():
+    sup, clock = make(position_limits=[-1.0, 1.0, -2.0, 2.0]), Clock()
+    reference(sup, clock, (1.5, 0.2), v=(0.4, 0.1))
+    step = sample(sup, clock, q=(0.9, 0.2), effort=(1.0, 0.0))
+    assert step.p[0] == 1.0 and step.v[0] == 0.0 and step.p[1] == pytest.approx(0.2, abs=1e-3)
+    assert sup.counts()['reference_clamped'] == 1

@@ -110,6 +110,11 @@ BAD_START = [
     ('controller', ['torque_limits:=1e9'], 'torque_limits'),
     ('mock_hardware', ['wave_bands:=0'], 'wave_bands'),
     ('serial_driver', ['torque_limits:=[28.0, 30.0]'], 'torque_limits'),
+    ('serial_driver', ['directions:=[1, 2]'], 'directions'),
+    ('serial_driver', ['velocity_limits:=[7.0, 6.0]'], 'velocity_limits'),
+    ('controller', ['position_limits:=[1.0, 0.0, -2.0, 2.0]'], 'position_limits'),
+    ('trajectory', ['target:=[2.0, 0.0]'], 'target'),
+    ('mock_hardware', ['estop_action:=stop'], 'estop_action'),
 ]
 
 

@@ -161,3 +161,35 @@ def test_every_value_is_latched_on_the_parameters_topic(harness, node_cls, name,
     assert not r.successful
     harness.spin_for(0.2)
     assert len(events) == 2
+
+
+@pytest.mark.parametrize('node_cls,name,value,reason', [
+    (ControllerNode, 'position_limits', [1.0, 0.0, -2.0, 2.0], 'lower < upper'),
+    (ControllerNode, 'position_limits', [-1.0, 1.0], '4 numbers'),
+    (ControllerNode, 'soft_limit_k_position', 0.0, 'in (0, 1000]'),
+    (ControllerNode, 'soft_limit_k_velocity', -1.0, 'out of range'),
+    (TrajectoryNode, 'target', [2.0, 0.0], 'inside position_limits'),
+    (TrajectoryNode, 'offset', [1.5, 0.0], 'a sine inside position_limits'),
+    (TrajectoryNode, 'position_limits', [-1.0, 1.0, 0.0, 0.0], 'lower < upper'),
+    (MockHardwareNode, 'estop_action', 'stop', 'one of hold, disable'),
+])
+def test_the_wet_run_parameters_refuse_bad_values_with_a_reason(harness, node_cls, name, value,
+                                                                reason):
+    node = harness.add(node_cls, {'mode': 'lockstep'} if node_cls is MockHardwareNode else {})
+    client = AsyncParameterClient(harness.node('probe'), node.get_name())
+    (r,) = set_params(harness, client, [Parameter(name, value=value)])
+    assert not r.successful and reason in r.reason, r.reason
+
+
+@pytest.mark.parametrize('name,value,reason', [
+    ('directions', [1, 2], '+1 or -1 each'), ('gripper_direction', 0, '+1 or -1 each'),
+    ('position_offsets', [0.0], '2 values'), ('velocity_limits', [7.0, 6.0], 'in (0, 6.07'),
+    ('position_limits', [0.0, -1.0, -2.0, 2.0], 'lower < upper'),
+    ('estop_action', 'brake', 'one of hold, disable'),
+])
+def test_the_driver_refuses_bad_calibration_and_limits_at_runtime(harness, name, value, reason):
+    from uwmanip_driver.serial_driver_node import SerialDriverNode
+    harness.add(SerialDriverNode, {'port': '/nonexistent/uwmanip_test_port'})
+    client = AsyncParameterClient(harness.node('probe'), 'serial_driver')
+    (r,) = set_params(harness, client, [Parameter(name, value=value)])
+    assert not r.successful and reason in r.reason, r.reason

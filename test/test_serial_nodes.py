@@ -269,3 +269,27 @@ def test_an_emergency_stop_goes_over_the_link_as_estop_and_release_frames(link):
     assert mock.arm.mode is ServoMode.HOLD  # holding until commanded
     pub.publish(Float64MultiArray(data=hold))
     assert h.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 3.0)
+
+
+def test_past_its_limit_a_joint_holds_shows_limit_and_enable_is_refused(link):
+    """Elbow pushed out at 11 N m with no controller: the firmware holds it just past its
+    2.4 rad limit (LIMIT), the driver refuses further outward torque and a new enable."""
+    h, mock, drv = link
+    rec = Recorder(h.node('observer'))
+    pub = h.nodes[-1].create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+    assert h.spin_until(lambda: drv.counters['state_frames'] > 10 and drv.host.enabled, 10.0)
+    hold = list(mock.arm.arm.holding_torque(mock.arm.state[:2]))
+
+    def push():
+        pub.publish(Float64MultiArray(data=[hold[0], 11.0]))
+    h.nodes[-1].create_timer(0.02, push)
+    assert h.spin_until(lambda: drv.host.last_state is not None and
+                        drv.host.last_state.limits[1], 15.0)
+    assert h.spin_until(lambda: drv.rejects.counts.get('beyond_limit', 0) > 0, 3.0)
+    h.spin_for(1.0)
+    # Held where it passed the limit (raw torque, no soft band: it may overshoot first).
+    assert 2.4 <= mock.arm.state[1] < 2.4 + 0.05 and abs(mock.arm.state[3]) < 0.05
+    assert h.spin_until(lambda: rec.values('servo link')[1].get('joint2_limit') == 'True',
+                        3.0)
+    client = h.nodes[-1].create_client(SetBool, '/serial_driver/enable')
+    assert not h.call(client, SetBool.Request(data=True)).success  # outside its limits

@@ -63,7 +63,7 @@ def test_the_arm_is_not_enabled_outside_its_limits():
     host, wire = make(enable_on_start=True)
     host.link_up(0.0)
     host.feed(state_bytes(0, q=(2.0, 0.0), fraction=None), 0.02)  # joint1 past 1.9 rad
-    assert wire.frames[-1].kind is p.FrameType.ENABLE and wire.frames[-1].payload.mask == 0
+    assert wire.kinds() == [p.FrameType.VERSION_REQUEST]  # no ENABLE: the servos stay off
     assert any('outside its limits' in text for _, text in host.drain_log())
     host.feed(state_bytes(1, q=(1.0, 0.0), fraction=None), 0.04)
     assert host.enable(True, 0.05) and wire.frames[-1].payload.mask == 0b111
@@ -236,8 +236,7 @@ def test_a_servo_of_another_protocol_major_is_refused():
     with pytest.raises(Rejected):
         host.command([1.0, 1.0], 0.02)
     assert host.rejects.counts['incompatible_servo'] == 1
-    host.enable(True, 0.03)
-    assert wire.frames[-1].payload.mask == 0  # never enabled
+    assert not host.enable(True, 0.03) and not host.enabled  # never enabled
     assert host.state()[0] == 'error' and any(lvl == 'error' for lvl, _ in host.drain_log())
 
 

@@ -134,3 +134,14 @@ def test_stability_check_at_1khz_and_at_the_link_rate():
 def test_sign_law_is_reported_as_chattering_by_design():
     f = stability.check(ControllerConfig(law=Law.TDE_SMC), 0.001, stability.ARM_INERTIA_BOUNDS)
     assert any(x.rule == 'sign_band' for x in f)
+
+
+def test_the_trajectory_refuses_a_profile_or_target_beyond_its_limits():
+    from uwmanip_control.core.params import defaults
+    from uwmanip_control.supervision.trajectory_params import Settings, SPECS
+    values = defaults(SPECS)
+    Settings(values)  # Eq. 21 and the pi/2 setpoint fit the URDF soft limits
+    for key, bad in (('target', [1.8, 0.0]), ('amplitude', [1.9, 0.2]),
+                     ('offset', [0.0, -2.2])):
+        with pytest.raises(ParameterError, match='position_limits'):
+            Settings(dict(values, **{key: bad}))

@@ -191,10 +191,16 @@ class SerialDriverNode(Node):
 
     def _srv_enable(self, request, response):
         with self._lock:
-            ok = self.host.enable(request.data, time.monotonic())
+            refused = (self.host.incompatible or self.host.outside_limits()) \
+                if request.data else ''
+            ok = not refused and self.host.enable(request.data, time.monotonic())
+            self._flush_log()
         response.success = ok
-        response.message = ('enabled' if request.data else 'disabled') if ok else \
-            f'link down: {self.transport.last_error}'
+        if refused:
+            response.message = f'not enabled: {refused}'
+        else:
+            response.message = ('enabled' if request.data else 'disabled') if ok else \
+                f'link down: {self.transport.last_error}'
         return response
 
     def _srv_gripper(self, request, response):

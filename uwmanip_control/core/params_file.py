@@ -20,7 +20,8 @@ def config_path(name: str) -> str:
     """Path of a shipped config file (``config/<name>``), wherever the package is installed.
 
     Looks in the package's share directory (ament index: a colcon install or ROS from apt),
-    then ``<prefix>/share/uwmanip/config`` (a pip install), then the source checkout.
+    then ``<prefix>/share/uwmanip/config`` (a pip install), ``share/uwmanip/config`` beside
+    the packages (``pip install --target``), then the source checkout.
     Raises FileNotFoundError naming every place it looked.
     """
     places = []
@@ -33,6 +34,7 @@ def config_path(name: str) -> str:
         pass
     places.append(os.path.join(sys.prefix, 'share', PACKAGE, 'config'))
     here = os.path.dirname(os.path.abspath(__file__))
+    places.append(os.path.join(here, '..', '..', 'share', PACKAGE, 'config'))  # pip --target
     places.append(os.path.join(here, '..', '..', 'config'))
     for place in places:
         candidate = os.path.join(place, name)

@@ -97,7 +97,10 @@ class ServoFirmware:
             return  # latched: only RELEASE ends it
         if not any(m in (ServoMode.TORQUE, ServoMode.HOLD) for m in self.arm.modes):
             return
-        self.arm.command(torques, t)
+        # A channel past its limit that would be pushed further out keeps holding where it
+        # was latched (releasing it for each command would let the arm creep outward).
+        out = [i for i in range(p.N_JOINTS) if self._outward(i, torques[i])]
+        self.arm.command(torques, t, keep_hold=out)
         self._cmd_seq = seq
         self._cmd_time = t
         self._check_limits()

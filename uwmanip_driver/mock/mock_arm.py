@@ -130,16 +130,17 @@ class MockArm:
     def mode(self, value: ServoMode) -> None:
         self.modes = [ServoMode(value)] * len(self.modes)
 
-    def command(self, tau: Sequence[float], t: float) -> None:
+    def command(self, tau: Sequence[float], t: float, keep_hold: Sequence[int] = ()) -> None:
         """Take a torque command [N m] received at time t [s].
 
-        Channels holding position return to torque mode; disabled or faulted ones ignore it.
+        Channels holding position return to torque mode, except those in ``keep_hold``;
+        disabled or faulted ones ignore it.
         """
         self.command_tau = [float(x) for x in tau]
         self.command_time = t
         self.commands += 1
         for i, m in enumerate(self.modes):
-            if m is ServoMode.HOLD:
+            if m is ServoMode.HOLD and i not in keep_hold:
                 self.hold.release([i])  # commands are back: torque mode again
                 self.modes[i] = ServoMode.TORQUE
 

@@ -176,7 +176,7 @@ class ServoHost:
         why = self.incompatible or (self.outside_limits() if on else '')
         if on and why:
             self.rejects.note('error', f'not enabling the arm: {why}')
-            on = False
+            return False  # nothing sent: the servos stay as they are
         self.enabled = bool(on)
         return self._send(p.FrameType.ENABLE, now, p.Enable(ENABLE_ALL if self.enabled else 0))
 
@@ -252,7 +252,7 @@ class ServoHost:
             return
         for name, qd, vmax in zip(self.settings.joints, reading.qd,
                                   self.settings.velocity_limits):
-            if abs(qd) > vmax:
+            if abs(qd) > vmax + p.VEL_LSB:  # one LSB of the STATE field: its rounding
                 self.overspeed = f'{name} at {qd:.3f} rad/s beyond {vmax:g} rad/s'
                 self.hold(now)
                 self.counters['overspeeds'] += 1
