@@ -40,6 +40,13 @@ def derivative_checks(gen, t0, t1, n=4000):
     return p, v, a, dt
 
 
+def assert_derivatives(gen, t0, t1, atol_v, atol_a):
+    """Velocity and acceleration of ``gen`` are the derivatives of its position on [t0, t1]."""
+    p, v, a, dt = derivative_checks(gen, t0, t1)
+    assert np.allclose(np.gradient(p, dt, axis=0)[2:-2], v[2:-2], atol=atol_v)
+    assert np.allclose(np.gradient(v, dt, axis=0)[2:-2], a[2:-2], atol=atol_a)
+
+
 @settings(max_examples=25, deadline=None)
 @given(st.floats(0.5, 20.0), st.sampled_from(['sine', 'setpoint', 'hold']))
 def test_switching_profiles_never_jumps(t_switch, kind):
@@ -56,9 +63,7 @@ def test_switching_profiles_never_jumps(t_switch, kind):
     for k in range(3):
         assert after[k] == pytest.approx(before[k], abs=1e-12)
     # Velocity and acceleration stay the derivatives of position through the blend.
-    p, v, a, dt = derivative_checks(gen, t_switch, t_switch + 2.0)
-    assert np.allclose(np.gradient(p, dt, axis=0)[2:-2], v[2:-2], atol=2e-3)
-    assert np.allclose(np.gradient(v, dt, axis=0)[2:-2], a[2:-2], atol=2e-2)
+    assert_derivatives(gen, t_switch, t_switch + 2.0, 2e-3, 2e-2)
     # After the blend the new profile alone remains.
     assert gen.sample(t_switch + 1.5)[0] == pytest.approx(new.sample(t_switch + 1.5)[0])
 
@@ -76,9 +81,7 @@ def test_beginning_from_a_held_point_joins_it_and_then_the_profile(held, t0):
     start = gen.sample(t0)
     for k in range(3):
         assert start[k] == pytest.approx(point[k], abs=1e-12)
-    p, v, a, dt = derivative_checks(gen, t0, t0 + 1.5)
-    assert np.allclose(np.gradient(p, dt, axis=0)[2:-2], v[2:-2], atol=5e-3)
-    assert np.allclose(np.gradient(v, dt, axis=0)[2:-2], a[2:-2], atol=5e-2)
+    assert_derivatives(gen, t0, t0 + 1.5, 5e-3, 5e-2)
     assert gen.sample(t0 + 1.2)[0] == pytest.approx(SineProfile().sample(t0 + 1.2)[0])
     with pytest.raises(ParameterError):
         gen.begin_from(t0, ([0.0], [0.0], [0.0]))
