@@ -293,3 +293,27 @@ def test_past_its_limit_a_joint_holds_shows_limit_and_enable_is_refused(link):
                         3.0)
     client = h.nodes[-1].create_client(SetBool, '/serial_driver/enable')
     assert not h.call(client, SetBool.Request(data=True)).success  # outside its limits
+
+
+def test_a_burst_of_commands_is_conflated_on_the_link_never_queued(link):
+    """COMMAND takes 9.4 ms at 9600 bps: three commands at once send the first and then
+    only the newest, never a queue.  (A steady rate above the state rate is refused
+    as a second commander, see README: the burst is what a late executor delivers.)"""
+    h, mock, drv = link
+    rec = Recorder(h.node('observer'))
+    pub = h.nodes[-1].create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+    assert h.spin_until(lambda: drv.counters['state_frames'] > 10 and drv.host.enabled, 10.0)
+    hold = list(mock.arm.arm.holding_torque(mock.arm.state[:2]))
+
+    def burst():
+        for k in range(3):
+            pub.publish(Float64MultiArray(data=[hold[0] + 0.01 * k, hold[1]]))
+    h.nodes[-1].create_timer(0.06, burst)  # 50 commands/s: within the commander bound
+    h.spin_for(2.0)
+    sent, conflated = drv.counters['commands_sent'], drv.counters['commands_conflated']
+    assert conflated >= 10 and sent <= 2 * (sent + conflated) // 3 + 2, (sent, conflated)
+    assert not drv.commanders.conflict
+    n = len(rec.js)
+    h.spin_for(0.5)
+    late = rec.js[n:]
+    assert late and sum(len(m.effort) == 2 for m in late) >= 0.9 * len(late)

@@ -220,10 +220,10 @@ def test_hold_is_the_safe_stop():
 def test_sequence_numbers_count_per_frame_type_and_wrap():
     host, wire = make()
     for i in range(300):
-        host.command([0.0, 0.0], i * 0.001)
+        host.command([0.0, 0.0], i * 0.01)  # slower than the wire: each one goes out
     seqs = [f.seq for f in wire.frames]
     assert seqs[:3] == [0, 1, 2] and seqs[256] == 0
-    host.hold(1.0)
+    host.hold(3.5)
     assert wire.frames[-1].seq == 0  # HOLD has its own counter
 
 
@@ -282,3 +282,49 @@ def test_set_zero_measures_the_offsets_and_is_refused_while_commanding():
     with pytest.raises(Rejected, match='torque is being commanded'):
         host.zero(0.03)
     assert host.rejects.counts['zero_while_commanding'] == 1
+
+
+def test_commands_faster_than_the_wire_are_conflated_never_queued():
+    """At 9600 bps a COMMAND is 9.4 ms on the wire: a second within that waits, a third
+    replaces it, and the newest goes out once the wire is free."""
+    host, wire = make()
+    t_frame = host.frame_time(p.FrameType.COMMAND)
+    assert t_frame == pytest.approx(9 * 10 / 9600)
+    assert host.command([1.0, 0.0], 0.0) and len(wire.frames) == 1
+    assert host.command([2.0, 0.0], 0.002) and len(wire.frames) == 1  # waits
+    assert host.command([3.0, 0.0], 0.004) and len(wire.frames) == 1  # replaces it
+    assert host.counters['commands_conflated'] == 1
+    assert not host.flush(0.009) and host.flush(t_frame + 1e-6)
+    assert [f.payload.torques[0] for f in wire.frames] == [1.0, 3.0]  # 2.0 never went out
+    assert host.counters['commands_sent'] == 2
+    host.command([4.0, 0.0], t_frame + 0.001)  # waits behind 3.0
+    host.hold(t_frame + 0.002)  # the safe stop drops it
+    host.tick(1.0)
+    assert 4.0 not in [f.payload.torques[0] for f in wire.frames
+                       if f.kind is p.FrameType.COMMAND]  # never sent after the HOLD
+
+
+def test_every_acknowledged_command_is_found_at_200_hz():
+    host, wire = make()
+    efforts = []
+    t = 0.0
+    for k in range(400):  # 2 s of commands at 200 Hz, STATE at 53.3 Hz
+        t = k * 0.005
+        host.command([float(k), 0.0], t)
+        host.flush(t)
+        if k % 4 == 3:
+            seq = (k // 4) & 0xFF
+            last = [f for f in wire.frames if f.kind is p.FrameType.COMMAND][-1]
+            (r,) = host.feed(state_bytes(seq, ack=last.seq), t)
+            efforts.append(r.effort)
+    assert all(e is not None for e in efforts[1:])
+    assert host.counters['commands_sent'] <= 2.0 / host.frame_time(p.FrameType.COMMAND) + 1
+
+
+def test_a_state_is_dated_at_its_sample_not_at_its_receipt():
+    host, _ = make()
+    frame = state_bytes(0)
+    (r,) = host.feed(frame, 1.0)
+    assert r.age == pytest.approx(18 * 10 / 9600)  # 18.75 ms: the frame's wire time
+    (r,) = host.feed(state_bytes(1) + b'\x00' * 6, 1.1)  # 6 bytes came after it
+    assert r.age == pytest.approx((18 + 6) * 10 / 9600)

@@ -58,6 +58,7 @@ class SerialDriverNode(Node):
         self._stop = threading.Event()
         self.failure: Optional[str] = None  # why the reader thread died
         self.published = 0  # joint_states messages published
+        self._last_stamp_ns = 0  # the newest joint_states stamp [ns]
         self.js_pub = self.create_publisher(JointState, 'joint_states', QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self._hot: Optional[hot_path.HotPath] = hot_path.HotPath(
@@ -151,7 +152,14 @@ class SerialDriverNode(Node):
                 msg = JointState(name=joints, position=r.q, velocity=r.qd)
                 if r.effort is not None:
                     msg.effort = r.effort
-                msg.header.stamp = self.get_clock().now().to_msg()
+                # Stamped at the sample, not at receipt: a STATE is a frame time (18.75 ms
+                # at 9600 bps) old when its last byte arrives (PROTOCOL.md).
+                # A read delayed more than a frame time could date a sample before the one
+                # published last; stamps only ever increase.
+                ns = max(self.get_clock().now().nanoseconds - int(r.age * 1e9),
+                         self._last_stamp_ns + 1000)
+                self._last_stamp_ns = ns
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
                 self.js_pub.publish(msg)
                 self.published += 1
                 lat = time.perf_counter() - t_recv

@@ -3,7 +3,9 @@
 Between points the reference moves on from the last one, and can never run away or snap:
 
 * for ``horizon`` [s] past the point's stamp it is extrapolated second order:
-  p + v h + a h^2 / 2, v + a h, a;
+  p + v h + a h^2 / 2, v + a h, a (h may be negative, down to -horizon, for a point
+  stamped after the sample: a sample is stamped at its instant, which for the serial link
+  is a frame time before it is received);
 * after that it comes to rest smoothly: from the state (p_H, v_H, a_H) reached at the
   horizon, with s = h - H, tau = ``horizon`` and c = a_H + v_H / tau,
   v = (v_H + c s) exp(-s / tau), a = (a_H - c s / tau) exp(-s / tau) and p its integral,
@@ -31,7 +33,9 @@ def evaluate(point: ReferencePoint, t: float, horizon: float) -> Triple:
     n = len(point.p)
     if horizon <= 0.0:
         return list(point.p), [0.0] * n, [0.0] * n
-    h = max(t - point.stamp, 0.0)
+    # A point stamped after t (the serial driver stamps a sample a frame time before its
+    # receipt) is taken back to t, by at most the horizon.
+    h = max(t - point.stamp, -horizon)
     e = min(h, horizon)
     p = [point.p[i] + e * (point.v[i] + 0.5 * e * point.a[i]) for i in range(n)]
     v = [point.v[i] + e * point.a[i] for i in range(n)]

@@ -302,9 +302,16 @@ def decode_payload(kind: FrameType, body: bytes) -> Payload:
 
 @dataclass(frozen=True)
 class Frame:
+    """A decoded frame; ``after``: bytes of the chunk it came in that followed its last byte.
+
+    A receiver that timestamps each chunk at its arrival dates the frame's last byte
+    ``after`` byte times earlier (``StreamDecoder.feed``).
+    """
+
     kind: FrameType
     seq: int
     payload: Payload
+    after: int = 0
 
 
 class ErrorKind(str, enum.Enum):
@@ -336,9 +343,12 @@ class StreamDecoder:
         self.errors[ErrorKind.GARBAGE_BYTES.value] += n
 
     def feed(self, data: bytes) -> List[Frame]:
+        """Frames completed by ``data``, each with the count of its bytes that followed it."""
         self._buf.extend(data)
         out: List[Frame] = []
         buf = self._buf
+        # The buffer's end is the chunk's end: a frame ending at buffer index e (exclusive)
+        # is followed by len(buf) - e bytes of this chunk.
         while buf:
             start = buf.find(SYNC)
             if start < 0:
@@ -371,6 +381,7 @@ class StreamDecoder:
                 self.errors[ErrorKind.OUT_OF_RANGE.value] += 1
                 del buf[:total]
                 continue
+            after = len(buf) - total
             del buf[:total]
             last = self._last_seq.get(kind)
             if last is not None:
@@ -379,7 +390,7 @@ class StreamDecoder:
                     self.lost[kind] = self.lost.get(kind, 0) + gap
             self._last_seq[kind] = seq
             self.frames += 1
-            out.append(Frame(kind, seq, payload))
+            out.append(Frame(kind, seq, payload, after))
         return out
 
     @property

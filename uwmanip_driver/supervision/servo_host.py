@@ -20,7 +20,8 @@ from uwmanip_control.core.rejects import Rejected, RejectLog
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.supervision.driver_params import Settings
 
-SENT_HISTORY = 8  # COMMANDs remembered for pairing acks (the 8-bit SEQ wraps at 256)
+SENT_HISTORY = 64  # COMMANDs remembered for pairing acks (the 8-bit SEQ wraps at 256)
+BITS_PER_BYTE = 10  # 8N1: start, 8 data, stop
 ENABLE_ALL = 0b111  # shoulder, elbow, gripper
 
 
@@ -37,6 +38,7 @@ class JointReading(NamedTuple):
     effort: Optional[List[float]]
     faults: Tuple[int, int]
     limits: Tuple[bool, bool] = (False, False)
+    age: float = 0.0  # [s] from the sample instant to the reading (wire time and after)
 
 
 class ServoHost:
@@ -51,6 +53,8 @@ class ServoHost:
         self._sent: 'OrderedDict[int, List[float]]' = OrderedDict()  # COMMAND seq -> torques
         self._last_cmd = -math.inf
         self._last_tx = -math.inf
+        self._wire_free = -math.inf  # [s] when the last frame sent has left the port
+        self._pending: Optional[Tuple[float, ...]] = None  # the one-slot COMMAND mailbox
         self._last_state = -math.inf
         self._hold_sent = False
         self.enabled = settings.enable_on_start
@@ -66,7 +70,7 @@ class ServoHost:
         self.counters: Dict[str, int] = {'state_frames': 0, 'commands_sent': 0,
                                          'commands_clamped': 0, 'holds_sent': 0,
                                          'state_timeouts': 0, 'faults_seen': 0,
-                                         'overspeeds': 0}
+                                         'overspeeds': 0, 'commands_conflated': 0}
 
     def drain_log(self) -> List[Tuple[str, str]]:
         """(level, text) lines to log since the last call; level: info | warn | error."""
@@ -79,11 +83,26 @@ class ServoHost:
         ok = self._write(p.encode(kind, seq, payload))
         if ok:
             self._last_tx = now
+            self._wire_free = max(now, self._wire_free) + self.frame_time(kind)
             if kind is p.FrameType.COMMAND:
                 self._sent[seq] = list(payload.torques)
                 while len(self._sent) > SENT_HISTORY:
                     self._sent.popitem(last=False)
         return ok
+
+    def frame_time(self, kind: p.FrameType) -> float:
+        """Time [s] a frame of ``kind`` takes on the wire at the configured baud."""
+        return p.frame_bytes(kind) * BITS_PER_BYTE / self.settings.baud
+
+    def flush(self, now: float) -> bool:
+        """Send the mailbox's COMMAND once the wire is free; True when one went out."""
+        if self._pending is None or now < self._wire_free:
+            return False
+        channel, self._pending = self._pending, None
+        if not self._send(p.FrameType.COMMAND, now, p.Command(channel)):
+            return False
+        self.counters['commands_sent'] += 1
+        return True
 
     def link_up(self, now: float) -> None:
         """Start the link after the port (re)opened.
@@ -101,7 +120,10 @@ class ServoHost:
     def command(self, torques: Sequence[float], now: float) -> bool:
         """Joint torques [N m] in ``joints`` order: checked, clamped, sent as one COMMAND.
 
-        Raises Rejected (wrong length, NaN/Inf); returns False when the write failed.
+        The link never queues: while the previous frame is still on the wire the command
+        waits in a one-slot mailbox, a newer one replacing it (counted as
+        ``commands_conflated``), and ``flush`` sends it when the wire is free.  Raises
+        Rejected (wrong length, NaN/Inf, ...); returns False when the write failed.
         """
         s = self.settings
         outward = self._outward(torques)
@@ -127,12 +149,14 @@ class ServoHost:
         channel = [0.0] * p.N_JOINTS
         for j, ch in enumerate(s.servo_ids):
             channel[ch] = s.directions[j] * clamped[j]  # servo sign convention
-        if not self._send(p.FrameType.COMMAND, now, p.Command(tuple(channel))):
-            return False
         self._last_cmd = now
         self._hold_sent = False
-        self.counters['commands_sent'] += 1
-        return True
+        if self._pending is not None:
+            self.counters['commands_conflated'] += 1
+        self._pending = tuple(channel)
+        if now < self._wire_free:
+            return True  # waits for the wire; the newest wins
+        return self.flush(now)
 
     def gripper(self, position: float, now: float) -> bool:
         """Gripper target [rad], within [gripper_open, gripper_closed]; raises Rejected."""
@@ -182,6 +206,7 @@ class ServoHost:
 
     def estop(self, action: p.EstopAction, now: float) -> bool:
         """Send ESTOP: the servos hold (or disable) and ignore COMMAND until RELEASE."""
+        self._pending = None
         return self._send(p.FrameType.ESTOP, now, p.Estop(action))
 
     def release(self, now: float) -> bool:
@@ -194,16 +219,22 @@ class ServoHost:
         return self._send(p.FrameType.CLEAR_FAULTS, now)
 
     def hold(self, now: float) -> bool:
-        """Tell the servos to hold position (the safe stop)."""
+        """Tell the servos to hold position (the safe stop); a waiting command is dropped."""
+        self._pending = None
         return self._send(p.FrameType.HOLD, now)
 
     # ------------------------------------------------------------------ input
     def feed(self, data: bytes, now: float) -> List[JointReading]:
         """Bytes read at ``now`` [s]; the joint readings of the STATE frames among them."""
         out = []
+        self.flush(now)
+        byte_time = BITS_PER_BYTE / self.settings.baud
         for frame in self.decoder.feed(data):
             if frame.kind is p.FrameType.STATE:
-                out.append(self._on_state(frame.payload, frame.seq, now))
+                # The sample was taken as the frame started out (PROTOCOL.md): a frame's
+                # wire time, and the bytes that came after it in this read, ago.
+                age = (p.frame_bytes(p.FrameType.STATE) + frame.after) * byte_time
+                out.append(self._on_state(frame.payload, frame.seq, now)._replace(age=age))
             elif frame.kind is p.FrameType.STATUS:
                 self._on_status(frame.payload)
             elif frame.kind is p.FrameType.VERSION:
@@ -301,6 +332,7 @@ class ServoHost:
     # ------------------------------------------------------------------ time
     def tick(self, now: float) -> None:
         """Run the watchdogs at ``now`` [s]; call while the link is up."""
+        self.flush(now)
         s = self.settings
         if self._last_cmd > -math.inf and now - self._last_cmd > s.command_timeout and \
                 not self._hold_sent:
