@@ -22,20 +22,29 @@ MOCK_READY = 'mock arm:'
 CONTROLLER_READY = 'tde_nrlsmc on'
 
 
+def _stamp(m) -> float:
+    return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+
+
 class Observer:
-    """Joint states (receive time, effort) and the controller's applied torques."""
+    """Joint states and the controller's applied torques: (receive time, effort), and by
+    stamp (ROS time, which in the real-time mock is the wall clock) in ``*_stamped``."""
 
     def __init__(self, h: Harness) -> None:
         node = h.node('observer')
         deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
-        self.js = []
-        self.applied = []
-        node.create_subscription(JointState, 'joint_states',
-                                 lambda m: self.js.append((time.monotonic(), list(m.effort))),
-                                 deep)
-        node.create_subscription(JointState, '/controller/torque_applied',
-                                 lambda m: self.applied.append((time.monotonic(),
-                                                                list(m.effort))), deep)
+        self.js, self.js_stamped = [], []
+        self.applied, self.applied_stamped = [], []
+
+        def on_js(m):
+            self.js.append((time.monotonic(), list(m.effort)))
+            self.js_stamped.append((_stamp(m), list(m.effort)))
+
+        def on_applied(m):
+            self.applied.append((time.monotonic(), list(m.effort)))
+            self.applied_stamped.append((_stamp(m), list(m.effort)))
+        node.create_subscription(JointState, 'joint_states', on_js, deep)
+        node.create_subscription(JointState, '/controller/torque_applied', on_applied, deep)
         self.diag = DiagRecorder(node)
         self.node = node
 
@@ -81,13 +90,14 @@ def test_a_controller_killed_and_restarted_starts_from_the_held_torque(stack):
     h.spin_for(2.0)  # settled at the arm's first position
     first.p.kill()
     first.p.wait(timeout=10.0)
-    t_kill = time.monotonic()
+    t_kill = time.time()  # by stamps from here: a loaded host delivers in bursts
     h.spin_for(1.0)  # the mock's servos hold on their 0.1 s command timeout
-    t_restart = time.monotonic()
+    t_restart = time.time()
     start_controller()
     _commanding(h, obs)
-    t_first = min(t for t, _ in obs.applied if t > t_restart)
-    holding = np.array([e for t, e in obs.js if t_kill + 0.5 < t < t_first and len(e) == 2])
+    t_first = min(t for t, _ in obs.applied_stamped if t > t_restart)
+    js = sorted(obs.js_stamped)
+    holding = np.array([e for t, e in js if t_kill + 0.5 < t < t_first and len(e) == 2])
     assert len(holding) > 100
     held = holding[-1]
     # The servos hold against gravity (how much depends on where the arm had swung to
@@ -95,9 +105,9 @@ def test_a_controller_killed_and_restarted_starts_from_the_held_torque(stack):
     assert np.max(np.abs(held)) > 0.3, held
     # The first command the observer saw is the measured torque plus Mbar u (u ~ 0: the
     # reference holds where the arm is), not Mbar u alone.
-    first_tau = np.array(next(e for t, e in obs.applied if t == t_first))
+    first_tau = np.array(next(e for t, e in obs.applied_stamped if t == t_first))
     assert np.all(np.abs(first_tau - held) < 0.25 * np.abs(held) + 0.1), (first_tau, held)
-    eff = np.array([e for t, e in obs.js if t > t_first - 0.3 and len(e) == 2])
+    eff = np.array([e for t, e in js if t > t_first - 0.3 and len(e) == 2])
     steps = np.max(np.abs(np.diff(eff, axis=0)), axis=0)
     assert np.all(steps < 0.25 * np.abs(held) + 0.1), (steps, held)  # 1 ms samples
 
