@@ -271,14 +271,20 @@ def test_an_emergency_stop_goes_over_the_link_as_estop_and_release_frames(link):
     assert h.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 3.0)
 
 
-def test_past_its_limit_a_joint_holds_shows_limit_and_enable_is_refused(link):
-    """Elbow pushed out at 11 N m with no controller: the firmware holds it just past its
-    2.4 rad limit (LIMIT), the driver refuses further outward torque and a new enable."""
+def _streaming(link):
+    """The chain streaming with the arm enabled: a recorder, a command publisher and the
+    torque that holds the arm where it is."""
     h, mock, drv = link
     rec = Recorder(h.node('observer'))
     pub = h.nodes[-1].create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
     assert h.spin_until(lambda: drv.counters['state_frames'] > 10 and drv.host.enabled, 10.0)
-    hold = list(mock.arm.arm.holding_torque(mock.arm.state[:2]))
+    return h, mock, drv, rec, pub, list(mock.arm.arm.holding_torque(mock.arm.state[:2]))
+
+
+def test_past_its_limit_a_joint_holds_shows_limit_and_enable_is_refused(link):
+    """Elbow pushed out at 11 N m with no controller: the firmware holds it just past its
+    2.4 rad limit (LIMIT), the driver refuses further outward torque and a new enable."""
+    h, mock, drv, rec, pub, hold = _streaming(link)
 
     def push():
         pub.publish(Float64MultiArray(data=[hold[0], 11.0]))
@@ -299,11 +305,7 @@ def test_a_burst_of_commands_is_conflated_on_the_link_never_queued(link):
     """COMMAND takes 9.4 ms at 9600 bps: three commands at once send the first and then
     only the newest, never a queue.  (A steady rate above the state rate is refused
     as a second commander, see README: the burst is what a late executor delivers.)"""
-    h, mock, drv = link
-    rec = Recorder(h.node('observer'))
-    pub = h.nodes[-1].create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
-    assert h.spin_until(lambda: drv.counters['state_frames'] > 10 and drv.host.enabled, 10.0)
-    hold = list(mock.arm.arm.holding_torque(mock.arm.state[:2]))
+    h, mock, drv, rec, pub, hold = _streaming(link)
 
     def burst():
         for k in range(3):
