@@ -133,9 +133,7 @@ class TrajectoryNode(Node):
         t = self.profile_time()
         current = self.generator.sample(t)
         self._t0 = self.get_clock().now().nanoseconds * 1e-9
-        self.generator = ReferenceGenerator(self._profile(self.settings, 0.0, current[0]),
-                                            self.settings.blend_time)
-        self.generator.begin_from(0.0, current)
+        self._join(0.0, current)
         self.restarts += 1
         self.get_logger().info(f'profile {self.settings.kind.value} restarted at t = 0')
         self._tick()
@@ -160,11 +158,18 @@ class TrajectoryNode(Node):
                 current = self.generator.sample(t_now)
                 self._t0 += t_now - self._pause_t  # the paused time does not count
                 t = self._pause_t
-                self.generator = ReferenceGenerator(self._profile(self.settings, t, current[0]),
-                                                    self.settings.blend_time)
-                self.generator.begin_from(t, current)
+                self._join(t, current)
             self._pause_t = None
             self.get_logger().info('emergency stop over: the profile resumes')
+
+    def _join(self, t: float, point: Point) -> None:
+        """Start the configured profile at time t [s] from ``point`` (p, v, a), blended.
+
+        The difference fades out over ``blend_time`` (ReferenceGenerator.begin_from).
+        """
+        self.generator = ReferenceGenerator(self._profile(self.settings, t, point[0]),
+                                            self.settings.blend_time)
+        self.generator.begin_from(t, point)
 
     def _srv_restart(self, request, response):
         if self.paused:

@@ -199,8 +199,7 @@ class SerialDriverNode(Node):
 
     def _srv_enable(self, request, response):
         with self._lock:
-            refused = (self.host.incompatible or self.host.outside_limits()) \
-                if request.data else ''
+            refused = self.host.enable_refusal(request.data)
             ok = not refused and self.host.enable(request.data, time.monotonic())
             self._flush_log()
         response.success = ok
@@ -306,9 +305,7 @@ class SerialDriverNode(Node):
         values.update(counters)
         values.update(servo)
         level, message = self._commander_watch.report(values, level, message)
-        values['emergency_stop'] = self.estop.active
-        if self.estop.active:
-            level, message = 'error', f'emergency stop latched ({self.estop.latch.reason})'
+        level, message = self.estop.report(values, level, message)
 
         if not t.connected:
             level, message = 'error', f'link down: {t.last_error}'

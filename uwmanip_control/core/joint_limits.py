@@ -26,6 +26,11 @@ def pairs(flat: Sequence[float]) -> List[Tuple[float, float]]:
     return [(float(flat[2 * i]), float(flat[2 * i + 1])) for i in range(len(flat) // 2)]
 
 
+def pushes_outward(q: float, tau: float, lower: float, upper: float) -> bool:
+    """Return True when torque tau [N m] pushes a joint at q [rad] further past a limit."""
+    return (q >= upper and tau > 0.0) or (q <= lower and tau < 0.0)
+
+
 def clamp_reference(point: Point, limits: Sequence[Tuple[float, float]]) -> Tuple[Point, bool]:
     """Return the reference (p, v, a) with each position inside its limits, and if clamped.
 

@@ -12,7 +12,7 @@ The arm's side offers ``~/estop`` (std_srvs/Trigger: latch a stop) and ``~/relea
 trajectory follow both topics: stopped while either is true.
 """
 
-from typing import Callable, Optional
+from typing import Any, Callable, Dict, Optional, Tuple
 
 from rclpy.node import Node
 from std_msgs.msg import Bool
@@ -48,6 +48,13 @@ class ArmEstop:
     @property
     def active(self) -> bool:
         return self.latch.active
+
+    def report(self, values: Dict[str, Any], level: str, message: str) -> Tuple[str, str]:
+        """Add the stop to the diagnostics ``values``; the (level, message) in force."""
+        values['emergency_stop'] = self.latch.active
+        if self.latch.active:
+            return 'error', f'emergency stop latched ({self.latch.reason})'
+        return level, message
 
     def _publish(self) -> None:
         self._pub.publish(Bool(data=self.latch.active))

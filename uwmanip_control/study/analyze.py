@@ -37,15 +37,28 @@ def _fmt(x: Any, digits: int = 4) -> str:
     return str(x)
 
 
+def read_bags(bags: Sequence[str], ns: str = '', controller: str = 'controller') -> Dict:
+    """{bag: Recording}, each bag read once (BagError naming the first bad one)."""
+    from uwmanip_control.study.bag_io import read_bag
+    return {bag: read_bag(bag, ns, controller) for bag in bags}
+
+
 def analyse_bags(bags: Sequence[str], reference: str = 'trajectory',
                  rmse_from_s: Optional[float] = None, rmse_to_s: Optional[float] = None,
                  ns: str = '', controller: str = 'controller') -> List[Dict[str, Any]]:
     """Every segment of every bag as the JSON rows (``{'bag': ..., 'segment': ...}``)."""
-    from uwmanip_control.study.bag_io import BagError, read_bag
+    return analyse_recordings(read_bags(bags, ns, controller), reference, rmse_from_s,
+                              rmse_to_s)
+
+
+def analyse_recordings(recordings: Dict, reference: str = 'trajectory',
+                       rmse_from_s: Optional[float] = None,
+                       rmse_to_s: Optional[float] = None) -> List[Dict[str, Any]]:
+    """Return the JSON rows of ``{bag: Recording}``."""
+    from uwmanip_control.study.bag_io import BagError
     from uwmanip_control.study.recording import analyse
     runs = []
-    for bag in bags:
-        rec = read_bag(bag, ns, controller)
+    for bag, rec in recordings.items():
         try:
             rows = analyse(rec, reference, rmse_from_s, rmse_to_s)
         except RecordingError as err:
@@ -104,20 +117,17 @@ def _json_safe(x: Any) -> Any:
     return x
 
 
-def plot(bags: Sequence[str], outdir: str, reference: str = 'trajectory', ns: str = '',
-         controller: str = 'controller') -> List[str]:
+def plot(recordings: Dict, outdir: str, reference: str = 'trajectory') -> List[str]:
     """Figures 5-7 and 10 style PNGs: tracking, errors and torques of every segment."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from uwmanip_control.study.bag_io import read_bag
     from uwmanip_control.study.recording import align, in_segment, segments
     os.makedirs(outdir, exist_ok=True)
     curves = []
-    for bag in bags:
-        rec = read_bag(bag, ns, controller)
+    for bag, rec in recordings.items():
         al = align(rec, reference)
         cuts = segments(rec)
         for seg in cuts:
@@ -188,10 +198,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 2
     from uwmanip_control.study.bag_io import BagError
     try:
-        runs = analyse_bags(args.bags, args.reference, args.t_from, args.t_to,
-                            args.namespace, args.controller)
-        paths = plot(args.bags, args.plot, args.reference, args.namespace,
-                     args.controller) if args.plot else []
+        recordings = read_bags(args.bags, args.namespace, args.controller)
+        runs = analyse_recordings(recordings, args.reference, args.t_from, args.t_to)
+        paths = plot(recordings, args.plot, args.reference) if args.plot else []
     except BagError as err:
         print(f'uwmanip-analyze: {err}', file=sys.stderr)
         return 2

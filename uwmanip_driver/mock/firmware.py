@@ -12,6 +12,7 @@ reports LIMIT).  Time t [s] is always passed in.
 from typing import List, Optional, Sequence, Tuple
 
 from uwmanip_control.core.hardware import ServoMode
+from uwmanip_control.core.joint_limits import pushes_outward
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.mock.mock_arm import MockArm
 
@@ -88,9 +89,7 @@ class ServoFirmware:
                     p.PROTOCOL_VERSION, FIRMWARE_VERSION)))
 
     def _outward(self, i: int, tau: float) -> bool:
-        lo, hi = self.position_limits[i]
-        q = self.arm.state[i]
-        return (q >= hi and tau > 0.0) or (q <= lo and tau < 0.0)
+        return pushes_outward(self.arm.state[i], tau, *self.position_limits[i])
 
     def _command(self, torques: Sequence[float], seq: int, t: float) -> None:
         if self.estop is not None:

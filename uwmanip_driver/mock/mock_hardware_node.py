@@ -303,9 +303,7 @@ class MockHardwareNode(Node):
         if self._commander_watch is not None:
             level, message = self._commander_watch.report(values, level, message)
         if self.estop is not None:
-            values['emergency_stop'] = self.estop.active
-            if self.estop.active:
-                level, message = 'error', f'emergency stop latched ({self.estop.latch.reason})'
+            level, message = self.estop.report(values, level, message)
 
         if self.failure is not None:
             level, message = 'error', f'a worker thread died: {self.failure}'

@@ -16,6 +16,7 @@ import math
 from typing import Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 from uwmanip_control.core.hardware import ServoMode
+from uwmanip_control.core.joint_limits import pushes_outward
 from uwmanip_control.core.rejects import Rejected, RejectLog
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.supervision.driver_params import Settings
@@ -176,7 +177,7 @@ class ServoHost:
             return ''
         for j, ((lo, hi), q, tau) in enumerate(zip(self.settings.position_limits, r.q,
                                                    torques)):
-            if (q >= hi and tau > 0.0) or (q <= lo and tau < 0.0):
+            if pushes_outward(q, tau, lo, hi):
                 return (f'{self.settings.joints[j]} at {q:.4f} rad is past its limit '
                         f'[{lo:g}, {hi:g}] and the command pushes it further')
         return ''
@@ -191,14 +192,21 @@ class ServoHost:
                 return f'{name} at {q:.4f} rad is outside its limits [{lo:g}, {hi:g}]'
         return ''
 
+    def enable_refusal(self, on: bool) -> str:
+        """Return why ENABLE(on) is refused now ('' when it is not).
+
+        A refused servo, or a joint outside its limits; disabling is never refused.
+        """
+        return (self.incompatible or self.outside_limits()) if on else ''
+
     def enable(self, on: bool, now: float) -> bool:
         """ENABLE every actuator (they start holding) or none.
 
         Never a refused servo, and never with a joint outside its limits (the reason is
         logged; move the arm inside by hand, servos disabled).
         """
-        why = self.incompatible or (self.outside_limits() if on else '')
-        if on and why:
+        why = self.enable_refusal(on)
+        if why:
             self.rejects.note('error', f'not enabling the arm: {why}')
             return False  # nothing sent: the servos stay as they are
         self.enabled = bool(on)
@@ -234,7 +242,7 @@ class ServoHost:
                 # The sample was taken as the frame started out (PROTOCOL.md): a frame's
                 # wire time, and the bytes that came after it in this read, ago.
                 age = (p.frame_bytes(p.FrameType.STATE) + frame.after) * byte_time
-                out.append(self._on_state(frame.payload, frame.seq, now)._replace(age=age))
+                out.append(self._on_state(frame.payload, frame.seq, now, age))
             elif frame.kind is p.FrameType.STATUS:
                 self._on_status(frame.payload)
             elif frame.kind is p.FrameType.VERSION:
@@ -254,7 +262,7 @@ class ServoHost:
         self.rejects.note('info', f'servo firmware {version.firmware}, protocol '
                           f'{version.protocol}')
 
-    def _on_state(self, st: p.State, seq: int, now: float) -> JointReading:
+    def _on_state(self, st: p.State, seq: int, now: float, age: float) -> JointReading:
         ids = self.settings.servo_ids
         consecutive = self._last_state_seq is not None and \
             seq == (self._last_state_seq + 1) & 0xFF
@@ -270,7 +278,7 @@ class ServoHost:
             [d[j] * (st.positions[i] - off[j]) for j, i in enumerate(ids)],
             [d[j] * st.velocities[i] for j, i in enumerate(ids)],
             [d[j] * eff[i] for j, i in enumerate(ids)] if eff is not None else None,
-            (faults[ids[0]], faults[ids[1]]), (st.limits[ids[0]], st.limits[ids[1]]))
+            (faults[ids[0]], faults[ids[1]]), (st.limits[ids[0]], st.limits[ids[1]]), age)
         self.reading = reading
         self._check_speed(reading, now)
         if self._enable_pending:
