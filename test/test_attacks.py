@@ -152,7 +152,11 @@ def test_a_second_controller_process_makes_the_arm_hold_until_it_goes(stack):
 
 
 def test_a_huge_joint_state_from_another_process_does_not_stall_the_loop(stack):
-    """10^5 names: refused and counted at once; the loop never misses the command timeout."""
+    """10^5 names (1.5 MB): refused undecoded and counted; the loop never misses the timeout.
+
+    Before the size cap the controller decoded each one (10^5 Python strings): on a host
+    loaded with three busy processes the mock then saw 1-5 command timeouts.
+    """
     h, obs, start_controller = stack
     start_controller()
     _commanding(h, obs)
@@ -164,10 +168,18 @@ def test_a_huge_joint_state_from_another_process_does_not_stall_the_loop(stack):
     huge = JointState(name=[f'j{i}' for i in range(n)], position=[0.0] * n,
                       velocity=[0.0] * n)
     huge.header.stamp.sec = int(time.time())
-    for _ in range(5):
+    # The topic keeps the last 100 samples (100 ms at 1 kHz): a loaded host can drop a huge
+    # one from the controller's queue before it is taken.  So each is published after the
+    # previous one was counted (or a 2 s wait), until five have been refused.
+    def rejected() -> int:
+        return obs.diag.value('controller', 'rejected_oversize') or 0
+    published = 0
+    while rejected() < 5 and published < 40:
+        before = rejected()
         attacker.publish(huge)
-        h.spin_for(0.05)
-    assert h.spin_until(lambda: (obs.diag.value('controller', 'rejected') or 0) >= 5, 10.0)
+        published += 1
+        h.spin_until(lambda: rejected() > before, 2.0)
+    assert rejected() >= 5, (rejected(), published)
     _commanding(h, obs)
     # The mock, the judge of command silence, never timed out.  (This process's own gaps
     # say little: it spends tens of ms serialising each 10^5-name message.)

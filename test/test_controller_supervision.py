@@ -137,6 +137,16 @@ def test_one_sample_stamped_in_the_future_cannot_stop_the_loop():
                for k in range(1, 20))
 
 
+def test_an_oversize_message_is_counted_and_leaves_the_loop_running():
+    sup, clock = make(), Clock()
+    assert sample(sup, clock) is not None
+    sup.refuse_oversize(1_500_000, clock.now)
+    assert sup.counts()['rejected_oversize'] == 1
+    assert any('1500000 bytes' in text for _, text in sup.drain_log())
+    clock.advance(0.001)
+    assert sample(sup, clock) is not None
+
+
 @pytest.mark.parametrize('effort', [(1e9, 0.0), (math.nan, 0.0), (0.0, -math.inf)])
 def test_an_implausible_effort_is_counted_and_the_own_command_used(effort):
     sup, clock = make(), Clock()

@@ -143,7 +143,11 @@ def test_mock_holds_position_when_commands_time_out(harness):
 
 def test_law_switch_mid_run_is_bumpless(harness):
     mock = harness.add(MockHardwareNode, {'mode': 'lockstep', 'lockstep_timeout': 2.0})
-    ctrl = harness.add(ControllerNode, {'use_sim_time': True})
+    # The watchdogs run on wall time: on a loaded host a stall of this one process would
+    # trip them and restart TDE (a step of Mbar u, about 1 N m) inside the windows below.
+    # They are tested elsewhere; here they are widened, and the end asserts none fired.
+    ctrl = harness.add(ControllerNode, {'use_sim_time': True, 'feedback_timeout': 5.0,
+                                        'reference_timeout': 5.0})
     harness.add(TrajectoryNode, {'use_sim_time': True, 'start_time': 0.0})
     probe = harness.node('probe')
     taus = []
@@ -181,6 +185,9 @@ def test_law_switch_mid_run_is_bumpless(harness):
         own = np.max(steps[k + 500:k + 1000], axis=0)
         assert np.all(after <= 1.2 * own + 0.5), (ts, after, own)
     assert ctrl.core.config.law.value == 'tde_nrlsmc'
+    counts = ctrl.counters
+    assert counts['feedback_timeouts'] == counts['reference_timeouts'] == 0, counts
+    assert counts['restarts'] == 1, counts  # the start-up's only
 
 
 def test_a_second_commander_makes_the_mock_hold_until_one_remains(harness):

@@ -28,6 +28,7 @@ from typing import Any, Dict, List, Optional
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -68,7 +69,7 @@ class ControllerNode(Node):
         # it with the reference, parameter changes and the watchdog.
         self._lock = threading.Lock()
         self._hot: Optional[hot_path.HotPath] = hot_path.HotPath(
-            self, [(JointState, 'joint_states', self._on_joint_state, QOS, False)])
+            self, [(JointState, 'joint_states', self._on_joint_state_raw, QOS, True)])
         # Two subscriptions on `reference`: the latched one gets a latched publisher's current
         # point at start-up, the volatile one hears every publisher (a volatile publisher
         # cannot serve a latched subscription).  The supervisor drops the second copy.
@@ -147,8 +148,19 @@ class ControllerNode(Node):
         self._clock_cache = self.get_clock().now().nanoseconds * 1e-9
         return self._clock_cache
 
-    def _on_joint_state(self, msg: JointState) -> None:
+    def _on_joint_state_raw(self, raw: bytes) -> None:
+        """Take joint_states serialised: one too long to be a real arm's is not decoded."""
         t_recv = time.perf_counter()
+        if len(raw) > hardware.MAX_JOINT_STATE_BYTES:
+            with self._lock:
+                self.supervisor.refuse_oversize(len(raw), time.monotonic())
+                self._flush_log()
+            return
+        self._on_joint_state(deserialize_message(raw, JointState), t_recv)
+
+    def _on_joint_state(self, msg: JointState, t_recv: Optional[float] = None) -> None:
+        if t_recv is None:
+            t_recv = time.perf_counter()
         st = msg.header.stamp
         stamp = st.sec + st.nanosec * 1e-9
         # The future-stamp check needs the clock only for a stamp ahead of the cached reading

@@ -149,6 +149,11 @@ class ControllerSupervisor:
             self.rejects.note('info', 'reference is back')
         return True
 
+    def refuse_oversize(self, size: int, now: float) -> None:
+        """Count a joint_states message of ``size`` bytes that is too long to decode."""
+        self._reject(Rejected('oversize', f'{size} bytes serialised, more than '
+                              f'{hardware.MAX_JOINT_STATE_BYTES}: not decoded'), now)
+
     def on_joint_state(self, names: Sequence[str], position: Sequence[float],
                        velocity: Sequence[float], effort: Sequence[float], stamp: float,
                        now: float, clock_now: Optional[float] = None) -> Optional[Step]:
