@@ -171,6 +171,7 @@ def test_a_huge_joint_state_from_another_process_does_not_stall_the_loop(stack):
     # The topic keeps the last 100 samples (100 ms at 1 kHz): a loaded host can drop a huge
     # one from the controller's queue before it is taken.  So each is published after the
     # previous one was counted (or a 2 s wait), until five have been refused.
+
     def rejected() -> int:
         return obs.diag.value('controller', 'rejected_oversize') or 0
     published = 0
