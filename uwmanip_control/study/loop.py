@@ -34,6 +34,14 @@ class RunResult:
     config: ControllerConfig
 
 
+def timing_steps(plant_dt: float, control_period: Optional[float], latency: float,
+                 duration: float) -> Tuple[int, int, int]:
+    """(plant steps per control sample, latency [plant steps], plant steps in the run)."""
+    period = plant_dt if control_period is None else control_period
+    return (max(1, int(round(period / plant_dt))), int(round(latency / plant_dt)),
+            int(round(duration / plant_dt)))
+
+
 def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
              control_period: Optional[float] = None, latency: float = 0.0,
              duration: Optional[float] = None, seed: Optional[int] = None,
@@ -52,10 +60,7 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
     if config is None:
         config = ControllerConfig.create(2, law=law, **scenario.gains.get(law, {}))
     ctrl = SlidingModeController(config)
-    period = plant_dt if control_period is None else control_period
-    every = max(1, int(round(period / plant_dt)))
-    lag = int(round(latency / plant_dt))
-    n = int(round(duration / plant_dt))
+    every, lag, n = timing_steps(plant_dt, control_period, latency, duration)
     ref = scenario.reference
     state = (float(scenario.q0[0]), float(scenario.q0[1]), 0.0, 0.0)
     rows: List = []

@@ -164,6 +164,20 @@ class UnderwaterArm:
         self._fi1 = self._ki1 * l1 * l1 * 0.5
         self._hl2 = 0.5 * l2 * l2
 
+    def coefficients(self) -> dict:
+        """The inlined derivative's constants by name, for the study's fast engines.
+
+        ``derivative`` is written with exactly these: M11 = a1 + (a2 + a3 c2) c2,
+        M12 = b1 + b2 c2, M22 = g22; kc scales C; g1c s1 + w2lc2 s12 and w2lc2 s12 are G;
+        the drag and fluid-inertia factors of the two links follow (wet = False: none).
+        """
+        return {'a1': self._a1, 'a2': self._a2, 'a3': self._a3, 'b1': self._b1,
+                'b2': self._b2, 'g22': self._g22, 'kc': self._kc, 'g1c': self._g1c,
+                'w2lc2': self._w2 * self._lc2, 'wet': self._wet, 'x1': self._x1,
+                'x2': self._x2, 'kq1': self._kq1, 'kq1m': self._kq1m, 'kq2': self._kq2,
+                'kq2m': self._kq2m, 'fi1': self._fi1, 'ki2': self._ki2, 'l1': self._l1,
+                'l2': self._l2, 'hl2': self._hl2, 'torque_limits': tuple(self._lim)}
+
     # ----------------------------------------------------------------- model terms
     def mass_matrix(self, q: Sequence[float]) -> Tuple[Tuple[float, float], Tuple[float, float]]:
         """Total inertia M(q) [kg m^2], rigid body plus added mass."""

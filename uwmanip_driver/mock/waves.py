@@ -135,6 +135,27 @@ class WaveField:
         ay = -(sin_a @ wv)
         return np.stack([ux, uy, ax, ay], axis=1)
 
+    def bands(self) -> tuple:
+        """(omega [rad/s], phase [rad], velocity amplitude at depth [m/s], cos(heading)).
+
+        ``direct`` sums, per band b: ux += vel_b sin(omega_b t + phase_b) cos(heading),
+        uy += vel_b cos(...), ax += omega_b vel_b cos(...) cos(heading), ay -= omega_b vel_b
+        sin(...).
+        """
+        return self.omega, self.phase, self._vel, self._cos_heading
+
+    def grid_array(self, n_points: int) -> np.ndarray:
+        """(ux, uy, ax, ay) rows of shape (4, n_points) at t = i grid_step: ``kinematics``.
+
+        Built in the same chunks as the look-up table, so the values are the same floats.
+        """
+        chunks = -(-n_points // self._CHUNK)
+        out = np.empty((4, chunks * self._CHUNK))
+        for chunk in range(chunks):
+            times = (chunk * self._CHUNK + np.arange(self._CHUNK)) * self.grid_step
+            out[:, chunk * self._CHUNK:(chunk + 1) * self._CHUNK] = self.direct(times).T
+        return out[:, :n_points]
+
     def kinematics(self, t: float) -> tuple:
         """Return (ux, uy, ax, ay) at time t [s]: in-plane horizontal and vertical (up)."""
         h = self.grid_step
