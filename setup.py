@@ -33,7 +33,7 @@ setup(
         ('share/' + PACKAGE, ['package.xml', 'README.md']),
         ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml') + glob('config/*.urdf'))),
     ],
-    install_requires=['setuptools', 'numpy', 'pyserial', 'matplotlib', 'PyYAML'],
+    install_requires=['setuptools', 'numpy', 'numba', 'pyserial', 'matplotlib', 'PyYAML'],
     extras_require={'ros': ROS_FROM_PYPI, 'demo': DEMO, 'test': TEST},
     zip_safe=True,
     maintainer='uwmanip maintainers',

@@ -16,12 +16,14 @@ ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
 KNOWN_KEYS = {
     'rclpy', 'sensor_msgs', 'std_msgs', 'trajectory_msgs', 'diagnostic_msgs', 'std_srvs',
     'rosgraph_msgs', 'rcl_interfaces', 'builtin_interfaces', 'ament_index_python',
-    'ament_flake8', 'ament_pep257', 'python3-numpy', 'python3-serial', 'python3-matplotlib',
-    'python3-yaml', 'python3-pytest', 'python3-hypothesis', 'python3-rosbags-pip',
+    'ament_flake8', 'ament_pep257', 'python3-numpy', 'python3-numba', 'python3-serial',
+    'python3-matplotlib', 'python3-yaml', 'python3-pytest', 'python3-hypothesis',
+    'python3-rosbags-pip',
 }
 # Top-level import name -> the key that provides it.
 IMPORT_KEYS = {
-    'rclpy': 'rclpy', 'numpy': 'python3-numpy', 'serial': 'python3-serial',
+    'rclpy': 'rclpy', 'numpy': 'python3-numpy', 'numba': 'python3-numba',
+    'serial': 'python3-serial',
     'matplotlib': 'python3-matplotlib', 'yaml': 'python3-yaml', 'rosbags': 'python3-rosbags-pip',
     'ament_index_python': 'ament_index_python', 'sensor_msgs': 'sensor_msgs',
     'std_msgs': 'std_msgs', 'trajectory_msgs': 'trajectory_msgs',

@@ -1,7 +1,9 @@
 """Benchmarks: ``uwmanip-bench [--json] [--suite core|ros|link|all]``.
 
-core: one control step of each law (2 joints, TDE and saturation) and the simulation
-      speed-up (simulated seconds per wall second for the plant and TDE-NRLSMC at 1 ms).
+core: one control step of each law (2 joints, TDE and saturation); the simulation
+      speed-up (simulated seconds per wall second for the plant and TDE-NRLSMC at 1 ms) of
+      the fast engine and of the reference loop beside it, and the batch engine's
+      aggregate speed-up at 1024 runs.
 ros:  controller latency, lockstep throughput and 1 kHz real-time misses across processes,
       each beside a bare rclpy ping-pong measured in the same run (``ros_bench.py``).
 link: serial link rate, driver latency and CPU against the 9600 bps wire (``link_bench.py``).
@@ -15,11 +17,13 @@ import json
 import statistics
 import sys
 import time
-from typing import Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence
 
 from uwmanip_control.core.metrics import percentile
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law, SlidingModeController
 from uwmanip_control.core.trajectory import SineProfile
+from uwmanip_control.study import engine
+from uwmanip_control.study.batch import run_batch, RunSpec
 from uwmanip_control.study.sim import simulate, tracking_scenario
 
 
@@ -45,17 +49,52 @@ def control_step_us(law: Law, steps: int = 20000) -> Dict[str, float]:
     return {'median': statistics.median(warm), 'p99': percentile(warm, 99.0)}
 
 
-def sim_speedup(duration: float = 5.0) -> float:
-    """Measure simulated seconds per wall second: plant + waves + TDE-NRLSMC at 1 ms."""
+def sim_speedup(duration: float = 30.0, runner: Callable = engine.run) -> float:
+    """Simulated seconds per wall second of one run: plant + waves + TDE-NRLSMC at 1 ms.
+
+    The Section 4.3 scenario, its whole 30 s, everything a run builds (wave table,
+    reference) included; numba's compilation is not (``engine.warm_up`` first).
+    """
     scenario = tracking_scenario()
     t0 = time.perf_counter()
-    simulate(scenario, Law.TDE_NRLSMC, duration=duration)
+    runner(scenario, Law.TDE_NRLSMC, duration=duration)
     return duration / (time.perf_counter() - t0)
+
+
+def batch_speedup(size: int = 1024, duration: float = 10.0) -> Dict:
+    """Aggregate simulated seconds per wall second of a batch of ``size`` runs.
+
+    Laws x gain sets x wave seeds on the Section 4.3 scenario: the four laws, size / 16
+    gain sets each (c and k1 varied), four seeds.
+    """
+    scenario = tracking_scenario()
+    specs = []
+    for i in range(size):
+        law = list(Law)[i % 4]
+        gains = dict(scenario.gains.get(law, {}))
+        scale = 1.0 + 0.01 * ((i // 16) % 64)
+        cfg = ControllerConfig.create(2, law=law, **gains).updated(
+            c=(5.0 * scale, 5.0 * scale))
+        specs.append(RunSpec(law=law, config=cfg, seed=1 + (i // 4) % 4))
+    t0 = time.perf_counter()
+    run_batch(scenario, specs, duration=duration)
+    wall = time.perf_counter() - t0
+    return {'speedup': size * duration / wall, 'size': size, 'duration_s': duration,
+            'wall_s': wall}
 
 
 def core_suite() -> Dict:
     steps = {law.value: control_step_us(law) for law in Law}
-    out = {'control_step_us': steps, 'sim_speedup': sim_speedup()}
+    engine.warm_up()
+    run_batch(tracking_scenario(), [RunSpec()], duration=0.01)  # compile the batch too
+    # The reference loop (the real controller classes) in the same run, for the ratio.
+    reference = sim_speedup(5.0, simulate)
+    fast = sim_speedup()
+    batch = batch_speedup()
+    out = {'control_step_us': steps, 'sim_speedup': fast,
+           'sim_speedup_reference_loop': reference, 'sim_engine_ratio': fast / reference,
+           'batch_speedup': batch['speedup'], 'batch_size': batch['size'],
+           'batch': batch, 'jit': engine.JIT}
     out['control_step_budget_share_1khz'] = max(v['median'] for v in steps.values()) / 1000.0
     return out
 

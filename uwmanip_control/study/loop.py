@@ -131,15 +131,20 @@ def result_metrics(run: RunResult) -> Dict:
 
 def compare(scenario: Scenario, laws: Optional[Sequence[Law]] = None, jobs: int = 0,
             **kwargs) -> Tuple[Dict, Dict[Law, RunResult]]:
-    """Run the laws (in ``jobs`` processes, 0 = one per core); (metrics, runs by law)."""
+    """Run the laws on the fast engine; (metrics, runs by law).
+
+    Compiled (numba), the laws run one after the other in this process; as plain Python
+    they run in ``jobs`` processes (0 = one per core).
+    """
+    from uwmanip_control.study import engine  # it builds on this module
     laws = list(laws or scenario.laws)
-    jobs = max(1, min(jobs or os.cpu_count() or 1, len(laws)))
+    jobs = 1 if engine.JIT else max(1, min(jobs or os.cpu_count() or 1, len(laws)))
     if jobs > 1:
         with concurrent.futures.ProcessPoolExecutor(jobs) as pool:
-            futures = {law: pool.submit(simulate, scenario, law, **kwargs) for law in laws}
+            futures = {law: pool.submit(engine.run, scenario, law, **kwargs) for law in laws}
             runs = {law: f.result() for law, f in futures.items()}
     else:
-        runs = {law: simulate(scenario, law, **kwargs) for law in laws}
+        runs = {law: engine.run(scenario, law, **kwargs) for law in laws}
     out = {'scenario': scenario.name,
            'controllers': {law.label: result_metrics(run) for law, run in runs.items()},
            'rmse_floor_rad': rmse_floor(scenario)}

@@ -1,0 +1,212 @@
+"""The batched study engine: many independent runs of one scenario at once.  No rclpy.
+
+Each run has its own law and gains, wave seed and sea state, model uncertainty and link
+timing (``RunSpec``); they share the scenario's reference, start and duration.  Every run is
+``engine._loop``, the single-run engine's own arithmetic, so a batch equals the runs made one
+by one (``test_engine.py`` holds it to 1e-9 rad); with numba the runs are spread over the
+cores (``numba.prange``), and the wave table of each distinct sea state is built once.
+
+Per run the batch returns the figures the searches need (``BatchResult``), computed at the
+plant rate inside the loop, and, with ``record=True``, the whole time series.
+"""
+
+from dataclasses import dataclass, replace
+import math
+import os
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+
+from uwmanip_control.core.sliding_mode import ControllerConfig, Law
+from uwmanip_control.study import engine
+from uwmanip_control.study.engine import _loop as loop_one, compiled, JIT, N_STATS, Stats
+from uwmanip_control.study.loop import link_timing, RunResult, timing_steps
+from uwmanip_control.study.scenarios import Scenario
+from uwmanip_driver.mock.plant import ArmParameters, Uncertainty, UnderwaterArm
+from uwmanip_driver.mock.waves import WaveField, WaveParameters
+
+try:
+    from numba import prange
+except ImportError:
+    prange = range
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a batch.  None takes the scenario's own value.
+
+    config: the law and gains (None: the scenario's gains for ``law``); seed: wave phases;
+    waves: the sea state (replaces the scenario's, seed included unless ``seed`` is set);
+    uncertainty: the true plant against the nominal; baud: the RS232 link (None: control
+    and torque at every plant step, as at 1 kHz); control_period [s] and latency [s]
+    override the link's.
+    """
+
+    law: Law = Law.TDE_NRLSMC
+    config: Optional[ControllerConfig] = None
+    seed: Optional[int] = None
+    waves: Optional[WaveParameters] = None
+    uncertainty: Optional[Uncertainty] = None
+    baud: Optional[int] = None
+    control_period: Optional[float] = None
+    latency: Optional[float] = None
+
+    def timing(self) -> Dict:
+        """control_period [s], latency [s] and measured_torque of this run."""
+        out = dict(link_timing(self.baud)) if self.baud else {
+            'control_period': None, 'latency': 0.0, 'measured_torque': False}
+        if self.control_period is not None:
+            out['control_period'] = self.control_period
+        if self.latency is not None:
+            out['latency'] = self.latency
+        return out
+
+
+@dataclass
+class BatchResult:
+    """The figures of one run, per joint [joint1, joint2].
+
+    rmse [rad] from ``from_time`` on; steady_error [rad]: mean |e| over the steady state (the
+    last ``steady_fraction``); torque_pkpk [N m]: applied torque peak-to-peak over the
+    steady state; overshoot [rad] (core.metrics.overshoot); saturated_share: the share of
+    control samples whose command was clipped; diverged: the run blew up (figures NaN).
+    """
+
+    spec: RunSpec
+    config: ControllerConfig
+    rmse: List[float]
+    steady_error: List[float]
+    torque_pkpk: List[float]
+    overshoot: List[float]
+    saturated_share: List[float]
+    diverged: bool
+    run: Optional[RunResult] = None
+
+    def as_dict(self) -> Dict:
+        return {'law': self.config.law.value, 'rmse_rad': self.rmse,
+                'steady_error_rad': self.steady_error, 'torque_pkpk_nm': self.torque_pkpk,
+                'overshoot_rad': self.overshoot, 'saturated_share': self.saturated_share,
+                'diverged': self.diverged}
+
+
+@compiled(parallel=True)
+def _batch(pcs, lcs, ref, waves, field, q01, q02, n, dt, everys, lags, counts, measured,
+           rows, record, from_k, steady_k, stats):
+    for r in prange(pcs.shape[0]):
+        _run_one(pcs, lcs, ref, waves, field, q01, q02, n, dt, everys, lags, counts, measured,
+                 rows, record, from_k, steady_k, stats, r)
+
+
+def _run_one(pcs, lcs, ref, waves, field, q01, q02, n, dt, everys, lags, counts, measured,
+             rows, record, from_k, steady_k, stats, r):
+    slot = r - r  # the type of r (prange's index may be unsigned)
+    if record:
+        slot = r
+    loop_one(pcs[r], lcs[r], ref, waves[field[r]], q01, q02, n, dt, everys[r], lags[r],
+             counts, measured[r], rows[slot], record, from_k, steady_k, stats[r])
+
+
+if JIT:
+    _run_one = compiled()(_run_one)
+
+
+def _batch_python(*args) -> None:
+    """The same runs one after the other, as plain Python (no numba)."""
+    for r in range(len(args[0])):
+        _run_one(*args, r)
+
+
+def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.001,
+              duration: Optional[float] = None, from_time: float = 0.0,
+              steady_fraction: float = 0.2, quantise_counts: Optional[int] = None,
+              record: bool = False) -> List[BatchResult]:
+    """Run every spec on the scenario; the figures of each, in order."""
+    if not specs:
+        return []
+    duration = scenario.duration if duration is None else duration
+    n = int(round(duration / plant_dt))
+    if n < 1:
+        raise ValueError(f'duration {duration} s is shorter than one plant step')
+    fields: Dict[WaveParameters, int] = {}
+    tables: List = []
+    pcs, lcs, field, everys, lags, measured, configs = [], [], [], [], [], [], []
+    for spec in specs:
+        wp = spec.waves if spec.waves is not None else scenario.waves
+        if wp is not None and spec.seed is not None:
+            wp = replace(wp, seed=spec.seed)
+        waves = None if wp is None else WaveField(wp, grid_step=plant_dt / 2.0)
+        key = wp if wp is not None else 'still'
+        if key not in fields:
+            fields[key] = len(tables)
+            tables.append(engine.wave_table(waves, n))
+        field.append(fields[key])
+        unc = spec.uncertainty if spec.uncertainty is not None else scenario.uncertainty
+        arm = UnderwaterArm(ArmParameters(uncertainty=unc), None)
+        pcs.append(engine.plant_vector(arm))
+        cfg = spec.config
+        if cfg is None:
+            cfg = ControllerConfig.create(2, law=spec.law, **scenario.gains.get(spec.law, {}))
+        cfg = cfg.validated()
+        configs.append(cfg)
+        lcs.append(engine.law_vector(cfg))
+        timing = spec.timing()
+        every, lag, _ = timing_steps(plant_dt, timing['control_period'], timing['latency'],
+                                     duration)
+        everys.append(every)
+        lags.append(lag)
+        measured.append(bool(timing['measured_torque']))
+    ref = engine.reference_table(scenario.reference, n, plant_dt)
+    from_k = max(0, min(n - 1, int(round(from_time / plant_dt))))
+    steady_k = max(0, min(n - 1, int(round(n * (1.0 - steady_fraction)))))
+    count = len(specs)
+    q01, q02 = float(scenario.q0[0]), float(scenario.q0[1])
+    counts = int(quantise_counts or 0)
+    if JIT:
+        rows = np.zeros((count if record else 1, n if record else 1, 9))
+        stats = np.zeros((count, N_STATS))
+        _batch(np.asarray(pcs), np.asarray(lcs), ref, np.asarray(tables),
+               np.asarray(field, dtype=np.int64), q01, q02, n, plant_dt,
+               np.asarray(everys, dtype=np.int64), np.asarray(lags, dtype=np.int64), counts,
+               np.asarray(measured), rows, record, from_k, steady_k, stats)
+    else:
+        rows = [[[0.0] * 9 for _ in range(n if record else 1)]
+                for _ in range(count if record else 1)]
+        stats = [[0.0] * N_STATS for _ in range(count)]
+        _batch_python(pcs, lcs, ref, tables, field, q01, q02, n, plant_dt, everys, lags,
+                      counts, measured, rows, record, from_k, steady_k, stats)
+    out = []
+    for r, spec in enumerate(specs):
+        st = [float(x) for x in stats[r]]
+        run = None
+        if record:
+            data = np.asarray(rows[r], dtype=np.float64)
+            run = RunResult(configs[r].law, data[:, 0], data[:, 1:3], data[:, 3:5],
+                            data[:, 5:7], data[:, 7:9], configs[r])
+        out.append(_result(spec, configs[r], st, everys[r], n, run))
+    return out
+
+
+def _result(spec: RunSpec, cfg: ControllerConfig, st: List[float], every: int, n: int,
+            run: Optional[RunResult]) -> BatchResult:
+    diverged = st[Stats.DIVERGED] >= 0.0
+    nan = [math.nan, math.nan]
+    if diverged:
+        return BatchResult(spec, cfg, nan, nan, nan, nan, nan, True, run)
+    samples = -(-n // every)
+    n_rmse, n_ss = max(st[Stats.N_RMSE], 1.0), max(st[Stats.N_SS], 1.0)
+    return BatchResult(
+        spec, cfg,
+        rmse=[math.sqrt(st[Stats.SUM_E2 + j] / n_rmse) for j in range(2)],
+        steady_error=[st[Stats.SUM_ABS_E_SS + j] / n_ss for j in range(2)],
+        torque_pkpk=[st[Stats.TAU_MAX + j] - st[Stats.TAU_MIN + j] for j in range(2)],
+        overshoot=[st[Stats.OVERSHOOT + j] for j in range(2)],
+        saturated_share=[st[Stats.SAT + j] / samples for j in range(2)],
+        diverged=False, run=run)
+
+
+def default_jobs() -> int:
+    """Cores numba spreads a batch over (NUMBA_NUM_THREADS, else every core)."""
+    return int(os.environ.get('NUMBA_NUM_THREADS', os.cpu_count() or 1))
+
+
+__all__: Sequence[str] = ('BatchResult', 'default_jobs', 'run_batch', 'RunSpec')
