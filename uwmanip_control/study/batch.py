@@ -111,7 +111,7 @@ if JIT:
 
 
 def _batch_python(*args) -> None:
-    """The same runs one after the other, as plain Python (no numba)."""
+    """Run the same runs one after the other, as plain Python (no numba)."""
     for r in range(len(args[0])):
         _run_one(*args, r)
 

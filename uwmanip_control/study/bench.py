@@ -50,7 +50,7 @@ def control_step_us(law: Law, steps: int = 20000) -> Dict[str, float]:
 
 
 def sim_speedup(duration: float = 30.0, runner: Callable = engine.run) -> float:
-    """Simulated seconds per wall second of one run: plant + waves + TDE-NRLSMC at 1 ms.
+    """Measure simulated seconds per wall second of one run: plant + waves + TDE-NRLSMC at 1 ms.
 
     The Section 4.3 scenario, its whole 30 s, everything a run builds (wave table,
     reference) included; numba's compilation is not (``engine.warm_up`` first).
@@ -62,7 +62,7 @@ def sim_speedup(duration: float = 30.0, runner: Callable = engine.run) -> float:
 
 
 def batch_speedup(size: int = 1024, duration: float = 10.0) -> Dict:
-    """Aggregate simulated seconds per wall second of a batch of ``size`` runs.
+    """Measure the aggregate simulated seconds per wall second of a batch of ``size`` runs.
 
     Laws x gain sets x wave seeds on the Section 4.3 scenario: the four laws, size / 16
     gain sets each (c and k1 varied), four seeds.

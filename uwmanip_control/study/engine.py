@@ -55,7 +55,7 @@ def compiled(parallel: bool = False):
 
 
 def plant_vector(arm: UnderwaterArm) -> List[float]:
-    """The plant's constants as one flat list of floats (``PLANT_KEYS``, tuples expanded)."""
+    """Return the plant's constants as one flat list of floats (``PLANT_KEYS``, tuples expanded)."""
     out: List[float] = []
     for key, value in zip(PLANT_KEYS, (arm.coefficients()[k] for k in PLANT_KEYS)):
         out.extend(float(v) for v in (value if isinstance(value, tuple) else (value,)))
@@ -63,7 +63,7 @@ def plant_vector(arm: UnderwaterArm) -> List[float]:
 
 
 def law_vector(cfg: ControllerConfig) -> List[float]:
-    """A two-joint law as one flat list of floats, in the order ``_loop`` reads it."""
+    """Return a two-joint law as one flat list of floats, in the order ``_loop`` reads it."""
     if cfg.n_joints != 2:
         raise ValueError('the fast engines run two joints')
     out = [1.0 if cfg.law.uses_tde else 0.0, 1.0 if cfg.law.uses_nrl else 0.0]
@@ -164,7 +164,7 @@ def reference_table(reference, n: int, dt: float):
 
 
 def as_inputs(*values):
-    """Inputs as ``_loop`` wants them: float arrays when compiled, lists when not."""
+    """Return the inputs as ``_loop`` wants them: float arrays when compiled, lists when not."""
     if JIT:
         return tuple(np.asarray(v, dtype=np.float64) for v in values)
     return values
@@ -461,7 +461,7 @@ def prepare(scenario: Scenario, law: Law, plant_dt: float, duration: Optional[fl
             seed: Optional[int], config: Optional[ControllerConfig],
             arm_params: Optional[ArmParameters]) -> Tuple[int, UnderwaterArm, ControllerConfig,
                                                           Optional[WaveField]]:
-    """The run's length [plant steps], plant, validated law and wave field."""
+    """Return the run's length [plant steps], plant, validated law and wave field."""
     duration = scenario.duration if duration is None else duration
     waves = None
     if scenario.waves is not None:

@@ -165,7 +165,7 @@ class UnderwaterArm:
         self._hl2 = 0.5 * l2 * l2
 
     def coefficients(self) -> dict:
-        """The inlined derivative's constants by name, for the study's fast engines.
+        """Return the inlined derivative's constants by name, for the study's fast engines.
 
         ``derivative`` is written with exactly these: M11 = a1 + (a2 + a3 c2) c2,
         M12 = b1 + b2 c2, M22 = g22; kc scales C; g1c s1 + w2lc2 s12 and w2lc2 s12 are G;
