@@ -55,7 +55,7 @@ def compiled(parallel: bool = False):
 
 
 def plant_vector(arm: UnderwaterArm) -> List[float]:
-    """Return the plant's constants as one flat list of floats (``PLANT_KEYS``, tuples expanded)."""
+    """Return the plant's constants as a flat list of floats (``PLANT_KEYS``, tuples expanded)."""
     out: List[float] = []
     for key, value in zip(PLANT_KEYS, (arm.coefficients()[k] for k in PLANT_KEYS)):
         out.extend(float(v) for v in (value if isinstance(value, tuple) else (value,)))
