@@ -10,6 +10,7 @@
     k3: 0.0                    # [1/s^2] linear term (the paper's k)
     alpha: 0.5                 # [-]
     delta: 0.01                # [rad/s]
+    fin_form: paper            # paper (s/delta, Eq. 10) | continuous (s delta^(alpha-1))
     epsilon: 5.0               # [rad/s^2] sign law gain
     mbar: [0.1, 0.1]           # [kg m^2] TDE inertia Mbar
     torque_limits: [28.0, 11.0]  # [N m] FHA-14C-100 / FHA-11C-100 peaks

@@ -14,6 +14,7 @@
     k3: 0.0
     alpha: 0.5
     delta: 0.1                 # [rad/s] wider boundary layer: kappa = 15.5 1/s, kappa*dt = 0.29
+    fin_form: continuous       # s delta^(alpha-1) inside the layer
     tde_torque_source: effort  # the driver reports the torque applied over each interval
     feedback_timeout: 0.2      # [s] ~10 state frames
     check_latency: 0.0286      # [s] sample to torque on the link, for the diagnostics' check

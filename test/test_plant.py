@@ -132,6 +132,13 @@ def test_waves_are_reproducible_and_grid_lookup_equals_direct_sum():
     assert a.kinematics(2.5) != c.kinematics(2.5)
     direct = a.direct(np.array([2.5]))[0]
     assert np.allclose(a.kinematics(2.5), direct, atol=1e-12)
+    # The table (angle addition from each chunk's first point) over several chunks, against
+    # the band-by-band sum: no error accumulates along a chunk.
+    grid = a.grid_array(3 * 4096 + 7)
+    times = np.arange(grid.shape[1]) * a.grid_step
+    assert np.max(np.abs(grid.T - a.direct(times))) < 1e-13
+    assert [a.kinematics(float(i) * a.grid_step) for i in (0, 4095, 4096, 12290)] == \
+        [tuple(grid[:, i]) for i in (0, 4095, 4096, 12290)]
     # Acceleration is the time derivative of velocity.
     h = 1e-5
     up, um = a.kinematics(3.0 + h), a.kinematics(3.0 - h)

@@ -1,4 +1,4 @@
-"""Reaching terms (Eq. 8-10): continuity, oddness, signs."""
+"""Reaching terms (Eq. 8-10) in both forms of fin: continuity, oddness, signs."""
 
 import math
 
@@ -11,6 +11,7 @@ finite = st.floats(-1e3, 1e3, allow_nan=False)
 alphas = st.floats(0.05, 3.0)
 deltas = st.floats(1e-4, 0.999)
 gains = st.floats(1e-3, 100.0)
+forms = st.sampled_from(list(rl.FinForm))
 
 
 @given(alphas, deltas)
@@ -22,9 +23,17 @@ def test_fin_is_continuous_at_the_boundary_layer(alpha, delta):
     assert rl.fin(-delta, alpha, delta) == pytest.approx(-inside, rel=1e-12)
 
 
-@given(finite, alphas, deltas)
-def test_fin_is_odd(s, alpha, delta):
-    assert rl.fin(-s, alpha, delta) == -rl.fin(s, alpha, delta)
+@given(alphas, deltas)
+def test_the_papers_fin_jumps_at_the_boundary_layer(alpha, delta):
+    paper = rl.FinForm.PAPER
+    assert rl.fin(delta, alpha, delta, paper) == pytest.approx(1.0)  # s / delta
+    outside = rl.fin(delta * (1.0 + 1e-12), alpha, delta, paper)
+    assert outside == pytest.approx(delta ** alpha, rel=1e-9)
+
+
+@given(finite, alphas, deltas, forms)
+def test_fin_is_odd(s, alpha, delta, form):
+    assert rl.fin(-s, alpha, delta, form) == -rl.fin(s, alpha, delta, form)
 
 
 def test_fin_table3_values():
@@ -32,11 +41,14 @@ def test_fin_table3_values():
     assert rl.fin(0.25, 0.5, 0.01) == pytest.approx(0.5)
     assert rl.fin(-0.005, 0.5, 0.01) == pytest.approx(-0.05)
     assert rl.fin_slope(0.5, 0.01) == pytest.approx(10.0)
+    # The paper's form inside: s / 0.01 = 100 s.
+    assert rl.fin(-0.005, 0.5, 0.01, rl.FinForm.PAPER) == pytest.approx(-0.5)
+    assert rl.fin_slope(0.5, 0.01, rl.FinForm.PAPER) == pytest.approx(100.0)
 
 
-@given(finite, gains, gains, st.floats(0.0, 100.0), alphas, deltas)
-def test_nrl_reaching_pushes_s_to_zero(s, k1, k2, k3, alpha, delta):
-    r = rl.nrl_reaching(s, k1, k2, k3, alpha, delta)
+@given(finite, gains, gains, st.floats(0.0, 100.0), alphas, deltas, forms)
+def test_nrl_reaching_pushes_s_to_zero(s, k1, k2, k3, alpha, delta, form):
+    r = rl.nrl_reaching(s, k1, k2, k3, alpha, delta, form)
     if s == 0.0:
         assert r == 0.0
     else:
@@ -52,9 +64,12 @@ def test_sign_reaching_pushes_s_to_zero(s, eps, k):
         assert abs(r) >= eps
 
 
-def test_linear_gain_is_the_slope_at_zero():
+@pytest.mark.parametrize('form', list(rl.FinForm))
+def test_linear_gain_is_the_slope_at_zero(form):
     h = 1e-7
-    slope = (rl.nrl_reaching(h, 3.0, 6.0, 2.0, 0.5, 0.01)
-             - rl.nrl_reaching(-h, 3.0, 6.0, 2.0, 0.5, 0.01)) / (2 * h)
-    assert slope == pytest.approx(rl.linear_gain_nrl(3.0, 6.0, 2.0, 0.5, 0.01), rel=1e-6)
-    assert rl.linear_gain_nrl(3.0, 6.0, 0.0, 0.5, 0.01) == pytest.approx(36.0)
+    slope = (rl.nrl_reaching(h, 3.0, 6.0, 2.0, 0.5, 0.01, form)
+             - rl.nrl_reaching(-h, 3.0, 6.0, 2.0, 0.5, 0.01, form)) / (2 * h)
+    assert slope == pytest.approx(rl.linear_gain_nrl(3.0, 6.0, 2.0, 0.5, 0.01, form),
+                                  rel=1e-6)
+    table3 = {rl.FinForm.CONTINUOUS: 36.0, rl.FinForm.PAPER: 306.0}[form]
+    assert rl.linear_gain_nrl(3.0, 6.0, 0.0, 0.5, 0.01, form) == pytest.approx(table3)

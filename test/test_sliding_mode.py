@@ -64,16 +64,17 @@ def test_acceleration_filter_smooths_with_the_documented_pole():
     assert tde.acceleration == pytest.approx([g])
 
 
-def test_closed_loop_follows_the_reaching_law_on_a_double_integrator():
+@pytest.mark.parametrize('form', list(rl.FinForm))
+def test_closed_loop_follows_the_reaching_law_on_a_double_integrator(form):
     dt = 0.0005
-    cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, mbar=(0.2, 0.2))
+    cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, mbar=(0.2, 0.2), fin_form=form)
     ctrl = SlidingModeController(cfg)
     outs = run_loop(ctrl, DoubleIntegrator((0.2, 0.2), (1.0, -1.0)), dt, 3000)
     # Integrate s_dot = -reaching(s) from the sample where TDE is exact.
     s_model = list(outs[2].s)
     for k in range(2, 2999):
         for i in range(2):
-            r = rl.nrl_reaching(s_model[i], 3.0, 6.0, 0.0, 0.5, 0.01)
+            r = rl.nrl_reaching(s_model[i], 3.0, 6.0, 0.0, 0.5, 0.01, form)
             s_model[i] -= dt * r
         for i in range(2):
             assert outs[k + 1].s[i] == pytest.approx(s_model[i], abs=2e-3)
@@ -91,7 +92,7 @@ def test_law_outputs_match_equations_8_and_11():
             ed = (0.2, 0.0)[i] - (0.3, -0.1)[i]
             s = 5.0 * e + ed
             if law.uses_nrl:
-                r = rl.nrl_reaching(s, 3.0, 6.0, 0.7, 0.5, 0.01)
+                r = rl.nrl_reaching(s, 3.0, 6.0, 0.7, 0.5, 0.01, cfg.fin_form)
             else:
                 r = rl.sign_reaching(s, 4.0, 0.7)
             tau = 0.1 * ((1.0, -2.0)[i] + 5.0 * ed + r)

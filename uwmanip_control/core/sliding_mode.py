@@ -11,6 +11,8 @@ estimation (Eq. 7, ``tde.py``) for the TDE laws, and reaching(s) from ``reaching
     smc, tde_smc:       epsilon sgn(s) + k3 s                         (Eq. 8, k = k3)
     nrlsmc, tde_nrlsmc: k1 fin(s, alpha, delta) + k2 tanh(s) + k3 s   (Eq. 9-11)
 
+with fin's inner segment in the form ``fin_form`` chooses (``reaching_law.FinForm``).
+
 The command is saturated per joint to ``torque_limits`` and the *applied* torque is what the
 TDE buffers remember.  The sample period comes from the time stamps, so the same code runs at
 1 kHz and at the ~60 Hz of a 9600 bps link.
@@ -28,6 +30,7 @@ import math
 from typing import List, Optional, Sequence, Tuple
 
 from uwmanip_control.core import hardware, reaching_law
+from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.tde import TimeDelayEstimator
 from uwmanip_control.core.validation import in_range, ParameterError, per_joint
 
@@ -77,6 +80,8 @@ class ControllerConfig:
     accel_cutoff_hz: low-pass cutoff of the acceleration estimate [Hz], >= 0, 0 = off.
     max_gap: a sample interval longer than this [s] restarts the TDE, > 0.
     blend_time: time constant of the bumpless transfer [s], >= 0 (0 = no blending).
+    fin_form: the inner segment of fin, ``reaching_law.FinForm`` (paper: s / delta;
+    continuous: s delta^(alpha - 1)).
     """
 
     law: Law = Law.TDE_NRLSMC
@@ -93,6 +98,7 @@ class ControllerConfig:
     accel_cutoff_hz: float = 0.0
     max_gap: float = 0.1
     blend_time: float = 0.2
+    fin_form: FinForm = FinForm.PAPER
     n_joints: int = field(default=2)
 
     @staticmethod
@@ -141,13 +147,18 @@ class ControllerConfig:
         in_range('accel_cutoff_hz', self.accel_cutoff_hz, 0.0, math.inf)
         in_range('max_gap', self.max_gap, 0.0, math.inf, low_open=True)
         in_range('blend_time', self.blend_time, 0.0, math.inf)
-        return replace(self, law=law, accel_cutoff_hz=float(self.accel_cutoff_hz),
+        try:
+            form = FinForm(self.fin_form)
+        except ValueError:
+            raise ParameterError('fin_form', self.fin_form,
+                                 'one of ' + ', '.join(x.value for x in FinForm)) from None
+        return replace(self, law=law, fin_form=form, accel_cutoff_hz=float(self.accel_cutoff_hz),
                        max_gap=float(self.max_gap), blend_time=float(self.blend_time), **vals)
 
 
 PER_JOINT = ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'torque_limits')
 _FIELDS = set(PER_JOINT) | {'law', 'delay_samples', 'accel_cutoff_hz', 'max_gap',
-                            'blend_time'}
+                            'blend_time', 'fin_form'}
 
 
 class SampleRejected(ValueError):
@@ -261,6 +272,7 @@ class SlidingModeController:
         nrl = law.uses_nrl
         c, k1, k2, k3 = cfg.c, cfg.k1, cfg.k2, cfg.k3
         alpha, delta, eps = cfg.alpha, cfg.delta, cfg.epsilon
+        form = cfg.fin_form
         e = [0.0] * n
         ed = [0.0] * n
         s = [0.0] * n
@@ -276,7 +288,7 @@ class SlidingModeController:
             ed[i] = edi
             s[i] = si
             if nrl:
-                r = nrl_reaching(si, k1[i], k2[i], k3[i], alpha[i], delta[i])
+                r = nrl_reaching(si, k1[i], k2[i], k3[i], alpha[i], delta[i], form)
             else:
                 r = sign_reaching(si, eps[i], k3[i])
             u = qdd_r[i] + ci * edi + r

@@ -60,7 +60,7 @@ def linear_gain(cfg: ControllerConfig, i: int) -> float:
     """kappa_i [1/s]: slope of the reaching term at s = 0 (sign law: k3 only)."""
     if cfg.law.uses_nrl:
         return reaching_law.linear_gain_nrl(cfg.k1[i], cfg.k2[i], cfg.k3[i], cfg.alpha[i],
-                                            cfg.delta[i])
+                                            cfg.delta[i], cfg.fin_form)
     return cfg.k3[i]
 
 

@@ -24,6 +24,7 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.core.trajectory import HoldProfile, SineProfile
 from uwmanip_control.study.loop import RunResult, timing_steps
@@ -69,65 +70,18 @@ def law_vector(cfg: ControllerConfig) -> List[float]:
     out = [1.0 if cfg.law.uses_tde else 0.0, 1.0 if cfg.law.uses_nrl else 0.0]
     for name in ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'torque_limits'):
         out.extend(float(v) for v in getattr(cfg, name))
-    out += [cfg.accel_cutoff_hz, cfg.max_gap, float(cfg.delay_samples)]
+    out += [cfg.accel_cutoff_hz, cfg.max_gap, float(cfg.delay_samples),
+            1.0 if cfg.fin_form is FinForm.PAPER else 0.0]
     return out
-
-
-WAVE_BLOCK = 1024  # grid points between two exact evaluations of each band's phase
-
-
-@compiled()
-def _wave_rows(omega, phase, vel, cos_heading, h, n_points, out):
-    """WaveField.direct on the grid t = i h by angle addition from exact anchors.
-
-    Every WAVE_BLOCK points each band's sin and cos are evaluated exactly; in between,
-    sin(a + j w h) = sin a cos(j w h) + cos a sin(j w h) with the second factors tabulated
-    once.  No error accumulates: each value is within a few ulp of the direct sum.
-    """
-    nb = omega.shape[0]
-    cj = np.empty((nb, WAVE_BLOCK))
-    sj = np.empty((nb, WAVE_BLOCK))
-    for b in range(nb):
-        for j in range(WAVE_BLOCK):
-            cj[b, j] = math.cos(omega[b] * (j * h))
-            sj[b, j] = math.sin(omega[b] * (j * h))
-    for i in range(n_points):
-        out[0, i] = out[1, i] = out[2, i] = out[3, i] = 0.0
-    for start in range(0, n_points, WAVE_BLOCK):
-        stop = min(start + WAVE_BLOCK, n_points)
-        for b in range(nb):
-            a = omega[b] * (start * h) + phase[b]
-            sa = math.sin(a)
-            ca = math.cos(a)
-            v = vel[b]
-            wv = omega[b] * v
-            for i in range(start, stop):
-                j = i - start
-                sv = sa * cj[b, j] + ca * sj[b, j]
-                cv = ca * cj[b, j] - sa * sj[b, j]
-                out[0, i] += sv * v
-                out[1, i] += cv * v
-                out[2, i] += cv * wv
-                out[3, i] -= sv * wv
-    for i in range(n_points):
-        out[0, i] *= cos_heading
-        out[2, i] *= cos_heading
 
 
 def wave_table(waves: Optional[WaveField], n: int):
     """(ux, uy, ax, ay) rows at the half plant steps of n steps; zeros in still water.
 
-    Compiled: by angle addition (``_wave_rows``, equal to the look-up table within a few
-    ulp); plain Python: the look-up table's own floats.
+    The wave field's own look-up table (``WaveField.grid_array``): the same floats the
+    reference loop reads.
     """
-    if waves is None:
-        table = np.zeros((4, 2 * n + 1))
-    elif JIT:
-        table = np.empty((4, 2 * n + 1))
-        omega, phase, vel, cos_heading = waves.bands()
-        _wave_rows(omega, phase, vel, cos_heading, waves.grid_step, 2 * n + 1, table)
-    else:
-        table = waves.grid_array(2 * n + 1)
+    table = np.zeros((4, 2 * n + 1)) if waves is None else waves.grid_array(2 * n + 1)
     return table if JIT else table.tolist()
 
 
@@ -266,6 +220,7 @@ def _loop(pc, lc, ref, wave, q01, q02, n, dt, every, lag, counts, measured_torqu
     al1, al2, de1, de2, ep1, ep2 = lc[10], lc[11], lc[12], lc[13], lc[14], lc[15]
     mb1, mb2, lim1, lim2 = lc[16], lc[17], lc[18], lc[19]
     fc, max_gap, lam = lc[20], lc[21], int(lc[22])
+    paper = lc[23] != 0.0  # fin's inner segment s / delta (else s delta^(alpha - 1))
     sl1 = de1 ** (al1 - 1.0)  # reaching_law.fin's slope inside the boundary layer
     sl2 = de2 ** (al2 - 1.0)
     step_q = 2.0 * math.pi / counts if counts > 0 else 0.0
@@ -353,10 +308,16 @@ def _loop(pc, lc, ref, wave, q01, q02, n, dt, every, lag, counts, measured_torqu
             s2v = c2g * e2 + ed2
             if nrl:
                 a = abs(s1v)
-                f = math.copysign(a ** al1, s1v) if a > de1 else s1v * sl1
+                if a > de1:
+                    f = math.copysign(a ** al1, s1v)
+                else:
+                    f = s1v / de1 if paper else s1v * sl1
                 r1 = k11 * f + k21 * math.tanh(s1v) + k31 * s1v
                 a = abs(s2v)
-                f = math.copysign(a ** al2, s2v) if a > de2 else s2v * sl2
+                if a > de2:
+                    f = math.copysign(a ** al2, s2v)
+                else:
+                    f = s2v / de2 if paper else s2v * sl2
                 r2 = k12 * f + k22 * math.tanh(s2v) + k32 * s2v
             else:
                 r1 = ep1 * (1.0 if s1v > 0.0 else -1.0 if s1v < 0.0 else 0.0) + k31 * s1v
@@ -459,8 +420,8 @@ def _loop(pc, lc, ref, wave, q01, q02, n, dt, every, lag, counts, measured_torqu
 
 def prepare(scenario: Scenario, law: Law, plant_dt: float, duration: Optional[float],
             seed: Optional[int], config: Optional[ControllerConfig],
-            arm_params: Optional[ArmParameters]) -> Tuple[int, UnderwaterArm, ControllerConfig,
-                                                          Optional[WaveField]]:
+            arm_params: Optional[ArmParameters], fin_form: Optional[FinForm] = None
+            ) -> Tuple[int, UnderwaterArm, ControllerConfig, Optional[WaveField]]:
     """Return the run's length [plant steps], plant, validated law and wave field."""
     duration = scenario.duration if duration is None else duration
     waves = None
@@ -471,6 +432,8 @@ def prepare(scenario: Scenario, law: Law, plant_dt: float, duration: Optional[fl
     arm = UnderwaterArm(params, waves)
     if config is None:
         config = ControllerConfig.create(2, law=law, **scenario.gains.get(law, {}))
+    if fin_form is not None:
+        config = config.updated(fin_form=fin_form)
     return int(round(duration / plant_dt)), arm, config.validated(), waves
 
 
@@ -479,10 +442,10 @@ def run(scenario: Scenario, law: Law, plant_dt: float = 0.001,
         duration: Optional[float] = None, seed: Optional[int] = None,
         config: Optional[ControllerConfig] = None, quantise_counts: Optional[int] = None,
         arm_params: Optional[ArmParameters] = None,
-        measured_torque: bool = False) -> RunResult:
+        measured_torque: bool = False, fin_form: Optional[FinForm] = None) -> RunResult:
     """Run one law on the scenario; arguments and result as ``loop.simulate``."""
     n, arm, config, waves = prepare(scenario, law, plant_dt, duration, seed, config,
-                                    arm_params)
+                                    arm_params, fin_form)
     every, lag, _ = timing_steps(plant_dt, control_period, latency, n * plant_dt)
     pc, lc = as_inputs(plant_vector(arm), law_vector(config))
     ref = reference_table(scenario.reference, n, plant_dt)

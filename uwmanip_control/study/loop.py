@@ -15,6 +15,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from uwmanip_control.core import metrics
+from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law, SlidingModeController
 from uwmanip_control.study.scenarios import JOINT_NAMES, rmse_floor, Scenario
 from uwmanip_driver.mock.plant import ArmParameters, quantise, UnderwaterArm
@@ -48,8 +49,11 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
              config: Optional[ControllerConfig] = None,
              quantise_counts: Optional[int] = None,
              arm_params: Optional[ArmParameters] = None,
-             measured_torque: bool = False) -> RunResult:
-    """Run one law on the scenario; the controller only sees measured q, qd and time."""
+             measured_torque: bool = False, fin_form: Optional[FinForm] = None) -> RunResult:
+    """Run one law on the scenario; the controller only sees measured q, qd and time.
+
+    ``config`` None: the scenario's gains for ``law``; ``fin_form`` replaces the form of fin.
+    """
     duration = scenario.duration if duration is None else duration
     waves = None
     if scenario.waves is not None:
@@ -59,6 +63,8 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
     arm = UnderwaterArm(params, waves)
     if config is None:
         config = ControllerConfig.create(2, law=law, **scenario.gains.get(law, {}))
+    if fin_form is not None:
+        config = config.updated(fin_form=fin_form)
     ctrl = SlidingModeController(config)
     every, lag, n = timing_steps(plant_dt, control_period, latency, duration)
     ref = scenario.reference

@@ -16,6 +16,7 @@ import sys
 from typing import Optional, Sequence
 
 from uwmanip_control.core import stability
+from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.core.validation import ParameterError
 from uwmanip_control.study.loop import (COMMAND_FRAME_BYTES, compare, HOST_COMPUTE_S, link_timing,
@@ -48,6 +49,9 @@ def _parser() -> argparse.ArgumentParser:
                    'control period, the command arrives a frame plus a 9-byte command later, '
                    'TDE uses the applied torque the servos report')
     c.add_argument('--config', help='controller params YAML to simulate (gains)')
+    c.add_argument('--fin-form', choices=[x.value for x in FinForm],
+                   help="fin's inner segment for the NRL laws (default: the config's, else "
+                   'paper)')
     c.add_argument('--jobs', type=int, default=0, help='worker processes (0 = one per core)')
     c.add_argument('--json', action='store_true', help='print one JSON object only')
     c.add_argument('--plot', metavar='DIR', help='write Figures 3-7 as PNGs into DIR')
@@ -107,6 +111,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print('uwmanip-sim: --config simulates one law; pass one --law', file=sys.stderr)
             return 2
         extra['config'] = base.updated(law=laws[0])
+    if args.fin_form:
+        form = FinForm(args.fin_form)
+        if 'config' in extra:
+            extra['config'] = extra['config'].updated(fin_form=form)
+        else:
+            extra['fin_form'] = form
     result, runs = compare(scenario, laws, plant_dt=args.dt, duration=args.duration,
                            seed=args.seed, jobs=args.jobs, **extra)
     if args.link:

@@ -13,6 +13,7 @@ from uwmanip_control.core.joint_limits import pairs, SoftLimits
 from uwmanip_control.core.params import (Check, DISTINCT_NAMES, LIMIT_PAIRS, names, ParamSpec,
                                          validate_all)
 from uwmanip_control.core.params_file import load_settings
+from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.core.validation import ParameterError
 
@@ -49,6 +50,9 @@ SPECS = [
     _gain('k3', 0.0, 'linear reaching gain k3 (k in the paper)', '1/s^2', low_open=False),
     _gain('alpha', 0.5, 'exponent of fin', '-'),
     _gain('delta', 0.01, 'boundary layer of fin', 'rad/s', high=1.0, high_open=True),
+    ParamSpec('fin_form', FinForm.PAPER.value, 'inner segment of fin, |s| <= delta: paper '
+              '(s / delta, Eq. 10 as printed; slope 1/delta near s = 0) or continuous '
+              '(s delta^(alpha-1), no jump at delta)', choices=tuple(x.value for x in FinForm)),
     _gain('epsilon', 5.0, 'sign-law gain (smc, tde_smc)', 'rad/s^2', low_open=False),
     _gain('mbar', [0.1, 0.1], 'TDE inertia Mbar (diagonal)', 'kg m^2'),
     _gain('torque_limits', list(PEAKS), 'saturation per joint, at most the actuator peak '
@@ -107,7 +111,8 @@ class Settings:
         self.config = ControllerConfig.create(
             n, law=Law.parse(v['law']), delay_samples=v['delay_samples'],
             accel_cutoff_hz=v['accel_cutoff_hz'], max_gap=self.feedback_timeout,
-            blend_time=v['blend_time'], **{g: v[g] for g in GAINS})
+            blend_time=v['blend_time'], fin_form=FinForm(v['fin_form']),
+            **{g: v[g] for g in GAINS})
         bounds = v['inertia_bounds']
         self.inertia_bounds = [(bounds[2 * i], bounds[2 * i + 1]) for i in range(n)] \
             if bounds else None
