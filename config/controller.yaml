@@ -1,4 +1,5 @@
-# Controller defaults: the paper's Table 3 (TDE-NRLSMC), epsilon = 5 for the sign laws.
+# Controller defaults: the paper's Table 3 (TDE-NRLSMC), epsilon = 5 for the sign laws, and the
+# elbow's Mbar 0.05 (Table 3: 0.1).
 # Load with: ros2 run uwmanip controller --ros-args --params-file config/controller.yaml
 /**/controller:
   ros__parameters:
@@ -12,7 +13,8 @@
     delta: 0.01                # [rad/s]
     fin_form: paper            # paper (s/delta, Eq. 10) | continuous (s delta^(alpha-1))
     epsilon: 5.0               # [rad/s^2] sign law gain
-    mbar: [0.1, 0.1]           # [kg m^2] TDE inertia Mbar
+    mbar: [0.1, 0.05]          # [kg m^2] TDE inertia Mbar (Table 3: 0.1; the elbow's 0.1 rings
+                               # with the elbow straight: README, "Mbar and the coupled loop")
     torque_limits: [28.0, 11.0]  # [N m] FHA-14C-100 / FHA-11C-100 peaks
     delay_samples: 1           # TDE delay lambda [samples]
     accel_cutoff_hz: 0.0       # [Hz] 0 = no filter

@@ -83,7 +83,7 @@ def test_closed_loop_follows_the_reaching_law_on_a_double_integrator(form):
 
 def test_law_outputs_match_equations_8_and_11():
     for law in Law:
-        cfg = ControllerConfig.create(2, law=law, k3=0.7, epsilon=4.0)
+        cfg = ControllerConfig.create(2, law=law, k3=0.7, epsilon=4.0, mbar=(0.1, 0.1))
         ctrl = SlidingModeController(cfg)
         ctrl.reset([1.5, -0.5])
         out = ctrl.step(0.0, (0.1, 0.2), (0.3, -0.1), (0.4, 0.1), (0.2, 0.0), (1.0, -2.0))
@@ -103,7 +103,7 @@ def test_law_outputs_match_equations_8_and_11():
 
 
 def test_saturation_feeds_the_applied_torque_back_into_tde():
-    cfg = ControllerConfig.create(2, law=Law.TDE_SMC, torque_limits=(1.0, 1.0))
+    cfg = ControllerConfig.create(2, law=Law.TDE_SMC, torque_limits=(1.0, 1.0), mbar=(0.1, 0.1))
     ctrl = SlidingModeController(cfg)
     plant = DoubleIntegrator((0.1, 0.1), (5.0, 5.0))  # needs 5 N m, gets 1
     outs = run_loop(ctrl, plant, 0.001, 500)
@@ -177,7 +177,7 @@ def test_valid_parameters_are_accepted_and_broadcast(c, k1):
 
 def test_law_switch_is_bumpless_and_blends_out():
     def run(blend):
-        cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, blend_time=blend)
+        cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, blend_time=blend, mbar=(0.1, 0.1))
         ctrl = SlidingModeController(cfg)
         plant = DoubleIntegrator((0.1, 0.1), (8.0, 3.0))
         outs = run_loop(ctrl, plant, 0.001, 400)

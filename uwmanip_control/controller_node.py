@@ -65,6 +65,7 @@ class ControllerNode(Node):
         self._clock_cache = 0.0
         self._clock_now()
         self._other_commanders = 0
+        self._check_cache: Optional[tuple] = None  # (inputs, findings) of the last check
         # joint_states is served by its own thread (hot_path.HotPath); ``_lock`` serialises
         # it with the reference, parameter changes and the watchdog.
         self._lock = threading.Lock()
@@ -275,8 +276,7 @@ class ControllerNode(Node):
             dt = statistics.median(periods)
             if dt > 0.0:
                 values['sample_period_ms'] = dt * 1e3
-                findings = stability.check(settings.config, dt, settings.inertia_bounds,
-                                           settings.check_latency)
+                findings = self._discrete_check(settings, dt)
                 values['discrete_check'] = stability.worst(findings).value
                 bad = [str(f) for f in findings
                        if f.severity in (stability.Severity.WARN, stability.Severity.UNSTABLE)]
@@ -284,6 +284,23 @@ class ControllerNode(Node):
                     level, message = 'warn', '; '.join(bad)
         diagnostics.publish_status(self, self.diag_pub, 'controller', 'uwmanip', level,
                                    message, values)
+
+    def _discrete_check(self, settings: Settings, dt: float) -> list:
+        """Return the check at the median sample period dt [s], kept until the inputs change.
+
+        With two joints and inertia bounds it includes the coupled rule over the URDF's
+        inertia matrices (about 14 ms), so it is worked out once per gain set and period
+        (rounded to 0.1 ms), not every second beside the hot path.
+        """
+        key = (settings.config, round(dt, 4), repr(settings.inertia_bounds),
+               settings.check_latency)
+        if self._check_cache is None or self._check_cache[0] != key:
+            coupled = stability.arm_inertia_matrices() \
+                if settings.config.n_joints == 2 and settings.inertia_bounds else None
+            self._check_cache = (key, stability.check(
+                settings.config, round(dt, 4), settings.inertia_bounds,
+                settings.check_latency, coupled))
+        return self._check_cache[1]
 
 
 def main(args: Optional[List[str]] = None) -> int:

@@ -120,6 +120,53 @@ def parse(text: str) -> ArmDescription:
     return ArmDescription((_joint(j1), _joint(j2)), (l1, l2), _joint(grip))
 
 
+@dataclass(frozen=True)
+class InertiaTerms:
+    """Coefficients of the arm's total inertia M(q) [kg m^2], rigid body plus added mass.
+
+    M11 = a1 + (a2 + a3 cos q2) cos q2, M12 = b1 + b2 cos q2, M22 = g22: the planar 2-link
+    chain with each link's inertia about its joint, centres of mass at mid-length, and the
+    added mass rho C_A pi D^2 / 4 per unit length on the normal motion of each link (strip
+    theory).  The mock's plant scales these by its model error; the discrete-time check uses
+    them as the operator's nominal arm.
+    """
+
+    a1: float
+    a2: float
+    a3: float
+    b1: float
+    b2: float
+    g22: float
+
+    def matrix(self, q2: float) -> Tuple[Tuple[float, float], Tuple[float, float]]:
+        """M at elbow angle q2 [rad] (it does not depend on q1)."""
+        c2 = math.cos(q2)
+        m12 = self.b1 + self.b2 * c2
+        return ((self.a1 + (self.a2 + self.a3 * c2) * c2, m12), (m12, self.g22))
+
+
+def inertia_terms(links: Tuple[LinkDescription, LinkDescription], rho: float = 1000.0,
+                  c_a: float = 1.0, rotor_inertias: Tuple[float, float] = (0.0, 0.0),
+                  submerged: bool = True) -> InertiaTerms:
+    """Nominal inertia coefficients of the two links in water of density rho [kg/m^3]."""
+    m1, m2 = links[0].mass, links[1].mass
+    l1, l2 = links[0].length, links[1].length
+    lc1, lc2 = 0.5 * l1, 0.5 * l2
+    i1c = links[0].joint_inertia - m1 * lc1 * lc1
+    i2c = links[1].joint_inertia - m2 * lc2 * lc2
+    wet = 1.0 if submerged else 0.0
+    ma1, ma2 = (wet * rho * c_a * (math.pi * link.diameter * link.diameter / 4.0)
+                for link in links)
+    return InertiaTerms(
+        a1=(i1c + m1 * lc1 ** 2 + i2c + m2 * (l1 ** 2 + lc2 ** 2) + rotor_inertias[0]
+            + ma1 * l1 ** 3 / 3.0 + ma2 * l2 ** 3 / 3.0),
+        a2=2.0 * m2 * l1 * lc2 + ma2 * l1 * l2 ** 2,
+        a3=ma2 * l1 ** 2 * l2,
+        b1=i2c + m2 * lc2 ** 2 + ma2 * l2 ** 3 / 3.0,
+        b2=m2 * l1 * lc2 + ma2 * l1 * l2 ** 2 / 2.0,
+        g22=i2c + m2 * lc2 ** 2 + ma2 * l2 ** 3 / 3.0 + rotor_inertias[1])
+
+
 @functools.lru_cache(maxsize=1)
 def description() -> ArmDescription:
     """Return the shipped arm (``config/uwmanip.urdf``), parsed once."""

@@ -68,7 +68,9 @@ class Law(str, enum.Enum):
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Gains and limits, per joint.  Defaults are the paper's Table 3 (epsilon = 5).
+    """Gains and limits, per joint.  Defaults are the paper's Table 3 (epsilon = 5), except
+    the elbow's Mbar: 0.05, not 0.1 (with the elbow straight the coupled TDE loop needs it,
+    ``core.stability`` rule 5).
 
     c: sliding-surface slope [1/s], > 0.
     k1, k2: NRL gains [rad/s^2], > 0.  k3: linear gain [1/s^2], >= 0 (the paper's k).
@@ -92,7 +94,7 @@ class ControllerConfig:
     alpha: Tuple[float, ...] = (0.5, 0.5)
     delta: Tuple[float, ...] = (0.01, 0.01)
     epsilon: Tuple[float, ...] = (5.0, 5.0)
-    mbar: Tuple[float, ...] = (0.1, 0.1)
+    mbar: Tuple[float, ...] = (0.1, 0.05)  # Table 3 has 0.1: see the README, "Mbar"
     torque_limits: Tuple[float, ...] = hardware.PEAK_TORQUE_NM
     delay_samples: int = 1
     accel_cutoff_hz: float = 0.0

@@ -19,6 +19,12 @@ as decoupled with an effective inertia M_i somewhere in ``inertia_bounds``:
    is flagged.
 4. Sign law: the discrete sliding band is |s| ~ epsilon dt, and the torque chatters by
    about 2 Mbar epsilon / rho; reported for information.
+5. Coupled (TDE laws, given inertia matrices).  Rules 2 and 3 again with the joints coupled
+   by the full inertia matrix M(q2): the spectral radius of I - M^-1 Mbar, and the sampled
+   loop of both joints together (``coupled_loop_radius``).  The shoulder feels
+   M11 - M12^2 / M22 when the elbow is free, well below M11, so a shoulder Mbar that rule 3
+   approves can make the coupled loop unstable.  Still linearised at rest: gravity's
+   stiffness, drag and the saturation are not in it.
 
 The inertia bounds are operator knowledge of the arm, not a model: the defaults are the
 paper's arm in water (added mass included), +-10 % (see ``uwmanip_driver/mock/plant.py``).
@@ -31,7 +37,7 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from uwmanip_control.core import hardware, reaching_law
+from uwmanip_control.core import arm_description, hardware, reaching_law
 from uwmanip_control.core.sliding_mode import ControllerConfig
 
 ARM_INERTIA_BOUNDS: Tuple[Tuple[float, float], ...] = hardware.INERTIA_BOUNDS_KGM2
@@ -53,7 +59,8 @@ class Finding:
     message: str
 
     def __str__(self) -> str:
-        return f'[{self.severity.value}] joint {self.joint + 1} {self.rule}: {self.message}'
+        where = 'joints coupled' if self.joint < 0 else f'joint {self.joint + 1}'
+        return f'[{self.severity.value}] {where} {self.rule}: {self.message}'
 
 
 def linear_gain(cfg: ControllerConfig, i: int) -> float:
@@ -73,31 +80,82 @@ def loop_radius(inertia: float, mbar: float, c: float, kappa: float, dt: float,
     acceleration with the torque applied over its interval (a fraction of two commands when
     the latency is not a whole number of samples), else with the previous command.
     """
+    return coupled_loop_radius(((inertia,),), (mbar,), (c,), (kappa,), dt, latency,
+                               measured_torque)
+
+
+def coupled_loop_radius(inertia: Sequence[Sequence[float]], mbar: Sequence[float],
+                        c: Sequence[float], kappa: Sequence[float], dt: float,
+                        latency: float = 0.0, measured_torque: bool = True) -> float:
+    """Spectral radius of the sampled TDE loop of n joints coupled by their inertia matrix.
+
+    The arm linearised at rest, M qdd = tau with the full n x n M [kg m^2] (its
+    off-diagonal terms couple the joints), each joint's law linearised at s = 0 with its
+    own slope kappa_i, TDE with the diagonal Mbar, and the commands reaching the actuators
+    ``latency`` [s] after the sample; otherwise as ``loop_radius``.
+    """
+    n = len(mbar)
     m = int(math.floor(latency / dt + 1e-9))
     f = latency / dt - m
-    size = m + 5  # q, qd, qd_prev, u_{k-1} ... u_{k-m-2}
+    per = m + 5  # per joint: q, qd, qd_prev, u_{k-1} ... u_{k-m-2}
+    inv = np.linalg.inv(np.asarray(inertia, dtype=float))
 
-    def step(x: List[float]) -> List[float]:
-        q, qd, qd_prev = x[0], x[1], x[2]
-        us = list(x[3:])
-        applied_prev = (1.0 - f) * us[m] + f * us[m + 1]
-        a = (qd - qd_prev) / dt
-        h = (applied_prev if measured_torque else us[0]) - mbar * a
-        e, ed = -q, -qd
-        u = mbar * (c * ed + kappa * (c * e + ed)) + h
-        us = [u] + us[:-1]
-        acc = ((1.0 - f) * us[m] + f * us[m + 1]) / inertia
-        return [q + dt * qd + 0.5 * dt * dt * acc, qd + dt * acc, qd] + us
+    def step(x: np.ndarray) -> np.ndarray:
+        out = np.empty_like(x)
+        applied = np.empty(n)
+        for i in range(n):
+            q, qd, qd_prev = x[i * per], x[i * per + 1], x[i * per + 2]
+            us = x[i * per + 3:(i + 1) * per]
+            applied_prev = (1.0 - f) * us[m] + f * us[m + 1]
+            a = (qd - qd_prev) / dt
+            h = (applied_prev if measured_torque else us[0]) - mbar[i] * a
+            e, ed = -q, -qd
+            u = mbar[i] * (c[i] * ed + kappa[i] * (c[i] * e + ed)) + h
+            shifted = np.concatenate(([u], us[:-1]))
+            out[i * per + 3:(i + 1) * per] = shifted
+            applied[i] = (1.0 - f) * shifted[m] + f * shifted[m + 1]
+        acc = inv @ applied
+        for i in range(n):
+            q, qd = x[i * per], x[i * per + 1]
+            out[i * per] = q + dt * qd + 0.5 * dt * dt * acc[i]
+            out[i * per + 1] = qd + dt * acc[i]
+            out[i * per + 2] = qd
+        return out
 
-    cols = [step([1.0 if i == j else 0.0 for i in range(size)]) for j in range(size)]
-    a = np.array(cols).T
+    size = n * per
+    a = np.column_stack([step(np.eye(size)[j]) for j in range(size)])
     return float(max(abs(np.linalg.eigvals(a))))
+
+
+def arm_inertia_matrices(samples: int = 13, scales: Sequence[float] = (0.9, 1.0, 1.1)
+                         ) -> List[Tuple[Tuple[float, float], Tuple[float, float]]]:
+    """The nominal arm's M(q2) [kg m^2] over joint 2's range, scaled by the model error.
+
+    From ``config/uwmanip.urdf`` (core.arm_description.inertia_terms, in water): q2 at
+    ``samples`` points between its position limits, each matrix times every scale (the
+    Section 4.3 uncertainty is +-10 % on M).  Operator knowledge of the arm, as the inertia
+    bounds are; the controller's law never uses it.
+    """
+    desc = arm_description.description()
+    terms = arm_description.inertia_terms(desc.links)
+    lo, hi = desc.joints[1].lower, desc.joints[1].upper
+    out = []
+    for k in range(samples):
+        mat = terms.matrix(lo + (hi - lo) * k / max(1, samples - 1))
+        out += [tuple(tuple(x * sc for x in row) for row in mat) for sc in scales]
+    return out
 
 
 def check(cfg: ControllerConfig, dt: float,
           inertia_bounds: Optional[Sequence[Sequence[float]]] = None,
-          latency: float = 0.0) -> List[Finding]:
-    """Check every joint; the worst severity decides (see module docstring)."""
+          latency: float = 0.0,
+          inertia_matrices: Optional[Sequence[Sequence[Sequence[float]]]] = None
+          ) -> List[Finding]:
+    """Check every joint, then the joints coupled; the worst severity decides.
+
+    ``inertia_matrices``: n x n inertia matrices [kg m^2] the arm can have (rule 5, e.g.
+    ``arm_inertia_matrices()``); None skips the coupled rules.
+    """
     if not (math.isfinite(dt) and dt > 0.0):
         raise ValueError(f'dt={dt!r} must be > 0 s')
     out: List[Finding] = []
@@ -144,7 +202,48 @@ def check(cfg: ControllerConfig, dt: float,
             amp = 2.0 * cfg.mbar[i] * cfg.epsilon[i] / max(rhos[0], 1e-9)
             out.append(Finding(i, 'sign_chatter', Severity.INFO, amp,
                                f'sign-law torque chattering up to ~{amp:.2f} N m pk-pk'))
+    if inertia_matrices and cfg.law.uses_tde:
+        out += coupled(cfg, dt, inertia_matrices, latency)
     return out
+
+
+def coupled(cfg: ControllerConfig, dt: float,
+            inertia_matrices: Sequence[Sequence[Sequence[float]]],
+            latency: float = 0.0) -> List[Finding]:
+    """Rule 5: Eq. 17 and the TDE loop with the joints coupled by M (TDE laws).
+
+    Eq. 17 coupled: the TDE error obeys a_{k+1} = (I - M^-1 Mbar) a_k + ..., bounded only
+    if the spectral radius of I - M^-1 Mbar is below 1 for every M.  The loop: the largest
+    ``coupled_loop_radius`` over the matrices.  The off-diagonal inertia lowers the
+    inertia a joint feels when the other moves freely (the shoulder's M11 - M12^2 / M22),
+    which the per-joint rules 2 and 3 cannot see.
+    """
+    n = cfg.n_joints
+    kappas = [linear_gain(cfg, i) for i in range(n)]
+    mbar = np.diag(cfg.mbar)
+    worst17, worst_loop, where = 0.0, 0.0, None
+    for mat in inertia_matrices:
+        arr = np.asarray(mat, dtype=float)
+        if arr.shape != (n, n):
+            raise ValueError(f'inertia matrix of shape {arr.shape}, expected ({n}, {n})')
+        worst17 = max(worst17, float(max(abs(np.linalg.eigvals(
+            np.eye(n) - np.linalg.solve(arr, mbar))))))
+        radius = coupled_loop_radius(arr, cfg.mbar, cfg.c, kappas, dt, latency)
+        if radius > worst_loop:
+            worst_loop, where = radius, arr
+    decay = -math.log(worst_loop) / dt if worst_loop > 0.0 else math.inf
+    loop_sev = Severity.UNSTABLE if worst_loop >= 1.0 else (
+        Severity.WARN if decay < 1.0 else Severity.OK)
+    m11 = float(where[0][0]) if where is not None else math.nan
+    return [
+        Finding(-1, 'eq17_coupled', Severity.OK if worst17 < 1.0 else Severity.UNSTABLE,
+                worst17, f'spectral radius of I - M^-1 Mbar <= {worst17:.3f} over '
+                f'{len(inertia_matrices)} inertia matrices (needs < 1)'),
+        Finding(-1, 'tde_loop_coupled', loop_sev, worst_loop,
+                f'pole radius {worst_loop:.4f} (decay {decay:.2f} 1/s) with the joints '
+                f'coupled, worst at M11 = {m11:.3f} kg m^2; dt = {dt * 1e3:.2f} ms, latency '
+                f'{latency * 1e3:.1f} ms; needs < 1, decay >= 1/s'),
+    ]
 
 
 def worst(findings: Sequence[Finding]) -> Severity:

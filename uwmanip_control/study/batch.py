@@ -38,8 +38,8 @@ class RunSpec:
     config: the law and gains (None: the scenario's gains for ``law``); seed: wave phases;
     waves: the sea state (replaces the scenario's, seed included unless ``seed`` is set);
     uncertainty: the true plant against the nominal; baud: the RS232 link (None: control
-    and torque at every plant step, as at 1 kHz); control_period [s] and latency [s]
-    override the link's.
+    and torque at every plant step, as at 1 kHz); control_period [s], latency [s] and
+    measured_torque (TDE pairs the torque the servos report) override the link's.
     """
 
     law: Law = Law.TDE_NRLSMC
@@ -50,6 +50,7 @@ class RunSpec:
     baud: Optional[int] = None
     control_period: Optional[float] = None
     latency: Optional[float] = None
+    measured_torque: Optional[bool] = None
 
     def timing(self) -> Dict:
         """control_period [s], latency [s] and measured_torque of this run."""
@@ -59,6 +60,8 @@ class RunSpec:
             out['control_period'] = self.control_period
         if self.latency is not None:
             out['latency'] = self.latency
+        if self.measured_torque is not None:
+            out['measured_torque'] = self.measured_torque
         return out
 
 

@@ -20,6 +20,7 @@ PAPER_TRACKING = {
     'TDE-NRLSMC': [(1.14, 0.0002, 0.0145), (1.09, 0.0001, 0.0045)],
 }
 PAPER_HOLDING_BAND_NM = (19.28, 22.36)
+TABLE3_MBAR = (0.1, 0.1)  # [kg m^2] the paper's M_i; the controller's own default differs
 
 
 @dataclass
@@ -38,8 +39,8 @@ class Scenario:
 
 def setpoint_scenario() -> Scenario:
     """Section 4.2: q_d = (pi/2, pi/2) from rest, still water, epsilon = 5, k = 0."""
-    sign_gains = {'epsilon': 5.0, 'k3': 0.0}
-    nrl_gains = {'k1': 3.0, 'k2': 6.0, 'k3': 0.0}
+    sign_gains = {'epsilon': 5.0, 'k3': 0.0, 'mbar': TABLE3_MBAR}
+    nrl_gains = {'k1': 3.0, 'k2': 6.0, 'k3': 0.0, 'mbar': TABLE3_MBAR}
     return Scenario('setpoint', [Law.TDE_SMC, Law.TDE_NRLSMC],
                     HoldProfile((math.pi / 2, math.pi / 2)), (0.0, 0.0), 10.0, None,
                     Uncertainty(), {Law.TDE_SMC: sign_gains, Law.TDE_NRLSMC: nrl_gains})
@@ -47,8 +48,8 @@ def setpoint_scenario() -> Scenario:
 
 def tracking_scenario() -> Scenario:
     """Section 4.3: Eq. 21 from q0 = (0.01, 0.01), waves and model uncertainty, 30 s."""
-    sign_gains = {'epsilon': 5.0, 'k3': 3.0}  # "k = 3" for SMC and TDE-SMC
-    nrl_gains = {'k1': 3.0, 'k2': 6.0, 'k3': 0.0}  # Table 3
+    sign_gains = {'epsilon': 5.0, 'k3': 3.0, 'mbar': TABLE3_MBAR}  # "k = 3": SMC, TDE-SMC
+    nrl_gains = {'k1': 3.0, 'k2': 6.0, 'k3': 0.0, 'mbar': TABLE3_MBAR}  # Table 3
     return Scenario('tracking', list(Law), SineProfile(), (0.01, 0.01), 30.0,
                     WaveParameters(), Uncertainty.paper(),
                     {Law.SMC: sign_gains, Law.TDE_SMC: sign_gains, Law.NRLSMC: nrl_gains,

@@ -3,6 +3,7 @@
     uwmanip-sim compare --scenario setpoint     # Section 4.2, TDE-SMC vs TDE-NRLSMC
     uwmanip-sim compare --scenario tracking     # Section 4.3, all four laws, waves, uncertainty
     uwmanip-sim check --dt 0.016                # discrete-time check of a gain set
+    uwmanip-sim tune --baud 9600 --output my_link.yaml   # gains for a link
 
 The plant is integrated by RK4 at ``plant_dt`` (1 ms); the controller samples every
 ``control_period`` (a whole number of plant steps, 1 ms by default, 16 ms for a 9600 bps
@@ -19,6 +20,7 @@ from uwmanip_control.core import stability
 from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.core.validation import ParameterError
+from uwmanip_control.study import tune
 from uwmanip_control.study.loop import (COMMAND_FRAME_BYTES, compare, HOST_COMPUTE_S, link_timing,
                                         result_metrics, RunResult, simulate, STATE_FRAME_BYTES)
 from uwmanip_control.study.report import format_table, plot
@@ -61,6 +63,9 @@ def _parser() -> argparse.ArgumentParser:
                    help='sample-to-torque latency [s] (0.0286 for the 9600 bps link; default: '
                    "the config's check_latency, else 0)")
     k.add_argument('--config', help='controller YAML (ros__parameters) to check')
+    k.add_argument('--decoupled', action='store_true',
+                   help='only the per-joint rules (skip the coupled rule 5)')
+    tune.add_parser(sub)
     return p
 
 
@@ -75,7 +80,10 @@ def _load(path: str):
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
+    if args.command == 'tune':
+        return tune.run_cli(args, argv)
     if args.command == 'check':
         cfg, bounds, latency = ControllerConfig(), stability.ARM_INERTIA_BOUNDS, args.latency
         if args.config:
@@ -85,7 +93,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             cfg, bounds = settings.config, settings.inertia_bounds
             if latency is None:
                 latency = settings.check_latency
-        findings = stability.check(cfg, args.dt, bounds, latency or 0.0)
+        coupled = None if args.decoupled or cfg.n_joints != 2 else \
+            stability.arm_inertia_matrices()
+        findings = stability.check(cfg, args.dt, bounds, latency or 0.0, coupled)
         for f in findings:
             print(f)
         return 1 if any(f.severity is stability.Severity.UNSTABLE for f in findings) else 0

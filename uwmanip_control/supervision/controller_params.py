@@ -54,7 +54,8 @@ SPECS = [
               '(s / delta, Eq. 10 as printed; slope 1/delta near s = 0) or continuous '
               '(s delta^(alpha-1), no jump at delta)', choices=tuple(x.value for x in FinForm)),
     _gain('epsilon', 5.0, 'sign-law gain (smc, tde_smc)', 'rad/s^2', low_open=False),
-    _gain('mbar', [0.1, 0.1], 'TDE inertia Mbar (diagonal)', 'kg m^2'),
+    _gain('mbar', [0.1, 0.05], 'TDE inertia Mbar (diagonal); the elbow below the 0.1 of '
+          'Table 3, which the coupled loop cannot take with the elbow straight', 'kg m^2'),
     _gain('torque_limits', list(PEAKS), 'saturation per joint, at most the actuator peak '
           '(FHA-14C / FHA-11C; joints beyond two take the smaller)', 'N m', high=PEAKS),
     ParamSpec('delay_samples', 1, 'TDE delay lambda', 'samples', 1, 1000),

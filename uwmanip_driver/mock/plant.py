@@ -39,7 +39,7 @@ import math
 from typing import Optional, Sequence, Tuple
 
 from uwmanip_control.core import hardware
-from uwmanip_control.core.arm_description import description
+from uwmanip_control.core.arm_description import description, inertia_terms, LinkDescription
 from uwmanip_control.core.validation import ParameterError
 from uwmanip_driver.mock.waves import GRAVITY, WaveField
 
@@ -127,21 +127,18 @@ class UnderwaterArm:
         m1, m2 = params.masses
         l1, l2 = params.lengths
         lc1, lc2 = 0.5 * l1, 0.5 * l2
-        i1c = params.joint_inertias[0] - m1 * lc1 * lc1
-        i2c = params.joint_inertias[1] - m2 * lc2 * lc2
         wet = 1.0 if params.submerged else 0.0
         area = tuple(math.pi * d * d / 4.0 for d in params.diameters)
-        ma1, ma2 = (wet * params.rho * params.c_a * a for a in area)
         unc = params.uncertainty
         km = 1.0 + unc.d_m
-        # M11 = a1 + a2 cos q2 + a3 cos^2 q2, M12 = b1 + b2 cos q2, M22 = g22.
-        self._a1 = km * (i1c + m1 * lc1 ** 2 + i2c + m2 * (l1 ** 2 + lc2 ** 2)
-                         + params.rotor_inertias[0] + ma1 * l1 ** 3 / 3.0 + ma2 * l2 ** 3 / 3.0)
-        self._a2 = km * (2.0 * m2 * l1 * lc2 + ma2 * l1 * l2 ** 2)
-        self._a3 = km * (ma2 * l1 ** 2 * l2)
-        self._b1 = km * (i2c + m2 * lc2 ** 2 + ma2 * l2 ** 3 / 3.0)
-        self._b2 = km * (m2 * l1 * lc2 + ma2 * l1 * l2 ** 2 / 2.0)
-        self._g22 = km * (i2c + m2 * lc2 ** 2 + ma2 * l2 ** 3 / 3.0 + params.rotor_inertias[1])
+        # M11 = a1 + a2 cos q2 + a3 cos^2 q2, M12 = b1 + b2 cos q2, M22 = g22: the nominal
+        # terms of the arm (core.arm_description), scaled by the model error.
+        links = tuple(LinkDescription(f'link{i + 1}', params.masses[i], params.joint_inertias[i],
+                                      params.lengths[i], params.diameters[i]) for i in range(2))
+        nominal = inertia_terms(links, params.rho, params.c_a, params.rotor_inertias,
+                                params.submerged)
+        self._a1, self._a2, self._a3 = km * nominal.a1, km * nominal.a2, km * nominal.a3
+        self._b1, self._b2, self._g22 = km * nominal.b1, km * nominal.b2, km * nominal.g22
         self._kc = (1.0 + unc.d_c) / km  # C from the true M, rescaled to (1 + dC) C_nominal
         kg = (1.0 + unc.d_g) * params.gravity
         self._w1 = kg * (m1 - wet * params.rho * area[0] * l1)  # wet weight [N] / g * g

@@ -1,0 +1,423 @@
+"""``uwmanip-sim tune``: a gain set for the user's link, from the batched engine.  No rclpy.
+
+The search (``tune``):
+
+1. **Grid.** ``samples`` candidates drawn as a Latin hypercube over the gain box
+   (per joint c, k1, k2, delta and Mbar, log-uniform; fin_form either; alpha = 0.5 and
+   k3 = 0 as in Table 3), plus the Table 3 set and, if given, the user's own set.
+2. **Score.** Each candidate that the discrete-time check passes runs twice in one batch:
+   the tracking scenario (Section 4.3, waves and model uncertainty) and the Section 4.2
+   step (still water), both at the link's sample period and latency with the measured
+   torque.  A candidate is *feasible* when
+
+   * the step's overshoot is at most ``max_overshoot`` [rad] on both joints,
+   * the step's torque peak-to-peak after settling (its last 30 %) is at most
+     ``max_chatter`` [N m] on both joints (setpoint chattering),
+   * the torque stays within the actuator limits: at most ``max_saturation`` of the
+     tracking run's control samples are clipped,
+   * the discrete-time check passes (``core.stability.check``, per joint and with the
+     joints coupled over the arm's inertia matrices: no UNSTABLE finding).
+
+   Feasible candidates rank by the larger of RMSE_j / bar_j over the joints (the tracking
+   RMSE against the bar, 0.035 / 0.025 rad by default).
+3. **Refinement.** Around the best ``keep`` feasible candidates, ``refine`` log-normal
+   perturbations each (15 %, then 7 %), scored the same way.
+4. **Validation.** The winner runs the tracking scenario again on ``validate_seeds`` fresh
+   wave seeds; the figures reported are their mean and worst.
+
+Everything is seeded (``seed``): the same call finds the same set.
+"""
+
+from dataclasses import dataclass, field
+import math
+import time
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from uwmanip_control.core import hardware, stability
+from uwmanip_control.core.reaching_law import FinForm
+from uwmanip_control.core.sliding_mode import ControllerConfig, Law
+from uwmanip_control.study.batch import BatchResult, run_batch, RunSpec
+from uwmanip_control.study.loop import link_timing
+from uwmanip_control.study.scenarios import setpoint_scenario, tracking_scenario
+
+# The box of the search, per joint: (low, high), sampled log-uniformly.
+BOX: Dict[str, Tuple[Tuple[float, float], Tuple[float, float]]] = {
+    'c': ((0.3, 10.0), (0.3, 10.0)),  # [1/s]
+    'k1': ((0.1, 15.0), (0.1, 15.0)),  # [rad/s^2]
+    'k2': ((0.2, 40.0), (0.2, 40.0)),  # [rad/s^2]
+    'delta': ((0.005, 0.5), (0.005, 0.5)),  # [rad/s]
+    'mbar': ((0.05, 1.2), (0.01, 0.25)),  # [kg m^2]
+}
+STEP_SETTLED_FRACTION = 0.3  # the step's last 30 % (3 s of 10 s) is "after settling"
+
+
+@dataclass
+class Link:
+    """The link a gain set is tuned for: sample period and sample-to-torque latency [s]."""
+
+    control_period: float
+    latency: float
+    baud: Optional[int] = None
+
+    @staticmethod
+    def from_baud(baud: int) -> 'Link':
+        t = link_timing(baud)
+        return Link(t['control_period'], t['latency'], baud)
+
+    def timing(self) -> Dict:
+        """RunSpec's timing fields: TDE pairs the torque the servos report, as on the link."""
+        return {'control_period': self.control_period, 'latency': self.latency,
+                'measured_torque': True}
+
+    def describe(self) -> str:
+        head = f'{self.baud} bps: ' if self.baud else ''
+        return (f'{head}sample period {self.control_period * 1e3:.2f} ms, latency '
+                f'{self.latency * 1e3:.1f} ms')
+
+
+@dataclass
+class Constraints:
+    """The bounds a tuned set must meet (see the module docstring)."""
+
+    max_chatter: float = 0.1  # [N m] step torque pk-pk after settling
+    max_overshoot: float = 0.05  # [rad] Section 4.2 step
+    max_saturation: float = 0.01  # share of tracking control samples clipped
+    rmse_bar: Tuple[float, float] = (0.035, 0.025)  # [rad] ranking scale, and the bar
+    check: bool = True  # the discrete-time check must pass
+
+
+@dataclass
+class Candidate:
+    """One gain set and its figures; ``score`` = max_j RMSE_j / bar_j (inf: infeasible)."""
+
+    config: ControllerConfig
+    tracking: Optional[BatchResult] = None
+    step: Optional[BatchResult] = None
+    check: str = ''
+    check_radius: float = math.nan
+    feasible: bool = False
+    score: float = math.inf
+    why: List[str] = field(default_factory=list)
+
+    def row(self) -> Dict:
+        cfg = self.config
+        out = {name: list(getattr(cfg, name)) for name in ('c', 'k1', 'k2', 'delta', 'mbar')}
+        out['fin_form'] = cfg.fin_form.value
+        out['law'] = cfg.law.value
+        out['feasible'] = self.feasible
+        out['score'] = self.score
+        out['why_not'] = self.why
+        if self.tracking is not None:
+            out['tracking_rmse_rad'] = self.tracking.rmse
+            out['tracking_saturated_share'] = self.tracking.saturated_share
+        if self.step is not None:
+            out['step_overshoot_rad'] = self.step.overshoot
+            out['step_torque_pkpk_nm'] = self.step.torque_pkpk
+        out['check'] = self.check
+        out['check_coupled_radius'] = self.check_radius
+        return out
+
+
+def _config(law: Law, values: Dict) -> ControllerConfig:
+    return ControllerConfig.create(2, law=law, alpha=(0.5, 0.5), k3=(0.0, 0.0), **values)
+
+
+def latin_hypercube(samples: int, dims: int, rng: np.random.Generator) -> np.ndarray:
+    """``samples`` points in [0, 1)^dims, each dimension's strata 1/samples wide hit once."""
+    strata = np.argsort(rng.random((dims, samples)), axis=1).T  # a permutation per dimension
+    return (strata + rng.random((samples, dims))) / samples
+
+
+def grid(law: Law, samples: int, seed: int) -> List[ControllerConfig]:
+    """``samples`` gain sets, a Latin hypercube over ``BOX`` (log-uniform), seeded."""
+    names = [(name, j) for name in BOX for j in range(2)]
+    points = latin_hypercube(samples, len(names) + 1, np.random.default_rng(seed))
+    out = []
+    for p in points:
+        values: Dict[str, List[float]] = {name: [0.0, 0.0] for name in BOX}
+        for (name, j), x in zip(names, p):
+            lo, hi = BOX[name][j]
+            values[name][j] = float(math.exp(math.log(lo) + x * (math.log(hi) - math.log(lo))))
+        form = FinForm.PAPER if p[-1] < 0.5 else FinForm.CONTINUOUS
+        out.append(_config(law, {**{k: tuple(v) for k, v in values.items()},
+                                 'fin_form': form}))
+    return out
+
+
+def perturb(cfg: ControllerConfig, count: int, scale: float,
+            rng: np.random.Generator) -> List[ControllerConfig]:
+    """``count`` log-normal perturbations of ``cfg`` (sigma = ``scale``), clipped to BOX."""
+    out = []
+    for _ in range(count):
+        values = {}
+        for name in BOX:
+            vals = []
+            for j in range(2):
+                lo, hi = BOX[name][j]
+                x = getattr(cfg, name)[j] * math.exp(rng.normal(0.0, scale))
+                vals.append(min(max(x, lo), hi))
+            values[name] = tuple(vals)
+        form = cfg.fin_form
+        if rng.random() < 0.1:
+            form = FinForm.PAPER if form is FinForm.CONTINUOUS else FinForm.CONTINUOUS
+        out.append(_config(cfg.law, {**values, 'fin_form': form}))
+    return out
+
+
+def _check(cfg: ControllerConfig, link: Link, matrices) -> Tuple[str, float]:
+    findings = stability.check(cfg, link.control_period, hardware.INERTIA_BOUNDS_KGM2,
+                               link.latency, matrices)
+    radius = next((f.value for f in findings if f.rule == 'tde_loop_coupled'), math.nan)
+    return stability.worst(findings).value, radius
+
+
+def score(configs: Sequence[ControllerConfig], link: Link, constraints: Constraints,
+          duration: Optional[float] = None, seed: Optional[int] = None,
+          matrices=None) -> List[Candidate]:
+    """Check, run and rank ``configs`` (see the module docstring); in their order.
+
+    The discrete-time check goes first (14 ms a set): only the sets it passes are simulated.
+    """
+    cands = [Candidate(cfg) for cfg in configs]
+    if constraints.check:
+        for cand in cands:
+            cand.check, cand.check_radius = _check(cand.config, link, matrices)
+            if cand.check == stability.Severity.UNSTABLE.value:
+                cand.why.append(f'check unstable (coupled radius {cand.check_radius:.4f})')
+    live = [c for c in cands if not c.why]
+    timing = link.timing()
+    track = run_batch(tracking_scenario(), [RunSpec(config=c.config, seed=seed, **timing)
+                                            for c in live], duration=duration)
+    steps = run_batch(setpoint_scenario(), [RunSpec(config=c.config, **timing) for c in live],
+                      steady_fraction=STEP_SETTLED_FRACTION)
+    for cand, tr, st in zip(live, track, steps):
+        cand.tracking, cand.step = tr, st
+        why = cand.why
+        if tr.diverged or st.diverged:
+            why.append('diverged')
+        else:
+            if max(st.overshoot) > constraints.max_overshoot:
+                why.append(f'step overshoot {max(st.overshoot):.3f} rad')
+            if max(st.torque_pkpk) > constraints.max_chatter:
+                why.append(f'step chatter {max(st.torque_pkpk):.3f} N m')
+            if max(tr.saturated_share) > constraints.max_saturation:
+                why.append(f'saturated {max(tr.saturated_share):.1%}')
+        cand.feasible = not why
+        if cand.feasible:
+            cand.score = max(tr.rmse[j] / constraints.rmse_bar[j] for j in range(2))
+    return cands
+
+
+@dataclass
+class TuneResult:
+    """The winner with its validation, the ranked candidates and what the search cost."""
+
+    link: Link
+    law: Law
+    best: Optional[Candidate]
+    ranked: List[Candidate]
+    evaluated: int
+    wall_s: float
+    validation: Dict = field(default_factory=dict)
+
+    @property
+    def meets_bar(self) -> bool:
+        """True when the winner's worst validated RMSE is within the bar on both joints."""
+        return bool(self.validation) and all(self.validation['worst_rmse_rad'][j] <=
+                                             self.validation['bar_rad'][j] for j in range(2))
+
+
+def tune(link: Link, law: Law = Law.TDE_NRLSMC, constraints: Constraints = Constraints(),
+         samples: int = 1024, keep: int = 8, refine: int = 64, seed: int = 1,
+         validate_seeds: Sequence[int] = (101, 102, 103, 104),
+         start: Optional[ControllerConfig] = None) -> TuneResult:
+    """Search for the gain set (see the module docstring)."""
+    t0 = time.perf_counter()
+    matrices = stability.arm_inertia_matrices()
+    configs = grid(law, samples, seed) + [ControllerConfig.create(2, law=law)]
+    if start is not None:
+        configs.append(start.updated(law=law))
+    pool = score(configs, link, constraints, matrices=matrices)
+    evaluated = len(pool)
+    rng = np.random.default_rng(seed)
+    for spread in (0.15, 0.07):
+        best = sorted((c for c in pool if c.feasible), key=lambda c: c.score)[:keep]
+        if not best:
+            break
+        more = [p for c in best for p in perturb(c.config, refine, spread, rng)]
+        pool += score(more, link, constraints, matrices=matrices)
+        evaluated += len(more)
+    ranked = sorted(pool, key=lambda c: c.score)
+    winner = ranked[0] if ranked and ranked[0].feasible else None
+    validation: Dict = {}
+    if winner is not None:
+        timing = link.timing()
+        runs = run_batch(tracking_scenario(), [RunSpec(config=winner.config, seed=s, **timing)
+                                               for s in validate_seeds])
+        rmse = np.array([r.rmse for r in runs])
+        validation = {'seeds': list(validate_seeds), 'mean_rmse_rad': rmse.mean(0).tolist(),
+                      'worst_rmse_rad': rmse.max(0).tolist(),
+                      'bar_rad': list(constraints.rmse_bar),
+                      'diverged': any(r.diverged for r in runs)}
+    return TuneResult(link, law, winner, ranked, evaluated, time.perf_counter() - t0,
+                      validation)
+
+
+def _fmt(values: Sequence[float], digits: int = 4) -> str:
+    return '[' + ', '.join(f'{float(x):.{digits}g}' for x in values) + ']'
+
+
+def params_yaml(result: TuneResult, command: str) -> str:
+    """The winner as a controller params file, its figures as comments."""
+    best = result.best
+    if best is None:
+        raise ValueError('no feasible gain set')
+    cfg, v = best.config, result.validation
+    tr, st = best.tracking, best.step
+    lines = [
+        f'# Controller gains tuned for the link: {result.link.describe()}.',
+        f'# Found by: {command}',
+        f'# ({result.evaluated} candidates in {result.wall_s:.0f} s, batched engine).',
+        '# Figures in the link simulation (uwmanip-sim, waves and model uncertainty):',
+        f'#   tracking RMSE {_fmt(tr.rmse)} rad (search seed), on seeds {v["seeds"]}: mean '
+        f'{_fmt(v["mean_rmse_rad"])}, worst {_fmt(v["worst_rmse_rad"])} rad',
+        f'#   Section 4.2 step: overshoot {_fmt(st.overshoot)} rad, torque pk-pk after '
+        f'settling {_fmt(st.torque_pkpk)} N m',
+        f'#   saturated share (tracking) {_fmt(tr.saturated_share)}; discrete-time check: '
+        f'{best.check} (coupled pole radius {best.check_radius:.4f})',
+        '# Load with:',
+        '#   ros2 run uwmanip controller --ros-args --params-file config/serial_link.yaml',
+        '/**/controller:',
+        '  ros__parameters:',
+        f'    law: {cfg.law.value}',
+    ]
+    for name, unit in (('c', '1/s'), ('k1', 'rad/s^2'), ('k2', 'rad/s^2'), ('k3', '1/s^2'),
+                       ('alpha', '-'), ('delta', 'rad/s'), ('mbar', 'kg m^2')):
+        vals = ', '.join(repr(round(float(x), 4)) for x in getattr(cfg, name))
+        lines.append(f'    {name}: [{vals}]'.ljust(40) + f'# [{unit}]')
+    lines += [
+        f'    fin_form: {cfg.fin_form.value}',
+        '    tde_torque_source: effort  # the driver reports the torque applied over each '
+        'interval',
+        '    feedback_timeout: 0.2      # [s] ~10 state frames',
+        f'    check_latency: {round(result.link.latency, 4)}    # [s] sample to torque on the '
+        "link, for the diagnostics' check",
+    ]
+    return '\n'.join(lines) + '\n'
+
+
+def table(result: TuneResult, top: int = 10) -> str:
+    """The best ``top`` candidates as a Markdown table."""
+    head = ('| # | fin_form | c | k1 | k2 | delta | Mbar | RMSE [rad] | step overshoot [rad] | '
+            'step pk-pk [N m] | check | score |')
+    out = [head, '|' + '---|' * 12]
+    for i, c in enumerate(result.ranked[:top], 1):
+        cfg = c.config
+        out.append(f'| {i} | {cfg.fin_form.value} | {_fmt(cfg.c, 3)} | {_fmt(cfg.k1, 3)} | '
+                   f'{_fmt(cfg.k2, 3)} | {_fmt(cfg.delta, 3)} | {_fmt(cfg.mbar, 3)} | '
+                   f'{_fmt(c.tracking.rmse) if c.tracking else "-"} | '
+                   f'{_fmt(c.step.overshoot, 3) if c.step else "-"} | '
+                   f'{_fmt(c.step.torque_pkpk, 3) if c.step else "-"} | {c.check or "-"} | '
+                   + (f'{c.score:.3f}' if c.feasible else '; '.join(c.why)) + ' |')
+    return '\n'.join(out)
+
+
+def add_parser(sub) -> None:
+    """The ``tune`` subcommand of ``uwmanip-sim``."""
+    t = sub.add_parser('tune', help='search gains for a link (batched engine)')
+    link = t.add_mutually_exclusive_group()
+    link.add_argument('--baud', type=int, help='the RS232 link (default 9600)')
+    link.add_argument('--period', type=float, help='control sample period [s] (with --latency)')
+    t.add_argument('--latency', type=float, help='sample-to-torque latency [s] (with --period)')
+    t.add_argument('--law', choices=[x.value for x in Law if x.uses_tde],
+                   default=Law.TDE_NRLSMC.value)
+    t.add_argument('--samples', type=int, default=4096, help='grid size (Latin hypercube)')
+    t.add_argument('--keep', type=int, default=16, help='best feasible sets refined')
+    t.add_argument('--refine', type=int, default=64, help='perturbations per kept set')
+    t.add_argument('--seed', type=int, default=1, help='seed of the search')
+    t.add_argument('--max-chatter', type=float, default=0.1,
+                   help='step torque pk-pk after settling [N m] (default 0.1)')
+    t.add_argument('--max-overshoot', type=float, default=0.05,
+                   help='Section 4.2 step overshoot [rad] (default 0.05)')
+    t.add_argument('--max-saturation', type=float, default=0.01,
+                   help='share of tracking control samples clipped (default 0.01)')
+    t.add_argument('--rmse-bar', type=float, nargs=2, default=(0.035, 0.025),
+                   metavar=('J1', 'J2'), help='tracking RMSE bar [rad] (ranking scale)')
+    t.add_argument('--no-check', action='store_true',
+                   help='do not require the discrete-time check (not advised)')
+    t.add_argument('--start', metavar='YAML', help='a controller params file to include')
+    t.add_argument('--output', metavar='YAML', help='write the winner as a params file')
+    t.add_argument('--top', type=int, default=10, help='rows of the candidates table')
+    t.add_argument('--json', action='store_true', help='print one JSON object only')
+
+
+def _bad(message: str) -> int:
+    import sys
+    print(f'uwmanip-sim tune: {message}', file=sys.stderr)
+    return 2
+
+
+def run_cli(args, argv: Sequence[str]) -> int:
+    """Run ``uwmanip-sim tune``; 0 when a feasible set was found, 1 if none, 2 bad input."""
+    import json
+    import shlex
+    if args.period is not None or args.latency is not None:
+        if args.period is None or args.latency is None:
+            return _bad('--period and --latency go together')
+        if not (args.period > 0.0 and args.latency >= 0.0 and math.isfinite(args.period)
+                and math.isfinite(args.latency)):
+            return _bad('--period must be > 0 s and --latency >= 0 s')
+        link = Link(args.period, args.latency)
+    else:
+        baud = args.baud or 9600
+        if baud <= 0:
+            return _bad(f'--baud={baud} must be > 0')
+        link = Link.from_baud(baud)
+    for name in ('samples', 'keep', 'refine', 'top'):
+        if getattr(args, name) < 1:
+            return _bad(f'--{name} must be >= 1')
+    bounds = (args.max_chatter, args.max_overshoot, args.max_saturation) + tuple(args.rmse_bar)
+    if not all(math.isfinite(x) and x > 0.0 for x in bounds):
+        return _bad('the bounds and the bar must be > 0')
+    start = None
+    if args.start:
+        from uwmanip_control.core.validation import ParameterError
+        from uwmanip_control.supervision.controller_params import from_yaml
+        try:
+            start = from_yaml(args.start).config
+        except ParameterError as err:
+            return _bad(str(err))
+    constraints = Constraints(args.max_chatter, args.max_overshoot, args.max_saturation,
+                              tuple(args.rmse_bar), not args.no_check)
+    result = tune(link, Law(args.law), constraints, args.samples, args.keep, args.refine,
+                  args.seed, start=start)
+    command = 'uwmanip-sim ' + ' '.join(shlex.quote(a) for a in argv)
+    if result.best is not None and args.output:
+        with open(args.output, 'w') as f:
+            f.write(params_yaml(result, command))
+    summary = {'link': {'control_period': link.control_period, 'latency': link.latency,
+                        'baud': link.baud},
+               'law': result.law.value, 'evaluated': result.evaluated,
+               'wall_s': result.wall_s, 'feasible': sum(c.feasible for c in result.ranked),
+               'best': result.best.row() if result.best else None,
+               'validation': result.validation, 'meets_bar': result.meets_bar,
+               'candidates': [c.row() for c in result.ranked[:args.top]],
+               'output': args.output if result.best is not None else None}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f'link: {link.describe()}; {result.evaluated} candidates in '
+              f'{result.wall_s:.0f} s, {summary["feasible"]} feasible')
+        print(table(result, args.top))
+        if result.best is not None:
+            v = result.validation
+            print(f'winner on fresh seeds {v["seeds"]}: RMSE mean {_fmt(v["mean_rmse_rad"])}, '
+                  f'worst {_fmt(v["worst_rmse_rad"])} rad; bar {_fmt(v["bar_rad"])}: '
+                  + ('met' if result.meets_bar else 'NOT met'))
+            if args.output:
+                print(f'wrote {args.output}')
+        else:
+            print('no gain set meets the constraints')
+    return 0 if result.best is not None else 1
