@@ -68,9 +68,10 @@ class Law(str, enum.Enum):
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Gains and limits, per joint.  Defaults are the paper's Table 3 (epsilon = 5), except
-    the elbow's Mbar: 0.05, not 0.1 (with the elbow straight the coupled TDE loop needs it,
-    ``core.stability`` rule 5).
+    """Gains and limits, per joint.  Defaults: the paper's Table 3 (epsilon = 5), but one.
+
+    The elbow's Mbar is 0.05, not 0.1: with the elbow straight the coupled TDE loop needs it
+    (``core.stability`` rule 5).
 
     c: sliding-surface slope [1/s], > 0.
     k1, k2: NRL gains [rad/s^2], > 0.  k3: linear gain [1/s^2], >= 0 (the paper's k).

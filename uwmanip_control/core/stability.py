@@ -129,7 +129,7 @@ def coupled_loop_radius(inertia: Sequence[Sequence[float]], mbar: Sequence[float
 
 def arm_inertia_matrices(samples: int = 13, scales: Sequence[float] = (0.9, 1.0, 1.1)
                          ) -> List[Tuple[Tuple[float, float], Tuple[float, float]]]:
-    """The nominal arm's M(q2) [kg m^2] over joint 2's range, scaled by the model error.
+    """Return the nominal arm's M(q2) [kg m^2] over joint 2's range, scaled by the model error.
 
     From ``config/uwmanip.urdf`` (core.arm_description.inertia_terms, in water): q2 at
     ``samples`` points between its position limits, each matrix times every scale (the

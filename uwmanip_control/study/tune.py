@@ -67,7 +67,7 @@ class Link:
         return Link(t['control_period'], t['latency'], baud)
 
     def timing(self) -> Dict:
-        """RunSpec's timing fields: TDE pairs the torque the servos report, as on the link."""
+        """Return the RunSpec timing fields: TDE pairs the torque the servos report."""
         return {'control_period': self.control_period, 'latency': self.latency,
                 'measured_torque': True}
 
@@ -125,13 +125,13 @@ def _config(law: Law, values: Dict) -> ControllerConfig:
 
 
 def latin_hypercube(samples: int, dims: int, rng: np.random.Generator) -> np.ndarray:
-    """``samples`` points in [0, 1)^dims, each dimension's strata 1/samples wide hit once."""
+    """Draw ``samples`` points in [0, 1)^dims, each dimension's strata 1/samples wide hit once."""
     strata = np.argsort(rng.random((dims, samples)), axis=1).T  # a permutation per dimension
     return (strata + rng.random((samples, dims))) / samples
 
 
 def grid(law: Law, samples: int, seed: int) -> List[ControllerConfig]:
-    """``samples`` gain sets, a Latin hypercube over ``BOX`` (log-uniform), seeded."""
+    """Draw ``samples`` gain sets, a Latin hypercube over ``BOX`` (log-uniform), seeded."""
     names = [(name, j) for name in BOX for j in range(2)]
     points = latin_hypercube(samples, len(names) + 1, np.random.default_rng(seed))
     out = []
@@ -270,7 +270,7 @@ def _fmt(values: Sequence[float], digits: int = 4) -> str:
 
 
 def params_yaml(result: TuneResult, command: str) -> str:
-    """The winner as a controller params file, its figures as comments."""
+    """Write the winner as a controller params file, its figures as comments."""
     best = result.best
     if best is None:
         raise ValueError('no feasible gain set')
@@ -309,7 +309,7 @@ def params_yaml(result: TuneResult, command: str) -> str:
 
 
 def table(result: TuneResult, top: int = 10) -> str:
-    """The best ``top`` candidates as a Markdown table."""
+    """Format the best ``top`` candidates as a Markdown table."""
     head = ('| # | fin_form | c | k1 | k2 | delta | Mbar | RMSE [rad] | step overshoot [rad] | '
             'step pk-pk [N m] | check | score |')
     out = [head, '|' + '---|' * 12]
@@ -325,7 +325,7 @@ def table(result: TuneResult, top: int = 10) -> str:
 
 
 def add_parser(sub) -> None:
-    """The ``tune`` subcommand of ``uwmanip-sim``."""
+    """Add the ``tune`` subcommand of ``uwmanip-sim``."""
     t = sub.add_parser('tune', help='search gains for a link (batched engine)')
     link = t.add_mutually_exclusive_group()
     link.add_argument('--baud', type=int, help='the RS232 link (default 9600)')
