@@ -1,20 +1,24 @@
-# Controller gains for the real arm over the 9600 bps RS232 link (53.3 Hz state frames,
-# about 28.6 ms from sample to torque).  The Table 3 defaults chatter at 22.9 / 13.0 N m
-# pk-pk there and the discrete-time check calls them unstable; these gains were chosen
-# per joint, Mbar first, in `uwmanip-sim compare --link 9600` (README, "What the link
-# costs").  Load with:
+# Controller gains tuned for the link: 9600 bps: sample period 18.75 ms, latency 28.6 ms.
+# Found by: uwmanip-sim tune --baud 9600 --output config/serial_link.yaml
+# (6849 candidates in 93 s, batched engine).
+# Figures in the link simulation (uwmanip-sim, waves and model uncertainty):
+#   tracking RMSE [0.06441, 0.04852] rad (search seed), on seeds [101, 102, 103, 104]: mean [0.06457, 0.04881], worst [0.06506, 0.04923] rad
+#   Section 4.2 step: overshoot [0, 0.01153] rad, torque pk-pk after settling [0.0168, 0.01756] N m
+#   saturated share (tracking) [0, 0]; discrete-time check: warn (coupled pole radius 0.9919)
+# Load with:
 #   ros2 run uwmanip controller --ros-args --params-file config/serial_link.yaml
 /**/controller:
   ros__parameters:
     law: tde_nrlsmc
-    mbar: [0.4, 0.08]          # [kg m^2] shoulder up (rho ~0.16-0.54), elbow down (rho ~0.4)
-    c: 3.0                     # [1/s]
-    k1: 3.0                    # [rad/s^2]
-    k2: 6.0                    # [rad/s^2]
-    k3: 0.0
-    alpha: 0.5
-    delta: 0.1                 # [rad/s] wider boundary layer: kappa = 15.5 1/s, kappa*dt = 0.29
-    fin_form: continuous       # s delta^(alpha-1) inside the layer
+    c: [0.8492, 1.3514]                 # [1/s]
+    k1: [3.3519, 14.296]                # [rad/s^2]
+    k2: [7.7963, 4.9926]                # [rad/s^2]
+    k3: [0.0, 0.0]                      # [1/s^2]
+    alpha: [0.5, 0.5]                   # [-]
+    delta: [0.15, 0.3951]               # [rad/s]
+    mbar: [0.4325, 0.0486]              # [kg m^2]
+    fin_form: continuous
+    lead_time: 0.0  # [s] no latency compensation
     tde_torque_source: effort  # the driver reports the torque applied over each interval
     feedback_timeout: 0.2      # [s] ~10 state frames
-    check_latency: 0.0286      # [s] sample to torque on the link, for the diagnostics' check
+    check_latency: 0.0286    # [s] sample to torque on the link, for the diagnostics' check

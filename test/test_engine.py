@@ -62,6 +62,22 @@ def test_gains_delay_and_filter_of_a_given_config_are_honoured():
     assert _worst(plain, new) > 1e-4  # the config made a difference
 
 
+@pytest.mark.parametrize('law', [Law.TDE_NRLSMC, Law.TDE_SMC])
+def test_latency_compensation_is_the_same_in_both_engines(law):
+    link = link_timing(9600)
+    cfg = ControllerConfig.create(2, law=law, mbar=(0.3, 0.04), c=(1.5, 1.5),
+                                  lead_time=link['latency'])
+    old = simulate(tracking_scenario(), law, duration=3.0, config=cfg, **link)
+    new = engine.run(tracking_scenario(), law, duration=3.0, config=cfg, **link)
+    assert _worst(old, new) < 1e-12
+    off = engine.run(tracking_scenario(), law, duration=3.0, config=cfg.updated(lead_time=0.0),
+                     **link)
+    assert _worst(off, new) > 1e-4  # the lead changed the run
+    (res,) = run_batch(tracking_scenario(), [RunSpec(config=cfg, baud=9600)], duration=3.0,
+                       record=True)
+    assert np.max(np.abs(res.run.q - new.q)) < 1e-9
+
+
 def test_the_same_source_as_plain_python_is_bitwise_the_reference_loop():
     code = (
         'import json, numpy as np\n'

@@ -19,6 +19,7 @@ from sensor_msgs.msg import JointState
 
 from ros_harness import Harness, Proc, ros2_run_env
 from uwmanip_control.ros.qos import QOS
+from uwmanip_control.supervision.controller_params import from_yaml
 
 REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
 CONFIG = os.path.join(REPO, 'config')
@@ -81,7 +82,9 @@ def test_two_laws_on_the_serial_chain_are_recorded_completely_and_analysed(seria
         future = client.get_parameters(['k2', 'law'])
         assert h.spin_until(future.done, 5.0)
         k2, law = future.result().values
-        assert k2.double_value == 6.0 and law.string_value == 'tde_nrlsmc'
+        shipped = from_yaml(os.path.join(CONFIG, 'serial_link.yaml')).config
+        assert list(k2.double_array_value) == list(shipped.k2)
+        assert law.string_value == 'tde_nrlsmc'
     finally:
         h.close()
     assert exp.returncode == 0, stdout + stderr
@@ -95,7 +98,9 @@ def test_two_laws_on_the_serial_chain_are_recorded_completely_and_analysed(seria
                            '--json'], env=env, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     (run,) = json.loads(proc.stdout)['runs']
-    assert run['law'] == 'tde_nrlsmc' and run['parameters']['k2'] == 6.0
+    assert run['law'] == 'tde_nrlsmc'
+    assert run['parameters']['k2'] == list(from_yaml(os.path.join(CONFIG, 'serial_link.yaml'))
+                                           .config.k2)
     proc_smc = subprocess.run([str(lib / 'uwmanip-analyze'), str(out / 'bag_tde_smc'),
                                '--json'], env=env, capture_output=True, text=True, timeout=60)
     assert json.loads(proc_smc.stdout)['runs'][0]['parameters']['k2'] == 4.5  # --gains

@@ -85,6 +85,9 @@ class ControllerConfig:
     blend_time: time constant of the bumpless transfer [s], >= 0 (0 = no blending).
     fin_form: the inner segment of fin, ``reaching_law.FinForm`` (paper: s / delta;
     continuous: s delta^(alpha - 1)).
+    lead_time: latency compensation [s], in [0, 1], 0 = off: the law acts on q and qd
+    predicted this far past the sample with TDE's own acceleration estimate
+    (q + qd L + qdd L^2 / 2, qd + qdd L), and the caller gives it the reference at t + L.
     """
 
     law: Law = Law.TDE_NRLSMC
@@ -102,6 +105,7 @@ class ControllerConfig:
     max_gap: float = 0.1
     blend_time: float = 0.2
     fin_form: FinForm = FinForm.PAPER
+    lead_time: float = 0.0
     n_joints: int = field(default=2)
 
     @staticmethod
@@ -150,18 +154,20 @@ class ControllerConfig:
         in_range('accel_cutoff_hz', self.accel_cutoff_hz, 0.0, math.inf)
         in_range('max_gap', self.max_gap, 0.0, math.inf, low_open=True)
         in_range('blend_time', self.blend_time, 0.0, math.inf)
+        in_range('lead_time', self.lead_time, 0.0, 1.0)
         try:
             form = FinForm(self.fin_form)
         except ValueError:
             raise ParameterError('fin_form', self.fin_form,
                                  'one of ' + ', '.join(x.value for x in FinForm)) from None
         return replace(self, law=law, fin_form=form, accel_cutoff_hz=float(self.accel_cutoff_hz),
-                       max_gap=float(self.max_gap), blend_time=float(self.blend_time), **vals)
+                       max_gap=float(self.max_gap), blend_time=float(self.blend_time),
+                       lead_time=float(self.lead_time), **vals)
 
 
 PER_JOINT = ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'torque_limits')
 _FIELDS = set(PER_JOINT) | {'law', 'delay_samples', 'accel_cutoff_hz', 'max_gap',
-                            'blend_time', 'fin_form'}
+                            'blend_time', 'fin_form', 'lead_time'}
 
 
 class SampleRejected(ValueError):
@@ -276,6 +282,11 @@ class SlidingModeController:
         c, k1, k2, k3 = cfg.c, cfg.k1, cfg.k2, cfg.k3
         alpha, delta, eps = cfg.alpha, cfg.delta, cfg.epsilon
         form = cfg.fin_form
+        lead = cfg.lead_time
+        if lead > 0.0:  # latency compensation: the state predicted to t + lead
+            acc = self.tde.acceleration
+            q = [q[i] + qd[i] * lead + 0.5 * acc[i] * lead * lead for i in range(n)]
+            qd = [qd[i] + acc[i] * lead for i in range(n)]
         e = [0.0] * n
         ed = [0.0] * n
         s = [0.0] * n

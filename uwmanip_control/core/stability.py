@@ -72,21 +72,23 @@ def linear_gain(cfg: ControllerConfig, i: int) -> float:
 
 
 def loop_radius(inertia: float, mbar: float, c: float, kappa: float, dt: float,
-                latency: float = 0.0, measured_torque: bool = True) -> float:
+                latency: float = 0.0, measured_torque: bool = True, lead: float = 0.0) -> float:
     """Spectral radius of the linearised sampled TDE loop of one joint (rule 3).
 
     inertia M [kg m^2], mbar [kg m^2], c [1/s], kappa [1/s], dt [s], latency [s] from the
     sample to the command taking effect.  With ``measured_torque`` TDE pairs each
     acceleration with the torque applied over its interval (a fraction of two commands when
     the latency is not a whole number of samples), else with the previous command.
+    ``lead`` [s]: the law's latency compensation (``ControllerConfig.lead_time``).
     """
     return coupled_loop_radius(((inertia,),), (mbar,), (c,), (kappa,), dt, latency,
-                               measured_torque)
+                               measured_torque, lead)
 
 
 def coupled_loop_radius(inertia: Sequence[Sequence[float]], mbar: Sequence[float],
                         c: Sequence[float], kappa: Sequence[float], dt: float,
-                        latency: float = 0.0, measured_torque: bool = True) -> float:
+                        latency: float = 0.0, measured_torque: bool = True,
+                        lead: float = 0.0) -> float:
     """Spectral radius of the sampled TDE loop of n joints coupled by their inertia matrix.
 
     The arm linearised at rest, M qdd = tau with the full n x n M [kg m^2] (its
@@ -109,7 +111,8 @@ def coupled_loop_radius(inertia: Sequence[Sequence[float]], mbar: Sequence[float
             applied_prev = (1.0 - f) * us[m] + f * us[m + 1]
             a = (qd - qd_prev) / dt
             h = (applied_prev if measured_torque else us[0]) - mbar[i] * a
-            e, ed = -q, -qd
+            # The law acts on the state predicted ``lead`` ahead with TDE's acceleration.
+            e, ed = -(q + qd * lead + 0.5 * a * lead * lead), -(qd + a * lead)
             u = mbar[i] * (c[i] * ed + kappa[i] * (c[i] * e + ed)) + h
             shifted = np.concatenate(([u], us[:-1]))
             out[i * per + 3:(i + 1) * per] = shifted
@@ -185,8 +188,8 @@ def check(cfg: ControllerConfig, dt: float,
         out.append(Finding(i, 'eq17', Severity.OK if worst < 1.0 else Severity.UNSTABLE, worst,
                            f'|1 - Mbar/M| <= {worst:.3f} for M in [{m_lo}, {m_hi}] kg m^2 '
                            '(needs < 1)'))
-        radius = max(loop_radius(m, cfg.mbar[i], cfg.c[i], kappa, dt, latency)
-                     for m in (m_lo, m_hi))
+        radius = max(loop_radius(m, cfg.mbar[i], cfg.c[i], kappa, dt, latency,
+                                 lead=cfg.lead_time) for m in (m_lo, m_hi))
         decay = -math.log(radius) / dt if radius > 0.0 else math.inf
         if radius >= 1.0:
             sev = Severity.UNSTABLE
@@ -228,7 +231,8 @@ def coupled(cfg: ControllerConfig, dt: float,
             raise ValueError(f'inertia matrix of shape {arr.shape}, expected ({n}, {n})')
         worst17 = max(worst17, float(max(abs(np.linalg.eigvals(
             np.eye(n) - np.linalg.solve(arr, mbar))))))
-        radius = coupled_loop_radius(arr, cfg.mbar, cfg.c, kappas, dt, latency)
+        radius = coupled_loop_radius(arr, cfg.mbar, cfg.c, kappas, dt, latency,
+                                     lead=cfg.lead_time)
         if radius > worst_loop:
             worst_loop, where = radius, arr
     decay = -math.log(worst_loop) / dt if worst_loop > 0.0 else math.inf

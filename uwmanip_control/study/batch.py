@@ -93,20 +93,21 @@ class BatchResult:
 
 
 @compiled(parallel=True)
-def _batch(pcs, lcs, ref, waves, field, q01, q02, n, dt, everys, lags, counts, measured,
-           rows, record, from_k, steady_k, stats):
+def _batch(pcs, lcs, ref, refcs, lead_idx, waves, field, q01, q02, n, dt, everys, lags,
+           counts, measured, rows, record, from_k, steady_k, stats):
     for r in prange(pcs.shape[0]):
-        _run_one(pcs, lcs, ref, waves, field, q01, q02, n, dt, everys, lags, counts, measured,
-                 rows, record, from_k, steady_k, stats, r)
+        _run_one(pcs, lcs, ref, refcs, lead_idx, waves, field, q01, q02, n, dt, everys, lags,
+                 counts, measured, rows, record, from_k, steady_k, stats, r)
 
 
-def _run_one(pcs, lcs, ref, waves, field, q01, q02, n, dt, everys, lags, counts, measured,
-             rows, record, from_k, steady_k, stats, r):
+def _run_one(pcs, lcs, ref, refcs, lead_idx, waves, field, q01, q02, n, dt, everys, lags,
+             counts, measured, rows, record, from_k, steady_k, stats, r):
     slot = r - r  # the type of r (prange's index may be unsigned)
     if record:
         slot = r
-    loop_one(pcs[r], lcs[r], ref, waves[field[r]], q01, q02, n, dt, everys[r], lags[r],
-             counts, measured[r], rows[slot], record, from_k, steady_k, stats[r])
+    loop_one(pcs[r], lcs[r], ref, refcs[lead_idx[r]], waves[field[r]], q01, q02, n, dt,
+             everys[r], lags[r], counts, measured[r], rows[slot], record, from_k, steady_k,
+             stats[r])
 
 
 if JIT:
@@ -159,6 +160,15 @@ def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.
         lags.append(lag)
         measured.append(bool(timing['measured_torque']))
     ref = engine.reference_table(scenario.reference, n, plant_dt)
+    leads: Dict[float, int] = {}
+    refcs: List = []
+    lead_idx = []
+    for cfg in configs:  # the reference each law gets: ahead by its lead time
+        if cfg.lead_time not in leads:
+            leads[cfg.lead_time] = len(refcs)
+            refcs.append(ref if cfg.lead_time == 0.0 else engine.reference_table(
+                scenario.reference, n, plant_dt, cfg.lead_time))
+        lead_idx.append(leads[cfg.lead_time])
     from_k = max(0, min(n - 1, int(round(from_time / plant_dt))))
     steady_k = max(0, min(n - 1, int(round(n * (1.0 - steady_fraction)))))
     count = len(specs)
@@ -167,7 +177,8 @@ def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.
     if JIT:
         rows = np.zeros((count if record else 1, n if record else 1, 9))
         stats = np.zeros((count, N_STATS))
-        _batch(np.asarray(pcs), np.asarray(lcs), ref, np.asarray(tables),
+        _batch(np.asarray(pcs), np.asarray(lcs), ref, np.asarray(refcs),
+               np.asarray(lead_idx, dtype=np.int64), np.asarray(tables),
                np.asarray(field, dtype=np.int64), q01, q02, n, plant_dt,
                np.asarray(everys, dtype=np.int64), np.asarray(lags, dtype=np.int64), counts,
                np.asarray(measured), rows, record, from_k, steady_k, stats)
@@ -175,8 +186,8 @@ def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.
         rows = [[[0.0] * 9 for _ in range(n if record else 1)]
                 for _ in range(count if record else 1)]
         stats = [[0.0] * N_STATS for _ in range(count)]
-        _batch_python(pcs, lcs, ref, tables, field, q01, q02, n, plant_dt, everys, lags,
-                      counts, measured, rows, record, from_k, steady_k, stats)
+        _batch_python(pcs, lcs, ref, refcs, lead_idx, tables, field, q01, q02, n, plant_dt,
+                      everys, lags, counts, measured, rows, record, from_k, steady_k, stats)
     out = []
     for r, spec in enumerate(specs):
         st = [float(x) for x in stats[r]]

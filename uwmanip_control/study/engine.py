@@ -71,7 +71,7 @@ def law_vector(cfg: ControllerConfig) -> List[float]:
     for name in ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'torque_limits'):
         out.extend(float(v) for v in getattr(cfg, name))
     out += [cfg.accel_cutoff_hz, cfg.max_gap, float(cfg.delay_samples),
-            1.0 if cfg.fin_form is FinForm.PAPER else 0.0]
+            1.0 if cfg.fin_form is FinForm.PAPER else 0.0, cfg.lead_time]
     return out
 
 
@@ -86,10 +86,12 @@ def wave_table(waves: Optional[WaveField], n: int):
 
 
 @compiled()
-def _sine_table(amp, w, ph, off, n, dt, out):
-    """SineProfile.sample at t = k dt, the same operations (math.sin, math.cos)."""
+def _sine_table(amp, w, ph, off, n, dt, ahead, out):
+    """SineProfile.sample at t = k dt (+ ahead), the same operations (math.sin, math.cos)."""
     for k in range(n):
         t = k * dt
+        if ahead != 0.0:
+            t = k * dt + ahead
         for i in range(2):
             x = w[i] * t + ph[i]
             sx = math.sin(x)
@@ -99,20 +101,20 @@ def _sine_table(amp, w, ph, off, n, dt, out):
             out[k, 4 + i] = -amp[i] * w[i] * w[i] * sx
 
 
-def reference_table(reference, n: int, dt: float):
-    """Sample ``reference`` at t = k dt, k < n: [p1, p2, v1, v2, a1, a2] per step."""
+def reference_table(reference, n: int, dt: float, ahead: float = 0.0):
+    """Sample ``reference`` at t = k dt + ahead, k < n: [p1, p2, v1, v2, a1, a2] per step."""
     if JIT and isinstance(reference, SineProfile) and len(reference.amplitude) == 2:
         out = np.empty((n, 6))
         _sine_table(*(np.asarray(x, dtype=np.float64) for x in (
             reference.amplitude, reference.frequency, reference.phase, reference.offset)),
-            n, dt, out)
+            n, dt, ahead, out)
         return out
     if isinstance(reference, HoldProfile):
         row = [float(reference.position[0]), float(reference.position[1]), 0.0, 0.0, 0.0, 0.0]
         return np.tile(row, (n, 1)) if JIT else [row] * n
     out = []
     for k in range(n):
-        p, v, a = reference.sample(k * dt)
+        p, v, a = reference.sample(k * dt + ahead if ahead else k * dt)
         out.append([p[0], p[1], v[0], v[1], a[0], a[1]])
     return np.asarray(out, dtype=np.float64).reshape(-1, 6) if JIT else out
 
@@ -158,12 +160,14 @@ class Stats:
 
 
 @compiled()
-def _loop(pc, lc, ref, wave, q01, q02, n, dt, every, lag, counts, measured_torque, rows,
-          record, from_k, steady_k, stats):
+def _loop(pc, lc, ref, refc, wave, q01, q02, n, dt, every, lag, counts, measured_torque,
+          rows, record, from_k, steady_k, stats):
     """Advance one run n plant steps; write rows if ``record``; accumulate ``stats``.
 
-    pc: plant_vector, lc: law_vector, ref: reference_table, wave: wave_table; rows[k] gets
-    (t, p1, p2, q1, q2, tau1, tau2, s1, s2) as ``loop.simulate`` records them.
+    pc: plant_vector, lc: law_vector, ref: reference_table, refc: the reference the law
+    gets (``ref`` itself, or with a lead time the table taken that far ahead), wave:
+    wave_table; rows[k] gets (t, p1, p2, q1, q2, tau1, tau2, s1, s2) as ``loop.simulate``
+    records them.
     """
     a1c, a2c, a3c, b1c, b2c = pc[0], pc[1], pc[2], pc[3], pc[4]
     g22, kc, g1c, w2lc2 = pc[5], pc[6], pc[7], pc[8]
@@ -221,6 +225,7 @@ def _loop(pc, lc, ref, wave, q01, q02, n, dt, every, lag, counts, measured_torqu
     mb1, mb2, lim1, lim2 = lc[16], lc[17], lc[18], lc[19]
     fc, max_gap, lam = lc[20], lc[21], int(lc[22])
     paper = lc[23] != 0.0  # fin's inner segment s / delta (else s delta^(alpha - 1))
+    lead = lc[24]  # latency compensation [s]
     sl1 = de1 ** (al1 - 1.0)  # reaching_law.fin's slope inside the boundary layer
     sl2 = de2 ** (al2 - 1.0)
     step_q = 2.0 * math.pi / counts if counts > 0 else 0.0
@@ -300,11 +305,20 @@ def _loop(pc, lc, ref, wave, q01, q02, n, dt, every, lag, counts, measured_torqu
             h1 = bt1[head] - mb1 * ba1[head]
             h2 = bt2[head] - mb2 * ba2[head]
             # The law (core.sliding_mode.SlidingModeController.step), joint by joint.
-            e1 = p1 - m1
-            ed1 = rv1 - v1
+            cp1, cp2, cv1, cv2, ca1, ca2 = p1, p2, rv1, rv2, ra1, ra2
+            w1, w2 = v1, v2
+            if lead > 0.0:  # the state predicted to t + lead, the reference taken there
+                rr = refc[kk]
+                cp1, cp2, cv1, cv2, ca1, ca2 = rr[0], rr[1], rr[2], rr[3], rr[4], rr[5]
+                m1 = m1 + v1 * lead + 0.5 * acc1 * lead * lead
+                m2 = m2 + v2 * lead + 0.5 * acc2 * lead * lead
+                w1 = v1 + acc1 * lead
+                w2 = v2 + acc2 * lead
+            e1 = cp1 - m1
+            ed1 = cv1 - w1
             s1v = c1g * e1 + ed1
-            e2 = p2 - m2
-            ed2 = rv2 - v2
+            e2 = cp2 - m2
+            ed2 = cv2 - w2
             s2v = c2g * e2 + ed2
             if nrl:
                 a = abs(s1v)
@@ -322,8 +336,8 @@ def _loop(pc, lc, ref, wave, q01, q02, n, dt, every, lag, counts, measured_torqu
             else:
                 r1 = ep1 * (1.0 if s1v > 0.0 else -1.0 if s1v < 0.0 else 0.0) + k31 * s1v
                 r2 = ep2 * (1.0 if s2v > 0.0 else -1.0 if s2v < 0.0 else 0.0) + k32 * s2v
-            u1 = ra1 + c1g * ed1 + r1
-            u2 = ra2 + c2g * ed2 + r2
+            u1 = ca1 + c1g * ed1 + r1
+            u2 = ca2 + c2g * ed2 + r2
             cmd1 = mb1 * u1 + h1 if use_tde else mb1 * u1
             cmd2 = mb2 * u2 + h2 if use_tde else mb2 * u2
             o1 = min(max(cmd1, -lim1), lim1)
@@ -449,10 +463,12 @@ def run(scenario: Scenario, law: Law, plant_dt: float = 0.001,
     every, lag, _ = timing_steps(plant_dt, control_period, latency, n * plant_dt)
     pc, lc = as_inputs(plant_vector(arm), law_vector(config))
     ref = reference_table(scenario.reference, n, plant_dt)
+    refc = reference_table(scenario.reference, n, plant_dt, config.lead_time) \
+        if config.lead_time > 0.0 else ref
     wave = wave_table(waves, n)
     rows = np.zeros((n, 9)) if JIT else [[0.0] * 9 for _ in range(n)]
     stats = np.zeros(N_STATS) if JIT else [0.0] * N_STATS
-    _loop(pc, lc, ref, wave, float(scenario.q0[0]), float(scenario.q0[1]), n, plant_dt,
+    _loop(pc, lc, ref, refc, wave, float(scenario.q0[0]), float(scenario.q0[1]), n, plant_dt,
           every, lag, int(quantise_counts or 0), bool(measured_torque), rows, True, 0,
           n, stats)
     if stats[ST_DIVERGED] >= 0.0:

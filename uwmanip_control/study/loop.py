@@ -79,6 +79,7 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
     saturate = arm.saturate
     control = ctrl.step
     sample = ref.sample
+    lead = config.lead_time
     finite = math.isfinite
     for k in range(n):
         t = k * plant_dt
@@ -91,7 +92,11 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
             if measured_torque and k:
                 measured = [x / every for x in interval_sum]
             interval_sum = [0.0, 0.0]
-            out = control(t, q, (state[2], state[3]), p, v, a, measured)
+            if lead:  # latency compensation: the law gets the reference at t + lead
+                pc, vc, ac = sample(t + lead)
+                out = control(t, q, (state[2], state[3]), pc, vc, ac, measured)
+            else:
+                out = control(t, q, (state[2], state[3]), p, v, a, measured)
             s_last = out.s
             if lag:
                 pending.append((k + lag, out.tau))

@@ -4,6 +4,7 @@
     uwmanip-sim compare --scenario tracking     # Section 4.3, all four laws, waves, uncertainty
     uwmanip-sim check --dt 0.016                # discrete-time check of a gain set
     uwmanip-sim tune --baud 9600 --output my_link.yaml   # gains for a link
+    uwmanip-sim sweep --plot out/               # robustness to sea, model and link
 
 The plant is integrated by RK4 at ``plant_dt`` (1 ms); the controller samples every
 ``control_period`` (a whole number of plant steps, 1 ms by default, 16 ms for a 9600 bps
@@ -20,7 +21,7 @@ from uwmanip_control.core import stability
 from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.core.validation import ParameterError
-from uwmanip_control.study import tune
+from uwmanip_control.study import sweep, tune
 from uwmanip_control.study.loop import (COMMAND_FRAME_BYTES, compare, HOST_COMPUTE_S, link_timing,
                                         result_metrics, RunResult, simulate, STATE_FRAME_BYTES)
 from uwmanip_control.study.report import format_table, plot
@@ -66,6 +67,7 @@ def _parser() -> argparse.ArgumentParser:
     k.add_argument('--decoupled', action='store_true',
                    help='only the per-joint rules (skip the coupled rule 5)')
     tune.add_parser(sub)
+    sweep.add_parser(sub)
     return p
 
 
@@ -84,6 +86,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = _parser().parse_args(argv)
     if args.command == 'tune':
         return tune.run_cli(args, argv)
+    if args.command == 'sweep':
+        return sweep.run_cli(args)
     if args.command == 'check':
         cfg, bounds, latency = ControllerConfig(), stability.ARM_INERTIA_BOUNDS, args.latency
         if args.config:

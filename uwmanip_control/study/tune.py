@@ -3,8 +3,9 @@
 The search (``tune``):
 
 1. **Grid.** ``samples`` candidates drawn as a Latin hypercube over the gain box
-   (per joint c, k1, k2, delta and Mbar, log-uniform; fin_form either; alpha = 0.5 and
-   k3 = 0 as in Table 3), plus the Table 3 set and, if given, the user's own set.
+   (per joint c, k1, k2, delta and Mbar, log-uniform; fin_form either; lead_time 0 or the
+   link's latency; alpha = 0.5 and k3 = 0 as in Table 3), plus the Table 3 set and, if
+   given, the user's own set.
 2. **Score.** Each candidate that the discrete-time check passes runs twice in one batch:
    the tracking scenario (Section 4.3, waves and model uncertainty) and the Section 4.2
    step (still water), both at the link's sample period and latency with the measured
@@ -21,7 +22,7 @@ The search (``tune``):
    Feasible candidates rank by the larger of RMSE_j / bar_j over the joints (the tracking
    RMSE against the bar, 0.035 / 0.025 rad by default).
 3. **Refinement.** Around the best ``keep`` feasible candidates, ``refine`` log-normal
-   perturbations each (15 %, then 7 %), scored the same way.
+   perturbations each (30 %, then 15 %, then 7 %), scored the same way.
 4. **Validation.** The winner runs the tracking scenario again on ``validate_seeds`` fresh
    wave seeds; the figures reported are their mean and worst.
 
@@ -51,6 +52,7 @@ BOX: Dict[str, Tuple[Tuple[float, float], Tuple[float, float]]] = {
     'mbar': ((0.05, 1.2), (0.01, 0.25)),  # [kg m^2]
 }
 STEP_SETTLED_FRACTION = 0.3  # the step's last 30 % (3 s of 10 s) is "after settling"
+REFINE_SPREADS = (0.3, 0.15, 0.07)  # log-normal sigma of the refinement rounds
 
 
 @dataclass
@@ -105,6 +107,7 @@ class Candidate:
         cfg = self.config
         out = {name: list(getattr(cfg, name)) for name in ('c', 'k1', 'k2', 'delta', 'mbar')}
         out['fin_form'] = cfg.fin_form.value
+        out['lead_time'] = cfg.lead_time
         out['law'] = cfg.law.value
         out['feasible'] = self.feasible
         out['score'] = self.score
@@ -130,25 +133,33 @@ def latin_hypercube(samples: int, dims: int, rng: np.random.Generator) -> np.nda
     return (strata + rng.random((samples, dims))) / samples
 
 
-def grid(law: Law, samples: int, seed: int) -> List[ControllerConfig]:
-    """Draw ``samples`` gain sets, a Latin hypercube over ``BOX`` (log-uniform), seeded."""
+def grid(law: Law, samples: int, seed: int,
+         leads: Sequence[float] = (0.0,)) -> List[ControllerConfig]:
+    """Draw ``samples`` gain sets, a Latin hypercube over ``BOX`` (log-uniform), seeded.
+
+    fin_form takes either form, and lead_time each of ``leads`` [s], in equal shares.
+    """
     names = [(name, j) for name in BOX for j in range(2)]
-    points = latin_hypercube(samples, len(names) + 1, np.random.default_rng(seed))
+    points = latin_hypercube(samples, len(names) + 2, np.random.default_rng(seed))
     out = []
     for p in points:
         values: Dict[str, List[float]] = {name: [0.0, 0.0] for name in BOX}
         for (name, j), x in zip(names, p):
             lo, hi = BOX[name][j]
             values[name][j] = float(math.exp(math.log(lo) + x * (math.log(hi) - math.log(lo))))
-        form = FinForm.PAPER if p[-1] < 0.5 else FinForm.CONTINUOUS
+        form = FinForm.PAPER if p[-2] < 0.5 else FinForm.CONTINUOUS
+        lead = leads[min(int(p[-1] * len(leads)), len(leads) - 1)]
         out.append(_config(law, {**{k: tuple(v) for k, v in values.items()},
-                                 'fin_form': form}))
+                                 'fin_form': form, 'lead_time': lead}))
     return out
 
 
-def perturb(cfg: ControllerConfig, count: int, scale: float,
-            rng: np.random.Generator) -> List[ControllerConfig]:
-    """``count`` log-normal perturbations of ``cfg`` (sigma = ``scale``), clipped to BOX."""
+def perturb(cfg: ControllerConfig, count: int, scale: float, rng: np.random.Generator,
+            leads: Sequence[float] = (0.0,)) -> List[ControllerConfig]:
+    """Draw ``count`` log-normal perturbations of ``cfg`` (sigma ``scale``), within BOX.
+
+    One in ten also flips fin_form, and one in ten takes another of ``leads``.
+    """
     out = []
     for _ in range(count):
         values = {}
@@ -162,7 +173,10 @@ def perturb(cfg: ControllerConfig, count: int, scale: float,
         form = cfg.fin_form
         if rng.random() < 0.1:
             form = FinForm.PAPER if form is FinForm.CONTINUOUS else FinForm.CONTINUOUS
-        out.append(_config(cfg.law, {**values, 'fin_form': form}))
+        lead = cfg.lead_time
+        if len(leads) > 1 and rng.random() < 0.1:
+            lead = leads[int(rng.integers(len(leads)))]
+        out.append(_config(cfg.law, {**values, 'fin_form': form, 'lead_time': lead}))
     return out
 
 
@@ -232,21 +246,25 @@ class TuneResult:
 def tune(link: Link, law: Law = Law.TDE_NRLSMC, constraints: Constraints = Constraints(),
          samples: int = 1024, keep: int = 8, refine: int = 64, seed: int = 1,
          validate_seeds: Sequence[int] = (101, 102, 103, 104),
-         start: Optional[ControllerConfig] = None) -> TuneResult:
-    """Search for the gain set (see the module docstring)."""
+         start: Optional[ControllerConfig] = None, compensate: bool = True) -> TuneResult:
+    """Search for the gain set (see the module docstring).
+
+    ``compensate``: lead_time is searched too, 0 or the link's latency (half the grid each).
+    """
     t0 = time.perf_counter()
     matrices = stability.arm_inertia_matrices()
-    configs = grid(law, samples, seed) + [ControllerConfig.create(2, law=law)]
+    leads = (0.0, round(link.latency, 6)) if compensate else (0.0,)
+    configs = grid(law, samples, seed, leads) + [ControllerConfig.create(2, law=law)]
     if start is not None:
         configs.append(start.updated(law=law))
     pool = score(configs, link, constraints, matrices=matrices)
     evaluated = len(pool)
     rng = np.random.default_rng(seed)
-    for spread in (0.15, 0.07):
+    for spread in REFINE_SPREADS:
         best = sorted((c for c in pool if c.feasible), key=lambda c: c.score)[:keep]
         if not best:
             break
-        more = [p for c in best for p in perturb(c.config, refine, spread, rng)]
+        more = [p for c in best for p in perturb(c.config, refine, spread, rng, leads)]
         pool += score(more, link, constraints, matrices=matrices)
         evaluated += len(more)
     ranked = sorted(pool, key=lambda c: c.score)
@@ -299,6 +317,9 @@ def params_yaml(result: TuneResult, command: str) -> str:
         lines.append(f'    {name}: [{vals}]'.ljust(40) + f'# [{unit}]')
     lines += [
         f'    fin_form: {cfg.fin_form.value}',
+        f'    lead_time: {cfg.lead_time!r}' + ('              # [s] latency compensation'
+                                               if cfg.lead_time else '  # [s] no latency '
+                                               'compensation'),
         '    tde_torque_source: effort  # the driver reports the torque applied over each '
         'interval',
         '    feedback_timeout: 0.2      # [s] ~10 state frames',
@@ -310,12 +331,13 @@ def params_yaml(result: TuneResult, command: str) -> str:
 
 def table(result: TuneResult, top: int = 10) -> str:
     """Format the best ``top`` candidates as a Markdown table."""
-    head = ('| # | fin_form | c | k1 | k2 | delta | Mbar | RMSE [rad] | step overshoot [rad] | '
-            'step pk-pk [N m] | check | score |')
-    out = [head, '|' + '---|' * 12]
+    head = ('| # | fin_form | lead [s] | c | k1 | k2 | delta | Mbar | RMSE [rad] | '
+            'step overshoot [rad] | step pk-pk [N m] | check | score |')
+    out = [head, '|' + '---|' * 13]
     for i, c in enumerate(result.ranked[:top], 1):
         cfg = c.config
-        out.append(f'| {i} | {cfg.fin_form.value} | {_fmt(cfg.c, 3)} | {_fmt(cfg.k1, 3)} | '
+        out.append(f'| {i} | {cfg.fin_form.value} | {cfg.lead_time:g} | {_fmt(cfg.c, 3)} | '
+                   f'{_fmt(cfg.k1, 3)} | '
                    f'{_fmt(cfg.k2, 3)} | {_fmt(cfg.delta, 3)} | {_fmt(cfg.mbar, 3)} | '
                    f'{_fmt(c.tracking.rmse) if c.tracking else "-"} | '
                    f'{_fmt(c.step.overshoot, 3) if c.step else "-"} | '
@@ -345,6 +367,8 @@ def add_parser(sub) -> None:
                    help='share of tracking control samples clipped (default 0.01)')
     t.add_argument('--rmse-bar', type=float, nargs=2, default=(0.035, 0.025),
                    metavar=('J1', 'J2'), help='tracking RMSE bar [rad] (ranking scale)')
+    t.add_argument('--no-compensation', action='store_true',
+                   help='search without latency compensation (lead_time 0 only)')
     t.add_argument('--no-check', action='store_true',
                    help='do not require the discrete-time check (not advised)')
     t.add_argument('--start', metavar='YAML', help='a controller params file to include')
@@ -392,7 +416,7 @@ def run_cli(args, argv: Sequence[str]) -> int:
     constraints = Constraints(args.max_chatter, args.max_overshoot, args.max_saturation,
                               tuple(args.rmse_bar), not args.no_check)
     result = tune(link, Law(args.law), constraints, args.samples, args.keep, args.refine,
-                  args.seed, start=start)
+                  args.seed, start=start, compensate=not args.no_compensation)
     command = 'uwmanip-sim ' + ' '.join(shlex.quote(a) for a in argv)
     if result.best is not None and args.output:
         with open(args.output, 'w') as f:

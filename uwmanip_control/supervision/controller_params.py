@@ -50,6 +50,9 @@ SPECS = [
     _gain('k3', 0.0, 'linear reaching gain k3 (k in the paper)', '1/s^2', low_open=False),
     _gain('alpha', 0.5, 'exponent of fin', '-'),
     _gain('delta', 0.01, 'boundary layer of fin', 'rad/s', high=1.0, high_open=True),
+    ParamSpec('lead_time', 0.0, 'latency compensation, 0 = off: the law acts on q, qd '
+              'predicted this far past the sample with the TDE acceleration estimate, and on '
+              'the reference this far ahead', 's', 0.0, 1.0),
     ParamSpec('fin_form', FinForm.PAPER.value, 'inner segment of fin, |s| <= delta: paper '
               '(s / delta, Eq. 10 as printed; slope 1/delta near s = 0) or continuous '
               '(s delta^(alpha-1), no jump at delta)', choices=tuple(x.value for x in FinForm)),
@@ -113,6 +116,7 @@ class Settings:
             n, law=Law.parse(v['law']), delay_samples=v['delay_samples'],
             accel_cutoff_hz=v['accel_cutoff_hz'], max_gap=self.feedback_timeout,
             blend_time=v['blend_time'], fin_form=FinForm(v['fin_form']),
+            lead_time=v['lead_time'],
             **{g: v[g] for g in GAINS})
         bounds = v['inertia_bounds']
         self.inertia_bounds = [(bounds[2 * i], bounds[2 * i + 1]) for i in range(n)] \

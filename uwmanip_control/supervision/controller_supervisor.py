@@ -206,8 +206,12 @@ class ControllerSupervisor:
         if timed_out:
             self.rejects.note('warn', f'reference silent for > {self.reference.timeout} s: '
                               'holding the last point with zero velocity and acceleration')
+        lead = self.core.config.lead_time
+        pc, vc, ac = (p, v, a)
+        if lead > 0.0:  # latency compensation: the law gets the reference at stamp + lead
+            (pc, vc, ac), _ = clamp_reference(self.reference.ahead(stamp + lead), limits.limits)
         try:
-            out = self.core.step(stamp, sample.q, sample.qd, p, v, a,
+            out = self.core.step(stamp, sample.q, sample.qd, pc, vc, ac,
                                  sample.effort if self._settings.use_effort else None,
                                  limits.effort_bounds(sample.q, sample.qd,
                                                       self.core.config.torque_limits))

@@ -111,6 +111,13 @@ class ReferenceTracker:
                 v = [v[i] + (dv[i] - (dp[i] / T + dv[i]) * s / T) * k for i in range(len(v))]
         return p, v, a
 
+    def ahead(self, t: float) -> Triple:
+        """Evaluate the reference at time t [s] with no side effect (latency compensation).
+
+        Call after ``at`` for the same sample, which holds the arm when nothing came yet.
+        """
+        return self._at(t)
+
     def at(self, t: float, q: Sequence[float], now: float) -> Tuple[Triple, bool]:
         """Evaluate the reference (p, v, a) for sample time ``t`` [s].
 

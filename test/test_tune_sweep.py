@@ -1,0 +1,166 @@
+"""uwmanip-sim tune and sweep, and the coupled discrete-time check against the simulation."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from uwmanip_control.core import stability
+from uwmanip_control.core.reaching_law import FinForm
+from uwmanip_control.core.sliding_mode import ControllerConfig, Law
+from uwmanip_control.core.trajectory import HoldProfile
+from uwmanip_control.study import sim, sweep, tune
+from uwmanip_control.study.batch import run_batch, RunSpec
+from uwmanip_control.study.scenarios import Scenario
+from uwmanip_control.supervision.controller_params import from_yaml
+from uwmanip_driver.mock.plant import ArmParameters, Uncertainty, UnderwaterArm
+
+LINK = tune.Link.from_baud(9600)
+
+
+def _hold_straight_elbow() -> Scenario:
+    """Hold at q = (0.3, 0) from a 0.05 rad offset, still water: the elbow is straight."""
+    return Scenario('hold', [Law.TDE_NRLSMC], HoldProfile((0.3, 0.0)), (0.25, -0.05), 10.0,
+                    None, Uncertainty())
+
+
+@pytest.mark.parametrize('rate', ['1khz', 'link'])
+def test_the_coupled_check_agrees_with_the_simulation_on_both_sides(rate):
+    """Gain sets either side of the coupled boundary: the check's verdict is the sim's.
+
+    The per-joint rules approve every set here; with the elbow straight the off-diagonal
+    inertia leaves the elbow an effective 0.058 kg m^2, and an Mbar above about twice that
+    makes the TDE loop ring.  The simulation uses the nominal arm, and the check is given
+    exactly its inertia matrix at the held pose.
+    """
+    dt, latency = (0.001, 0.0) if rate == '1khz' else (LINK.control_period, LINK.latency)
+    if rate == '1khz':
+        base = ControllerConfig()
+        sets = [(0.1, 0.05), (0.1, 0.07), (0.1, 0.14), (0.1, 0.2)]
+        expected = [False, False, True, True]
+    else:  # a set of the kind `tune` finds for 9600 bps, then Mbar raised joint by joint
+        base = ControllerConfig.create(2, c=(0.74, 1.51), k1=(0.52, 4.35), k2=(10.3, 10.5),
+                                       delta=(0.071, 0.185), fin_form=FinForm.PAPER)
+        sets = [(0.53, 0.039), (0.53, 0.06), (0.53, 0.08), (0.9, 0.039)]
+        expected = [False, True, True, True]
+    mat = np.array(UnderwaterArm(ArmParameters()).mass_matrix((0.3, 0.0)))
+    verdicts = []
+    specs = []
+    for mbar in sets:
+        cfg = base.updated(mbar=mbar)
+        diag = [(mat[0, 0], mat[0, 0]), (mat[1, 1], mat[1, 1])]
+        per_joint = stability.check(cfg, dt, diag, latency)
+        assert all(f.severity is not stability.Severity.UNSTABLE for f in per_joint
+                   if f.rule == 'eq17'), mbar
+        coupled = stability.coupled(cfg, dt, [mat], latency)
+        verdicts.append(stability.worst(coupled) is stability.Severity.UNSTABLE)
+        specs.append(RunSpec(config=cfg, control_period=dt if rate == 'link' else None,
+                             latency=latency, measured_torque=rate == 'link'))
+    runs = run_batch(_hold_straight_elbow(), specs, steady_fraction=0.3)
+    assert verdicts == expected
+    for unstable, run, mbar in zip(verdicts, runs, sets):
+        ringing = max(run.torque_pkpk) > 0.5  # [N m] over the last 3 s of a hold
+        assert ringing == unstable, (mbar, run.torque_pkpk)
+
+
+def test_the_coupled_rule_is_in_the_cli_and_sees_what_the_per_joint_rules_miss(capsys):
+    # The old link set: per joint only a slow-decay warning, coupled unstable.
+    assert sim.main(['check', '--dt', '0.01875', '--config', 'config/serial_link.yaml',
+                     '--decoupled']) == 0
+    assert 'coupled' not in capsys.readouterr().out
+    old = 'config/serial_link.yaml'
+    assert sim.main(['check', '--dt', '0.01875', '--latency', '0.0286', '--config', old]) in (0, 1)
+    out = capsys.readouterr().out
+    assert 'joints coupled tde_loop_coupled' in out and 'joints coupled eq17_coupled' in out
+
+
+def test_the_arms_inertia_matrices_come_from_the_urdf():
+    mats = stability.arm_inertia_matrices()
+    assert len(mats) == 39
+    arm = UnderwaterArm(ArmParameters())
+    nominal = mats[1::3]  # the scale-1.0 matrices
+    for k, mat in enumerate(nominal):
+        q2 = -2.4 + 4.8 * k / 12
+        assert np.allclose(mat, arm.mass_matrix((0.0, q2)), rtol=1e-12)
+
+
+def test_tune_finds_a_feasible_set_that_meets_its_constraints(tmp_path):
+    cons = tune.Constraints()
+    shipped = from_yaml('config/serial_link.yaml').config  # a feasible start, as --start
+    result = tune.tune(LINK, samples=256, keep=4, refine=16, seed=3, start=shipped)
+    assert result.best is not None and result.best.feasible
+    best = result.best
+    assert max(best.step.overshoot) <= cons.max_overshoot
+    assert max(best.step.torque_pkpk) <= cons.max_chatter
+    assert max(best.tracking.saturated_share) <= cons.max_saturation
+    # The winner's check, redone from its config, passes; the ranking is by score.
+    findings = stability.check(best.config, LINK.control_period, stability.ARM_INERTIA_BOUNDS,
+                               LINK.latency, stability.arm_inertia_matrices())
+    assert stability.worst(findings) is not stability.Severity.UNSTABLE
+    scores = [c.score for c in result.ranked]
+    assert scores == sorted(scores) and math.isfinite(scores[0])
+    assert result.validation['seeds'] == [101, 102, 103, 104]
+    # The params file it writes loads as the node would load it, with the same gains.
+    path = tmp_path / 'link.yaml'
+    path.write_text(tune.params_yaml(result, 'uwmanip-sim tune --samples 256'))
+    loaded = from_yaml(str(path)).config
+    for name in ('c', 'k1', 'k2', 'delta', 'mbar'):
+        assert loaded.__getattribute__(name) == pytest.approx(getattr(best.config, name),
+                                                              abs=5e-5)
+    assert loaded.fin_form is best.config.fin_form
+    again = tune.tune(LINK, samples=256, keep=4, refine=16, seed=3, start=shipped)
+    assert again.best.config == best.config  # seeded: the same search finds the same set
+
+
+def test_tune_cli_writes_json_and_the_file_and_refuses_bad_input(tmp_path, capsys):
+    out = tmp_path / 'found.yaml'
+    rc = sim.main(['tune', '--samples', '128', '--keep', '2', '--refine', '8', '--json',
+                   '--start', 'config/serial_link.yaml', '--output', str(out)])
+    summary = json.loads(capsys.readouterr().out)
+    assert rc == (0 if summary['best'] else 1)
+    if summary['best']:
+        assert out.is_file() and summary['output'] == str(out)
+        assert summary['validation']['bar_rad'] == [0.035, 0.025]
+    assert summary['link']['baud'] == 9600 and summary['evaluated'] >= 130
+    assert rc == 0  # the shipped set is feasible, so a winner exists
+    for bad in (['--period', '0.01'], ['--baud', '-3'], ['--samples', '0'],
+                ['--max-chatter', '-1'], ['--start', str(tmp_path / 'missing.yaml')]):
+        assert sim.main(['tune', *bad]) == 2, bad
+        err = capsys.readouterr().err
+        assert err.startswith('uwmanip-sim tune:') and err.count('\n') == 1
+
+
+def test_sweep_varies_one_factor_at_a_time_and_matches_the_batch():
+    result = sweep.sweep({'hs': [0.0, 0.4], 'uncertainty': [-1.0]}, [Law.TDE_NRLSMC],
+                         seeds=(1, 2), duration=3.0)
+    assert result['runs'] == 6
+    rows = result['factors']['hs']
+    assert [r['value'] for r in rows] == [0.0, 0.4]
+    direct = run_batch(sim.tracking_scenario(), [
+        RunSpec(law=Law.TDE_NRLSMC, seed=s,
+                waves=sim.tracking_scenario().waves.__class__(hs=0.4)) for s in (1, 2)],
+        duration=3.0)
+    mean = [float(np.mean([r.rmse[j] for r in direct])) for j in range(2)]
+    assert rows[1]['laws']['TDE-NRLSMC']['rmse_mean_rad'] == pytest.approx(mean, rel=1e-12)
+    # Still water and a calm sea track alike; the lighter arm is where Table 3's elbow
+    # Mbar of 0.1 rings (rule 5).
+    calm = rows[0]['laws']['TDE-NRLSMC']['rmse_mean_rad']
+    light = result['factors']['uncertainty'][0]['laws']['TDE-NRLSMC']['rmse_mean_rad']
+    assert light[1] > 3.0 * calm[1]
+
+
+def test_sweep_cli_prints_tables_json_and_plots(tmp_path, capsys):
+    assert sim.main(['sweep', '--factor', 'baud', '--baud', '0', '9600', '--law', 'tde_smc',
+                     '--seeds', '1', '--duration', '2', '--plot', str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert 'baud [bps] | TDE-SMC' in text and '1 kHz |' in text
+    assert (tmp_path / 'sweep_baud.png').stat().st_size > 1000
+    assert sim.main(['sweep', '--factor', 'tp', '--tp', '2', '--law', 'smc', '--seeds', '1',
+                     '--duration', '1', '--json']) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert list(data['factors']) == ['tp'] and data['runs'] == 1
+    for bad in (['--tp', '0'], ['--uncertainty', '9'], ['--baud', '9600.5'],
+                ['--duration', '-1']):
+        assert sim.main(['sweep', *bad]) == 2, bad
+        assert capsys.readouterr().err.startswith('uwmanip-sim sweep:')
