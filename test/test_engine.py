@@ -18,7 +18,8 @@ from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.study import engine
 from uwmanip_control.study.batch import run_batch, RunSpec
 from uwmanip_control.study.loop import link_timing, simulate
-from uwmanip_control.study.scenarios import setpoint_scenario, tracking_scenario
+from uwmanip_control.study.scenarios import (experiment_scenario, setpoint_scenario,
+                                             tracking_scenario)
 from uwmanip_driver.mock.plant import ArmParameters, Uncertainty
 from uwmanip_driver.mock.waves import WaveParameters
 
@@ -50,6 +51,22 @@ def test_the_whole_tracking_run_and_the_setpoint_are_equal():
         old, new = simulate(sc, law), engine.run(sc, law)
         assert len(new.t) == len(old.t) == int(round(sc.duration / 0.001))
         assert _worst(old, new) < 1e-12, sc.name
+
+
+@pytest.mark.parametrize('law', [Law.TDE_NRLSMC, Law.SMC])
+def test_the_section_5_scenario_with_the_vehicles_sway_is_equal_in_every_engine(law):
+    sc = experiment_scenario()
+    assert sc.sway is not None and sc.baud == 9600
+    link = link_timing(sc.baud)
+    old = simulate(sc, law, duration=2.0, **link)
+    new = engine.run(sc, law, duration=2.0, **link)
+    assert _worst(old, new) < 1e-12
+    (res,) = run_batch(sc, [RunSpec(law=law, baud=9600)], duration=2.0, record=True)
+    assert np.max(np.abs(res.run.q - new.q)) < 1e-9
+    still = experiment_scenario()
+    still.sway = None
+    fixed = engine.run(still, law, duration=2.0, **link)
+    assert _worst(fixed, new) > 1e-3  # the sway moves the arm
 
 
 def test_gains_delay_and_filter_of_a_given_config_are_honoured():

@@ -163,3 +163,45 @@ def test_encoder_quantisation():
     step = 2 * math.pi / 800000
     assert quantise(1.0, 800000) == pytest.approx(1.0, abs=step / 2)
     assert round(quantise(1.0, 800000) / step) == pytest.approx(quantise(1.0, 800000) / step)
+
+
+def test_a_swaying_base_acts_on_the_wet_mass_and_moves_the_flow():
+    """The base's acceleration a_b: a pseudo-force -m_wet a_b at each link's centre.
+
+    Checked against its definition: the generalised force of a horizontal force F on the
+    centre of each link is F d(x_centre)/dq, by finite differences of the kinematics.
+    """
+    from uwmanip_driver.mock.waves import SwayField, SwayParameters
+    arm = UnderwaterArm(ArmParameters(), None)
+    q, qd, tau = (0.4, -0.7), (0.0, 0.0), (0.0, 0.0)
+    ab = 1.3  # [m/s^2]
+    still = arm.derivative((*q, *qd), tau)
+    moved = arm.derivative((*q, *qd), tau, base_accel=ab)
+    k = arm.coefficients()
+    l1, lc1, lc2 = k['l1'], k['lc1'], k['lc2']
+
+    def centres(q1, q2):
+        return (lc1 * math.sin(q1), l1 * math.sin(q1) + lc2 * math.sin(q1 + q2))
+    eps = 1e-7
+    gen = []
+    for j in range(2):
+        dq = [0.0, 0.0]
+        dq[j] = eps
+        plus = centres(q[0] + dq[0], q[1] + dq[1])
+        minus = centres(q[0] - dq[0], q[1] - dq[1])
+        gen.append(sum(-m * ab * (p - n) / (2 * eps)
+                       for m, p, n in zip((k['mw1'], k['mw2']), plus, minus)))
+    m = np.array(arm.mass_matrix(q))
+    expected = np.linalg.solve(m, gen)
+    assert np.allclose(np.array(moved[2:]) - np.array(still[2:]), expected, rtol=1e-6)
+    # The wet masses: the links less the water they displace.
+    assert 0.0 < k['mw1'] < 10.0 and 0.0 < k['mw2'] < 7.0
+    # The flow the plant sees is the water's less the base's (here: still water).
+    sway = SwayField(SwayParameters(amplitude=0.02, period=0.5), grid_step=0.0005)
+    swaying = UnderwaterArm(ArmParameters(), None, sway)
+    (ux, uy, ax, ay), a_b = swaying.flow(0.1)
+    vb, ab2 = sway.kinematics(0.1)
+    assert (ux, uy, ax, ay, a_b) == (-vb, 0.0, -ab2, 0.0, ab2)
+    w = 2 * math.pi / 0.5
+    assert vb == pytest.approx(0.02 * w * math.cos(w * 0.1))
+    assert ab2 == pytest.approx(-0.02 * w * w * math.sin(w * 0.1))

@@ -105,3 +105,20 @@ def test_seed_changes_the_waves_but_not_the_ordering():
     ra, rb = rmse(a, 'TDE-NRLSMC'), rmse(b, 'TDE-NRLSMC')
     assert ra != rb
     assert ra == pytest.approx(rb, rel=0.1)
+
+
+def test_the_section_5_scenario_runs_on_its_link_beside_table_6(capsys):
+    assert sim.main(['compare', '--scenario', 'experiment', '--duration', '3']) == 0
+    text = capsys.readouterr().out
+    assert 'scenario: experiment' in text and 'paper, Table 6: RMSE' in text
+    assert '0.2990' in text and '0.3795' in text  # TDE-NRLSMC's Table 6 row
+    assert sim.main(['compare', '--scenario', 'experiment', '--duration', '3', '--law',
+                     'tde_nrlsmc', '--json']) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data['link']['baud'] == 9600  # the scenario's own link, with no --link
+    assert data['link']['control_period'] == pytest.approx(0.01875)
+    sc = sim.SCENARIOS['experiment']()
+    assert sc.waves.tp == pytest.approx(1.0 / 1.5) and sc.waves.hs == 0.2
+    # At 1.5 Hz the waves barely reach the arm's base 1 m down: exp(-k z), k = w^2 / g.
+    k = (2 * math.pi * 1.5) ** 2 / 9.81
+    assert math.exp(-k * sc.waves.depth) < 2e-4

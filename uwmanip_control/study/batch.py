@@ -23,7 +23,7 @@ from uwmanip_control.study.engine import _loop as loop_one, compiled, JIT, N_STA
 from uwmanip_control.study.loop import link_timing, RunResult, timing_steps
 from uwmanip_control.study.scenarios import Scenario
 from uwmanip_driver.mock.plant import ArmParameters, Uncertainty, UnderwaterArm
-from uwmanip_driver.mock.waves import WaveField, WaveParameters
+from uwmanip_driver.mock.waves import SwayField, WaveField, WaveParameters
 
 try:
     from numba import prange
@@ -142,7 +142,8 @@ def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.
         key = wp if wp is not None else 'still'
         if key not in fields:
             fields[key] = len(tables)
-            tables.append(engine.wave_table(waves, n))
+            sway = SwayField(scenario.sway, grid_step=plant_dt / 2.0) if scenario.sway else None
+            tables.append(engine.wave_table(waves, n, sway))
         field.append(fields[key])
         unc = spec.uncertainty if spec.uncertainty is not None else scenario.uncertainty
         arm = UnderwaterArm(ArmParameters(uncertainty=unc), None)

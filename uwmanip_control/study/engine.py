@@ -30,7 +30,7 @@ from uwmanip_control.core.trajectory import HoldProfile, SineProfile
 from uwmanip_control.study.loop import RunResult, timing_steps
 from uwmanip_control.study.scenarios import Scenario
 from uwmanip_driver.mock.plant import ArmParameters, UnderwaterArm
-from uwmanip_driver.mock.waves import WaveField
+from uwmanip_driver.mock.waves import SwayField, WaveField
 
 try:  # numba is optional: the same source runs as plain Python without it
     if os.environ.get('UWMANIP_NO_JIT', '') not in ('', '0'):
@@ -42,7 +42,8 @@ except ImportError:
 JIT = numba is not None  # True: the loops below are compiled
 # The plant's constants in the order ``_loop`` reads them (UnderwaterArm.coefficients).
 PLANT_KEYS = ('a1', 'a2', 'a3', 'b1', 'b2', 'g22', 'kc', 'g1c', 'w2lc2', 'wet', 'x1', 'x2',
-              'kq1', 'kq1m', 'kq2', 'kq2m', 'fi1', 'ki2', 'l1', 'l2', 'hl2', 'torque_limits')
+              'kq1', 'kq1m', 'kq2', 'kq2m', 'fi1', 'ki2', 'l1', 'l2', 'hl2', 'torque_limits',
+              'mw1', 'mw2', 'lc1', 'lc2')
 N_STATS = 15  # the per-run figures ``_loop`` accumulates, see ``Stats``
 
 
@@ -75,13 +76,21 @@ def law_vector(cfg: ControllerConfig) -> List[float]:
     return out
 
 
-def wave_table(waves: Optional[WaveField], n: int):
-    """(ux, uy, ax, ay) rows at the half plant steps of n steps; zeros in still water.
+def wave_table(waves: Optional[WaveField], n: int, sway: Optional[SwayField] = None):
+    """Flow rows (ux, uy, ax, ay relative to the base; a_b) at the half steps of n steps.
 
-    The wave field's own look-up table (``WaveField.grid_array``): the same floats the
-    reference loop reads.
+    The wave field's own look-up table (``WaveField.grid_array``) less the base's sway
+    (``UnderwaterArm.flow``): the same floats the reference loop reads.  Still water and a
+    fixed base give zeros.
     """
-    table = np.zeros((4, 2 * n + 1)) if waves is None else waves.grid_array(2 * n + 1)
+    table = np.zeros((5, 2 * n + 1))
+    if waves is not None:
+        table[:4] = waves.grid_array(2 * n + 1)
+    if sway is not None:
+        kin = np.array([sway.kinematics(i * sway.grid_step) for i in range(2 * n + 1)])
+        table[0] -= kin[:, 0]
+        table[2] -= kin[:, 1]
+        table[4] = kin[:, 1]
     return table if JIT else table.tolist()
 
 
@@ -176,8 +185,9 @@ def _loop(pc, lc, ref, refc, wave, q01, q02, n, dt, every, lag, counts, measured
     kq1, kq1m, kq2, kq2m = pc[16], pc[17], pc[18], pc[19]
     fi1, ki2, l1, l2, hl = pc[20], pc[21], pc[22], pc[23], pc[24]
     plim1, plim2 = pc[25], pc[26]
+    mw1, mw2, lc1, lc2 = pc[27], pc[28], pc[29], pc[30]
 
-    def accel(q1, q2, qd1, qd2, t1, t2, ux, uy, ax, ay):
+    def accel(q1, q2, qd1, qd2, t1, t2, ux, uy, ax, ay, ab):
         c2 = math.cos(q2)
         s2 = math.sin(q2)
         c1 = math.cos(q1)
@@ -214,6 +224,11 @@ def _loop(pc, lc, ref, refc, wave, q01, q02, n, dt, every, lag, counts, measured
             fx = f0 * y0 + f1 * y1 + f2 * y2
             b1 += fi2 * (a * l2 + hl) - fsum * a - fx
             b2 += fi2 * hl - fx
+        if ab != 0.0:  # the base's sway: -m_wet a_b at each link's centre
+            fa2 = ab * mw2
+            lever = l1 * c1 + lc2 * c12
+            b1 -= ab * mw1 * lc1 * c1 + fa2 * lever
+            b2 -= fa2 * lc2 * c12
         det = m11 * g22 - m12 * m12
         return (g22 * b1 - m12 * b2) / det, (m11 * b2 - m12 * b1) / det
 
@@ -408,18 +423,20 @@ def _loop(pc, lc, ref, refc, wave, q01, q02, n, dt, every, lag, counts, measured
         # RK4 (UnderwaterArm.step_applied), the waves at t, t + dt / 2 and t + dt.
         i = 2 * kk
         ka1, kb1 = accel(q1, q2, v1, v2, u1, u2, wave[0][i], wave[1][i], wave[2][i],
-                         wave[3][i])
+                         wave[3][i], wave[4][i])
         k2v1 = v1 + h * ka1
         k2v2 = v2 + h * kb1
         wa, wb, wc, wd = wave[0][i + 1], wave[1][i + 1], wave[2][i + 1], wave[3][i + 1]
-        ka2, kb2 = accel(q1 + h * v1, q2 + h * v2, k2v1, k2v2, u1, u2, wa, wb, wc, wd)
+        we = wave[4][i + 1]
+        ka2, kb2 = accel(q1 + h * v1, q2 + h * v2, k2v1, k2v2, u1, u2, wa, wb, wc, wd, we)
         k3v1 = v1 + h * ka2
         k3v2 = v2 + h * kb2
-        ka3, kb3 = accel(q1 + h * k2v1, q2 + h * k2v2, k3v1, k3v2, u1, u2, wa, wb, wc, wd)
+        ka3, kb3 = accel(q1 + h * k2v1, q2 + h * k2v2, k3v1, k3v2, u1, u2, wa, wb, wc, wd,
+                         we)
         k4v1 = v1 + dt * ka3
         k4v2 = v2 + dt * kb3
         ka4, kb4 = accel(q1 + dt * k3v1, q2 + dt * k3v2, k4v1, k4v2, u1, u2, wave[0][i + 2],
-                         wave[1][i + 2], wave[2][i + 2], wave[3][i + 2])
+                         wave[1][i + 2], wave[2][i + 2], wave[3][i + 2], wave[4][i + 2])
         nq1 = q1 + d6 * (v1 + 2.0 * k2v1 + 2.0 * k3v1 + k4v1)
         nq2 = q2 + d6 * (v2 + 2.0 * k2v2 + 2.0 * k3v2 + k4v2)
         v1 = v1 + d6 * (ka1 + 2.0 * ka2 + 2.0 * ka3 + ka4)
@@ -443,7 +460,8 @@ def prepare(scenario: Scenario, law: Law, plant_dt: float, duration: Optional[fl
         wp = scenario.waves if seed is None else replace(scenario.waves, seed=seed)
         waves = WaveField(wp, grid_step=plant_dt / 2.0)
     params = arm_params or ArmParameters(uncertainty=scenario.uncertainty)
-    arm = UnderwaterArm(params, waves)
+    sway = SwayField(scenario.sway, grid_step=plant_dt / 2.0) if scenario.sway else None
+    arm = UnderwaterArm(params, waves, sway)
     if config is None:
         config = ControllerConfig.create(2, law=law, **scenario.gains.get(law, {}))
     if fin_form is not None:
@@ -465,7 +483,7 @@ def run(scenario: Scenario, law: Law, plant_dt: float = 0.001,
     ref = reference_table(scenario.reference, n, plant_dt)
     refc = reference_table(scenario.reference, n, plant_dt, config.lead_time) \
         if config.lead_time > 0.0 else ref
-    wave = wave_table(waves, n)
+    wave = wave_table(waves, n, arm.sway)
     rows = np.zeros((n, 9)) if JIT else [[0.0] * 9 for _ in range(n)]
     stats = np.zeros(N_STATS) if JIT else [0.0] * N_STATS
     _loop(pc, lc, ref, refc, wave, float(scenario.q0[0]), float(scenario.q0[1]), n, plant_dt,

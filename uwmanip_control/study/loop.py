@@ -19,7 +19,7 @@ from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law, SlidingModeController
 from uwmanip_control.study.scenarios import JOINT_NAMES, rmse_floor, Scenario
 from uwmanip_driver.mock.plant import ArmParameters, quantise, UnderwaterArm
-from uwmanip_driver.mock.waves import WaveField
+from uwmanip_driver.mock.waves import SwayField, WaveField
 
 
 @dataclass
@@ -60,7 +60,8 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
         wp = scenario.waves if seed is None else replace(scenario.waves, seed=seed)
         waves = WaveField(wp, grid_step=plant_dt / 2.0)
     params = arm_params or ArmParameters(uncertainty=scenario.uncertainty)
-    arm = UnderwaterArm(params, waves)
+    sway = SwayField(scenario.sway, grid_step=plant_dt / 2.0) if scenario.sway else None
+    arm = UnderwaterArm(params, waves, sway)
     if config is None:
         config = ControllerConfig.create(2, law=law, **scenario.gains.get(law, {}))
     if fin_form is not None:

@@ -4,7 +4,8 @@ import os
 from typing import Dict, List
 
 from uwmanip_control.core.sliding_mode import Law
-from uwmanip_control.study.scenarios import (JOINT_NAMES, PAPER_HOLDING_BAND_NM, PAPER_TRACKING,
+from uwmanip_control.study.scenarios import (JOINT_NAMES, PAPER_EXPERIMENT, PAPER_HOLDING_BAND_NM,
+                                             PAPER_TRACKING,
                                              Scenario)
 
 
@@ -12,9 +13,11 @@ def format_table(result: Dict) -> str:
     """Format the Tables 4-5 layout, ours beside the paper's where the paper has numbers."""
     lines = [f"scenario: {result['scenario']}"]
     paper = PAPER_TRACKING if result['scenario'] == 'tracking' else {}
+    experiment = result['scenario'] == 'experiment'
     for j, jname in enumerate(JOINT_NAMES):
         lines.append(f'\n{jname}: {"controller":<11} {"rise [s]":>9} {"overshoot [rad]":>16} '
-                     f'{"RMSE [rad]":>11}   paper: rise  overshoot  RMSE')
+                     f'{"RMSE [rad]":>11}   '
+                     + ('paper, Table 6: RMSE' if experiment else 'paper: rise  overshoot  RMSE'))
         for label, m in result['controllers'].items():
             jm = m['joints'][j]
             row = (f'{"":8}{label:<11} {jm["rise_time_s"]:9.3f} {jm["overshoot_rad"]:16.4f} '
@@ -22,6 +25,8 @@ def format_table(result: Dict) -> str:
             if label in paper:
                 pr, po, pe = paper[label][j]
                 row += f'   {pr:11.2f} {po:10.4f} {pe:7.4f}'
+            if experiment and label in PAPER_EXPERIMENT:
+                row += f'   {PAPER_EXPERIMENT[label][j]:20.4f}'
             lines.append(row)
     lines.append('\nsteady state (last 20 %):  torque pk-pk [N m]   mean [N m]   TV [N m/s]')
     for label, m in result['controllers'].items():
@@ -29,7 +34,7 @@ def format_table(result: Dict) -> str:
         mean = ' / '.join(f'{x:.3f}' for x in m['torque_mean_steady_nm'])
         tv = ' / '.join(f'{x:.2f}' for x in m['torque_tv_steady_nm_per_s'])
         lines.append(f'  {label:<11} {pk:>22} {mean:>18} {tv:>16}')
-    if result['scenario'] == 'tracking':
+    if result['scenario'] in ('tracking', 'experiment'):
         floor = result['rmse_floor_rad']
         lines.append(f'\nRMSE floor |e(0)|/sqrt(2cT): {floor[0]:.4f} / {floor[1]:.4f} rad')
     else:

@@ -111,8 +111,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     scenario = SCENARIOS[args.scenario]()
     laws = [Law(x) for x in args.law] if args.law else None
     extra = {}
-    if args.link:
-        extra = link_timing(args.link)
+    baud = args.link or scenario.baud  # the scenario's own link unless --link says another
+    if baud:
+        extra = link_timing(baud)
     if args.control_period:
         extra['control_period'] = args.control_period
     if args.config:
@@ -133,9 +134,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             extra['fin_form'] = form
     result, runs = compare(scenario, laws, plant_dt=args.dt, duration=args.duration,
                            seed=args.seed, jobs=args.jobs, **extra)
-    if args.link:
-        timing = {k: v for k, v in extra.items() if k != 'config'}
-        result['link'] = dict(baud=args.link, **timing)
+    if baud:
+        timing = {k: v for k, v in extra.items() if k not in ('config', 'fin_form')}
+        result['link'] = dict(baud=baud, **timing)
     if args.plot:
         result['plots'] = plot(scenario, runs, args.plot)
     if args.json:

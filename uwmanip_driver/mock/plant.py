@@ -41,7 +41,7 @@ from typing import Optional, Sequence, Tuple
 from uwmanip_control.core import hardware
 from uwmanip_control.core.arm_description import description, inertia_terms, LinkDescription
 from uwmanip_control.core.validation import ParameterError
-from uwmanip_driver.mock.waves import GRAVITY, WaveField
+from uwmanip_driver.mock.waves import GRAVITY, SwayField, WaveField
 
 ARM = description()  # config/uwmanip.urdf: masses, inertias, lengths, diameters
 
@@ -120,10 +120,11 @@ class UnderwaterArm:
     """
 
     def __init__(self, params: ArmParameters = ArmParameters(),
-                 waves: Optional[WaveField] = None) -> None:
+                 waves: Optional[WaveField] = None, sway: Optional[SwayField] = None) -> None:
         params.validate()
         self.params = params
         self.waves = waves
+        self.sway = sway
         m1, m2 = params.masses
         l1, l2 = params.lengths
         lc1, lc2 = 0.5 * l1, 0.5 * l2
@@ -148,6 +149,9 @@ class UnderwaterArm:
         self._ki1 = wet * params.rho * (1.0 + params.c_a) * area[0]
         self._ki2 = wet * params.rho * (1.0 + params.c_a) * area[1]
         self._l1, self._l2, self._lc1, self._lc2 = l1, l2, lc1, lc2
+        # Wet masses [kg]: a base accelerating at a_b puts -m_wet a_b on each link's centre.
+        self._mw1 = m1 - wet * params.rho * area[0] * l1
+        self._mw2 = m2 - wet * params.rho * area[1] * l2
         self._lim = params.torque_limits
         # Pre-multiplied constants of the inlined derivative.
         self._wet = bool(self._kd1 or self._ki1)
@@ -173,7 +177,8 @@ class UnderwaterArm:
                 'w2lc2': self._w2 * self._lc2, 'wet': self._wet, 'x1': self._x1,
                 'x2': self._x2, 'kq1': self._kq1, 'kq1m': self._kq1m, 'kq2': self._kq2,
                 'kq2m': self._kq2m, 'fi1': self._fi1, 'ki2': self._ki2, 'l1': self._l1,
-                'l2': self._l2, 'hl2': self._hl2, 'torque_limits': tuple(self._lim)}
+                'l2': self._l2, 'hl2': self._hl2, 'torque_limits': tuple(self._lim),
+                'mw1': self._mw1, 'mw2': self._mw2, 'lc1': self._lc1, 'lc2': self._lc2}
 
     # ----------------------------------------------------------------- model terms
     def mass_matrix(self, q: Sequence[float]) -> Tuple[Tuple[float, float], Tuple[float, float]]:
@@ -249,8 +254,12 @@ class UnderwaterArm:
 
     # ----------------------------------------------------------------- integration
     def derivative(self, state: State, tau: Sequence[float],
-                   wave: Tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)) -> State:
+                   wave: Tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
+                   base_accel: float = 0.0) -> State:
         """d(state)/dt for applied joint torques tau [N m] and water kinematics ``wave``.
+
+        ``wave`` is the flow relative to the arm's base; ``base_accel`` [m/s^2] the base's
+        horizontal acceleration, whose pseudo-force acts on each link's wet mass.
 
         The hot path of every simulation: hydro_forces is inlined and its 3-point
         Gauss-Legendre sums unrolled (tests check both give the same torques).
@@ -298,6 +307,11 @@ class UnderwaterArm:
             hl = self._hl2
             b1 += fi2 * (a * self._l2 + hl) - fsum * a - fx
             b2 += fi2 * hl - fx
+        if base_accel != 0.0:  # the moving base: -m_wet a_b at each link's centre
+            fa2 = base_accel * self._mw2
+            lever = self._l1 * c1 + self._lc2 * c12
+            b1 -= base_accel * self._mw1 * self._lc1 * c1 + fa2 * lever
+            b2 -= fa2 * self._lc2 * c12
         det = m11 * m22 - m12 * m12
         return (qd1, qd2, (m22 * b1 - m12 * b2) / det, (m11 * b2 - m12 * b1) / det)
 
@@ -307,28 +321,36 @@ class UnderwaterArm:
 
     def step_applied(self, t: float, state: State, tau: Sequence[float], dt: float) -> State:
         """``step`` for a torque that is already within the actuators' limits."""
-        if self.waves is not None:
-            kin = self.waves.kinematics
-            w0 = kin(t)
-            wm = kin(t + 0.5 * dt)
-            w1 = kin(t + dt)
-        else:
-            w0 = wm = w1 = (0.0, 0.0, 0.0, 0.0)
+        w0, e0 = self.flow(t)
+        wm, em = self.flow(t + 0.5 * dt)
+        w1, e1 = self.flow(t + dt)
         f = self.derivative
         h = 0.5 * dt
         q1, q2, v1, v2 = state
-        _, _, a1, b1 = f(state, tau, w0)
+        _, _, a1, b1 = f(state, tau, w0, e0)
         k2v1, k2v2 = v1 + h * a1, v2 + h * b1
-        _, _, a2, b2 = f((q1 + h * v1, q2 + h * v2, k2v1, k2v2), tau, wm)
+        _, _, a2, b2 = f((q1 + h * v1, q2 + h * v2, k2v1, k2v2), tau, wm, em)
         k3v1, k3v2 = v1 + h * a2, v2 + h * b2
-        _, _, a3, b3 = f((q1 + h * k2v1, q2 + h * k2v2, k3v1, k3v2), tau, wm)
+        _, _, a3, b3 = f((q1 + h * k2v1, q2 + h * k2v2, k3v1, k3v2), tau, wm, em)
         k4v1, k4v2 = v1 + dt * a3, v2 + dt * b3
-        _, _, a4, b4 = f((q1 + dt * k3v1, q2 + dt * k3v2, k4v1, k4v2), tau, w1)
+        _, _, a4, b4 = f((q1 + dt * k3v1, q2 + dt * k3v2, k4v1, k4v2), tau, w1, e1)
         d6 = dt / 6.0
         return (q1 + d6 * (v1 + 2.0 * k2v1 + 2.0 * k3v1 + k4v1),
                 q2 + d6 * (v2 + 2.0 * k2v2 + 2.0 * k3v2 + k4v2),
                 v1 + d6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
                 v2 + d6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4))
+
+    def flow(self, t: float) -> Tuple[Tuple[float, float, float, float], float]:
+        """((ux, uy, ax, ay) of the water relative to the base, base acceleration) at t [s].
+
+        The waves' velocity and acceleration less the base's sway (horizontal, in the arm's
+        plane); still water and a fixed base give zeros.
+        """
+        wave = self.waves.kinematics(t) if self.waves is not None else (0.0, 0.0, 0.0, 0.0)
+        if self.sway is None:
+            return wave, 0.0
+        vb, ab = self.sway.kinematics(t)
+        return (wave[0] - vb, wave[1], wave[2] - ab, wave[3]), ab
 
     def holding_torque(self, q: Sequence[float]) -> Tuple[float, float]:
         """Return the static torque [N m] that holds the arm still at q in still water."""

@@ -186,3 +186,51 @@ class WaveField:
             self._chunks[chunk] = table
         self._last_chunk, self._last_table = chunk, table
         return table[offset]
+
+
+@dataclass(frozen=True)
+class SwayParameters:
+    """Horizontal sway of the tethered vehicle in the arm's plane (a base-motion disturbance).
+
+    x_b(t) = amplitude sin(2 pi t / period + phase) [m]: the arm's base moves with the
+    vehicle, which the waves rock at their own frequency while its tether holds it in place.
+    amplitude [m] >= 0, period [s] > 0, phase [rad].
+    """
+
+    amplitude: float = 0.0
+    period: float = 1.0
+    phase: float = 0.0
+
+    def validate(self) -> None:
+        """Raise ParameterError naming the first field that is out of range."""
+        for name, value, ok, rule in (
+                ('amplitude', self.amplitude, self.amplitude >= 0.0, '>= 0 m'),
+                ('period', self.period, self.period > 0.0, '> 0 s'),
+                ('phase', self.phase, True, 'finite')):
+            if not (ok and math.isfinite(float(value))):
+                raise ParameterError(f'sway parameter {name}', value, rule)
+
+
+class SwayField:
+    """The base's horizontal velocity [m/s] and acceleration [m/s^2], a pure function of t.
+
+    Times within 1e-9 s of the grid t = i grid_step are evaluated at i grid_step exactly, as
+    the wave table is, so every engine reads the same floats.
+    """
+
+    def __init__(self, params: SwayParameters, grid_step: float = 0.0005) -> None:
+        params.validate()
+        self.params = params
+        self.grid_step = grid_step
+        self.omega = 2.0 * math.pi / params.period
+
+    def kinematics(self, t: float) -> tuple:
+        """Return (v_b, a_b) at time t [s], along the arm's x axis."""
+        h = self.grid_step
+        idx = round(t / h)
+        if abs(idx * h - t) <= 1e-9:
+            t = idx * h
+        p = self.params
+        x = self.omega * t + p.phase
+        return (p.amplitude * self.omega * math.cos(x),
+                -p.amplitude * self.omega * self.omega * math.sin(x))
