@@ -328,3 +328,13 @@ def test_a_state_is_dated_at_its_sample_not_at_its_receipt():
     assert r.age == pytest.approx(18 * 10 / 9600)  # 18.75 ms: the frame's wire time
     (r,) = host.feed(state_bytes(1) + b'\x00' * 6, 1.1)  # 6 bytes came after it
     assert r.age == pytest.approx((18 + 6) * 10 / 9600)
+
+
+def test_a_slow_or_late_link_is_called_degraded():
+    wire = 9600 / 10 / 18  # 53.3 Hz
+    assert ServoHost.link_degraded(52.4, wire, 0.6) is None  # as measured on a quiet host
+    assert ServoHost.link_degraded(None, wire, None) is None  # nothing measured yet
+    slow = ServoHost.link_degraded(40.0, wire, 0.6)
+    assert slow is not None and '40.0 Hz' in slow and '53.3 Hz' in slow
+    late = ServoHost.link_degraded(52.4, wire, 7.5)
+    assert late is not None and '7.50 ms' in late

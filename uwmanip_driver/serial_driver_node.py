@@ -306,7 +306,12 @@ class SerialDriverNode(Node):
         values.update(servo)
         level, message = self._commander_watch.report(values, level, message)
         level, message = self.estop.report(values, level, message)
-
+        degraded = ServoHost.link_degraded(
+            values['state_rate_hz'] if len(recent) >= 100 else None,
+            values['wire_limit_state_hz'], values.get('latency_p99_ms_recent'))
+        values['link_degraded'] = degraded or ''
+        if degraded and level == 'ok':
+            level, message = 'warn', degraded
         if not t.connected:
             level, message = 'error', f'link down: {t.last_error}'
         if self.failure is not None:

@@ -33,6 +33,11 @@ MAX_CLOCK_SKEW_S = 1.0  # [s] a stamp further ahead of the node's clock is refus
 # [bytes] a serialised joint_states message longer than this is refused before it is decoded:
 # 64 KiB carries about 2000 joints, a 10^5-name message costs the loop tens of ms to decode.
 MAX_JOINT_STATE_BYTES = 65536
+# What the RS232 link must achieve before the driver calls it degraded (WARN): the STATE
+# rate at least this share of the wire's limit, and the driver's last-byte-to-publish
+# latency p99 (over the last 100+ frames) at most this [ms], a tenth of a 9600 bps frame.
+MIN_STATE_RATE_SHARE = 0.9
+MAX_DRIVER_LATENCY_P99_MS = 2.0
 
 # Effective joint inertia about each joint [kg m^2], (min, max), the range the discrete-time
 # check assumes: the paper's arm in water (added mass included), M11 spanning 0.82-2.27 over

@@ -15,6 +15,7 @@ from collections import OrderedDict
 import math
 from typing import Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
+from uwmanip_control.core import hardware
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.joint_limits import pushes_outward
 from uwmanip_control.core.rejects import Rejected, RejectLog
@@ -360,6 +361,22 @@ class ServoHost:
             self.state_timed_out = False
 
     # ------------------------------------------------------------------ diagnostics
+    @staticmethod
+    def link_degraded(rate_hz: Optional[float], wire_hz: float,
+                      latency_p99_ms: Optional[float]) -> Optional[str]:
+        """Say why the link is degraded (a WARN), or None: too few STATE frames, or late.
+
+        rate_hz: achieved STATE rate [Hz] (None: not measured yet); wire_hz: the wire's
+        limit [Hz]; latency_p99_ms: the driver's recent p99 [ms] (None: too few frames).
+        """
+        if rate_hz is not None and rate_hz < hardware.MIN_STATE_RATE_SHARE * wire_hz:
+            return (f'state rate {rate_hz:.1f} Hz is below {hardware.MIN_STATE_RATE_SHARE:.0%}'
+                    f' of the wire limit, {wire_hz:.1f} Hz')
+        if latency_p99_ms is not None and latency_p99_ms > hardware.MAX_DRIVER_LATENCY_P99_MS:
+            return (f'driver latency p99 {latency_p99_ms:.2f} ms is above '
+                    f'{hardware.MAX_DRIVER_LATENCY_P99_MS} ms (a loaded computer?)')
+        return None
+
     def state(self) -> Tuple[str, str, Dict[str, object]]:
         """(level, message, values) from the servos' own STATUS and the state timeout."""
         values: Dict[str, object] = {}
