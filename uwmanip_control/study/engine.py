@@ -17,17 +17,16 @@ The controller half of the loop still sees only measured q, qd, the sample time 
 (or the measured) applied torques: the plant's constants are used by the plant half only.
 """
 
-from dataclasses import replace
 import math
 import os
-from typing import List, Optional, Sequence, Tuple
+from typing import List, Optional, Sequence
 
 import numpy as np
 
 from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.core.trajectory import HoldProfile, SineProfile
-from uwmanip_control.study.loop import RunResult, timing_steps
+from uwmanip_control.study.loop import prepare, RunResult, timing_steps
 from uwmanip_control.study.scenarios import Scenario
 from uwmanip_driver.mock.plant import ArmParameters, UnderwaterArm
 from uwmanip_driver.mock.waves import SwayField, WaveField
@@ -447,26 +446,6 @@ def _loop(pc, lc, ref, refc, wave, q01, q02, n, dt, every, lag, counts, measured
             stats[ST_DIVERGED] = float(kk)
             return
     return
-
-
-def prepare(scenario: Scenario, law: Law, plant_dt: float, duration: Optional[float],
-            seed: Optional[int], config: Optional[ControllerConfig],
-            arm_params: Optional[ArmParameters], fin_form: Optional[FinForm] = None
-            ) -> Tuple[int, UnderwaterArm, ControllerConfig, Optional[WaveField]]:
-    """Return the run's length [plant steps], plant, validated law and wave field."""
-    duration = scenario.duration if duration is None else duration
-    waves = None
-    if scenario.waves is not None:
-        wp = scenario.waves if seed is None else replace(scenario.waves, seed=seed)
-        waves = WaveField(wp, grid_step=plant_dt / 2.0)
-    params = arm_params or ArmParameters(uncertainty=scenario.uncertainty)
-    sway = SwayField(scenario.sway, grid_step=plant_dt / 2.0) if scenario.sway else None
-    arm = UnderwaterArm(params, waves, sway)
-    if config is None:
-        config = ControllerConfig.create(2, law=law, **scenario.gains.get(law, {}))
-    if fin_form is not None:
-        config = config.updated(fin_form=fin_form)
-    return int(round(duration / plant_dt)), arm, config.validated(), waves
 
 
 def run(scenario: Scenario, law: Law, plant_dt: float = 0.001,

@@ -43,16 +43,14 @@ def timing_steps(plant_dt: float, control_period: Optional[float], latency: floa
             int(round(duration / plant_dt)))
 
 
-def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
-             control_period: Optional[float] = None, latency: float = 0.0,
-             duration: Optional[float] = None, seed: Optional[int] = None,
-             config: Optional[ControllerConfig] = None,
-             quantise_counts: Optional[int] = None,
-             arm_params: Optional[ArmParameters] = None,
-             measured_torque: bool = False, fin_form: Optional[FinForm] = None) -> RunResult:
-    """Run one law on the scenario; the controller only sees measured q, qd and time.
+def prepare(scenario: Scenario, law: Law, plant_dt: float, duration: Optional[float],
+            seed: Optional[int], config: Optional[ControllerConfig],
+            arm_params: Optional[ArmParameters], fin_form: Optional[FinForm] = None
+            ) -> Tuple[int, UnderwaterArm, ControllerConfig, Optional[WaveField]]:
+    """Return a run's length [plant steps], plant, validated law and wave field.
 
-    ``config`` None: the scenario's gains for ``law``; ``fin_form`` replaces the form of fin.
+    ``config`` None: the scenario's gains for ``law``; ``fin_form`` replaces the form of fin;
+    ``seed`` the waves' phases.  Both engines start from it (``simulate``, ``engine.run``).
     """
     duration = scenario.duration if duration is None else duration
     waves = None
@@ -66,6 +64,23 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
         config = ControllerConfig.create(2, law=law, **scenario.gains.get(law, {}))
     if fin_form is not None:
         config = config.updated(fin_form=fin_form)
+    return int(round(duration / plant_dt)), arm, config.validated(), waves
+
+
+def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
+             control_period: Optional[float] = None, latency: float = 0.0,
+             duration: Optional[float] = None, seed: Optional[int] = None,
+             config: Optional[ControllerConfig] = None,
+             quantise_counts: Optional[int] = None,
+             arm_params: Optional[ArmParameters] = None,
+             measured_torque: bool = False, fin_form: Optional[FinForm] = None) -> RunResult:
+    """Run one law on the scenario; the controller only sees measured q, qd and time.
+
+    ``config`` None: the scenario's gains for ``law``; ``fin_form`` replaces the form of fin.
+    """
+    n, arm, config, waves = prepare(scenario, law, plant_dt, duration, seed, config,
+                                    arm_params, fin_form)
+    duration = n * plant_dt
     ctrl = SlidingModeController(config)
     every, lag, n = timing_steps(plant_dt, control_period, latency, duration)
     ref = scenario.reference
