@@ -15,8 +15,13 @@ from ros_harness import DiagRecorder, Harness
 from uwmanip_control.controller_node import ControllerNode
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.params_file import node_values
+from uwmanip_control.core.sliding_mode import Law
 from uwmanip_control.ros.estop import ESTOP_QOS
 from uwmanip_control.ros.qos import QOS
+from uwmanip_control.study import engine
+from uwmanip_control.study.loop import link_timing
+from uwmanip_control.study.scenarios import tracking_scenario
+from uwmanip_control.supervision.controller_params import from_yaml
 from uwmanip_control.trajectory_node import TrajectoryNode
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
@@ -70,9 +75,15 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link):
     assert rate >= 0.7 * WIRE_HZ
     tail = e[int(0.4 * n):]  # after the reaching phase
     rmse = np.sqrt(np.mean(tail ** 2, axis=0))
-    # uwmanip-sim compare --link 9600 --config config/serial_link.yaml: steady RMSE
-    # 0.031 / 0.035 rad; real time on a shared machine adds jitter.
-    assert np.all(rmse < 0.08), rmse
+    # Against the link simulation of the same 9 s window (the mock's defaults are the
+    # Section 4.3 scenario's): 0.064 / 0.053 rad.  The chain is within 1.5x of it, the
+    # issue's bar; real time on a shared machine adds jitter.
+    sim = engine.run(tracking_scenario(), Law.TDE_NRLSMC, duration=9.0,
+                     config=from_yaml(os.path.join(CONFIG, 'serial_link.yaml')).config,
+                     **link_timing(9600))
+    sim_e = sim.q_ref - sim.q
+    sim_tail = np.sqrt(np.mean(sim_e[int(0.4 * len(sim_e)):] ** 2, axis=0))
+    assert np.all(rmse < 1.5 * sim_tail), (rmse, sim_tail)
     assert ctrl.rejects.total == 0 and drv.decoder.error_total == joined
     assert all(len(m.effort) == 2 for m in rec.js[10:])  # applied torque reconstructed
     st, values = rec.values('servo link')
