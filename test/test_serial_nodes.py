@@ -53,10 +53,12 @@ class Recorder(DiagRecorder):
         node.create_subscription(JointState, 'joint_states', self.js.append, deep)
 
 
-def test_the_whole_chain_closes_the_loop_at_9600_bps(link):
+@pytest.mark.parametrize('lead', [0.0, link_timing(9600)['latency']])
+def test_the_whole_chain_closes_the_loop_at_9600_bps(link, lead):
+    """The tuned set over the chain, without and with latency compensation (lead_time)."""
     h, mock, drv = link
     gains = node_values(os.path.join(CONFIG, 'serial_link.yaml'), 'controller')
-    ctrl = h.add(ControllerNode, gains)
+    ctrl = h.add(ControllerNode, dict(gains, lead_time=lead))
     h.add(TrajectoryNode)
     rec = Recorder(h.node('observer'))
     errors = []
@@ -78,12 +80,13 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link):
     # Against the link simulation of the same 9 s window (the mock's defaults are the
     # Section 4.3 scenario's): 0.064 / 0.053 rad.  The chain is within 1.5x of it, the
     # issue's bar; real time on a shared machine adds jitter.
+    shipped = from_yaml(os.path.join(CONFIG, 'serial_link.yaml')).config
     sim = engine.run(tracking_scenario(), Law.TDE_NRLSMC, duration=9.0,
-                     config=from_yaml(os.path.join(CONFIG, 'serial_link.yaml')).config,
-                     **link_timing(9600))
+                     config=shipped.updated(lead_time=lead), **link_timing(9600))
     sim_e = sim.q_ref - sim.q
     sim_tail = np.sqrt(np.mean(sim_e[int(0.4 * len(sim_e)):] ** 2, axis=0))
     assert np.all(rmse < 1.5 * sim_tail), (rmse, sim_tail)
+    assert ctrl.core.config.lead_time == lead
     assert ctrl.rejects.total == 0 and drv.decoder.error_total == joined
     assert all(len(m.effort) == 2 for m in rec.js[10:])  # applied torque reconstructed
     st, values = rec.values('servo link')
