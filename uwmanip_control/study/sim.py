@@ -12,7 +12,6 @@ link) and its torque is applied ``latency`` later, held constant (zero-order hol
 """
 
 import argparse
-import json
 import math
 import sys
 from typing import Optional, Sequence
@@ -20,8 +19,7 @@ from typing import Optional, Sequence
 from uwmanip_control.core import stability
 from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
-from uwmanip_control.core.validation import ParameterError
-from uwmanip_control.study import sweep, tune
+from uwmanip_control.study import cli, sweep, tune
 from uwmanip_control.study.loop import (COMMAND_FRAME_BYTES, compare, HOST_COMPUTE_S, link_timing,
                                         result_metrics, RunResult, simulate, STATE_FRAME_BYTES)
 from uwmanip_control.study.report import format_table, plot
@@ -36,8 +34,11 @@ __all__ = ['compare', 'COMMAND_FRAME_BYTES', 'format_table', 'HOST_COMPUTE_S', '
            'setpoint_scenario', 'simulate', 'STATE_FRAME_BYTES', 'tracking_scenario']
 
 
+PROG = 'uwmanip-sim'
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog='uwmanip-sim', description=__doc__.split('\n')[0])
+    p = argparse.ArgumentParser(prog=PROG, description=__doc__.split('\n')[0])
     sub = p.add_subparsers(dest='command', required=True)
     c = sub.add_parser('compare', help='run the laws on a scenario and print the metrics')
     c.add_argument('--scenario', choices=sorted(SCENARIOS), default='tracking')
@@ -71,16 +72,6 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _load(path: str):
-    """Load the controller settings of a params file, or print why not and return None."""
-    from uwmanip_control.supervision.controller_params import from_yaml
-    try:
-        return from_yaml(path)
-    except ParameterError as err:
-        print(f'uwmanip-sim: {err}', file=sys.stderr)
-        return None
-
-
 def main(argv: Optional[Sequence[str]] = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
@@ -91,7 +82,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.command == 'check':
         cfg, bounds, latency = ControllerConfig(), stability.ARM_INERTIA_BOUNDS, args.latency
         if args.config:
-            settings = _load(args.config)
+            settings = cli.load_settings(PROG, args.config)
             if settings is None:
                 return 2
             cfg, bounds = settings.config, settings.inertia_bounds
@@ -106,8 +97,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     for name, value in (('dt', args.dt), ('duration', args.duration),
                         ('control-period', args.control_period)):
         if value is not None and not (math.isfinite(value) and value > 0.0):
-            print(f'uwmanip-sim: --{name}={value} must be > 0', file=sys.stderr)
-            return 2
+            return cli.fail(PROG, f'--{name}={value} must be > 0')
     scenario = SCENARIOS[args.scenario]()
     laws = [Law(x) for x in args.law] if args.law else None
     extra = {}
@@ -117,14 +107,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.control_period:
         extra['control_period'] = args.control_period
     if args.config:
-        settings = _load(args.config)
+        settings = cli.load_settings(PROG, args.config)
         if settings is None:
             return 2
         base = settings.config
         laws = laws or [base.law]
         if len(laws) != 1:
-            print('uwmanip-sim: --config simulates one law; pass one --law', file=sys.stderr)
-            return 2
+            return cli.fail(PROG, '--config simulates one law; pass one --law')
         extra['config'] = base.updated(law=laws[0])
     if args.fin_form:
         form = FinForm(args.fin_form)
@@ -139,12 +128,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         result['link'] = dict(baud=baud, **timing)
     if args.plot:
         result['plots'] = plot(scenario, runs, args.plot)
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(format_table(result))
-        for path in result.get('plots', []):
-            print(f'wrote {path}')
+    cli.emit(result, args.json, format_table)
     return 0
 
 

@@ -21,6 +21,7 @@ import os
 from typing import Dict, List, Optional, Sequence
 
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
+from uwmanip_control.study import cli
 from uwmanip_control.study.batch import run_batch, RunSpec
 from uwmanip_control.study.scenarios import tracking_scenario
 from uwmanip_driver.mock.plant import Uncertainty
@@ -32,6 +33,7 @@ DEFAULTS: Dict[str, List[float]] = {
     'uncertainty': [-1.0, 0.0, 0.5, 1.0, 1.5, 2.0],
     'baud': [0, 115200, 38400, 19200, 9600],
 }
+PROG = 'uwmanip-sim sweep'
 UNITS = {'seed': '', 'hs': 'm', 'tp': 's', 'uncertainty': 'x paper', 'baud': 'bps'}
 
 
@@ -169,12 +171,8 @@ def add_parser(sub) -> None:
 
 def run_cli(args) -> int:
     """Run ``uwmanip-sim sweep``; 2 on bad input."""
-    import json
-    import sys
-
     def bad(message: str) -> int:
-        print(f'uwmanip-sim sweep: {message}', file=sys.stderr)
-        return 2
+        return cli.fail(PROG, message)
     factors = {}
     for name in (args.factor or sorted(DEFAULTS)):
         values = getattr(args, name) or DEFAULTS[name]
@@ -190,20 +188,13 @@ def run_cli(args) -> int:
         return bad(f'--duration={args.duration} must be > 0')
     config = None
     if args.config:
-        from uwmanip_control.core.validation import ParameterError
-        from uwmanip_control.supervision.controller_params import from_yaml
-        try:
-            config = from_yaml(args.config).config
-        except ParameterError as err:
-            return bad(str(err))
+        settings = cli.load_settings(PROG, args.config)
+        if settings is None:
+            return 2
+        config = settings.config
     laws = [Law(x) for x in args.law] if args.law else list(Law)
     result = sweep(factors, laws, args.seeds, args.duration, config)
     if args.plot:
         result['plots'] = plot_sweep(result, args.plot)
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(format_sweep(result))
-        for path in result.get('plots', []):
-            print(f'wrote {path}')
+    cli.emit(result, args.json, format_sweep)
     return 0

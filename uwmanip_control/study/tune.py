@@ -36,9 +36,10 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from uwmanip_control.core import hardware, stability
+from uwmanip_control.core import stability
 from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
+from uwmanip_control.study import cli
 from uwmanip_control.study.batch import BatchResult, run_batch, RunSpec
 from uwmanip_control.study.loop import link_timing
 from uwmanip_control.study.scenarios import setpoint_scenario, tracking_scenario
@@ -51,6 +52,7 @@ BOX: Dict[str, Tuple[Tuple[float, float], Tuple[float, float]]] = {
     'delta': ((0.005, 0.5), (0.005, 0.5)),  # [rad/s]
     'mbar': ((0.05, 1.2), (0.01, 0.25)),  # [kg m^2]
 }
+PROG = 'uwmanip-sim tune'
 STEP_SETTLED_FRACTION = 0.3  # the step's last 30 % (3 s of 10 s) is "after settling"
 REFINE_SPREADS = (0.3, 0.15, 0.07)  # log-normal sigma of the refinement rounds
 
@@ -181,7 +183,7 @@ def perturb(cfg: ControllerConfig, count: int, scale: float, rng: np.random.Gene
 
 
 def _check(cfg: ControllerConfig, link: Link, matrices) -> Tuple[str, float]:
-    findings = stability.check(cfg, link.control_period, hardware.INERTIA_BOUNDS_KGM2,
+    findings = stability.check(cfg, link.control_period, stability.ARM_INERTIA_BOUNDS,
                                link.latency, matrices)
     radius = next((f.value for f in findings if f.rule == 'tde_loop_coupled'), math.nan)
     return stability.worst(findings).value, radius
@@ -377,42 +379,34 @@ def add_parser(sub) -> None:
     t.add_argument('--json', action='store_true', help='print one JSON object only')
 
 
-def _bad(message: str) -> int:
-    import sys
-    print(f'uwmanip-sim tune: {message}', file=sys.stderr)
-    return 2
-
-
 def run_cli(args, argv: Sequence[str]) -> int:
     """Run ``uwmanip-sim tune``; 0 when a feasible set was found, 1 if none, 2 bad input."""
     import json
     import shlex
     if args.period is not None or args.latency is not None:
         if args.period is None or args.latency is None:
-            return _bad('--period and --latency go together')
+            return cli.fail(PROG, '--period and --latency go together')
         if not (args.period > 0.0 and args.latency >= 0.0 and math.isfinite(args.period)
                 and math.isfinite(args.latency)):
-            return _bad('--period must be > 0 s and --latency >= 0 s')
+            return cli.fail(PROG, '--period must be > 0 s and --latency >= 0 s')
         link = Link(args.period, args.latency)
     else:
         baud = args.baud or 9600
         if baud <= 0:
-            return _bad(f'--baud={baud} must be > 0')
+            return cli.fail(PROG, f'--baud={baud} must be > 0')
         link = Link.from_baud(baud)
     for name in ('samples', 'keep', 'refine', 'top'):
         if getattr(args, name) < 1:
-            return _bad(f'--{name} must be >= 1')
+            return cli.fail(PROG, f'--{name} must be >= 1')
     bounds = (args.max_chatter, args.max_overshoot, args.max_saturation) + tuple(args.rmse_bar)
     if not all(math.isfinite(x) and x > 0.0 for x in bounds):
-        return _bad('the bounds and the bar must be > 0')
+        return cli.fail(PROG, 'the bounds and the bar must be > 0')
     start = None
     if args.start:
-        from uwmanip_control.core.validation import ParameterError
-        from uwmanip_control.supervision.controller_params import from_yaml
-        try:
-            start = from_yaml(args.start).config
-        except ParameterError as err:
-            return _bad(str(err))
+        settings = cli.load_settings(PROG, args.start)
+        if settings is None:
+            return 2
+        start = settings.config
     constraints = Constraints(args.max_chatter, args.max_overshoot, args.max_saturation,
                               tuple(args.rmse_bar), not args.no_check)
     result = tune(link, Law(args.law), constraints, args.samples, args.keep, args.refine,
