@@ -108,12 +108,19 @@ def test_the_same_source_as_plain_python_is_bitwise_the_reference_loop():
         '    b = engine.run(sc, law, duration=0.5, **loop.link_timing(9600))\n'
         '    out[law.value] = [bool(np.array_equal(a.q, b.q)), bool(np.array_equal(a.tau, '
         'b.tau))]\n'
+        'from uwmanip_control.study.batch import run_batch, RunSpec\n'
+        'res = run_batch(scenarios.tracking_scenario(), [RunSpec(law=Law.TDE_SMC, seed=2)],\n'
+        '                duration=0.5, record=True)\n'
+        'one = engine.run(scenarios.tracking_scenario(), Law.TDE_SMC, duration=0.5, seed=2)\n'
+        'out["batch"] = [bool(np.array_equal(one.q, res[0].run.q)), True]\n'
         'print(json.dumps(out))\n')
     env = dict(os.environ, UWMANIP_NO_JIT='1')
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           env=env, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert json.loads(done.stdout) == {law.value: [True, True] for law in Law}
+    expected = {law.value: [True, True] for law in Law}
+    expected['batch'] = [True, True]  # the batch's plain-Python path, run for run
+    assert json.loads(done.stdout) == expected
 
 
 def _specs():

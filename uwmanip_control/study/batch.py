@@ -12,7 +12,6 @@ plant rate inside the loop, and, with ``record=True``, the whole time series.
 
 from dataclasses import dataclass, replace
 import math
-import os
 from typing import Dict, List, Optional, Sequence
 
 import numpy as np
@@ -20,7 +19,7 @@ import numpy as np
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.study import engine
 from uwmanip_control.study.engine import _loop as loop_one, compiled, JIT, N_STATS, Stats
-from uwmanip_control.study.loop import link_timing, RunResult, timing_steps
+from uwmanip_control.study.loop import default_config, link_timing, RunResult, timing_steps
 from uwmanip_control.study.scenarios import Scenario
 from uwmanip_driver.mock.plant import ArmParameters, Uncertainty, UnderwaterArm
 from uwmanip_driver.mock.waves import SwayField, WaveField, WaveParameters
@@ -95,11 +94,12 @@ class BatchResult:
 @compiled(parallel=True)
 def _batch(pcs, lcs, ref, refcs, lead_idx, waves, field, q01, q02, n, dt, everys, lags,
            counts, measured, rows, record, from_k, steady_k, stats):
-    for r in prange(pcs.shape[0]):
+    for r in prange(len(pcs)):
         _run_one(pcs, lcs, ref, refcs, lead_idx, waves, field, q01, q02, n, dt, everys, lags,
                  counts, measured, rows, record, from_k, steady_k, stats, r)
 
 
+@compiled()
 def _run_one(pcs, lcs, ref, refcs, lead_idx, waves, field, q01, q02, n, dt, everys, lags,
              counts, measured, rows, record, from_k, steady_k, stats, r):
     slot = r - r  # the type of r (prange's index may be unsigned)
@@ -108,16 +108,6 @@ def _run_one(pcs, lcs, ref, refcs, lead_idx, waves, field, q01, q02, n, dt, ever
     loop_one(pcs[r], lcs[r], ref, refcs[lead_idx[r]], waves[field[r]], q01, q02, n, dt,
              everys[r], lags[r], counts, measured[r], rows[slot], record, from_k, steady_k,
              stats[r])
-
-
-if JIT:
-    _run_one = compiled()(_run_one)
-
-
-def _batch_python(*args) -> None:
-    """Run the same runs one after the other, as plain Python (no numba)."""
-    for r in range(len(args[0])):
-        _run_one(*args, r)
 
 
 def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.001,
@@ -131,27 +121,25 @@ def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.
     n = int(round(duration / plant_dt))
     if n < 1:
         raise ValueError(f'duration {duration} s is shorter than one plant step')
-    fields: Dict[WaveParameters, int] = {}
+    sway = SwayField(scenario.sway, grid_step=plant_dt / 2.0) if scenario.sway else None
+    fields: Dict[Optional[WaveParameters], int] = {}  # each sea state's table, built once
     tables: List = []
+    plants: Dict[Uncertainty, List[float]] = {}  # each model error's plant vector, once
     pcs, lcs, field, everys, lags, measured, configs = [], [], [], [], [], [], []
     for spec in specs:
         wp = spec.waves if spec.waves is not None else scenario.waves
         if wp is not None and spec.seed is not None:
             wp = replace(wp, seed=spec.seed)
-        waves = None if wp is None else WaveField(wp, grid_step=plant_dt / 2.0)
-        key = wp if wp is not None else 'still'
-        if key not in fields:
-            fields[key] = len(tables)
-            sway = SwayField(scenario.sway, grid_step=plant_dt / 2.0) if scenario.sway else None
+        if wp not in fields:
+            fields[wp] = len(tables)
+            waves = None if wp is None else WaveField(wp, grid_step=plant_dt / 2.0)
             tables.append(engine.wave_table(waves, n, sway))
-        field.append(fields[key])
+        field.append(fields[wp])
         unc = spec.uncertainty if spec.uncertainty is not None else scenario.uncertainty
-        arm = UnderwaterArm(ArmParameters(uncertainty=unc), None)
-        pcs.append(engine.plant_vector(arm))
-        cfg = spec.config
-        if cfg is None:
-            cfg = ControllerConfig.create(2, law=spec.law, **scenario.gains.get(spec.law, {}))
-        cfg = cfg.validated()
+        if unc not in plants:
+            plants[unc] = engine.plant_vector(UnderwaterArm(ArmParameters(uncertainty=unc)))
+        pcs.append(plants[unc])
+        cfg = (spec.config or default_config(scenario, spec.law)).validated()
         configs.append(cfg)
         lcs.append(engine.law_vector(cfg))
         timing = spec.timing()
@@ -187,8 +175,8 @@ def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.
         rows = [[[0.0] * 9 for _ in range(n if record else 1)]
                 for _ in range(count if record else 1)]
         stats = [[0.0] * N_STATS for _ in range(count)]
-        _batch_python(pcs, lcs, ref, refcs, lead_idx, tables, field, q01, q02, n, plant_dt,
-                      everys, lags, counts, measured, rows, record, from_k, steady_k, stats)
+        _batch(pcs, lcs, ref, refcs, lead_idx, tables, field, q01, q02, n, plant_dt, everys,
+               lags, counts, measured, rows, record, from_k, steady_k, stats)
     out = []
     for r, spec in enumerate(specs):
         st = [float(x) for x in stats[r]]
@@ -219,9 +207,4 @@ def _result(spec: RunSpec, cfg: ControllerConfig, st: List[float], every: int, n
         diverged=False, run=run)
 
 
-def default_jobs() -> int:
-    """Cores numba spreads a batch over (NUMBA_NUM_THREADS, else every core)."""
-    return int(os.environ.get('NUMBA_NUM_THREADS', os.cpu_count() or 1))
-
-
-__all__: Sequence[str] = ('BatchResult', 'default_jobs', 'run_batch', 'RunSpec')
+__all__: Sequence[str] = ('BatchResult', 'run_batch', 'RunSpec')

@@ -43,6 +43,11 @@ def timing_steps(plant_dt: float, control_period: Optional[float], latency: floa
             int(round(duration / plant_dt)))
 
 
+def default_config(scenario: Scenario, law: Law) -> ControllerConfig:
+    """Return the scenario's gains for ``law``, the rest at the controller's defaults."""
+    return ControllerConfig.create(2, law=law, **scenario.gains.get(law, {}))
+
+
 def prepare(scenario: Scenario, law: Law, plant_dt: float, duration: Optional[float],
             seed: Optional[int], config: Optional[ControllerConfig],
             arm_params: Optional[ArmParameters], fin_form: Optional[FinForm] = None
@@ -61,7 +66,7 @@ def prepare(scenario: Scenario, law: Law, plant_dt: float, duration: Optional[fl
     sway = SwayField(scenario.sway, grid_step=plant_dt / 2.0) if scenario.sway else None
     arm = UnderwaterArm(params, waves, sway)
     if config is None:
-        config = ControllerConfig.create(2, law=law, **scenario.gains.get(law, {}))
+        config = default_config(scenario, law)
     if fin_form is not None:
         config = config.updated(fin_form=fin_form)
     return int(round(duration / plant_dt)), arm, config.validated(), waves
