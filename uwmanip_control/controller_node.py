@@ -159,9 +159,7 @@ class ControllerNode(Node):
             return
         self._on_joint_state(deserialize_message(raw, JointState), t_recv)
 
-    def _on_joint_state(self, msg: JointState, t_recv: Optional[float] = None) -> None:
-        if t_recv is None:
-            t_recv = time.perf_counter()
+    def _on_joint_state(self, msg: JointState, t_recv: float) -> None:
         st = msg.header.stamp
         stamp = st.sec + st.nanosec * 1e-9
         # The future-stamp check needs the clock only for a stamp ahead of the cached reading
@@ -292,14 +290,13 @@ class ControllerNode(Node):
         inertia matrices (about 14 ms), so it is worked out once per gain set and period
         (rounded to 0.1 ms), not every second beside the hot path.
         """
-        key = (settings.config, round(dt, 4), repr(settings.inertia_bounds),
-               settings.check_latency)
+        dt = round(dt, 4)
+        key = (settings.config, dt, repr(settings.inertia_bounds), settings.check_latency)
         if self._check_cache is None or self._check_cache[0] != key:
             coupled = stability.arm_inertia_matrices() \
                 if settings.config.n_joints == 2 and settings.inertia_bounds else None
             self._check_cache = (key, stability.check(
-                settings.config, round(dt, 4), settings.inertia_bounds,
-                settings.check_latency, coupled))
+                settings.config, dt, settings.inertia_bounds, settings.check_latency, coupled))
         return self._check_cache[1]
 
 
