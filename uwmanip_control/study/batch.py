@@ -182,9 +182,7 @@ def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.
         st = [float(x) for x in stats[r]]
         run = None
         if record:
-            data = np.asarray(rows[r], dtype=np.float64)
-            run = RunResult(configs[r].law, data[:, 0], data[:, 1:3], data[:, 3:5],
-                            data[:, 5:7], data[:, 7:9], configs[r])
+            run = RunResult.from_rows(configs[r].law, rows[r], configs[r])
         out.append(_result(spec, configs[r], st, everys[r], n, run))
     return out
 

@@ -27,7 +27,7 @@ from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.core.trajectory import HoldProfile, SineProfile
 from uwmanip_control.study.loop import prepare, RunResult, timing_steps
-from uwmanip_control.study.scenarios import Scenario
+from uwmanip_control.study.scenarios import Scenario, setpoint_scenario, tracking_scenario
 from uwmanip_driver.mock.plant import ArmParameters, UnderwaterArm
 from uwmanip_driver.mock.waves import SwayField, WaveField
 
@@ -57,8 +57,10 @@ def compiled(parallel: bool = False):
 
 def plant_vector(arm: UnderwaterArm) -> List[float]:
     """Return the plant's constants as a flat list of floats (``PLANT_KEYS``, tuples expanded)."""
+    coefficients = arm.coefficients()
     out: List[float] = []
-    for key, value in zip(PLANT_KEYS, (arm.coefficients()[k] for k in PLANT_KEYS)):
+    for key in PLANT_KEYS:
+        value = coefficients[key]
         out.extend(float(v) for v in (value if isinstance(value, tuple) else (value,)))
     return out
 
@@ -471,16 +473,12 @@ def run(scenario: Scenario, law: Law, plant_dt: float = 0.001,
     if stats[ST_DIVERGED] >= 0.0:
         t = stats[ST_DIVERGED] * plant_dt
         raise FloatingPointError(f'{law.value}: the simulation diverged at t={t:.3f} s')
-    data = np.asarray(rows, dtype=np.float64).reshape(-1, 9)
-    return RunResult(law, data[:, 0], data[:, 1:3], data[:, 3:5], data[:, 5:7], data[:, 7:9],
-                     config)
+    return RunResult.from_rows(law, rows, config)
 
 
 def warm_up() -> None:
     """Compile (or load from numba's cache) the loops, so that no timing includes it."""
-    from uwmanip_control.study.scenarios import setpoint_scenario
     run(setpoint_scenario(), Law.TDE_NRLSMC, duration=0.01)
-    from uwmanip_control.study.scenarios import tracking_scenario
     run(tracking_scenario(), Law.TDE_NRLSMC, duration=0.01)
 
 

@@ -34,6 +34,13 @@ class RunResult:
     s: np.ndarray
     config: ControllerConfig
 
+    @staticmethod
+    def from_rows(law: Law, rows, config: ControllerConfig) -> 'RunResult':
+        """Build from rows of (t, p1, p2, q1, q2, tau1, tau2, s1, s2), as the loops record."""
+        data = np.asarray(rows, dtype=np.float64).reshape(-1, 9)
+        return RunResult(law, data[:, 0], data[:, 1:3], data[:, 3:5], data[:, 5:7],
+                         data[:, 7:9], config)
+
 
 def timing_steps(plant_dt: float, control_period: Optional[float], latency: float,
                  duration: float) -> Tuple[int, int, int]:
@@ -133,10 +140,7 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
         state = step(t, state, applied, plant_dt)
         if not finite(state[2] + state[3]):
             raise FloatingPointError(f'{law.value}: the simulation diverged at t={t:.3f} s')
-    data = np.array(rows).reshape(-1, 9)
-    t_arr, qr_arr, q_arr = data[:, 0], data[:, 1:3], data[:, 3:5]
-    tau_arr, s_arr = data[:, 5:7], data[:, 7:9]
-    return RunResult(law, t_arr, qr_arr, q_arr, tau_arr, s_arr, config)
+    return RunResult.from_rows(law, rows, config)
 
 
 STATE_FRAME_BYTES = 18  # protocol.py: STATE frame on the wire
