@@ -149,6 +149,18 @@ def arm_inertia_matrices(samples: int = 13, scales: Sequence[float] = (0.9, 1.0,
     return out
 
 
+def loop_severity(radius: float, dt: float) -> Tuple[Severity, float]:
+    """Judge a sampled loop's pole radius at period dt [s]; (severity, decay rate [1/s]).
+
+    UNSTABLE at a radius of 1 or more; WARN when the decay rate -ln(radius) / dt is below
+    1/s (it rings for seconds); else OK.
+    """
+    decay = -math.log(radius) / dt if radius > 0.0 else math.inf
+    if radius >= 1.0:
+        return Severity.UNSTABLE, decay
+    return (Severity.WARN if decay < 1.0 else Severity.OK), decay
+
+
 def check(cfg: ControllerConfig, dt: float,
           inertia_bounds: Optional[Sequence[Sequence[float]]] = None,
           latency: float = 0.0,
@@ -190,13 +202,7 @@ def check(cfg: ControllerConfig, dt: float,
                            '(needs < 1)'))
         radius = max(loop_radius(m, cfg.mbar[i], cfg.c[i], kappa, dt, latency,
                                  lead=cfg.lead_time) for m in (m_lo, m_hi))
-        decay = -math.log(radius) / dt if radius > 0.0 else math.inf
-        if radius >= 1.0:
-            sev = Severity.UNSTABLE
-        elif decay < 1.0:
-            sev = Severity.WARN
-        else:
-            sev = Severity.OK
+        sev, decay = loop_severity(radius, dt)
         out.append(Finding(i, 'tde_loop', sev, radius,
                            f'pole radius {radius:.4f} (decay {decay:.2f} 1/s) at dt = '
                            f'{dt * 1e3:.2f} ms, latency {latency * 1e3:.1f} ms; needs < 1, '
@@ -235,9 +241,7 @@ def coupled(cfg: ControllerConfig, dt: float,
                                      lead=cfg.lead_time)
         if radius > worst_loop:
             worst_loop, where = radius, arr
-    decay = -math.log(worst_loop) / dt if worst_loop > 0.0 else math.inf
-    loop_sev = Severity.UNSTABLE if worst_loop >= 1.0 else (
-        Severity.WARN if decay < 1.0 else Severity.OK)
+    loop_sev, decay = loop_severity(worst_loop, dt)
     m11 = float(where[0][0]) if where is not None else math.nan
     return [
         Finding(-1, 'eq17_coupled', Severity.OK if worst17 < 1.0 else Severity.UNSTABLE,
