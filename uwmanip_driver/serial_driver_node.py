@@ -288,7 +288,7 @@ class SerialDriverNode(Node):
             values: Dict[str, Any] = {
                 'port': s.port, 'baud': s.baud, 'connected': t.connected,
                 'state_rate_hz': lat['rate_hz'],
-                'wire_limit_state_hz': s.baud / 10.0 / p.frame_bytes(p.FrameType.STATE),
+                'wire_limit_state_hz': 1.0 / p.frame_time(p.FrameType.STATE, s.baud),
                 'reconnects': t.reconnects, 'link_failures': t.failures,
                 'lost_state_frames': dec.lost.get(p.FrameType.STATE, 0),
                 'rejected': self.host.rejects.total, 'joint_states_published': self.published}

@@ -61,7 +61,7 @@ def measure_driver(seconds: float = 10.0) -> Dict:
         frames = client.diag_value('servo link', 'state_frames') - frames0
         p99_all = client.diag_value('servo link', 'latency_p99_ms_recent')
         cpu = (_cpu_seconds(driver) - cpu0) / span
-        wire = 9600 / 10.0 / p.frame_bytes(p.FrameType.STATE)
+        wire = 1.0 / p.frame_time(p.FrameType.STATE, 9600)
         maxima = sorted(x[1] for x in lat)  # per 1 s window (~52 frames): its p99 = its max
         return {'state_rate_hz': frames / span, 'wire_limit_hz': wire,
                 'rate_share_of_wire': frames / span / wire,

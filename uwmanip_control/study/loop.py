@@ -18,6 +18,7 @@ from uwmanip_control.core import metrics
 from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law, SlidingModeController
 from uwmanip_control.study.scenarios import JOINT_NAMES, rmse_floor, Scenario
+from uwmanip_driver.link import protocol
 from uwmanip_driver.mock.plant import ArmParameters, quantise, UnderwaterArm
 from uwmanip_driver.mock.waves import SwayField, WaveField
 
@@ -143,8 +144,8 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
     return RunResult.from_rows(law, rows, config)
 
 
-STATE_FRAME_BYTES = 18  # protocol.py: STATE frame on the wire
-COMMAND_FRAME_BYTES = 9  # protocol.py: COMMAND frame on the wire
+STATE_FRAME_BYTES = protocol.frame_bytes(protocol.FrameType.STATE)  # 18 on the wire
+COMMAND_FRAME_BYTES = protocol.frame_bytes(protocol.FrameType.COMMAND)  # 9
 HOST_COMPUTE_S = 0.0005  # driver + controller time between the two frames
 
 
@@ -154,10 +155,10 @@ def link_timing(baud: int) -> Dict:
     State frames stream back to back, so a sample is one frame old when its last byte
     arrives; the command frame then takes its own wire time to reach the servos.
     """
-    byte = 10.0 / baud
-    period = STATE_FRAME_BYTES * byte
+    period = protocol.frame_time(protocol.FrameType.STATE, baud)
     return {'control_period': period,
-            'latency': period + HOST_COMPUTE_S + COMMAND_FRAME_BYTES * byte,
+            'latency': period + HOST_COMPUTE_S
+            + protocol.frame_time(protocol.FrameType.COMMAND, baud),
             'measured_torque': True}
 
 

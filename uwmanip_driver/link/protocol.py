@@ -22,6 +22,7 @@ from uwmanip_control.core import hardware
 
 SYNC = 0xA5
 HEADER = 3  # SYNC, TYPE, SEQ
+BITS_PER_BYTE = 10  # 8N1 on the wire: start bit, 8 data bits, stop bit
 CRC_BYTES = 2
 PROTOCOL_VERSION = (2, 0)  # a host refuses a servo of another major version
 
@@ -97,6 +98,16 @@ PAYLOAD_BYTES = {
 def frame_bytes(kind: FrameType) -> int:
     """Bytes on the wire for one frame of this type."""
     return HEADER + PAYLOAD_BYTES[kind] + CRC_BYTES
+
+
+def byte_time(baud: float) -> float:
+    """Time [s] one byte takes on the wire at ``baud`` (8N1: BITS_PER_BYTE bits)."""
+    return BITS_PER_BYTE / baud
+
+
+def frame_time(kind: FrameType, baud: float) -> float:
+    """Time [s] one frame of this type takes on the wire at ``baud``."""
+    return frame_bytes(kind) * byte_time(baud)
 
 
 def crc16(data: bytes) -> int:
@@ -434,7 +445,7 @@ def link_budget(bauds=(9600, 19200, 57600, 115200)) -> List[Dict]:
     """Maximum frame rates per direction at 8N1 (10 bits per byte)."""
     rows = []
     for baud in bauds:
-        bps = baud / 10.0
+        bps = 1.0 / byte_time(baud)
         rows.append({'baud': baud, 'bytes_per_s': bps,
                      'state_hz': bps / frame_bytes(FrameType.STATE),
                      'command_hz': bps / frame_bytes(FrameType.COMMAND)})

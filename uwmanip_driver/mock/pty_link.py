@@ -25,6 +25,7 @@ from typing import Callable, Dict, Optional
 
 from uwmanip_control.core.arm_description import description
 from uwmanip_control.core.joint_limits import pairs
+from uwmanip_driver.link import protocol
 from uwmanip_driver.mock.firmware import ServoFirmware
 from uwmanip_driver.mock.periodic import run_periodic
 from uwmanip_driver.mock.runtime import MockRuntime
@@ -57,7 +58,7 @@ class PtyLink:
         self.on_failure = on_failure  # called from the link's thread if it dies
         self.error: Optional[str] = None
         self.path = path
-        self.byte_time = 10.0 / baud
+        self.byte_time = protocol.byte_time(baud)
         self.firmware = ServoFirmware(runtime.arm, position_limits=pairs(
             description().position_limits))
         self.faults = LinkFaults()

@@ -23,7 +23,6 @@ from uwmanip_driver.link import protocol as p
 from uwmanip_driver.supervision.driver_params import Settings
 
 SENT_HISTORY = 64  # COMMANDs remembered for pairing acks (the 8-bit SEQ wraps at 256)
-BITS_PER_BYTE = 10  # 8N1: start, 8 data, stop
 ENABLE_ALL = 0b111  # shoulder, elbow, gripper
 
 
@@ -94,7 +93,7 @@ class ServoHost:
 
     def frame_time(self, kind: p.FrameType) -> float:
         """Time [s] a frame of ``kind`` takes on the wire at the configured baud."""
-        return p.frame_bytes(kind) * BITS_PER_BYTE / self.settings.baud
+        return p.frame_time(kind, self.settings.baud)
 
     def flush(self, now: float) -> bool:
         """Send the mailbox's COMMAND once the wire is free; True when one went out."""
@@ -237,7 +236,7 @@ class ServoHost:
         """Bytes read at ``now`` [s]; the joint readings of the STATE frames among them."""
         out = []
         self.flush(now)
-        byte_time = BITS_PER_BYTE / self.settings.baud
+        byte_time = p.byte_time(self.settings.baud)
         for frame in self.decoder.feed(data):
             if frame.kind is p.FrameType.STATE:
                 # The sample was taken as the frame started out (PROTOCOL.md): a frame's
