@@ -4,8 +4,8 @@ The search (``tune``):
 
 1. **Grid.** ``samples`` candidates drawn as a Latin hypercube over the gain box
    (per joint c, k1, k2, delta and Mbar, log-uniform; fin_form either; lead_time 0 or the
-   link's latency; alpha = 0.5 and k3 = 0 as in Table 3), plus the Table 3 set and, if
-   given, the user's own set.
+   link's latency; alpha = 0.5 and k3 = 0 as in Table 3), plus the controller's default set
+   (Table 3 with the elbow's Mbar 0.05) and, if given, the user's own set.
 2. **Score.** Each candidate that the discrete-time check passes runs twice in one batch:
    the tracking scenario (Section 4.3, waves and model uncertainty) and the Section 4.2
    step (still water), both at the link's sample period and latency with the measured
