@@ -72,8 +72,13 @@ def test_every_sigint_and_sigterm_ends_with_exit_code_0(stack, exe):
 
 
 @pytest.mark.parametrize('exe', sorted(READY))
-def test_node_and_namespace_remaps_rename_only_that_node(stack, exe, tmp_path):
-    lib, env, domain = stack
+def test_node_and_namespace_remaps_rename_only_that_node(stack, exe, domain_id):
+    # A fresh domain: this test's own participant never joins the one where the signal tests
+    # started and stopped 200 processes (a stale Fast DDS shared-memory port there once hung
+    # a participant of this process, by inference from a CI run that stopped here).
+    lib, env, _ = stack
+    env = dict(env, ROS_DOMAIN_ID=str(domain_id))
+    domain = domain_id
     args = ['--ros-args', '-r', '__node:=renamed', '-r', '__ns:=/remapped']
     if exe == 'serial_driver':
         args += ['-p', 'port:=/nonexistent/uwmanip_remap']
