@@ -16,6 +16,8 @@
     wave_bands: 50
     wave_seed: 1
     wave_spectrum: jonswap     # jonswap | pm
+    sway_amplitude: 0.0        # [m] the vehicle's sway, 0 = fixed base (Section 5: 0.02)
+    sway_frequency: 1.5        # [Hz]
     uncertainty: [0.1, 0.1, -0.1, 0.2]  # [dM, dC, dD, dG]
     position_noise: 0.0        # [rad] std
     velocity_noise: 0.0        # [rad/s] std

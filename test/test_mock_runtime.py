@@ -3,10 +3,13 @@ the simulated time, and a serial_port path that is never destroyed."""
 
 import os
 
+import numpy as np
 import pytest
 
 from uwmanip_control.core.hardware import ServoMode
+from uwmanip_control.core.params import defaults
 from uwmanip_control.core.rejects import Rejected
+from uwmanip_control.core.validation import ParameterError
 from uwmanip_driver.mock.mock_arm import MockArm, MockSettings
 from uwmanip_driver.mock.pty_link import PtyLink, PtyPathError
 from uwmanip_driver.mock.runtime import MockRuntime
@@ -188,3 +191,55 @@ def test_a_pty_link_whose_plant_fails_reports_it(tmp_path):
         assert 'FloatingPointError' in reasons[0] and link.error == reasons[0]
     finally:
         link.stop()
+
+
+def test_the_mock_arm_sways_with_the_vehicle_as_the_study_plant_does():
+    """sway_amplitude / sway_frequency: the base's sway shakes a gravity-held arm at 1.5 Hz.
+
+    Still water, a fixed base: the arm held by its gravity torque stays where it is.  With
+    the Section 5 sway (2 cm at 1.5 Hz, 1.8 m/s^2 peak) it swings by tenths of a radian,
+    forced at the sway's frequency beside its own near 1 Hz, and the mock's
+    arm steps exactly as the study's plant with the same ``SwayField`` does.
+    """
+    from uwmanip_driver.mock import mock_params
+    from uwmanip_driver.mock.plant import ArmParameters, UnderwaterArm
+    from uwmanip_driver.mock.waves import SwayField
+    values = defaults(mock_params.SPECS)
+    values.update(waves_enabled=False, uncertainty=[0.0, 0.0, 0.0, 0.0],
+                  initial_positions=[0.6, 0.4])
+    fixed = mock_params.Settings(values).arm
+    assert fixed.sway is None
+    swaying = mock_params.Settings(dict(values, sway_amplitude=0.02)).arm
+    assert swaying.sway.amplitude == 0.02 and abs(swaying.sway.period - 1.0 / 1.5) < 1e-15
+    dt, steps = 0.001, 5000
+    q = {}
+    for name, settings in (('fixed', fixed), ('swaying', swaying)):
+        arm = MockArm(settings, dt)
+        hold = arm.arm.holding_torque(settings.initial_positions)
+        trace = []
+        for k in range(steps):
+            arm.command(hold, k * dt)
+            arm.step(k * dt)
+            trace.append(arm.state[:2])
+        q[name] = np.array(trace)
+    assert np.max(np.abs(q['fixed'] - [0.6, 0.4])) < 1e-9
+    swing = q['swaying'][1000:] - q['swaying'][1000:].mean(axis=0)
+    assert np.all(np.ptp(swing, axis=0) > 1e-3), np.ptp(swing, axis=0)
+    freqs = np.fft.rfftfreq(len(swing), dt)  # 0.25 Hz bins over the last 4 s
+    for j in range(2):  # forced at 1.5 Hz; the other peak is the held arm's own swing
+        spectrum = np.abs(np.fft.rfft(swing[:, j]))
+        assert 1.5 in freqs[np.argsort(spectrum)[-2:]], (j, spectrum[:12])
+    # the same plant the study integrates
+    plant = UnderwaterArm(ArmParameters(uncertainty=swaying.uncertainty), None,
+                          SwayField(swaying.sway, grid_step=dt / 2.0))
+    state = (0.6, 0.4, 0.0, 0.0)
+    hold = plant.holding_torque((0.6, 0.4))
+    for k in range(200):
+        state = plant.step(k * dt, state, hold, dt)
+    assert np.allclose(state[:2], q['swaying'][199], atol=1e-12, rtol=0.0)
+
+
+def test_a_sway_frequency_of_zero_is_refused():
+    from uwmanip_driver.mock import mock_params
+    with pytest.raises(ParameterError, match='sway_frequency'):
+        mock_params.Settings(dict(defaults(mock_params.SPECS), sway_frequency=0.0))

@@ -172,6 +172,8 @@ def test_every_value_is_latched_on_the_parameters_topic(harness, node_cls, name,
     (TrajectoryNode, 'offset', [1.5, 0.0], 'a sine inside position_limits'),
     (TrajectoryNode, 'position_limits', [-1.0, 1.0, 0.0, 0.0], 'lower < upper'),
     (MockHardwareNode, 'estop_action', 'stop', 'one of hold, disable'),
+    (MockHardwareNode, 'sway_frequency', 0.0, 'in (0, 20]'),
+    (MockHardwareNode, 'sway_amplitude', -0.01, 'out of range'),
 ])
 def test_the_wet_run_parameters_refuse_bad_values_with_a_reason(harness, node_cls, name, value,
                                                                 reason):
@@ -179,6 +181,25 @@ def test_the_wet_run_parameters_refuse_bad_values_with_a_reason(harness, node_cl
     client = AsyncParameterClient(harness.node('probe'), node.get_name())
     (r,) = set_params(harness, client, [Parameter(name, value=value)])
     assert not r.successful and reason in r.reason, r.reason
+
+
+def test_the_mock_arm_takes_the_vehicle_sway_at_runtime(harness):
+    """ros2 param set mock_hardware sway_amplitude 0.02: the arm's base sways from then on."""
+    node = harness.add(MockHardwareNode, {'mode': 'lockstep'})
+    assert node.arm.settings.sway is None  # the default: a fixed base
+    client = AsyncParameterClient(harness.node('probe'), 'mock_hardware')
+    results = set_params(harness, client, [Parameter('sway_amplitude', value=0.02),
+                                           Parameter('sway_frequency', value=1.25)])
+    assert all(r.successful for r in results), [r.reason for r in results]
+    with node.lock:
+        sway = node.arm.arm.sway
+        assert sway is not None and sway.params.amplitude == 0.02
+        assert sway.params.period == pytest.approx(0.8, abs=1e-15)
+        assert node.arm.arm.flow(0.1)[1] == pytest.approx(
+            -0.02 * (2 * math.pi * 1.25) ** 2 * math.sin(2 * math.pi * 1.25 * 0.1), rel=1e-12)
+    (r,) = set_params(harness, client, [Parameter('sway_amplitude', value=0.0)])
+    assert r.successful
+    assert node.arm.arm.sway is None
 
 
 @pytest.mark.parametrize('name,value,reason', [

@@ -17,7 +17,8 @@ from uwmanip_control.core.joint_limits import pairs
 from uwmanip_control.core.validation import ParameterError
 from uwmanip_driver.mock.plant import ArmParameters, quantise, Uncertainty, UnderwaterArm
 from uwmanip_driver.mock.servo_hold import HoldGains, PositionHold
-from uwmanip_driver.mock.waves import Spectrum, WaveField, WaveParameters
+from uwmanip_driver.mock.waves import (Spectrum, SwayField, SwayParameters, WaveField,
+                                       WaveParameters)
 
 
 STOP_STIFFNESS = 2000.0  # [N m/rad] the mechanical hard stops' contact spring
@@ -41,6 +42,7 @@ class MockSettings:
     initial_positions: Tuple[float, float] = (0.01, 0.01)  # [rad]
     torque_limits: Tuple[float, float] = hardware.PEAK_TORQUE_NM  # [N m]
     waves: Optional[WaveParameters] = field(default_factory=WaveParameters)
+    sway: Optional[SwayParameters] = None  # the vehicle's sway (base motion); None: fixed
     uncertainty: Uncertainty = field(default_factory=Uncertainty.paper)
     command_timeout: float = 0.1  # [s]
     position_noise: float = 0.0  # std [rad]
@@ -69,6 +71,8 @@ class MockSettings:
                 raise ParameterError(f'hold_{g}', v, '>= 0')
         if self.waves is not None:
             self.waves.validate()
+        if self.sway is not None:
+            self.sway.validate()
         ArmParameters(torque_limits=tuple(self.torque_limits),
                       uncertainty=self.uncertainty).validate()
 
@@ -86,8 +90,9 @@ class MockArm:
     def _build(self) -> None:
         s = self.settings
         waves = WaveField(s.waves, grid_step=self.dt / 2.0) if s.waves is not None else None
+        sway = SwayField(s.sway, grid_step=self.dt / 2.0) if s.sway is not None else None
         self.arm = UnderwaterArm(ArmParameters(torque_limits=tuple(s.torque_limits),
-                                               uncertainty=s.uncertainty), waves)
+                                               uncertainty=s.uncertainty), waves, sway)
         self.hold = PositionHold(s.torque_limits, s.hold)
         self._rng = np.random.default_rng(s.noise_seed)
 
@@ -249,3 +254,14 @@ def wave_parameters(enabled: bool, hs: float, tp: float, depth: float, bands: in
     wp = WaveParameters(hs=hs, tp=tp, depth=depth, n_bands=bands, seed=seed, spectrum=spec)
     wp.validate()
     return wp
+
+
+def sway_parameters(amplitude: float, frequency: float) -> Optional[SwayParameters]:
+    """Build the sway from flat node parameters: amplitude [m], frequency [Hz]; None at 0 m."""
+    if not (math.isfinite(frequency) and frequency > 0.0):
+        raise ParameterError('sway_frequency', frequency, '> 0 Hz')
+    if amplitude == 0.0:
+        return None
+    sp = SwayParameters(amplitude=amplitude, period=1.0 / frequency)
+    sp.validate()
+    return sp

@@ -106,7 +106,8 @@ class MockHardwareNode(Node):
         where = f'serial {self.settings.serial_port}' if self.settings.serial_port \
             else self.settings.mode
         self.get_logger().info(f'mock arm: {where} at {self.settings.rate_hz:g} Hz, waves '
-                               f'{"on" if self.settings.arm.waves else "off"}')
+                               f'{"on" if self.settings.arm.waves else "off"}, sway '
+                               f'{"on" if self.settings.arm.sway else "off"}')
 
     # ------------------------------------------------------------------ state
     @property

@@ -4,7 +4,7 @@ from typing import Any, Dict
 
 from uwmanip_control.core import hardware
 from uwmanip_control.core.params import names, ParamSpec, TWO_DISTINCT_NAMES, validate_all
-from uwmanip_driver.mock.mock_arm import MockSettings, wave_parameters
+from uwmanip_driver.mock.mock_arm import MockSettings, sway_parameters, wave_parameters
 from uwmanip_driver.mock.plant import Uncertainty
 from uwmanip_driver.mock.pty_link import LinkFaults
 from uwmanip_driver.mock.servo_hold import HoldGains
@@ -40,6 +40,11 @@ SPECS = [
     ParamSpec('wave_seed', 1, 'seed of the random wave phases', '-', 0, 2 ** 31 - 1),
     ParamSpec('wave_spectrum', 'jonswap', 'wave spectrum: JONSWAP or Pierson-Moskowitz',
               choices=tuple(x.value for x in Spectrum)),
+    ParamSpec('sway_amplitude', 0.0, "the vehicle's horizontal sway in the arm's plane, "
+              'x_b = A sin(2 pi f t) (a tethered vehicle rocked by the waves); 0 = fixed base',
+              'm', 0.0, 1.0),
+    ParamSpec('sway_frequency', 1.5, 'frequency f of the sway (Section 5: the peak wave '
+              'frequency)', 'Hz', 0.0, 20.0, low_open=True),
     ParamSpec('uncertainty', [0.1, 0.1, -0.1, 0.2], 'true-plant errors [dM, dC, dD, dG] '
               '(Section 4.3)', '-', -0.9, 1.0, length=4),
     ParamSpec('position_noise', 0.0, 'std of position noise', 'rad', 0.0, 1.0),
@@ -86,7 +91,8 @@ class Settings:
         self.arm = MockSettings(
             initial_positions=tuple(v['initial_positions']),
             torque_limits=tuple(v['torque_limits']),
-            waves=waves, uncertainty=Uncertainty(*v['uncertainty']),
+            waves=waves, sway=sway_parameters(v['sway_amplitude'], v['sway_frequency']),
+            uncertainty=Uncertainty(*v['uncertainty']),
             command_timeout=v['command_timeout'],
             position_noise=v['position_noise'], velocity_noise=v['velocity_noise'],
             quantise_encoder=v['quantise_encoder'], noise_seed=v['noise_seed'],
