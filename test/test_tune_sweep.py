@@ -131,6 +131,31 @@ def test_tune_cli_writes_json_and_the_file_and_refuses_bad_input(tmp_path, capsy
         assert err.startswith('uwmanip-sim tune:') and err.count('\n') == 1
 
 
+def test_tune_scores_the_scenario_it_is_given(capsys):
+    """--scenario experiment: scored and validated on Section 5's scenario, with the sway."""
+    from uwmanip_control.study.scenarios import experiment_scenario
+    rc = sim.main(['tune', '--scenario', 'experiment', '--samples', '64', '--keep', '2',
+                   '--refine', '8', '--json', '--start', 'config/serial_link.yaml'])
+    summary = json.loads(capsys.readouterr().out)
+    assert rc == 0 and summary['scenario'] == 'experiment'
+    best = summary['best']
+    cfg = ControllerConfig.create(
+        2, law=Law(best['law']), alpha=(0.5, 0.5), k3=(0.0, 0.0),
+        fin_form=FinForm(best['fin_form']), lead_time=best['lead_time'],
+        **{k: tuple(best[k]) for k in ('c', 'k1', 'k2', 'delta', 'mbar')})
+    scenario = experiment_scenario()
+    assert scenario.sway is not None
+    (run,) = run_batch(scenario, [RunSpec(config=cfg, **LINK.timing())])
+    assert run.rmse == pytest.approx(best['tracking_rmse_rad'], abs=1e-12)
+    # ... which is not what the Section 4.3 scenario gives the same set
+    (other,) = run_batch(tune.TRACKING_SCENARIOS['tracking'](),
+                         [RunSpec(config=cfg, **LINK.timing())])
+    assert max(abs(a - b) for a, b in zip(other.rmse, run.rmse)) > 1e-3
+    with pytest.raises(SystemExit) as refused:  # argparse's one line and exit code 2
+        sim.main(['tune', '--scenario', 'setpoint'])
+    assert refused.value.code == 2 and "invalid choice: 'setpoint'" in capsys.readouterr().err
+
+
 def test_sweep_varies_one_factor_at_a_time_and_matches_the_batch():
     result = sweep.sweep({'hs': [0.0, 0.4], 'uncertainty': [-1.0]}, [Law.TDE_NRLSMC],
                          seeds=(1, 2), duration=3.0)

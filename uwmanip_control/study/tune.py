@@ -7,9 +7,10 @@ The search (``tune``):
    link's latency; alpha = 0.5 and k3 = 0 as in Table 3), plus the controller's default set
    (Table 3 with the elbow's Mbar 0.05) and, if given, the user's own set.
 2. **Score.** Each candidate that the discrete-time check passes runs twice in one batch:
-   the tracking scenario (Section 4.3, waves and model uncertainty) and the Section 4.2
-   step (still water), both at the link's sample period and latency with the measured
-   torque.  A candidate is *feasible* when
+   the tracking scenario (Section 4.3, waves and model uncertainty; or Section 5's, which
+   adds the vehicle's sway: ``TRACKING_SCENARIOS``) and the Section 4.2 step (still water),
+   both at the link's sample period and latency with the measured torque.  A candidate is
+   *feasible* when
 
    * the step's overshoot is at most ``max_overshoot`` [rad] on both joints,
    * the step's torque peak-to-peak after settling (its last 30 %) is at most
@@ -42,7 +43,8 @@ from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.study import cli
 from uwmanip_control.study.batch import BatchResult, run_batch, RunSpec
 from uwmanip_control.study.loop import link_timing
-from uwmanip_control.study.scenarios import setpoint_scenario, tracking_scenario
+from uwmanip_control.study.scenarios import (experiment_scenario, Scenario, setpoint_scenario,
+                                             tracking_scenario)
 
 # The box of the search, per joint: (low, high), sampled log-uniformly.
 BOX: Dict[str, Tuple[Tuple[float, float], Tuple[float, float]]] = {
@@ -55,6 +57,8 @@ BOX: Dict[str, Tuple[Tuple[float, float], Tuple[float, float]]] = {
 PROG = 'uwmanip-sim tune'
 STEP_SETTLED_FRACTION = 0.3  # the step's last 30 % (3 s of 10 s) is "after settling"
 REFINE_SPREADS = (0.3, 0.15, 0.07)  # log-normal sigma of the refinement rounds
+# The scenarios a set can be tuned to track (the step is always Section 4.2's).
+TRACKING_SCENARIOS = {'tracking': tracking_scenario, 'experiment': experiment_scenario}
 
 
 @dataclass
@@ -191,10 +195,11 @@ def _check(cfg: ControllerConfig, link: Link, matrices) -> Tuple[str, float]:
 
 def score(configs: Sequence[ControllerConfig], link: Link, constraints: Constraints,
           duration: Optional[float] = None, seed: Optional[int] = None,
-          matrices=None) -> List[Candidate]:
+          matrices=None, scenario: Optional[Scenario] = None) -> List[Candidate]:
     """Check, run and rank ``configs`` (see the module docstring); in their order.
 
     The discrete-time check goes first (14 ms a set): only the sets it passes are simulated.
+    ``scenario``: the tracking scenario (default Section 4.3's).
     """
     cands = [Candidate(cfg) for cfg in configs]
     if constraints.check:
@@ -204,8 +209,9 @@ def score(configs: Sequence[ControllerConfig], link: Link, constraints: Constrai
                 cand.why.append(f'check unstable (coupled radius {cand.check_radius:.4f})')
     live = [c for c in cands if not c.why]
     timing = link.timing()
-    track = run_batch(tracking_scenario(), [RunSpec(config=c.config, seed=seed, **timing)
-                                            for c in live], duration=duration)
+    track = run_batch(scenario or tracking_scenario(),
+                      [RunSpec(config=c.config, seed=seed, **timing) for c in live],
+                      duration=duration)
     steps = run_batch(setpoint_scenario(), [RunSpec(config=c.config, **timing) for c in live],
                       steady_fraction=STEP_SETTLED_FRACTION)
     for cand, tr, st in zip(live, track, steps):
@@ -232,6 +238,7 @@ class TuneResult:
 
     link: Link
     law: Law
+    scenario: str
     best: Optional[Candidate]
     ranked: List[Candidate]
     evaluated: int
@@ -248,18 +255,22 @@ class TuneResult:
 def tune(link: Link, law: Law = Law.TDE_NRLSMC, constraints: Constraints = Constraints(),
          samples: int = 1024, keep: int = 8, refine: int = 64, seed: int = 1,
          validate_seeds: Sequence[int] = (101, 102, 103, 104),
-         start: Optional[ControllerConfig] = None, compensate: bool = True) -> TuneResult:
+         start: Optional[ControllerConfig] = None, compensate: bool = True,
+         scenario: str = 'tracking') -> TuneResult:
     """Search for the gain set (see the module docstring).
 
     ``compensate``: lead_time is searched too, 0 or the link's latency (half the grid each).
+    ``scenario``: the name of the tracking scenario scored and validated
+    (``TRACKING_SCENARIOS``).
     """
     t0 = time.perf_counter()
+    tracking = TRACKING_SCENARIOS[scenario]()
     matrices = stability.arm_inertia_matrices()
     leads = (0.0, round(link.latency, 6)) if compensate else (0.0,)
     configs = grid(law, samples, seed, leads) + [ControllerConfig.create(2, law=law)]
     if start is not None:
         configs.append(start.updated(law=law))
-    pool = score(configs, link, constraints, matrices=matrices)
+    pool = score(configs, link, constraints, matrices=matrices, scenario=tracking)
     evaluated = len(pool)
     rng = np.random.default_rng(seed)
     for spread in REFINE_SPREADS:
@@ -267,22 +278,22 @@ def tune(link: Link, law: Law = Law.TDE_NRLSMC, constraints: Constraints = Const
         if not best:
             break
         more = [p for c in best for p in perturb(c.config, refine, spread, rng, leads)]
-        pool += score(more, link, constraints, matrices=matrices)
+        pool += score(more, link, constraints, matrices=matrices, scenario=tracking)
         evaluated += len(more)
     ranked = sorted(pool, key=lambda c: c.score)
     winner = ranked[0] if ranked and ranked[0].feasible else None
     validation: Dict = {}
     if winner is not None:
         timing = link.timing()
-        runs = run_batch(tracking_scenario(), [RunSpec(config=winner.config, seed=s, **timing)
-                                               for s in validate_seeds])
+        runs = run_batch(tracking, [RunSpec(config=winner.config, seed=s, **timing)
+                                    for s in validate_seeds])
         rmse = np.array([r.rmse for r in runs])
         validation = {'seeds': list(validate_seeds), 'mean_rmse_rad': rmse.mean(0).tolist(),
                       'worst_rmse_rad': rmse.max(0).tolist(),
                       'bar_rad': list(constraints.rmse_bar),
                       'diverged': any(r.diverged for r in runs)}
-    return TuneResult(link, law, winner, ranked, evaluated, time.perf_counter() - t0,
-                      validation)
+    return TuneResult(link, law, scenario, winner, ranked, evaluated,
+                      time.perf_counter() - t0, validation)
 
 
 def _fmt(values: Sequence[float], digits: int = 4) -> str:
@@ -300,7 +311,9 @@ def params_yaml(result: TuneResult, command: str) -> str:
         f'# Controller gains tuned for the link: {result.link.describe()}.',
         f'# Found by: {command}',
         f'# ({result.evaluated} candidates in {result.wall_s:.0f} s, batched engine).',
-        '# Figures in the link simulation (uwmanip-sim, waves and model uncertainty):',
+        '# Figures in the link simulation (uwmanip-sim, waves and model uncertainty'
+        + (", Section 5's scenario with the vehicle's sway" if result.scenario == 'experiment'
+           else '') + '):',
         f'#   tracking RMSE {_fmt(tr.rmse)} rad (search seed), on seeds {v["seeds"]}: mean '
         f'{_fmt(v["mean_rmse_rad"])}, worst {_fmt(v["worst_rmse_rad"])} rad',
         f'#   Section 4.2 step: overshoot {_fmt(st.overshoot)} rad, torque pk-pk after '
@@ -357,6 +370,9 @@ def add_parser(sub) -> None:
     t.add_argument('--latency', type=float, help='sample-to-torque latency [s] (with --period)')
     t.add_argument('--law', choices=[x.value for x in Law if x.uses_tde],
                    default=Law.TDE_NRLSMC.value)
+    t.add_argument('--scenario', choices=sorted(TRACKING_SCENARIOS), default='tracking',
+                   help='the tracking scenario scored: Section 4.3 (tracking) or Section 5 '
+                   'with the sway (experiment)')
     t.add_argument('--samples', type=int, default=4096, help='grid size (Latin hypercube)')
     t.add_argument('--keep', type=int, default=16, help='best feasible sets refined')
     t.add_argument('--refine', type=int, default=64, help='perturbations per kept set')
@@ -410,14 +426,16 @@ def run_cli(args, argv: Sequence[str]) -> int:
     constraints = Constraints(args.max_chatter, args.max_overshoot, args.max_saturation,
                               tuple(args.rmse_bar), not args.no_check)
     result = tune(link, Law(args.law), constraints, args.samples, args.keep, args.refine,
-                  args.seed, start=start, compensate=not args.no_compensation)
+                  args.seed, start=start, compensate=not args.no_compensation,
+                  scenario=args.scenario)
     command = 'uwmanip-sim ' + ' '.join(shlex.quote(a) for a in argv)
     if result.best is not None and args.output:
         with open(args.output, 'w') as f:
             f.write(params_yaml(result, command))
     summary = {'link': {'control_period': link.control_period, 'latency': link.latency,
                         'baud': link.baud},
-               'law': result.law.value, 'evaluated': result.evaluated,
+               'law': result.law.value, 'scenario': result.scenario,
+               'evaluated': result.evaluated,
                'wall_s': result.wall_s, 'feasible': sum(c.feasible for c in result.ranked),
                'best': result.best.row() if result.best else None,
                'validation': result.validation, 'meets_bar': result.meets_bar,
