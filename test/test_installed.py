@@ -27,7 +27,7 @@ def test_install_layout(install):
     configs = sorted(os.path.basename(p) for p in glob.glob(str(share / 'uwmanip' / 'config' /
                                                                 '*.yaml')))
     assert configs == ['controller.yaml', 'mock_hardware.yaml', 'serial_driver.yaml',
-                       'serial_link.yaml', 'trajectory.yaml']
+                       'serial_link.yaml', 'serial_link_sway.yaml', 'trajectory.yaml']
     assert (share / 'uwmanip' / 'package.xml').exists()
 
 

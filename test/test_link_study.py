@@ -41,3 +41,29 @@ def test_serial_gains_restore_smooth_torque_at_9600_bps():
     # and holds the setpoint: 1.1 mrad over the last 2 s of the 10 s step, still converging
     # at the tuned set's slow c = 0.85 1/s (the coupled check leaves no faster one).
     assert max(link['rmse_steady_rad']) < 2e-3
+
+
+def test_the_shipped_sway_set_is_what_tune_reports_and_beats_the_link_set_with_sway():
+    """config/serial_link_sway.yaml: its header's RMSE is the Section 5 scenario's, its check
+    passes with the joints coupled, and it holds the swaying arm better than serial_link.yaml
+    by tune's measure (the larger RMSE_j / bar_j)."""
+    import re
+
+    from uwmanip_control.study.batch import run_batch, RunSpec
+    from uwmanip_control.study.scenarios import experiment_scenario
+    from uwmanip_control.study.tune import Constraints, Link
+    path = os.path.join(os.path.dirname(LINK_YAML), 'serial_link_sway.yaml')
+    header = open(path).read()
+    stated = [float(x) for x in re.search(r'tracking RMSE \[([\d.]+), ([\d.]+)\]',
+                                          header).groups()]
+    link = Link.from_baud(9600)
+    sway, plain = (from_yaml(p).config for p in (path, LINK_YAML))
+    runs = run_batch(experiment_scenario(), [RunSpec(config=cfg, **link.timing())
+                                             for cfg in (sway, plain)])
+    assert runs[0].rmse == pytest.approx(stated, abs=1e-4)
+    bar = Constraints().rmse_bar
+    scores = [max(r.rmse[j] / bar[j] for j in range(2)) for r in runs]
+    assert scores[0] < 0.8 * scores[1], scores
+    findings = stability.check(sway, link.control_period, stability.ARM_INERTIA_BOUNDS,
+                               link.latency, stability.arm_inertia_matrices())
+    assert stability.worst(findings) is not stability.Severity.UNSTABLE

@@ -300,8 +300,11 @@ def _fmt(values: Sequence[float], digits: int = 4) -> str:
     return '[' + ', '.join(f'{float(x):.{digits}g}' for x in values) + ']'
 
 
-def params_yaml(result: TuneResult, command: str) -> str:
-    """Write the winner as a controller params file, its figures as comments."""
+def params_yaml(result: TuneResult, command: str, path: str = 'my_link.yaml') -> str:
+    """Write the winner as a controller params file, its figures as comments.
+
+    ``path``: where the file goes, for its "load with" line.
+    """
     best = result.best
     if best is None:
         raise ValueError('no feasible gain set')
@@ -321,7 +324,7 @@ def params_yaml(result: TuneResult, command: str) -> str:
         f'#   saturated share (tracking) {_fmt(tr.saturated_share)}; discrete-time check: '
         f'{best.check} (coupled pole radius {best.check_radius:.4f})',
         '# Load with:',
-        '#   ros2 run uwmanip controller --ros-args --params-file config/serial_link.yaml',
+        f'#   ros2 run uwmanip controller --ros-args --params-file {path}',
         '/**/controller:',
         '  ros__parameters:',
         f'    law: {cfg.law.value}',
@@ -431,7 +434,7 @@ def run_cli(args, argv: Sequence[str]) -> int:
     command = 'uwmanip-sim ' + ' '.join(shlex.quote(a) for a in argv)
     if result.best is not None and args.output:
         with open(args.output, 'w') as f:
-            f.write(params_yaml(result, command))
+            f.write(params_yaml(result, command, args.output))
     summary = {'link': {'control_period': link.control_period, 'latency': link.latency,
                         'baud': link.baud},
                'law': result.law.value, 'scenario': result.scenario,
