@@ -34,8 +34,17 @@ _IDS = itertools.count(1)
 
 
 def next_domain_id() -> int:
-    """Return a domain ID for one test, distinct from the run's own and from other tests'."""
-    return (_BASE + next(_IDS)) % 102
+    """Return a domain ID for one test, distinct from the run's own and from other tests'.
+
+    IDs run upwards from the run's own and wrap within [0, 101] (the range ROS 2 keeps
+    clear of Linux's ephemeral ports); they are never given twice in one run, since a
+    domain where a test killed processes may keep their stale shared-memory ports.
+    """
+    n = next(_IDS)
+    if n > 101:
+        raise RuntimeError('the suite needs more than 101 DDS domains: share one between '
+                           'tests that run one after the other')
+    return (_BASE + n) % 102
 
 
 @pytest.fixture

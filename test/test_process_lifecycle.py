@@ -71,14 +71,23 @@ def test_every_sigint_and_sigterm_ends_with_exit_code_0(stack, exe):
     assert not failures, f'{len(failures)} of {ROUNDS} stops failed:\n' + '\n'.join(failures)
 
 
+@pytest.fixture(scope='module')
+def quiet_domain():
+    """A domain of its own for the remap tests, one after the other.
+
+    This process's own participant never joins the one where the signal tests started and
+    stopped 200 processes (a stale Fast DDS shared-memory port there once hung a
+    participant of this process, by inference from a CI run that stopped here).
+    """
+    from conftest import next_domain_id
+    return next_domain_id()
+
+
 @pytest.mark.parametrize('exe', sorted(READY))
-def test_node_and_namespace_remaps_rename_only_that_node(stack, exe, domain_id):
-    # A fresh domain: this test's own participant never joins the one where the signal tests
-    # started and stopped 200 processes (a stale Fast DDS shared-memory port there once hung
-    # a participant of this process, by inference from a CI run that stopped here).
+def test_node_and_namespace_remaps_rename_only_that_node(stack, exe, quiet_domain):
     lib, env, _ = stack
-    env = dict(env, ROS_DOMAIN_ID=str(domain_id))
-    domain = domain_id
+    domain = quiet_domain
+    env = dict(env, ROS_DOMAIN_ID=str(domain))
     args = ['--ros-args', '-r', '__node:=renamed', '-r', '__ns:=/remapped']
     if exe == 'serial_driver':
         args += ['-p', 'port:=/nonexistent/uwmanip_remap']

@@ -25,6 +25,7 @@ import threading
 import time
 from typing import Any, Dict, List, Optional
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -34,7 +35,7 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from uwmanip_control.core import hardware, stability
-from uwmanip_control.ros import diagnostics, hot_path, parameters, process
+from uwmanip_control.ros import diagnostics, hot_path, joint_state_cdr, parameters, process
 from uwmanip_control.ros.estop import EstopFollower
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 from uwmanip_control.supervision.controller_params import NAMES, Settings, SPECS
@@ -157,11 +158,13 @@ class ControllerNode(Node):
                 self.supervisor.refuse_oversize(len(raw), time.monotonic())
                 self._flush_log()
             return
-        self._on_joint_state(deserialize_message(raw, JointState), t_recv)
+        js = joint_state_cdr.decode(raw)
+        if js is None:  # not little-endian CDR as written here: the middleware's decoder
+            js = joint_state_cdr.from_message(deserialize_message(raw, JointState))
+        self._on_joint_state(js, t_recv)
 
-    def _on_joint_state(self, msg: JointState, t_recv: float) -> None:
-        st = msg.header.stamp
-        stamp = st.sec + st.nanosec * 1e-9
+    def _on_joint_state(self, js: joint_state_cdr.JointStateFields, t_recv: float) -> None:
+        stamp = js.sec + js.nanosec * 1e-9
         # The future-stamp check needs the clock only for a stamp ahead of the cached reading
         # (refreshed by the watchdog): a clock read costs 5 us, a tenth of the law's step.
         clock_now = self._clock_cache
@@ -169,7 +172,7 @@ class ControllerNode(Node):
             clock_now = self._clock_now()
         with self._lock:
             step = self.supervisor.on_joint_state(
-                msg.name, msg.position, msg.velocity, msg.effort, stamp, time.monotonic(),
+                js.name, js.position, js.velocity, js.effort, stamp, time.monotonic(),
                 clock_now)
             self._flush_log()
             if step is None:
@@ -177,7 +180,7 @@ class ControllerNode(Node):
             self.cmd_pub.publish(Float64MultiArray(data=step.out.tau))
             self._latency.add(time.perf_counter() - t_recv)
             if self.settings.publish_study:
-                self._publish_study(st, step)
+                self._publish_study(Time(sec=js.sec, nanosec=js.nanosec), step)
 
     def _study_messages(self) -> None:
         """Preallocated study messages (reused every sample; fields are overwritten)."""

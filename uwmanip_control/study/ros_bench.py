@@ -92,14 +92,20 @@ class BenchClient:
             raise RuntimeError('benchmark peer did not appear')
 
     def round_trips(self, n: int) -> Dict[str, float]:
+        """Time ``n`` JointState -> command round trips (after 100 of warm-up).
+
+        Each sample is stamped with the wall clock (ROS time without /clock), strictly
+        later than the one before, as a driver stamps its samples: the controller refuses a
+        stamp more than ``hardware.MAX_CLOCK_SKEW_S`` ahead of its clock.
+        """
         self.ref_pub.publish(self._ref)
         msg = self.JointState(name=list(hardware.JOINT_NAMES), position=[0.0, 0.0],
                               velocity=[0.0, 0.0], effort=[0.0, 0.0])
         rtts = []
         t_start = time.perf_counter()
-        base = time.time()
+        t = 0.0
         for k in range(n + 100):
-            t = base + k * 0.001
+            t = max(time.time(), t + 1e-6)
             msg.header.stamp.sec = int(t)
             msg.header.stamp.nanosec = int((t - int(t)) * 1e9)
             before = self.replies
@@ -136,8 +142,8 @@ def _exe(name: str) -> str:
     return executable(name)
 
 
-def measure_round_trips(peer: List[str]) -> Dict[str, float]:
-    """Measure round trips through ``peer``.
+def measure_round_trips(peer: List[str], n: int = ROUND_TRIPS) -> Dict[str, float]:
+    """Measure ``n`` round trips through ``peer``.
 
     For the controller also its own receipt-to-publish latency (its diagnostics, windows of
     1 s).
@@ -157,7 +163,7 @@ def measure_round_trips(peer: List[str]) -> Dict[str, float]:
     client.node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, QOS)
     try:
         client.wait_for_peer()
-        out = client.round_trips(ROUND_TRIPS)
+        out = client.round_trips(n)
         if 'controller' in os.path.basename(peer[0]):
             client.spin_until(lambda: len(windows) >= 2, 3.0)
             busy = [w for w in windows if float(w['loop_rate_hz']) > 100.0]

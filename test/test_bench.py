@@ -1,0 +1,19 @@
+"""uwmanip-bench's ROS suite against the real controller process: replies, and its own latency."""
+
+import math
+
+from uwmanip_control.study import ros_bench
+
+
+def test_the_controller_round_trip_bench_gets_every_reply(domain_id, monkeypatch):
+    """Samples stamped by the wall clock: the controller answers each and reports its latency.
+
+    (Stamps that ran 1 ms a sample ahead of the clock were refused after a second of them
+    as future stamps, and the bench stopped with "no reply within 2 s".)
+    """
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    out = ros_bench.measure_round_trips([ros_bench._exe('controller')], n=3000)
+    assert math.isfinite(out['median_us']) and 0.0 < out['median_us'] <= out['p99_us']
+    assert out['round_trips_per_s'] > 50.0
+    # the controller's own receipt-to-publish figures, from its diagnostics
+    assert 0.0 < out['internal_median_us'] <= out['internal_p99_us_worst_window']
