@@ -6,6 +6,7 @@ project's scripts in .ci/ set them).  Each node test then takes its own domain I
 chosen one, so tests never hear each other.
 """
 
+import collections
 import itertools
 import os
 import subprocess
@@ -33,18 +34,26 @@ _BASE = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
 _IDS = itertools.count(1)
 
 
+# Domains of in-process tests that closed cleanly (the ``harness`` fixture): no process
+# of theirs can linger, so a later test may take one once the fresh IDs are spent.
+_RECYCLED: collections.deque = collections.deque()
+
+
 def next_domain_id() -> int:
     """Return a domain ID for one test, distinct from the run's own and from other tests'.
 
     IDs run upwards from the run's own and wrap within [0, 101] (the range ROS 2 keeps
-    clear of Linux's ephemeral ports); they are never given twice in one run, since a
-    domain where a test killed processes may keep their stale shared-memory ports.
+    clear of Linux's ephemeral ports).  When all 101 are spent, a domain only an in-process
+    harness used is given again (oldest first), never one where processes ran: a process
+    killed there may have left stale shared-memory ports.
     """
     n = next(_IDS)
-    if n > 101:
-        raise RuntimeError('the suite needs more than 101 DDS domains: share one between '
-                           'tests that run one after the other')
-    return (_BASE + n) % 102
+    if n <= 101:
+        return (_BASE + n) % 102
+    if _RECYCLED:
+        return _RECYCLED.popleft()
+    raise RuntimeError('the suite needs more DDS domains than [0, 101] holds: share one '
+                       'between tests that run one after the other')
 
 
 @pytest.fixture
@@ -59,6 +68,7 @@ def harness(domain_id):
     h = Harness(domain_id)
     yield h
     h.close()
+    _RECYCLED.append(domain_id)
 
 
 @pytest.fixture(scope='session')

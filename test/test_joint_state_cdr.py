@@ -11,8 +11,10 @@ from sensor_msgs.msg import JointState
 from uwmanip_control.ros import joint_state_cdr
 
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
-# ROS strings end at their NUL: a NUL inside one cannot be sent (rclpy cuts it there)
-text = st.text(alphabet=st.characters(blacklist_characters='\x00'), max_size=12)
+# ROS strings are UTF-8 and end at their NUL: neither a NUL inside one (rclpy cuts it
+# there) nor a lone surrogate (not encodable) can be sent
+text = st.text(alphabet=st.characters(blacklist_categories=('Cs',),
+                                      blacklist_characters='\x00'), max_size=12)
 names = st.lists(text, max_size=6)
 arrays = st.lists(floats, max_size=6)
 
