@@ -20,7 +20,7 @@ from uwmanip_control.ros.estop import ESTOP_QOS
 from uwmanip_control.ros.qos import QOS
 from uwmanip_control.study import engine
 from uwmanip_control.study.loop import link_timing
-from uwmanip_control.study.scenarios import tracking_scenario
+from uwmanip_control.study.scenarios import experiment_scenario, tracking_scenario
 from uwmanip_control.supervision.controller_params import from_yaml
 from uwmanip_control.trajectory_node import TrajectoryNode
 from uwmanip_driver.link import protocol as p
@@ -53,11 +53,24 @@ class Recorder(DiagRecorder):
         node.create_subscription(JointState, 'joint_states', self.js.append, deep)
 
 
-@pytest.mark.parametrize('lead', [0.0, link_timing(9600)['latency']])
-def test_the_whole_chain_closes_the_loop_at_9600_bps(link, lead):
-    """The tuned set over the chain, without and with latency compensation (lead_time)."""
+LATENCY = link_timing(9600)['latency']
+
+
+@pytest.mark.parametrize('config,lead,sway', [
+    ('serial_link.yaml', 0.0, False), ('serial_link.yaml', LATENCY, False),
+    ('serial_link_sway.yaml', LATENCY, True)], ids=['plain', 'lead', 'sway'])
+def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, lead, sway):
+    """The tuned sets over the chain: without and with latency compensation (lead_time), and
+    the set tuned for the vehicle's sway with the mock swaying as Section 5's scenario."""
     h, mock, drv = link
-    gains = node_values(os.path.join(CONFIG, 'serial_link.yaml'), 'controller')
+    if sway:  # the Section 5 scenario: the sway, and the waves at 1.5 Hz
+        scn = experiment_scenario()
+        mock.set_parameters([Parameter('sway_amplitude', value=scn.sway.amplitude),
+                             Parameter('sway_frequency', value=1.0 / scn.sway.period),
+                             Parameter('wave_period', value=scn.waves.tp)])
+    else:
+        scn = tracking_scenario()
+    gains = node_values(os.path.join(CONFIG, config), 'controller')
     ctrl = h.add(ControllerNode, dict(gains, lead_time=lead))
     h.add(TrajectoryNode)
     rec = Recorder(h.node('observer'))
@@ -80,13 +93,14 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link, lead):
     # Against the link simulation of the same 9 s window (the mock's defaults are the
     # Section 4.3 scenario's): 0.064 / 0.053 rad.  The chain is within 1.5x of it, the
     # issue's bar; real time on a shared machine adds jitter.
-    shipped = from_yaml(os.path.join(CONFIG, 'serial_link.yaml')).config
-    sim = engine.run(tracking_scenario(), Law.TDE_NRLSMC, duration=9.0,
+    shipped = from_yaml(os.path.join(CONFIG, config)).config
+    sim = engine.run(scn, Law.TDE_NRLSMC, duration=9.0,
                      config=shipped.updated(lead_time=lead), **link_timing(9600))
     sim_e = sim.q_ref - sim.q
     sim_tail = np.sqrt(np.mean(sim_e[int(0.4 * len(sim_e)):] ** 2, axis=0))
     assert np.all(rmse < 1.5 * sim_tail), (rmse, sim_tail)
     assert ctrl.core.config.lead_time == lead
+    assert (mock.arm.arm.sway is not None) == sway
     assert ctrl.rejects.total == 0 and drv.decoder.error_total == joined
     assert all(len(m.effort) == 2 for m in rec.js[10:])  # applied torque reconstructed
     st, values = rec.values('servo link')
