@@ -161,6 +161,46 @@ def test_no_stack_is_refused_with_one_line(install, domain_id, tmp_path):
     assert err.count('\n') == 0 and 'no diagnostics from /controller' in err, err
 
 
+def test_an_error_of_a_stack_just_started_is_waited_out_and_a_lasting_one_refused(
+        install, domain_id, tmp_path):
+    """The controller reports ERROR (no joint_states) until the arm streams.
+
+    Started before the arm, the experiment waits it out within ``--wait`` and runs; with
+    an arm that never comes (a driver without its device) it refuses, naming the ERROR.
+    """
+    env = ros2_run_env(install, domain_id)
+    lib = install / 'uwmanip' / 'lib' / 'uwmanip'
+    procs = [Proc([str(lib / 'controller')], env, 'on ['),
+             Proc([str(lib / 'trajectory')], env, 'profile sine on'),
+             Proc([str(lib / 'serial_driver'), '--ros-args', '-p',
+                   'port:=/nonexistent/uwmanip_experiment'], env, 'serial driver on')]
+    try:
+        for p in procs:
+            assert p.ready.wait(30.0), p.output
+        done = subprocess.run([str(lib / 'uwmanip-experiment'), '--wait', '8', '--out',
+                               str(tmp_path / 'refused')], env=env, capture_output=True,
+                              text=True, timeout=60)
+        assert done.returncode == 2, done.stdout + done.stderr
+        err = done.stderr.strip()
+        assert err.count('\n') == 0 and 'reports ERROR' in err, err
+        assert procs[2].stop(signal.SIGINT) == 0
+        exp = _experiment(lib, env, '--law', 'tde_nrlsmc', '--duration', '1', '--rest',
+                          '0.5', '--wait', '30', '--out', str(tmp_path / 'run'))
+        time.sleep(3.0)  # the experiment is waiting, the controller at ERROR
+        assert exp.poll() is None, exp.communicate()
+        procs.append(Proc([str(lib / 'mock_hardware')], env, 'mock arm:'))
+        stdout, stderr = exp.communicate(timeout=90)
+        # It ran: 0, or 1 when this loaded host let the 1 kHz recording fall below 99 %
+        # (the README's known limitation); 2 would be the refusal.
+        assert exp.returncode in (0, 1), stdout + stderr
+        assert 'tde_nrlsmc: to the start point' in stdout and '## Tracking' in stdout
+        assert (tmp_path / 'run' / 'bag_tde_nrlsmc').exists()
+    finally:
+        for p in reversed(procs):
+            if p.p.poll() is None:
+                p.stop(signal.SIGINT)
+
+
 def test_bad_options_are_refused(install, domain_id, tmp_path):
     env = ros2_run_env(install, domain_id)
     lib = install / 'uwmanip' / 'lib' / 'uwmanip'

@@ -4,7 +4,7 @@ Against whatever stack is running in this domain (the mock in real time, the ser
 with the mock firmware on a pty, or the real arm), started with ``ros2 run``:
 
 1. checks the stack: diagnostics from the controller and from the arm (``mock arm`` or
-   ``servo link``) within ``--wait``, none at ERROR, and the parameter services of the
+   ``servo link``) within ``--wait``, none at ERROR by then, and the parameter services of the
    controller and the trajectory; it refuses to start otherwise (exit code 2);
 2. per law: brings the reference to the profile's start point with a quintic move and rests
    there (``--rest``), switches ``law`` (and the gains of ``--gains LAW=FILE``) through the
@@ -85,11 +85,21 @@ class Experiment:
         return None
 
     def check(self) -> str:
-        """Wait for a healthy stack; the arm's status name, or ExperimentError."""
+        """Wait for a healthy stack; the arm's status name, or ExperimentError.
+
+        A stack just started reports ERROR for a moment (the controller has no joint_states
+        until the arm streams), so an ERROR refuses only if it lasts the whole ``wait``.
+        """
         from diagnostic_msgs.msg import DiagnosticStatus
+
+        def healthy() -> bool:
+            ctrl = self.status('controller')
+            arm = next((self.status(a) for a in ARM_STATUS if self.status(a) is not None),
+                       None)
+            return ctrl is not None and arm is not None and \
+                DiagnosticStatus.ERROR not in (ctrl.level, arm.level)
         s = self.session
-        s.spin_until(lambda: self.status('controller') is not None and
-                     any(self.status(a) is not None for a in ARM_STATUS), self.wait)
+        s.spin_until(healthy, self.wait)
         ctrl = self.status('controller')
         arm = next((a for a in ARM_STATUS if self.status(a) is not None), None)
         if ctrl is None:
