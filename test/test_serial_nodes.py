@@ -53,16 +53,13 @@ class Recorder(DiagRecorder):
         node.create_subscription(JointState, 'joint_states', self.js.append, deep)
 
 
-LATENCY = link_timing(9600)['latency']
-
-
-@pytest.mark.parametrize('config,lead,sway', [
-    ('serial_link.yaml', 0.0, False), ('serial_link_sway.yaml', LATENCY, True)],
-    ids=['plain', 'sway'])
-def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, lead, sway):
-    """The tuned sets over the chain: serial_link.yaml without latency compensation, and the
-    set tuned for the vehicle's sway, with it (lead_time = the link's latency), the mock
-    swaying as in Section 5's scenario.
+@pytest.mark.parametrize('config,sway', [('serial_link.yaml', False),
+                                         ('serial_link_sway.yaml', True)],
+                         ids=['plain', 'sway'])
+def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway):
+    """The tuned sets over the chain as shipped: serial_link.yaml without latency
+    compensation, and the set tuned for the vehicle's sway, with it (its lead_time is the
+    link's latency), the mock swaying as in Section 5's scenario.
 
     (serial_link.yaml with the compensation is a set the check calls unstable: it followed
     its simulation to 1.02-1.36x on a quiet or loaded host and 1.54x on a busier one, so it
@@ -76,8 +73,7 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, lead, sway):
                              Parameter('wave_period', value=scn.waves.tp)])
     else:
         scn = tracking_scenario()
-    gains = node_values(os.path.join(CONFIG, config), 'controller')
-    ctrl = h.add(ControllerNode, dict(gains, lead_time=lead))
+    ctrl = h.add(ControllerNode, node_values(os.path.join(CONFIG, config), 'controller'))
     h.add(TrajectoryNode)
     rec = Recorder(h.node('observer'))
     errors = []
@@ -100,12 +96,12 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, lead, sway):
     # Section 4.3 scenario's): 0.064 / 0.053 rad.  The chain is within 1.5x of it, the
     # issue's bar; real time on a shared machine adds jitter.
     shipped = from_yaml(os.path.join(CONFIG, config)).config
-    sim = engine.run(scn, Law.TDE_NRLSMC, duration=9.0,
-                     config=shipped.updated(lead_time=lead), **link_timing(9600))
+    sim = engine.run(scn, Law.TDE_NRLSMC, duration=9.0, config=shipped, **link_timing(9600))
     sim_e = sim.q_ref - sim.q
     sim_tail = np.sqrt(np.mean(sim_e[int(0.4 * len(sim_e)):] ** 2, axis=0))
     assert np.all(rmse < 1.5 * sim_tail), (rmse, sim_tail)
-    assert ctrl.core.config.lead_time == lead
+    assert ctrl.core.config.lead_time == shipped.lead_time == (
+        pytest.approx(link_timing(9600)['latency'], abs=1e-6) if sway else 0.0)
     assert (mock.arm.arm.sway is not None) == sway
     assert ctrl.rejects.total == 0 and drv.decoder.error_total == joined
     assert all(len(m.effort) == 2 for m in rec.js[10:])  # applied torque reconstructed
