@@ -92,16 +92,17 @@ class Experiment:
         """
         from diagnostic_msgs.msg import DiagnosticStatus
 
+        def arm_name() -> Optional[str]:
+            return next((a for a in ARM_STATUS if self.status(a) is not None), None)
+
         def healthy() -> bool:
-            ctrl = self.status('controller')
-            arm = next((self.status(a) for a in ARM_STATUS if self.status(a) is not None),
-                       None)
+            ctrl, arm = self.status('controller'), arm_name()
             return ctrl is not None and arm is not None and \
-                DiagnosticStatus.ERROR not in (ctrl.level, arm.level)
+                DiagnosticStatus.ERROR not in (ctrl.level, self.status(arm).level)
         s = self.session
         s.spin_until(healthy, self.wait)
         ctrl = self.status('controller')
-        arm = next((a for a in ARM_STATUS if self.status(a) is not None), None)
+        arm = arm_name()
         if ctrl is None:
             raise ExperimentError(f'no diagnostics from {self.ns}/controller within '
                                   f'{self.wait:g} s: is the stack running (ros2 run uwmanip '
