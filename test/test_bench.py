@@ -3,6 +3,7 @@
 import math
 
 from uwmanip_control.study import ros_bench
+from uwmanip_control.study.demo import executable
 
 
 def test_the_controller_round_trip_bench_gets_every_reply(domain_id, monkeypatch):
@@ -12,7 +13,7 @@ def test_the_controller_round_trip_bench_gets_every_reply(domain_id, monkeypatch
     as future stamps, and the bench stopped with "no reply within 2 s".)
     """
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
-    out = ros_bench.measure_round_trips([ros_bench._exe('controller')], n=3000)
+    out = ros_bench.measure_round_trips([executable('controller')], n=3000)
     assert math.isfinite(out['median_us']) and 0.0 < out['median_us'] <= out['p99_us']
     assert out['round_trips_per_s'] > 50.0
     # the controller's own receipt-to-publish figures, from its diagnostics
