@@ -90,6 +90,8 @@ def to_store(msg, store):
                 fields[name] = [to_store(x, store) for x in v]
         elif '/' in kind:
             fields[name] = to_store(v, store)
+        elif kind in ('byte', 'octet'):  # rclpy's bytes of length 1, rosbags' int
+            fields[name] = v[0]
         else:
             fields[name] = v
     return cls(**fields)
@@ -245,3 +247,72 @@ def test_bad_options_exit_2(bag, capsys):
     with pytest.raises(SystemExit) as e:
         analyze.main([bag, '--from', 'nan'])
     assert e.value.code == 2
+
+
+def _share_bag(path: str, lost=(), last_stamps: bool = True) -> int:
+    """A 53.3 Hz joint_states stream and the driver's counter read once a second.
+
+    Each sample is stamped when it was taken and published 20 ms later, 120 ms later from
+    t = 3 s on (a loaded host); the counter's readings are stamped when they are published.
+    Returns the count of messages published between the first and last reading.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    w = Writer(path, version=9)
+    w.open()
+    c_js = w.add_connection('/joint_states', 'sensor_msgs/msg/JointState', typestore=store)
+    c_diag = w.add_connection('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray',
+                              typestore=store)
+    period = 18.75e-3
+    events = []  # (publication time, message, connection)
+    published, last_ns = 0, 0
+    samples = [T0 + k * period for k in range(320)]
+    for k, t in enumerate(samples):
+        js = JointState(name=JOINTS, position=[0.0, 0.0], velocity=[0.0, 0.0])
+        _stamp(js, t)
+        events.append((t + (0.02 if t < T0 + 3.0 else 0.12), 'js', js, k))
+    events.sort(key=lambda e: e[0])
+    readings = [T0 + r for r in (0.5, 1.5, 2.5, 3.5, 4.5, 5.5)]
+    n_between, first = 0, None
+    for when, _, js, k in events:
+        while readings and readings[0] < when:
+            t_read = readings.pop(0)
+            values = [KeyValue(key='joint_states_published', value=str(published))]
+            if last_stamps:
+                values.append(KeyValue(key='joint_states_published_last_stamp_ns',
+                                       value=str(last_ns)))
+            arr = DiagnosticArray(status=[DiagnosticStatus(name='/serial_driver: servo link',
+                                                           values=values)])
+            _stamp(arr, t_read)
+            w.write(c_diag, int(t_read * 1e9), bytes(store.serialize_cdr(
+                to_store(arr, store), c_diag.msgtype)))
+            first = published if first is None else first
+            n_between = published - first
+        published += 1
+        last_ns = js.header.stamp.sec * 10**9 + js.header.stamp.nanosec
+        if k not in lost:
+            w.write(c_js, int(when * 1e9), bytes(store.serialize_cdr(to_store(js, store),
+                                                                     c_js.msgtype)))
+    w.close()
+    return n_between
+
+
+def test_the_recorded_share_is_exact_by_the_newest_counted_stamp(tmp_path):
+    """A recorder's share counts exactly what was published between two counter readings.
+
+    Read at the stamp of the newest message counted, the count is exact whatever the
+    latency; read at the diagnostics' own stamp it is off by the latency's change (here
+    100 ms, 5.3 samples), which made a complete bag look INCOMPLETE on a loaded host.
+    """
+    from uwmanip_control.study.experiment import recorded_share
+    n = _share_bag(str(tmp_path / 'exact'))
+    assert n > 250
+    assert recorded_share(str(tmp_path / 'exact'), '')['/joint_states'] == (n, n)
+    n_lost = _share_bag(str(tmp_path / 'lost'), lost=(100, 101, 250))
+    assert recorded_share(str(tmp_path / 'lost'), '')['/joint_states'] == (n_lost - 3, n_lost)
+    # A publisher without the last stamp: the diagnostics' stamp, and the old error.
+    n_old = _share_bag(str(tmp_path / 'old'), last_stamps=False)
+    recorded, published = recorded_share(str(tmp_path / 'old'), '')['/joint_states']
+    assert published == n_old and abs(recorded - published - 0.1 / 18.75e-3) <= 1.0

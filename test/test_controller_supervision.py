@@ -344,3 +344,18 @@ def test_a_reference_beyond_the_soft_limits_is_clamped_and_counted():
     step = sample(sup, clock, q=(0.9, 0.2), effort=(1.0, 0.0))
     assert step.p[0] == 1.0 and step.v[0] == 0.0 and step.p[1] == pytest.approx(0.2, abs=1e-3)
     assert sup.counts()['reference_clamped'] == 1
+
+
+def test_the_command_count_carries_the_stamp_of_the_newest_commanded_sample():
+    """A recorder counts the commands between two readings exactly by this stamp."""
+    sup, clock = make(), Clock()
+    assert 'commands_last_stamp_ns' not in sup.counts()  # no command yet
+    for _ in range(3):
+        assert sample(sup, clock) is not None
+    stamp = clock.stamp
+    assert sup.counts()['commands'] == 3
+    assert sup.counts()['commands_last_stamp_ns'] == round(stamp * 1e9)
+    clock.advance(0.001)  # a refused sample commands nothing and leaves the stamp
+    assert sup.on_joint_state(NAMES, [0.0], [0.0], [], clock.stamp, clock.now) is None
+    assert sup.counts()['commands'] == 3
+    assert sup.counts()['commands_last_stamp_ns'] == round(stamp * 1e9)

@@ -51,6 +51,20 @@ def serial_stack(install, domain_id, tmp_path):
                 p.stop(signal.SIGINT)
 
 
+def _stamp_ns(msg) -> int:
+    """A message's header stamp [ns] (rclpy's or rosbags' message alike)."""
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+
+def _analyse(lib, env, bag, *args) -> dict:
+    """The one run of ``uwmanip-analyze BAG --json`` (a bag of one law)."""
+    proc = subprocess.run([str(lib / 'uwmanip-analyze'), str(bag), '--json', *args], env=env,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    (run,) = json.loads(proc.stdout)['runs']
+    return run
+
+
 def _experiment(lib, env, *args) -> subprocess.Popen:
     return subprocess.Popen([str(lib / 'uwmanip-experiment'), *args], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -61,11 +75,10 @@ def test_two_laws_on_the_serial_chain_are_recorded_completely_and_analysed(seria
     lib, env, domain = serial_stack
     out = tmp_path / 'exp'
     h = Harness(domain)
-    live = []  # /controller/error as it happened, 53 Hz, in this process
+    live = {}  # /controller/error as it happened, 53 Hz, in this process: {stamp [ns]: e}
     h.node('observer').create_subscription(
         JointState, '/controller/error',
-        lambda m: live.append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
-                               list(m.position))), QOS)
+        lambda m: live.__setitem__(_stamp_ns(m), list(m.position)), QOS)
     try:
         gains = tmp_path / 'tde_smc_gains.yaml'
         gains.write_text('/**/controller:\n  ros__parameters:\n    k2: 4.5\n')
@@ -76,6 +89,7 @@ def test_two_laws_on_the_serial_chain_are_recorded_completely_and_analysed(seria
         while exp.poll() is None and time.monotonic() < deadline:
             h.spin_for(0.1)
         stdout, stderr = exp.communicate(timeout=10)
+        h.spin_for(0.5)  # the last errors published before the bag closed
         # The controller's own gains are back after the experiment.
         client = AsyncParameterClient(h.node('probe'), 'controller')
         assert client.wait_for_services(timeout_sec=5.0)
@@ -93,25 +107,35 @@ def test_two_laws_on_the_serial_chain_are_recorded_completely_and_analysed(seria
     assert '## Tracking (Tables 4 and 6)' in stdout and '| tde_smc |' in stdout
     for law in ('tde_nrlsmc', 'tde_smc'):
         assert (out / f'bag_{law}' / 'metadata.yaml').exists()
-    # The bag's analysis equals the live errors of the same samples within 1 %.
-    proc = subprocess.run([str(lib / 'uwmanip-analyze'), str(out / 'bag_tde_nrlsmc'),
-                           '--json'], env=env, capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0, proc.stderr
-    (run,) = json.loads(proc.stdout)['runs']
+    # The bag's analysis (of the trajectory's reference, as a user runs it) is complete and
+    # names the law, its gains and the link's rate.
+    run = _analyse(lib, env, out / 'bag_tde_nrlsmc')
     assert run['law'] == 'tde_nrlsmc'
     assert run['parameters']['k2'] == list(from_yaml(os.path.join(CONFIG, 'serial_link.yaml'))
                                            .config.k2)
-    proc_smc = subprocess.run([str(lib / 'uwmanip-analyze'), str(out / 'bag_tde_smc'),
-                               '--json'], env=env, capture_output=True, text=True, timeout=60)
-    assert json.loads(proc_smc.stdout)['runs'][0]['parameters']['k2'] == 4.5  # --gains
+    assert _analyse(lib, env, out / 'bag_tde_smc')['parameters']['k2'] == 4.5  # --gains
     assert run['sample_rate_hz'] == pytest.approx(9600 / 10 / 18, rel=0.1)
-    stamps = np.array([t for t, _ in live])
-    sel = (stamps >= run['t_start_s']) & (stamps <= run['t_end_s'])
-    e = np.array([x for _, x in live])[sel]
-    assert abs(len(e) - run['samples']) <= 2
-    for j, joint in enumerate(run['joints']):
+    # Against the law's own reference the analysis sees the very errors the controller
+    # published live: the same samples, stamp for stamp, and the same RMSE.  (The
+    # trajectory's reference differs from the law's at the restart by the reference's
+    # delivery delay, so that one is not compared sample by sample.)
+    own = _analyse(lib, env, out / 'bag_tde_nrlsmc', '--reference', 'controller')
+    with AnyReader([out / 'bag_tde_nrlsmc'],
+                   default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        stamps = {topic: [_stamp_ns(reader.deserialize(raw, c.msgtype)) for c, _, raw in
+                          reader.messages([c for c in reader.connections if c.topic == topic])]
+                  for topic in ('/joint_states', '/controller/reference')}
+    # The samples the law's reference covers (recorded with the sample's stamp); the
+    # segment's bounds are float seconds, and the samples 18.75 ms apart.
+    covered = set(stamps['/controller/reference'])
+    used = [t for t in stamps['/joint_states'] if t in covered and
+            own['t_start_s'] - 1e-6 <= t * 1e-9 <= own['t_end_s'] + 1e-6]
+    assert len(used) == own['samples'] > 250
+    assert [t for t in used if t not in live] == []
+    e = np.array([live[t] for t in used])
+    for j, joint in enumerate(own['joints']):
         assert joint['rmse_rad'] == pytest.approx(float(np.sqrt(np.mean(e[:, j] ** 2))),
-                                                  rel=0.01)
+                                                  rel=1e-6)
     # The bag holds the documented topics, QoS and every parameter set.
     with AnyReader([out / 'bag_tde_nrlsmc'],
                    default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:

@@ -15,7 +15,7 @@ from collections import deque
 import threading
 import time
 import traceback
-from typing import Any, Deque, Dict, List, Optional
+from typing import Any, Deque, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
@@ -57,7 +57,9 @@ class SerialDriverNode(Node):
         self._latency_recent: Deque[float] = deque(maxlen=LATENCY_HISTORY)
         self._stop = threading.Event()
         self.failure: Optional[str] = None  # why the reader thread died
-        self.published = 0  # joint_states messages published
+        # (joint_states messages published, stamp [ns] of the newest): one tuple, so the
+        # diagnostics thread reads the pair consistently
+        self.published: Tuple[int, int] = (0, 0)
         self._last_stamp_ns = 0  # the newest joint_states stamp [ns]
         self.js_pub = self.create_publisher(JointState, 'joint_states', QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
@@ -161,7 +163,7 @@ class SerialDriverNode(Node):
                 self._last_stamp_ns = ns
                 msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
                 self.js_pub.publish(msg)
-                self.published += 1
+                self.published = (self.published[0] + 1, ns)
                 lat = time.perf_counter() - t_recv
                 self._latency.add(lat)
                 self._latency_recent.append(lat)
@@ -291,7 +293,8 @@ class SerialDriverNode(Node):
                 'wire_limit_state_hz': 1.0 / p.frame_time(p.FrameType.STATE, s.baud),
                 'reconnects': t.reconnects, 'link_failures': t.failures,
                 'lost_state_frames': dec.lost.get(p.FrameType.STATE, 0),
-                'rejected': self.host.rejects.total, 'joint_states_published': self.published}
+                'rejected': self.host.rejects.total, 'joint_states_published': self.published[0],
+                'joint_states_published_last_stamp_ns': self.published[1]}
             values.update(dec.errors)
             level, message, servo = self.host.state()
             counters = dict(self.host.counters)

@@ -163,7 +163,9 @@ def recorded_share(bag: str, ns: str) -> Dict[str, Tuple[int, int]]:
 
     Published counts come from the publishers' diagnostics recorded in the same bag
     (``joint_states_published`` of the arm, ``commands`` of the controller, one
-    torque_applied each); a stream without them is judged by its stamp gaps instead.
+    torque_applied each), read at the stamp of the newest message counted
+    (``<counter>_last_stamp_ns``), or, from a publisher without it, at the diagnostics'
+    stamp; a stream without them is judged by its stamp gaps instead.
     """
     from pathlib import Path
 
@@ -177,8 +179,9 @@ def recorded_share(bag: str, ns: str) -> Dict[str, Tuple[int, int]]:
                                           'joint_states_published'),
                f'{prefix}/controller/torque_applied': ((': controller',), 'commands')}
     stamps: Dict[str, List[float]] = {t: [] for t in wanted}
-    # topic -> status name -> readings: one publisher's counter per status
-    counters: Dict[str, Dict[str, List[Tuple[float, float]]]] = {t: {} for t in wanted}
+    # topic -> status name -> readings: one publisher's counter per status; a reading is
+    # (stamp, count, stamped by the newest message counted)
+    counters: Dict[str, Dict[str, List[Tuple[float, float, bool]]]] = {t: {} for t in wanted}
     with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         conns = [c for c in reader.connections if c.topic in wanted or c.topic == '/diagnostics']
         for conn, _, raw in reader.messages(connections=conns):
@@ -190,15 +193,20 @@ def recorded_share(bag: str, ns: str) -> Dict[str, Tuple[int, int]]:
             for st in msg.status:
                 for topic, (suffixes, key) in sources.items():
                     if st.name.startswith(f'{prefix}/') and st.name.endswith(suffixes):
-                        for kv in st.values:
-                            if kv.key == key:
-                                counters[topic].setdefault(st.name, []).append(
-                                    (t, float(kv.value)))
+                        kv = {x.key: x.value for x in st.values}
+                        if key not in kv:
+                            continue
+                        last = kv.get(f'{key}_last_stamp_ns', '')
+                        counters[topic].setdefault(st.name, []).append(
+                            (int(last) * 1e-9 if last.isdigit() else t, float(kv[key]),
+                             last.isdigit()))
     out = {}
     for topic, v in stamps.items():
         if not v:
             continue
-        shares = [counted_share(v, readings) for readings in counters[topic].values()]
+        shares = [counted_share(v, [(t, n) for t, n, _ in readings],
+                                newest=all(exact for _, _, exact in readings))
+                  for readings in counters[topic].values()]
         shares = [x for x in shares if x is not None and x[1] > 0]
         # The publisher of the stream is the one whose counter moved most.
         out[topic] = max(shares, key=lambda x: x[1]) if shares else (len(v), expected_count(v))

@@ -273,18 +273,30 @@ def expected_count(t: Sequence[float]) -> int:
     return int(len(t) + np.sum(np.maximum(np.round(d / period) - 1, 0)))
 
 
-def counted_share(stamps: Sequence[float],
-                  counter: Sequence[Tuple[float, float]]) -> Optional[Tuple[int, int]]:
+# [s] how near a recorded stamp must be to a counter's last stamp to be that message: far
+# below the 1 ms between samples, far above a float stamp's rounding (0.24 us in 2026).
+SAME_STAMP_S = 1e-6
+
+
+def counted_share(stamps: Sequence[float], counter: Sequence[Tuple[float, float]],
+                  newest: bool = True) -> Optional[Tuple[int, int]]:
     """Return (recorded, published) of a stream between the first and last counter reading.
 
     ``counter``: (stamp [s], messages published so far) from the publisher's diagnostics;
-    ``stamps``: the recorded messages' stamps.  Exact but for a message or two at each end
-    (a message stamped just before a reading may be counted after it).  None with fewer
-    than two readings.
+    ``stamps``: the recorded messages' stamps.  With ``newest`` each reading's stamp is that
+    of the newest message the count includes (``<counter>_last_stamp_ns``), and the share is
+    exact: the messages published between the readings are those stamped after the first
+    reading's and up to the last's.  Otherwise it is the diagnostics message's own stamp, and
+    a message stamped before a reading but published after it (a sample is stamped when it
+    was taken, tens of ms before its publication on the link) falls on the wrong side, so
+    the share is off by the latency's change between the readings, in messages.  None with
+    fewer than two readings.
     """
     if len(counter) < 2:
         return None
     ordered = sorted(counter)
     (t0, v0), (t1, v1) = ordered[0], ordered[-1]
     t = np.asarray(stamps, dtype=float)
+    if newest:
+        t0, t1 = t0 + SAME_STAMP_S, t1 + SAME_STAMP_S
     return int(np.sum((t > t0) & (t <= t1))), int(round(v1 - v0))

@@ -65,6 +65,7 @@ class ControllerSupervisor:
         self.feedback = FeedbackMonitor(settings.feedback_timeout)
         self._recent_refs: Deque[tuple] = deque(maxlen=RECENT_REFERENCES)
         self._last_stamp: Optional[float] = None
+        self._command_stamp: Optional[float] = None  # the newest commanded sample's [s]
         self._stopped = False
         self._fresh = True  # the next accepted sample is the law's first: start from effort
         self.counters: Dict[str, int] = {'saturated': 0, 'commands': 0, 'restarts': 0,
@@ -224,6 +225,7 @@ class ControllerSupervisor:
             self.core.reset([0.0] * len(sample.q))
             return None
         self.counters['commands'] += 1
+        self._command_stamp = stamp
         if out.restarted:
             self.counters['restarts'] += 1
         self.counters['saturated'] += sum(out.saturated)
@@ -281,6 +283,8 @@ class ControllerSupervisor:
         out = {'feedback_timeouts': self.feedback.timeouts,
                'reference_timeouts': self.reference.timeouts}
         out.update(self.counters)
+        if self._command_stamp is not None:  # a recorder counts commands exactly by it
+            out['commands_last_stamp_ns'] = round(self._command_stamp * 1e9)
         out['rejected'] = self.rejects.total
         for reason, count in sorted(self.rejects.counts.items()):
             out[f'rejected_{reason}'] = count

@@ -20,7 +20,7 @@ only decides when.  Every mode does what the servo controllers do when commands 
 import threading
 import time
 import traceback
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
@@ -65,7 +65,9 @@ class MockHardwareNode(Node):
         self._last_step_wall = time.monotonic()
         self._anchor_ns: Optional[int] = None  # real time: ROS time [ns] of sim time 0
         self._steps_at_diag = 0
-        self.published = 0  # joint_states messages published
+        # (joint_states messages published, stamp [ns] of the newest): one tuple, so the
+        # diagnostics thread reads the pair consistently
+        self.published: Tuple[int, int] = (0, 0)
         self.link: Optional[PtyLink] = None
         self._hot: Optional[hot_path.HotPath] = None
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
@@ -193,7 +195,7 @@ class MockHardwareNode(Node):
         msg = JointState(name=self.settings.joints, position=q, velocity=qd, effort=eff)
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
         self.js_pub.publish(msg)
-        self.published += 1
+        self.published = (self.published[0] + 1, stamp_ns)
         self.commanders.on_state()
 
     def _advance(self) -> None:
@@ -288,7 +290,8 @@ class MockHardwareNode(Node):
                       'commands': arm.commands, 'saturations': arm.saturations,
                       'rejected': self.rejects.total, 'sim_time_s': rt.sim_time}
             if self.link is None:  # serial mode publishes no joint_states (the driver does)
-                values['joint_states_published'] = self.published
+                values['joint_states_published'] = self.published[0]
+                values['joint_states_published_last_stamp_ns'] = self.published[1]
         self._steps_at_diag = steps
         for reason, count in sorted(self.rejects.counts.items()):
             values[f'rejected_{reason}'] = count
