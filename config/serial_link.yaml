@@ -1,9 +1,10 @@
 # Controller gains tuned for the link: 9600 bps: sample period 18.75 ms, latency 28.6 ms.
 # Found by: uwmanip-sim tune --baud 9600 --output config/serial_link.yaml
-# (6849 candidates in 93 s, batched engine).
+# (6849 candidates in 115 s, batched engine).
 # Figures in the link simulation (uwmanip-sim, waves and model uncertainty):
 #   tracking RMSE [0.06441, 0.04852] rad (search seed), on seeds [101, 102, 103, 104]: mean [0.06457, 0.04881], worst [0.06506, 0.04923] rad
 #   Section 4.2 step: overshoot [0, 0.01153] rad, torque pk-pk after settling [0.0168, 0.01756] N m
+#   held still in still water, torque pk-pk after settling: [1.67e-08, 4.272e-09] N m at q = (0, 0) rad; [5.963e-06, 1.627e-06] N m at q = (1.571, 0) rad
 #   saturated share (tracking) [0, 0]; discrete-time check: warn (coupled pole radius 0.9919)
 # Load with:
 #   ros2 run uwmanip controller --ros-args --params-file config/serial_link.yaml

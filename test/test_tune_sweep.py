@@ -113,6 +113,40 @@ def test_tune_finds_a_feasible_set_that_meets_its_constraints(tmp_path):
     assert again.best.config == best.config  # seeded: the same search finds the same set
 
 
+# The best set of ``uwmanip-sim tune --baud 9600 --no-check`` before the holds were required
+# (0.037 / 0.016 rad on Section 4.3), which the check calls unstable (coupled radius 1.15).
+LIMIT_CYCLING = ControllerConfig.create(
+    2, law=Law.TDE_NRLSMC, alpha=(0.5, 0.5), k3=(0.0, 0.0), c=(4.0459, 4.4758),
+    k1=(0.18136, 0.31887), k2=(7.4739, 40.0), delta=(0.14587, 0.094617), mbar=(0.6007, 0.048205),
+    fin_form=FinForm.PAPER)
+
+
+def test_a_set_that_swings_at_rest_is_refused_even_without_the_check():
+    """It tracks better than any set the check passes, and it never holds still.
+
+    Held at rest in still water where the shoulder's inertia is largest, its torque keeps
+    swinging by newton-metres: the limit cycle the check predicts.  The shipped sets hold
+    still there.  So the search refuses it by the holds alone, with the check off.
+    """
+    findings = stability.check(LIMIT_CYCLING, LINK.control_period,
+                               stability.ARM_INERTIA_BOUNDS, LINK.latency,
+                               stability.arm_inertia_matrices())
+    assert stability.worst(findings) is stability.Severity.UNSTABLE
+    shipped = [from_yaml(f'config/{name}.yaml').config
+               for name in ('serial_link', 'serial_link_sway')]
+    swinging, *held = tune.score([LIMIT_CYCLING, *shipped], LINK, tune.Constraints(check=False))
+    assert max(swinging.tracking.rmse[j] / (0.035, 0.025)[j] for j in range(2)) < 1.1
+    assert not swinging.feasible
+    assert swinging.holds[0].torque_pkpk[0] > 5.0  # N m, hanging down
+    assert [w for w in swinging.why if w.startswith('hold chatter')] == [
+        f'hold chatter {max(h.torque_pkpk):.3f} N m at {tune._pose(q)}'
+        for q, h in zip(tune.HOLD_POSES, swinging.holds)]
+    assert max(swinging.step.torque_pkpk) < 0.1  # the step alone would have let it pass
+    for cand in held:
+        assert cand.feasible, cand.why
+        assert all(max(h.torque_pkpk) < 0.1 for h in cand.holds)
+
+
 def test_tune_cli_writes_json_and_the_file_and_refuses_bad_input(tmp_path, capsys):
     out = tmp_path / 'found.yaml'
     rc = sim.main(['tune', '--samples', '128', '--keep', '2', '--refine', '8', '--json',

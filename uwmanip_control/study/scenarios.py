@@ -57,6 +57,19 @@ def setpoint_scenario() -> Scenario:
                     Uncertainty(), {Law.TDE_SMC: sign_gains, Law.TDE_NRLSMC: nrl_gains})
 
 
+def hold_scenario(q: Sequence[float], duration: float = 40.0) -> Scenario:
+    """Hold the arm still at ``q`` [rad] (0 = hanging down) from 0.01 rad off, still water.
+
+    A loop the discrete-time check calls unstable near ``q`` shows here as a limit cycle:
+    torque that keeps swinging after settling although nothing moves the arm.
+    """
+    sign_gains = {'epsilon': 5.0, 'k3': 0.0, 'mbar': TABLE3_MBAR}
+    nrl_gains = {'k1': 3.0, 'k2': 6.0, 'k3': 0.0, 'mbar': TABLE3_MBAR}
+    return Scenario('hold', [Law.TDE_SMC, Law.TDE_NRLSMC], HoldProfile(tuple(q)),
+                    tuple(x + 0.01 for x in q), duration, None, Uncertainty(),
+                    {Law.TDE_SMC: sign_gains, Law.TDE_NRLSMC: nrl_gains})
+
+
 def tracking_scenario() -> Scenario:
     """Section 4.3: Eq. 21 from q0 = (0.01, 0.01), waves and model uncertainty, 30 s."""
     sign_gains = {'epsilon': 5.0, 'k3': 3.0, 'mbar': TABLE3_MBAR}  # "k = 3": SMC, TDE-SMC

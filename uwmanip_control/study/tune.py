@@ -14,7 +14,11 @@ The search (``tune``):
 
    * the step's overshoot is at most ``max_overshoot`` [rad] on both joints,
    * the step's torque peak-to-peak after settling (its last 30 %) is at most
-     ``max_chatter`` [N m] on both joints (setpoint chattering),
+     ``max_chatter`` [N m] on both joints (setpoint chattering), and so is the torque of
+     the arm held still at each of ``HOLD_POSES`` (still water, 40 s): the step ends at
+     (pi/2, pi/2), where the shoulder's inertia is least, and a set can hold still there
+     yet swing in a limit cycle where it is largest (40 s, so that a set the check passes
+     with a slow-decay warning has settled: the sway-tuned set needs about 30 s),
    * the torque stays within the actuator limits: at most ``max_saturation`` of the
      tracking run's control samples are clipped,
    * the discrete-time check passes (``core.stability.check``, per joint and with the
@@ -43,8 +47,8 @@ from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.study import cli
 from uwmanip_control.study.batch import BatchResult, run_batch, RunSpec
 from uwmanip_control.study.loop import link_timing
-from uwmanip_control.study.scenarios import (experiment_scenario, Scenario, setpoint_scenario,
-                                             tracking_scenario)
+from uwmanip_control.study.scenarios import (experiment_scenario, hold_scenario, Scenario,
+                                             setpoint_scenario, tracking_scenario)
 
 # The box of the search, per joint: (low, high), sampled log-uniformly.
 BOX: Dict[str, Tuple[Tuple[float, float], Tuple[float, float]]] = {
@@ -57,6 +61,10 @@ BOX: Dict[str, Tuple[Tuple[float, float], Tuple[float, float]]] = {
 PROG = 'uwmanip-sim tune'
 STEP_SETTLED_FRACTION = 0.3  # the step's last 30 % (3 s of 10 s) is "after settling"
 REFINE_SPREADS = (0.3, 0.15, 0.07)  # log-normal sigma of the refinement rounds
+# [rad] where a candidate must also hold still: joint 2 at 0 makes the shoulder's inertia
+# largest (M11 = 2.05 kg m^2, the coupled check's worst case), hanging down and stretched out
+# level (gravity's stiffness largest).
+HOLD_POSES: Tuple[Tuple[float, float], ...] = ((0.0, 0.0), (math.pi / 2, 0.0))
 # The scenarios a set can be tuned to track (the step is always Section 4.2's).
 TRACKING_SCENARIOS = {'tracking': tracking_scenario, 'experiment': experiment_scenario}
 
@@ -103,6 +111,7 @@ class Candidate:
     config: ControllerConfig
     tracking: Optional[BatchResult] = None
     step: Optional[BatchResult] = None
+    holds: List[BatchResult] = field(default_factory=list)  # one per HOLD_POSES
     check: str = ''
     check_radius: float = math.nan
     feasible: bool = False
@@ -124,6 +133,9 @@ class Candidate:
         if self.step is not None:
             out['step_overshoot_rad'] = self.step.overshoot
             out['step_torque_pkpk_nm'] = self.step.torque_pkpk
+        if self.holds:
+            out['hold_torque_pkpk_nm'] = {_pose(q): h.torque_pkpk
+                                          for q, h in zip(HOLD_POSES, self.holds)}
         out['check'] = self.check
         out['check_coupled_radius'] = self.check_radius
         return out
@@ -214,16 +226,22 @@ def score(configs: Sequence[ControllerConfig], link: Link, constraints: Constrai
                       duration=duration)
     steps = run_batch(setpoint_scenario(), [RunSpec(config=c.config, **timing) for c in live],
                       steady_fraction=STEP_SETTLED_FRACTION)
-    for cand, tr, st in zip(live, track, steps):
+    holds = [run_batch(hold_scenario(q), [RunSpec(config=c.config, **timing) for c in live],
+                       steady_fraction=STEP_SETTLED_FRACTION) for q in HOLD_POSES]
+    for i, (cand, tr, st) in enumerate(zip(live, track, steps)):
         cand.tracking, cand.step = tr, st
+        cand.holds = [h[i] for h in holds]
         why = cand.why
-        if tr.diverged or st.diverged:
+        if tr.diverged or st.diverged or any(h.diverged for h in cand.holds):
             why.append('diverged')
         else:
             if max(st.overshoot) > constraints.max_overshoot:
                 why.append(f'step overshoot {max(st.overshoot):.3f} rad')
             if max(st.torque_pkpk) > constraints.max_chatter:
                 why.append(f'step chatter {max(st.torque_pkpk):.3f} N m')
+            for q, h in zip(HOLD_POSES, cand.holds):
+                if max(h.torque_pkpk) > constraints.max_chatter:
+                    why.append(f'hold chatter {max(h.torque_pkpk):.3f} N m at {_pose(q)}')
             if max(tr.saturated_share) > constraints.max_saturation:
                 why.append(f'saturated {max(tr.saturated_share):.1%}')
         cand.feasible = not why
@@ -296,6 +314,16 @@ def tune(link: Link, law: Law = Law.TDE_NRLSMC, constraints: Constraints = Const
                       time.perf_counter() - t0, validation)
 
 
+def _worst(holds: Sequence[BatchResult]) -> List[float]:
+    """Return the largest hold torque pk-pk [N m] over the poses, per joint."""
+    return [max(h.torque_pkpk[j] for h in holds) for j in range(2)]
+
+
+def _pose(q: Sequence[float]) -> str:
+    """Format a hold pose: 'q = (0, 1.571) rad'."""
+    return 'q = (' + ', '.join(f'{x:.4g}' for x in q) + ') rad'
+
+
 def _fmt(values: Sequence[float], digits: int = 4) -> str:
     return '[' + ', '.join(f'{float(x):.{digits}g}' for x in values) + ']'
 
@@ -321,6 +349,8 @@ def params_yaml(result: TuneResult, command: str, path: str = 'my_link.yaml') ->
         f'{_fmt(v["mean_rmse_rad"])}, worst {_fmt(v["worst_rmse_rad"])} rad',
         f'#   Section 4.2 step: overshoot {_fmt(st.overshoot)} rad, torque pk-pk after '
         f'settling {_fmt(st.torque_pkpk)} N m',
+        '#   held still in still water, torque pk-pk after settling: ' + '; '.join(
+            f'{_fmt(h.torque_pkpk)} N m at {_pose(q)}' for q, h in zip(HOLD_POSES, best.holds)),
         f'#   saturated share (tracking) {_fmt(tr.saturated_share)}; discrete-time check: '
         f'{best.check} (coupled pole radius {best.check_radius:.4f})',
         '# Load with:',
@@ -350,8 +380,8 @@ def params_yaml(result: TuneResult, command: str, path: str = 'my_link.yaml') ->
 def table(result: TuneResult, top: int = 10) -> str:
     """Format the best ``top`` candidates as a Markdown table."""
     head = ('| # | fin_form | lead [s] | c | k1 | k2 | delta | Mbar | RMSE [rad] | '
-            'step overshoot [rad] | step pk-pk [N m] | check | score |')
-    out = [head, '|' + '---|' * 13]
+            'step overshoot [rad] | step pk-pk [N m] | hold pk-pk [N m] | check | score |')
+    out = [head, '|' + '---|' * 14]
     for i, c in enumerate(result.ranked[:top], 1):
         cfg = c.config
         out.append(f'| {i} | {cfg.fin_form.value} | {cfg.lead_time:g} | {_fmt(cfg.c, 3)} | '
@@ -359,7 +389,8 @@ def table(result: TuneResult, top: int = 10) -> str:
                    f'{_fmt(cfg.k2, 3)} | {_fmt(cfg.delta, 3)} | {_fmt(cfg.mbar, 3)} | '
                    f'{_fmt(c.tracking.rmse) if c.tracking else "-"} | '
                    f'{_fmt(c.step.overshoot, 3) if c.step else "-"} | '
-                   f'{_fmt(c.step.torque_pkpk, 3) if c.step else "-"} | {c.check or "-"} | '
+                   f'{_fmt(c.step.torque_pkpk, 3) if c.step else "-"} | '
+                   f'{_fmt(_worst(c.holds), 3) if c.holds else "-"} | {c.check or "-"} | '
                    + (f'{c.score:.3f}' if c.feasible else '; '.join(c.why)) + ' |')
     return '\n'.join(out)
 
