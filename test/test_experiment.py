@@ -190,7 +190,8 @@ def test_an_error_of_a_stack_just_started_is_waited_out_and_a_lasting_one_refuse
     """The controller reports ERROR (no joint_states) until the arm streams.
 
     Started before the arm, the experiment waits it out within ``--wait`` and runs; with
-    an arm that never comes (a driver without its device) it refuses, naming the ERROR.
+    an arm that never comes (a driver without its device) it refuses, naming the ERROR, and
+    so it does with that driver beside a healthy arm.
     """
     env = ros2_run_env(install, domain_id)
     lib = install / 'uwmanip' / 'lib' / 'uwmanip'
@@ -219,6 +220,16 @@ def test_an_error_of_a_stack_just_started_is_waited_out_and_a_lasting_one_refuse
         assert exp.returncode in (0, 1), stdout + stderr
         assert 'tde_nrlsmc: to the start point' in stdout and '## Tracking' in stdout
         assert (tmp_path / 'run' / 'bag_tde_nrlsmc').exists()
+        # Every arm-side status is judged, not only the first seen: a driver without its
+        # device beside the healthy mock refuses the experiment.
+        procs.append(Proc([str(lib / 'serial_driver'), '--ros-args', '-p',
+                           'port:=/nonexistent/uwmanip_experiment'], env, 'serial driver on'))
+        assert procs[-1].ready.wait(30.0), procs[-1].output
+        done = subprocess.run([str(lib / 'uwmanip-experiment'), '--wait', '5', '--out',
+                               str(tmp_path / 'second')], env=env, capture_output=True,
+                              text=True, timeout=60)
+        assert done.returncode == 2, done.stdout + done.stderr
+        assert 'serial_driver: servo link reports ERROR' in done.stderr, done.stderr
     finally:
         for p in reversed(procs):
             if p.p.poll() is None:

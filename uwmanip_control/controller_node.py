@@ -81,7 +81,8 @@ class ControllerNode(Node):
         self._watchdog = self.create_timer(self._watchdog_period(), self._tick,
                                            clock=self._steady)
         self.estop = EstopFollower(self, self._on_estop)
-        self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+        self.create_timer(hardware.DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
+                          clock=self._steady)
         parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
         s = self.settings
         self.get_logger().info(f'{s.config.law.value} on {s.joints}, '

@@ -25,6 +25,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
+from uwmanip_control.core import hardware
 from uwmanip_control.core.metrics import percentile
 from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.ros import diagnostics, hot_path, parameters, process, realtime
@@ -76,7 +77,7 @@ class SerialDriverNode(Node):
         self._commander_watch = CommanderWatch(self, self._hold, 'sent HOLD')
         self.commanders = self._commander_watch.guard
         self.create_timer(0.02, self._watchdog, clock=steady)
-        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.create_timer(hardware.DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
         parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
         self._reader = threading.Thread(target=self._read_loop, daemon=True,
                                         name='serial_reader')

@@ -30,6 +30,7 @@ MAX_REFERENCE_VELOCITY = MAX_SPEED_RAD_S  # [rad/s] no actuator can follow a fas
 MAX_REFERENCE_ACCEL = 100.0  # [rad/s^2] about 20x the paper's Eq. 21 peak
 MAX_EFFORT_NM = 2.0 * max(PEAK_TORQUE_NM)  # [N m] a measured torque beyond this is corrupt
 MAX_CLOCK_SKEW_S = 1.0  # [s] a stamp further ahead of the node's clock is refused
+DIAGNOSTICS_PERIOD_S = 1.0  # [s] every node publishes its /diagnostics status this often
 # [bytes] a serialised joint_states message longer than this is refused before it is decoded:
 # 64 KiB carries about 2000 joints, a 10^5-name message costs the loop tens of ms to decode.
 MAX_JOINT_STATE_BYTES = 65536

@@ -33,6 +33,7 @@ import sys
 import time
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
+from uwmanip_control.core import hardware
 from uwmanip_control.core.sliding_mode import Law
 
 COMPLETE_SHARE = 0.99  # a run is complete when this share of each stamped stream is recorded
@@ -89,6 +90,9 @@ class Experiment:
 
         A stack just started reports ERROR for a moment (the controller has no joint_states
         until the arm streams), so an ERROR refuses only if it lasts the whole ``wait``.
+        Once healthy it listens one diagnostics period more, so that every arm-side status
+        is judged (the mock firmware's and the driver's, in serial mode, come up to a period
+        apart), and names the driver as the arm when both run.
         """
         from diagnostic_msgs.msg import DiagnosticStatus
 
@@ -100,7 +104,8 @@ class Experiment:
             return ctrl is not None and arm is not None and \
                 DiagnosticStatus.ERROR not in (ctrl.level, self.status(arm).level)
         s = self.session
-        s.spin_until(healthy, self.wait)
+        if s.spin_until(healthy, self.wait):
+            s.spin_for(1.5 * hardware.DIAGNOSTICS_PERIOD_S)
         ctrl = self.status('controller')
         arm = arm_name()
         if ctrl is None:
@@ -111,7 +116,7 @@ class Experiment:
         if arm is None:
             raise ExperimentError(f'no diagnostics from the arm (mock_hardware or '
                                   f'serial_driver) within {self.wait:g} s')
-        for what, st in (('controller', ctrl), (arm, self.status(arm))):
+        for st in [ctrl] + [self.status(a) for a in ARM_STATUS if self.status(a) is not None]:
             if st.level == DiagnosticStatus.ERROR:
                 raise ExperimentError(f'{st.name} reports ERROR: {st.message}')
         for client, name in ((self.controller, 'controller'), (self.trajectory, 'trajectory')):

@@ -30,6 +30,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
+from uwmanip_control.core import hardware
 from uwmanip_control.core.commanders import CommanderGuard
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.rejects import Rejected
@@ -104,7 +105,7 @@ class MockHardwareNode(Node):
                 self._thread = threading.Thread(target=self._realtime_loop, daemon=True,
                                                 name='mock_hardware_rt')
                 self._thread.start()
-        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.create_timer(hardware.DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
         where = f'serial {self.settings.serial_port}' if self.settings.serial_port \
             else self.settings.mode
         self.get_logger().info(f'mock arm: {where} at {self.settings.rate_hz:g} Hz, waves '
