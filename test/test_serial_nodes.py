@@ -93,7 +93,8 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway):
     tail = e[int(0.4 * n):]  # after the reaching phase
     rmse = np.sqrt(np.mean(tail ** 2, axis=0))
     # Against the link simulation of the same 9 s window (the mock's defaults are the
-    # Section 4.3 scenario's): 0.064 / 0.053 rad.  The chain is within 1.5x of it, the
+    # Section 4.3 scenario's): 0.051 / 0.042 rad for serial_link.yaml, 0.122 / 0.089 rad for
+    # the sway set in Section 5's.  The chain is within 1.5x of it, the
     # issue's bar; real time on a shared machine adds jitter.
     shipped = from_yaml(os.path.join(CONFIG, config)).config
     sim = engine.run(scn, Law.TDE_NRLSMC, duration=9.0, config=shipped, **link_timing(9600))
