@@ -46,8 +46,7 @@ def test_serial_gains_restore_smooth_torque_at_9600_bps():
 def test_the_shipped_sway_set_is_what_tune_reports_and_beats_the_link_set_with_sway():
     """config/serial_link_sway.yaml: its header's RMSE is the Section 5 scenario's, its check
     passes with the joints coupled, and it holds the swaying arm better than serial_link.yaml
-    by tune's measure (the larger RMSE_j / bar_j): 3.28 against 3.41 (4.97 for the
-    serial_link.yaml before it)."""
+    by tune's measure (the larger RMSE_j / bar_j): 2.67 against 3.41."""
     import re
 
     from uwmanip_control.study.batch import run_batch, RunSpec
@@ -64,7 +63,7 @@ def test_the_shipped_sway_set_is_what_tune_reports_and_beats_the_link_set_with_s
     assert runs[0].rmse == pytest.approx(stated, abs=1e-4)
     bar = Constraints().rmse_bar
     scores = [max(r.rmse[j] / bar[j] for j in range(2)) for r in runs]
-    assert scores[0] < scores[1], scores
+    assert scores[0] < 0.8 * scores[1], scores
     findings = stability.check(sway, link.control_period, stability.ARM_INERTIA_BOUNDS,
                                link.latency, stability.arm_inertia_matrices())
     assert stability.worst(findings) is not stability.Severity.UNSTABLE

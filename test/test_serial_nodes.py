@@ -28,6 +28,7 @@ from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
 from uwmanip_driver.serial_driver_node import SerialDriverNode
 
 CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
+DATA = os.path.join(os.path.dirname(__file__), 'data')
 WIRE_HZ = 9600 / 10 / p.frame_bytes(p.FrameType.STATE)
 
 
@@ -53,17 +54,19 @@ class Recorder(DiagRecorder):
         node.create_subscription(JointState, 'joint_states', self.js.append, deep)
 
 
-@pytest.mark.parametrize('config,sway', [('serial_link.yaml', False),
-                                         ('serial_link_sway.yaml', True)],
-                         ids=['plain', 'sway'])
-def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway):
-    """The tuned sets over the chain as shipped: serial_link.yaml without latency
-    compensation, and the set tuned for the vehicle's sway, with it (its lead_time is the
-    link's latency), the mock swaying as in Section 5's scenario.
+@pytest.mark.parametrize('config,sway,lead', [
+    (os.path.join(CONFIG, 'serial_link.yaml'), False, False),
+    (os.path.join(CONFIG, 'serial_link_sway.yaml'), True, False),
+    (os.path.join(DATA, 'sway_compensated.yaml'), True, True)], ids=['plain', 'sway', 'lead'])
+def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway, lead):
+    """The tuned sets over the chain as shipped: serial_link.yaml, and the set tuned for the
+    vehicle's sway, the mock swaying as in Section 5's scenario; and the latency
+    compensation, with a sway-tuned set that passes the check with it (lead_time = the
+    link's latency; the sway set shipped before).
 
-    (serial_link.yaml with the compensation is a set the check calls unstable: it followed
-    its simulation to 1.02-1.36x on a quiet or loaded host and 1.54x on a busier one, so it
-    is not held to a bound here.)
+    (The previous serial_link.yaml with the compensation was a set the check calls unstable:
+    it followed its simulation to 1.02-1.36x on a quiet or loaded host and 1.54x on a busier
+    one, so it was not held to a bound here.)
     """
     h, mock, drv = link
     if sway:  # the Section 5 scenario: the sway, and the waves at 1.5 Hz
@@ -73,7 +76,7 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway):
                              Parameter('wave_period', value=scn.waves.tp)])
     else:
         scn = tracking_scenario()
-    ctrl = h.add(ControllerNode, node_values(os.path.join(CONFIG, config), 'controller'))
+    ctrl = h.add(ControllerNode, node_values(config, 'controller'))
     h.add(TrajectoryNode)
     rec = Recorder(h.node('observer'))
     errors = []
@@ -93,16 +96,17 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway):
     tail = e[int(0.4 * n):]  # after the reaching phase
     rmse = np.sqrt(np.mean(tail ** 2, axis=0))
     # Against the link simulation of the same 9 s window (the mock's defaults are the
-    # Section 4.3 scenario's): 0.051 / 0.042 rad for serial_link.yaml, 0.122 / 0.089 rad for
-    # the sway set in Section 5's.  The chain is within 1.5x of it, the
+    # Section 4.3 scenario's): 0.051 / 0.042 rad for serial_link.yaml, 0.095 / 0.072 rad for
+    # the sway set in Section 5's, 0.122 / 0.089 with the compensation.  The chain is within
+    # 1.5x of it, the
     # issue's bar; real time on a shared machine adds jitter.
-    shipped = from_yaml(os.path.join(CONFIG, config)).config
+    shipped = from_yaml(config).config
     sim = engine.run(scn, Law.TDE_NRLSMC, duration=9.0, config=shipped, **link_timing(9600))
     sim_e = sim.q_ref - sim.q
     sim_tail = np.sqrt(np.mean(sim_e[int(0.4 * len(sim_e)):] ** 2, axis=0))
     assert np.all(rmse < 1.5 * sim_tail), (rmse, sim_tail)
     assert ctrl.core.config.lead_time == shipped.lead_time == (
-        pytest.approx(link_timing(9600)['latency'], abs=1e-6) if sway else 0.0)
+        pytest.approx(link_timing(9600)['latency'], abs=1e-6) if lead else 0.0)
     assert (mock.arm.arm.sway is not None) == sway
     assert ctrl.rejects.total == 0 and drv.decoder.error_total == joined
     assert all(len(m.effort) == 2 for m in rec.js[10:])  # applied torque reconstructed
