@@ -139,7 +139,7 @@ def test_a_set_that_swings_at_rest_is_refused_even_without_the_check():
     assert not swinging.feasible
     assert swinging.holds[0].torque_pkpk[0] > 5.0  # N m, hanging down
     assert [w for w in swinging.why if w.startswith('hold chatter')] == [
-        f'hold chatter {max(h.torque_pkpk):.3f} N m at {tune._pose(q)}'
+        f'hold chatter {max(h.torque_pkpk):.3f} N m at {tune.pose_label(q)}'
         for q, h in zip(tune.HOLD_POSES, swinging.holds)]
     assert max(swinging.step.torque_pkpk) < 0.1  # the step alone would have let it pass
     for cand in held:

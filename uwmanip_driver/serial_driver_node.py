@@ -61,7 +61,6 @@ class SerialDriverNode(Node):
         # (joint_states messages published, stamp [ns] of the newest): one tuple, so the
         # diagnostics thread reads the pair consistently
         self.published: Tuple[int, int] = (0, 0)
-        self._last_stamp_ns = 0  # the newest joint_states stamp [ns]
         self.js_pub = self.create_publisher(JointState, 'joint_states', QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self._hot: Optional[hot_path.HotPath] = hot_path.HotPath(
@@ -160,8 +159,7 @@ class SerialDriverNode(Node):
                 # A read delayed more than a frame time could date a sample before the one
                 # published last; stamps only ever increase.
                 ns = max(self.get_clock().now().nanoseconds - int(r.age * 1e9),
-                         self._last_stamp_ns + 1000)
-                self._last_stamp_ns = ns
+                         self.published[1] + 1000)
                 msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
                 self.js_pub.publish(msg)
                 self.published = (self.published[0] + 1, ns)

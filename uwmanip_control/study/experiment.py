@@ -96,18 +96,19 @@ class Experiment:
         """
         from diagnostic_msgs.msg import DiagnosticStatus
 
-        def arm_name() -> Optional[str]:
-            return next((a for a in ARM_STATUS if self.status(a) is not None), None)
+        def arms() -> Dict[str, Any]:
+            """Return the arm-side statuses seen, by name, the driver's first."""
+            return {a: st for a in ARM_STATUS if (st := self.status(a)) is not None}
 
         def healthy() -> bool:
-            ctrl, arm = self.status('controller'), arm_name()
-            return ctrl is not None and arm is not None and \
-                DiagnosticStatus.ERROR not in (ctrl.level, self.status(arm).level)
+            ctrl, seen = self.status('controller'), arms()
+            return ctrl is not None and bool(seen) and DiagnosticStatus.ERROR not in (
+                ctrl.level, next(iter(seen.values())).level)
         s = self.session
         if s.spin_until(healthy, self.wait):
             s.spin_for(1.5 * hardware.DIAGNOSTICS_PERIOD_S)
-        ctrl = self.status('controller')
-        arm = arm_name()
+        ctrl, seen = self.status('controller'), arms()
+        arm = next(iter(seen), None)
         if ctrl is None:
             raise ExperimentError(f'no diagnostics from {self.ns}/controller within '
                                   f'{self.wait:g} s: is the stack running (ros2 run uwmanip '
@@ -116,7 +117,7 @@ class Experiment:
         if arm is None:
             raise ExperimentError(f'no diagnostics from the arm (mock_hardware or '
                                   f'serial_driver) within {self.wait:g} s')
-        for st in [ctrl] + [self.status(a) for a in ARM_STATUS if self.status(a) is not None]:
+        for st in [ctrl, *seen.values()]:
             if st.level == DiagnosticStatus.ERROR:
                 raise ExperimentError(f'{st.name} reports ERROR: {st.message}')
         for client, name in ((self.controller, 'controller'), (self.trajectory, 'trajectory')):
@@ -184,9 +185,9 @@ def recorded_share(bag: str, ns: str) -> Dict[str, Tuple[int, int]]:
                                           'joint_states_published'),
                f'{prefix}/controller/torque_applied': ((': controller',), 'commands')}
     stamps: Dict[str, List[float]] = {t: [] for t in wanted}
-    # topic -> status name -> readings: one publisher's counter per status; a reading is
-    # (stamp, count, stamped by the newest message counted)
-    counters: Dict[str, Dict[str, List[Tuple[float, float, bool]]]] = {t: {} for t in wanted}
+    # topic -> status name -> readings (stamp, count): one publisher's counter per status
+    counters: Dict[str, Dict[str, List[Tuple[float, float]]]] = {t: {} for t in wanted}
+    undated = set()  # statuses whose counter comes without its newest message's stamp
     with AnyReader([Path(bag)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         conns = [c for c in reader.connections if c.topic in wanted or c.topic == '/diagnostics']
         for conn, _, raw in reader.messages(connections=conns):
@@ -202,16 +203,16 @@ def recorded_share(bag: str, ns: str) -> Dict[str, Tuple[int, int]]:
                         if key not in kv:
                             continue
                         last = kv.get(f'{key}_last_stamp_ns', '')
+                        if not last.isdigit():
+                            undated.add(st.name)
                         counters[topic].setdefault(st.name, []).append(
-                            (int(last) * 1e-9 if last.isdigit() else t, float(kv[key]),
-                             last.isdigit()))
+                            (int(last) * 1e-9 if last.isdigit() else t, float(kv[key])))
     out = {}
     for topic, v in stamps.items():
         if not v:
             continue
-        shares = [counted_share(v, [(t, n) for t, n, _ in readings],
-                                newest=all(exact for _, _, exact in readings))
-                  for readings in counters[topic].values()]
+        shares = [counted_share(v, readings, newest=name not in undated)
+                  for name, readings in counters[topic].items()]
         shares = [x for x in shares if x is not None and x[1] > 0]
         # The publisher of the stream is the one whose counter moved most.
         out[topic] = max(shares, key=lambda x: x[1]) if shares else (len(v), expected_count(v))

@@ -61,13 +61,11 @@ def hold_scenario(q: Sequence[float], duration: float = 40.0) -> Scenario:
     """Hold the arm still at ``q`` [rad] (0 = hanging down) from 0.01 rad off, still water.
 
     A loop the discrete-time check calls unstable near ``q`` shows here as a limit cycle:
-    torque that keeps swinging after settling although nothing moves the arm.
+    torque that keeps swinging after settling although nothing moves the arm.  Laws, gains
+    and plant are the Section 4.2 step's.
     """
-    sign_gains = {'epsilon': 5.0, 'k3': 0.0, 'mbar': TABLE3_MBAR}
-    nrl_gains = {'k1': 3.0, 'k2': 6.0, 'k3': 0.0, 'mbar': TABLE3_MBAR}
-    return Scenario('hold', [Law.TDE_SMC, Law.TDE_NRLSMC], HoldProfile(tuple(q)),
-                    tuple(x + 0.01 for x in q), duration, None, Uncertainty(),
-                    {Law.TDE_SMC: sign_gains, Law.TDE_NRLSMC: nrl_gains})
+    return replace(setpoint_scenario(), name='hold', reference=HoldProfile(tuple(q)),
+                   q0=tuple(x + 0.01 for x in q), duration=duration)
 
 
 def tracking_scenario() -> Scenario:

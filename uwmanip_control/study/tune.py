@@ -134,7 +134,7 @@ class Candidate:
             out['step_overshoot_rad'] = self.step.overshoot
             out['step_torque_pkpk_nm'] = self.step.torque_pkpk
         if self.holds:
-            out['hold_torque_pkpk_nm'] = {_pose(q): h.torque_pkpk
+            out['hold_torque_pkpk_nm'] = {pose_label(q): h.torque_pkpk
                                           for q, h in zip(HOLD_POSES, self.holds)}
         out['check'] = self.check
         out['check_coupled_radius'] = self.check_radius
@@ -241,7 +241,7 @@ def score(configs: Sequence[ControllerConfig], link: Link, constraints: Constrai
                 why.append(f'step chatter {max(st.torque_pkpk):.3f} N m')
             for q, h in zip(HOLD_POSES, cand.holds):
                 if max(h.torque_pkpk) > constraints.max_chatter:
-                    why.append(f'hold chatter {max(h.torque_pkpk):.3f} N m at {_pose(q)}')
+                    why.append(f'hold chatter {max(h.torque_pkpk):.3f} N m at {pose_label(q)}')
             if max(tr.saturated_share) > constraints.max_saturation:
                 why.append(f'saturated {max(tr.saturated_share):.1%}')
         cand.feasible = not why
@@ -319,8 +319,8 @@ def _worst(holds: Sequence[BatchResult]) -> List[float]:
     return [max(h.torque_pkpk[j] for h in holds) for j in range(2)]
 
 
-def _pose(q: Sequence[float]) -> str:
-    """Format a hold pose: 'q = (0, 1.571) rad'."""
+def pose_label(q: Sequence[float]) -> str:
+    """Format a hold pose as in the table, the JSON and the why-not: 'q = (0, 1.571) rad'."""
     return 'q = (' + ', '.join(f'{x:.4g}' for x in q) + ') rad'
 
 
@@ -350,7 +350,8 @@ def params_yaml(result: TuneResult, command: str, path: str = 'my_link.yaml') ->
         f'#   Section 4.2 step: overshoot {_fmt(st.overshoot)} rad, torque pk-pk after '
         f'settling {_fmt(st.torque_pkpk)} N m',
         '#   held still in still water, torque pk-pk after settling: ' + '; '.join(
-            f'{_fmt(h.torque_pkpk)} N m at {_pose(q)}' for q, h in zip(HOLD_POSES, best.holds)),
+            f'{_fmt(h.torque_pkpk)} N m at {pose_label(q)}'
+            for q, h in zip(HOLD_POSES, best.holds)),
         f'#   saturated share (tracking) {_fmt(tr.saturated_share)}; discrete-time check: '
         f'{best.check} (coupled pole radius {best.check_radius:.4f})',
         '# Load with:',
