@@ -88,8 +88,10 @@ def test_the_arms_inertia_matrices_come_from_the_urdf():
 def test_tune_finds_a_feasible_set_that_meets_its_constraints(tmp_path):
     cons = tune.Constraints()
     shipped = from_yaml('config/serial_link.yaml').config  # a feasible start, as --start
-    result = tune.tune(LINK, samples=256, keep=4, refine=16, seed=3, start=shipped)
+    result = tune.tune(LINK, samples=256, keep=2, refine=16, seed=3, generations=3,
+                       start=shipped)
     assert result.best is not None and result.best.feasible
+    assert result.evaluated == 256 + 2 + 2 * 16 * 3  # grid, default, start; 3 generations
     best = result.best
     assert max(best.step.overshoot) <= cons.max_overshoot
     assert max(best.step.torque_pkpk) <= cons.max_chatter
@@ -98,6 +100,7 @@ def test_tune_finds_a_feasible_set_that_meets_its_constraints(tmp_path):
     findings = stability.check(best.config, LINK.control_period, stability.ARM_INERTIA_BOUNDS,
                                LINK.latency, stability.arm_inertia_matrices())
     assert stability.worst(findings) is not stability.Severity.UNSTABLE
+    assert tune.decay_rate(best.check_radius, LINK.control_period) >= cons.min_decay
     scores = [c.score for c in result.ranked]
     assert scores == sorted(scores) and math.isfinite(scores[0])
     assert result.validation['seeds'] == [101, 102, 103, 104]
@@ -105,12 +108,63 @@ def test_tune_finds_a_feasible_set_that_meets_its_constraints(tmp_path):
     path = tmp_path / 'link.yaml'
     path.write_text(tune.params_yaml(result, 'uwmanip-sim tune --samples 256'))
     loaded = from_yaml(str(path)).config
-    for name in ('c', 'k1', 'k2', 'delta', 'mbar'):
-        assert loaded.__getattribute__(name) == pytest.approx(getattr(best.config, name),
-                                                              abs=5e-5)
-    assert loaded.fin_form is best.config.fin_form
-    again = tune.tune(LINK, samples=256, keep=4, refine=16, seed=3, start=shipped)
+    for name in ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'mbar', 'fin_form', 'lead_time'):
+        # exactly as scored: the search draws the gains it writes
+        assert getattr(loaded, name) == getattr(best.config, name), name
+    again = tune.tune(LINK, samples=256, keep=2, refine=16, seed=3, generations=3,
+                      start=shipped)
     assert again.best.config == best.config  # seeded: the same search finds the same set
+
+
+class _Scored:
+    """A stand-in for a scored Candidate: what EvolutionStrategy.tell reads."""
+
+    def __init__(self, score: float, feasible: bool = True, why=()):
+        self.score, self.feasible, self.why = score, feasible, list(why)
+
+
+def test_the_evolution_strategy_finds_the_minimum_of_a_known_bowl():
+    """On a score with a known minimum (a badly scaled quadratic bowl in the log gains,
+    centred mid-box, up to 6x from the start) the strategy ends within 1 % of it, never
+    leaves the box, and is seeded."""
+    start = ControllerConfig.create(2, law=Law.TDE_NRLSMC)
+    es = tune.EvolutionStrategy(start, 24)
+    target = tune.LOG_BOX.mean(axis=1)
+    assert np.max(np.abs(target - es.mean)) > np.log(5.0)
+    weights = np.linspace(1.0, 4.0, 10)  # badly scaled: the covariance has to adapt
+
+    def run(seed):
+        es = tune.EvolutionStrategy(start, 24)
+        rng = np.random.default_rng(seed)
+        for _ in range(150):
+            xs = es.ask(rng)
+            assert np.all(xs >= tune.LOG_BOX[:, 0]) and np.all(xs <= tune.LOG_BOX[:, 1])
+            es.tell(xs, [_Scored(float(np.sum(weights * (x - target) ** 2))) for x in xs])
+        return es.mean
+
+    mean = run(5)
+    assert np.max(np.abs(mean - target)) < 0.01
+    assert np.array_equal(run(5), mean)
+    best = es.configs(mean[None, :])[0]  # the start's law, form and lead; the gains moved
+    assert best.fin_form is start.fin_form and best.lead_time == start.lead_time
+    assert best.c == pytest.approx(np.exp(target[:2]), rel=0.01)
+
+
+def test_the_evolution_strategy_steers_away_from_broken_bounds():
+    """Infeasible draws rank after feasible ones, by how many bounds they break, and a
+    generation with few feasible draws shrinks the step faster."""
+    start = ControllerConfig.create(2, law=Law.TDE_NRLSMC)
+    es = tune.EvolutionStrategy(start, 8)
+    xs = es.mean + np.outer(np.arange(8) - 3.5, np.ones(10)) * 0.1
+    # Only the two lowest draws are feasible; the next break one bound; the rest two.
+    cands = [_Scored(1.0 + i) if i < 2 else _Scored(math.inf, False, ['a'] * (1 + (i > 3)))
+             for i in range(8)]
+    before = es.mean.copy()
+    es.tell(xs, cands)
+    assert np.all(es.mean < before)  # towards the feasible end
+    assert es.sigma == pytest.approx(tune.ES_SIGMA0 * tune.ES_SHRINK[1])
+    with pytest.raises(ValueError):
+        tune.EvolutionStrategy(start, 1)
 
 
 # The best set of ``uwmanip-sim tune --baud 9600 --no-check`` before the holds were required
@@ -140,26 +194,91 @@ def test_a_set_that_swings_at_rest_is_refused_even_without_the_check():
     assert swinging.holds[0].torque_pkpk[0] > 5.0  # N m, hanging down
     assert [w for w in swinging.why if w.startswith('hold chatter')] == [
         f'hold chatter {max(h.torque_pkpk):.3f} N m at {tune.pose_label(q)}'
-        for q, h in zip(tune.HOLD_POSES, swinging.holds)]
+        for q, h in zip(tune.HOLD_POSES[:2], swinging.holds)]  # not at the step's end
     assert max(swinging.step.torque_pkpk) < 0.1  # the step alone would have let it pass
     for cand in held:
         assert cand.feasible, cand.why
         assert all(max(h.torque_pkpk) < 0.1 for h in cand.holds)
 
 
+# The best set of the evolution strategy with the check off and the holds at the first two
+# poses only: 0.033 / 0.023 rad on Section 4.3, the bar met.  Coupled radius 1.033.
+MEETS_THE_BAR = ControllerConfig.create(
+    2, law=Law.TDE_NRLSMC, alpha=(0.5, 0.5), k3=(0.0, 0.0), c=(5.0955, 2.9181),
+    k1=(0.41053, 0.18394), k2=(6.3584, 84.143), delta=(0.19669, 0.1169), mbar=(0.68718, 0.021527),
+    fin_form=FinForm.CONTINUOUS)
+
+
+def test_the_set_that_meets_the_bar_swings_where_the_step_ends():
+    """The bar's tracking, a quiet step and quiet holds where the shoulder's inertia is
+    largest; but held 40 s where the step ends, the limit cycle the check predicts has grown
+    to newton-metres.  The step's 10 s were too short to show it: the third hold pose."""
+    findings = stability.check(MEETS_THE_BAR, LINK.control_period,
+                               stability.ARM_INERTIA_BOUNDS, LINK.latency,
+                               stability.arm_inertia_matrices())
+    assert stability.worst(findings) is stability.Severity.UNSTABLE
+    (cand,) = tune.score([MEETS_THE_BAR], LINK, tune.Constraints(check=False))
+    assert all(cand.tracking.rmse[j] <= (0.035, 0.025)[j] for j in range(2))
+    assert max(cand.step.overshoot) < 0.05 and max(cand.step.torque_pkpk) < 0.1
+    first, second, step_end = cand.holds
+    assert tune.HOLD_POSES[2] == (math.pi / 2, math.pi / 2)
+    assert max(first.torque_pkpk) < 0.1 and max(second.torque_pkpk) < 0.1
+    assert step_end.torque_pkpk[0] > 5.0  # N m
+    assert cand.why == [f'hold chatter {max(step_end.torque_pkpk):.3f} N m at '
+                        f'{tune.pose_label(tune.HOLD_POSES[2])}']
+
+
+# The optimum of the evolution strategy with ``min_decay`` 0 (any set the check passes):
+# 0.042 / 0.030 rad on Section 4.3, coupled pole radius 0.99992 (decay 0.004 1/s).
+ON_THE_EDGE = ControllerConfig.create(
+    2, law=Law.TDE_NRLSMC, alpha=(0.5, 0.5), k3=(0.0, 0.0), c=(3.8127, 3.1312),
+    k1=(0.41448, 0.44745), k2=(6.605, 26.101), delta=(0.21586, 0.4813), mbar=(0.55381, 0.047705),
+    fin_form=FinForm.CONTINUOUS)
+
+
+def test_a_set_on_the_edge_of_the_check_is_refused_by_the_margin_and_swings_when_heavier():
+    """The check passes it and the simulation holds it still on the nominal arm, so without
+    a margin it would be the winner.  With the arm's inertia 10 % larger, an end of the range
+    the check covers, it swings: the margin (``min_decay``) is what refuses it."""
+    from dataclasses import replace
+
+    from uwmanip_control.study.scenarios import hold_scenario
+    loose, strict = (tune.score([ON_THE_EDGE], LINK, tune.Constraints(min_decay=d))[0]
+                     for d in (0.0, tune.Constraints().min_decay))
+    assert loose.feasible, loose.why
+    assert loose.check == 'warn' and 0.9999 < loose.check_radius < 1.0
+    assert max(loose.tracking.rmse[j] / (0.035, 0.025)[j] for j in range(2)) < 1.21
+    assert not strict.feasible and strict.tracking is None  # refused before it is simulated
+    assert strict.why == [f'slow decay {tune.decay_rate(strict.check_radius, 0.01875):.3f} 1/s '
+                          f'(coupled radius {strict.check_radius:.4f})']
+    shipped = from_yaml('config/serial_link.yaml').config
+    heavier = replace(hold_scenario((math.pi / 2, 0.0)), uncertainty=Uncertainty(d_m=0.1))
+    edge, kept = run_batch(heavier, [RunSpec(config=cfg, **LINK.timing())
+                                     for cfg in (ON_THE_EDGE, shipped)],
+                           steady_fraction=tune.STEP_SETTLED_FRACTION)
+    assert edge.torque_pkpk[0] > 1.0  # N m, still swinging after 28 s
+    assert max(kept.torque_pkpk) < 0.05
+
+
 def test_tune_cli_writes_json_and_the_file_and_refuses_bad_input(tmp_path, capsys):
     out = tmp_path / 'found.yaml'
-    rc = sim.main(['tune', '--samples', '128', '--keep', '2', '--refine', '8', '--json',
-                   '--start', 'config/serial_link.yaml', '--output', str(out)])
+    rc = sim.main(['tune', '--samples', '128', '--keep', '2', '--refine', '8',
+                   '--generations', '2', '--json', '--start', 'config/serial_link.yaml',
+                   '--output', str(out)])
     summary = json.loads(capsys.readouterr().out)
     assert rc == (0 if summary['best'] else 1)
     if summary['best']:
         assert out.is_file() and summary['output'] == str(out)
         assert summary['validation']['bar_rad'] == [0.035, 0.025]
-    assert summary['link']['baud'] == 9600 and summary['evaluated'] >= 130
+    assert summary['link']['baud'] == 9600
+    # the grid, the default set and the start; then 8 sets x 2 generations from each of the
+    # (at most 2) feasible starts: the shipped start is one
+    assert summary['evaluated'] - (128 + 2) in (8 * 2, 2 * 8 * 2)
     assert rc == 0  # the shipped set is feasible, so a winner exists
     for bad in (['--period', '0.01'], ['--baud', '-3'], ['--samples', '0'],
-                ['--max-chatter', '-1'], ['--start', str(tmp_path / 'missing.yaml')]):
+                ['--max-chatter', '-1'], ['--start', str(tmp_path / 'missing.yaml')],
+                ['--refine', '1'], ['--generations', '0'], ['--min-decay', '-0.1'],
+                ['--min-decay', 'nan']):
         assert sim.main(['tune', *bad]) == 2, bad
         err = capsys.readouterr().err
         assert err.startswith('uwmanip-sim tune:') and err.count('\n') == 1
@@ -169,7 +288,8 @@ def test_tune_scores_the_scenario_it_is_given(capsys):
     """--scenario experiment: scored and validated on Section 5's scenario, with the sway."""
     from uwmanip_control.study.scenarios import experiment_scenario
     rc = sim.main(['tune', '--scenario', 'experiment', '--samples', '64', '--keep', '2',
-                   '--refine', '8', '--json', '--start', 'config/serial_link.yaml'])
+                   '--refine', '8', '--generations', '2', '--json', '--start',
+                   'config/serial_link.yaml'])
     summary = json.loads(capsys.readouterr().out)
     assert rc == 0 and summary['scenario'] == 'experiment'
     best = summary['best']

@@ -6,28 +6,51 @@ The search (``tune``):
    (per joint c, k1, k2, delta and Mbar, log-uniform; fin_form either; lead_time 0 or the
    link's latency; alpha = 0.5 and k3 = 0 as in Table 3), plus the controller's default set
    (Table 3 with the elbow's Mbar 0.05) and, if given, the user's own set.
-2. **Score.** Each candidate that the discrete-time check passes runs twice in one batch:
-   the tracking scenario (Section 4.3, waves and model uncertainty; or Section 5's, which
-   adds the vehicle's sway: ``TRACKING_SCENARIOS``) and the Section 4.2 step (still water),
-   both at the link's sample period and latency with the measured torque.  A candidate is
-   *feasible* when
+2. **Score.** Each candidate that the discrete-time check passes runs the tracking
+   scenario (Section 4.3, waves and model uncertainty; or Section 5's, which adds the
+   vehicle's sway: ``TRACKING_SCENARIOS``) and the Section 4.2 step (still water), in one
+   batch, at the link's sample period and latency with the measured torque; those that
+   meet every bound so far are then held at ``HOLD_POSES`` (the holds are 3/4 of a set's
+   simulated time).  A candidate is *feasible* when
 
    * the step's overshoot is at most ``max_overshoot`` [rad] on both joints,
    * the step's torque peak-to-peak after settling (its last 30 %) is at most
      ``max_chatter`` [N m] on both joints (setpoint chattering), and so is the torque of
-     the arm held still at each of ``HOLD_POSES`` (still water, 40 s): the step ends at
-     (pi/2, pi/2), where the shoulder's inertia is least, and a set can hold still there
-     yet swing in a limit cycle where it is largest (40 s, so that a set the check passes
-     with a slow-decay warning has settled: the sway-tuned set needs about 30 s),
+     the arm held still at each of ``HOLD_POSES`` (still water, 40 s): where the
+     shoulder's inertia is largest, since the step ends at (pi/2, pi/2), where it is
+     least, and a set can hold still there yet swing in a limit cycle where it is largest;
+     and at the step's end too, since a limit cycle there can take longer than the step's
+     10 s to grow (40 s also lets a set the check passes with a slow-decay warning settle:
+     the sway-tuned set needed about 30 s),
    * the torque stays within the actuator limits: at most ``max_saturation`` of the
      tracking run's control samples are clipped,
    * the discrete-time check passes (``core.stability.check``, per joint and with the
-     joints coupled over the arm's inertia matrices: no UNSTABLE finding).
+     joints coupled over the arm's inertia matrices: no UNSTABLE finding), and the coupled
+     loop's slowest mode decays at ``min_decay`` [1/s] or faster: -ln(radius) / period
+     (0.25 1/s: within 4 s; at 9600 bps a coupled pole radius of at most 0.9953).  Sets on
+     the edge of the check (radius 0.99999) hold still on the nominal arm but swing by
+     0.96 N m pk-pk with its inertia 10 % larger, an end of the range the check covers.
 
    Feasible candidates rank by the larger of RMSE_j / bar_j over the joints (the tracking
    RMSE against the bar, 0.035 / 0.025 rad by default).
-3. **Refinement.** Around the best ``keep`` feasible candidates, ``refine`` log-normal
-   perturbations each (30 %, then 15 %, then 7 %), scored the same way.
+3. **Refinement: an evolution strategy.**  From each of the best ``keep`` feasible grid
+   sets, a (mu/mu_w, lambda) evolution strategy with rank-mu covariance adaptation
+   (Hansen's CMA-ES without its evolution paths) over the logarithms of the ten gains
+   (c, k1, k2, delta, Mbar per joint; fin_form and lead_time stay the start's):
+
+   * each generation draws ``refine`` sets x = m + sigma A z per start (z standard normal,
+     A A^T = C), clipped to ``BOX``, and scores all starts' sets in one batch;
+   * the best quarter (feasible sets by score, then infeasible ones by how many bounds they
+     break) moves the mean m to their weighted mean (log-rank weights) and pulls C towards
+     their steps: C = 0.8 C + 0.2 sum_i w_i y_i y_i^T, y = (x - m_old) / sigma;
+   * sigma starts at ``ES_SIGMA0`` (a factor of 1.35 per gain) and shrinks by 0.97 a
+     generation while at least a third of the draws are feasible, by 0.9 otherwise;
+   * ``generations`` generations.  The winner is the best set ever scored.
+
+   With ``min_decay`` 0, strategies from the earlier shipped sets and from either fin_form
+   all ended at the same score, 1.200 (0.042 / 0.030 rad), each with a coupled pole radius
+   within 1e-4 of 1: the optimum lies on the check's boundary, and with the margin on the
+   margin's, so a better set needs a looser bound, not a longer search.
 4. **Validation.** The winner runs the tracking scenario again on ``validate_seeds`` fresh
    wave seeds; the figures reported are their mean and worst.
 
@@ -53,18 +76,23 @@ from uwmanip_control.study.scenarios import (experiment_scenario, hold_scenario,
 # The box of the search, per joint: (low, high), sampled log-uniformly.
 BOX: Dict[str, Tuple[Tuple[float, float], Tuple[float, float]]] = {
     'c': ((0.3, 10.0), (0.3, 10.0)),  # [1/s]
-    'k1': ((0.1, 15.0), (0.1, 15.0)),  # [rad/s^2]
-    'k2': ((0.2, 40.0), (0.2, 40.0)),  # [rad/s^2]
+    'k1': ((0.01, 15.0), (0.01, 15.0)),  # [rad/s^2]
+    'k2': ((0.2, 100.0), (0.2, 100.0)),  # [rad/s^2]
     'delta': ((0.005, 0.5), (0.005, 0.5)),  # [rad/s]
     'mbar': ((0.05, 1.2), (0.01, 0.25)),  # [kg m^2]
 }
 PROG = 'uwmanip-sim tune'
 STEP_SETTLED_FRACTION = 0.3  # the step's last 30 % (3 s of 10 s) is "after settling"
-REFINE_SPREADS = (0.3, 0.15, 0.07)  # log-normal sigma of the refinement rounds
+WRITTEN_DIGITS = 5  # significant digits of every gain the search draws and writes
+ES_SIGMA0 = 0.3  # the evolution strategy's first step, on the log gains
+ES_SHRINK = (0.97, 0.9)  # sigma's factor a generation: a third feasible or more; fewer
+ES_COVARIANCE_RATE = 0.2  # the rank-mu update's weight on the selected steps
 # [rad] where a candidate must also hold still: joint 2 at 0 makes the shoulder's inertia
 # largest (M11 = 2.05 kg m^2, the coupled check's worst case), hanging down and stretched out
-# level (gravity's stiffness largest).
-HOLD_POSES: Tuple[Tuple[float, float], ...] = ((0.0, 0.0), (math.pi / 2, 0.0))
+# level (gravity's stiffness largest); and the step's end, where it is least, for 40 s: a
+# limit cycle there can take longer to grow than the step's 10 s.
+HOLD_POSES: Tuple[Tuple[float, float], ...] = ((0.0, 0.0), (math.pi / 2, 0.0),
+                                               (math.pi / 2, math.pi / 2))
 # The scenarios a set can be tuned to track (the step is always Section 4.2's).
 TRACKING_SCENARIOS = {'tracking': tracking_scenario, 'experiment': experiment_scenario}
 
@@ -100,6 +128,7 @@ class Constraints:
     max_chatter: float = 0.1  # [N m] step torque pk-pk after settling
     max_overshoot: float = 0.05  # [rad] Section 4.2 step
     max_saturation: float = 0.01  # share of tracking control samples clipped
+    min_decay: float = 0.25  # [1/s] the coupled loop's slowest mode, when the check is on
     rmse_bar: Tuple[float, float] = (0.035, 0.025)  # [rad] ranking scale, and the bar
     check: bool = True  # the discrete-time check must pass
 
@@ -145,6 +174,15 @@ def _config(law: Law, values: Dict) -> ControllerConfig:
     return ControllerConfig.create(2, law=law, alpha=(0.5, 0.5), k3=(0.0, 0.0), **values)
 
 
+def written(x: float) -> float:
+    """Round a gain to ``WRITTEN_DIGITS`` significant digits, as the params file writes it.
+
+    The search scores the gains it writes: a winner on a bound (the margin) stays on its
+    side of it once written and loaded.
+    """
+    return float(f'{float(x):.{WRITTEN_DIGITS}g}')
+
+
 def latin_hypercube(samples: int, dims: int, rng: np.random.Generator) -> np.ndarray:
     """Draw ``samples`` points in [0, 1)^dims, each dimension's strata 1/samples wide hit once."""
     strata = np.argsort(rng.random((dims, samples)), axis=1).T  # a permutation per dimension
@@ -164,7 +202,7 @@ def grid(law: Law, samples: int, seed: int,
         values: Dict[str, List[float]] = {name: [0.0, 0.0] for name in BOX}
         for (name, j), x in zip(names, p):
             lo, hi = BOX[name][j]
-            values[name][j] = float(math.exp(math.log(lo) + x * (math.log(hi) - math.log(lo))))
+            values[name][j] = written(math.exp(math.log(lo) + x * (math.log(hi) - math.log(lo))))
         form = FinForm.PAPER if p[-2] < 0.5 else FinForm.CONTINUOUS
         lead = leads[min(int(p[-1] * len(leads)), len(leads) - 1)]
         out.append(_config(law, {**{k: tuple(v) for k, v in values.items()},
@@ -172,30 +210,57 @@ def grid(law: Law, samples: int, seed: int,
     return out
 
 
-def perturb(cfg: ControllerConfig, count: int, scale: float, rng: np.random.Generator,
-            leads: Sequence[float] = (0.0,)) -> List[ControllerConfig]:
-    """Draw ``count`` log-normal perturbations of ``cfg`` (sigma ``scale``), within BOX.
+GAINS = ('c', 'k1', 'k2', 'delta', 'mbar')  # the gains the strategy moves, per joint
+LOG_BOX = np.log(np.array([BOX[name][j] for name in GAINS for j in range(2)]))  # (10, 2)
 
-    One in ten also flips fin_form, and one in ten takes another of ``leads``.
+
+def _rank_key(cand: 'Candidate') -> Tuple[int, float]:
+    """Order candidates for selection: feasible by score, then by how many bounds broken."""
+    return (0, cand.score) if cand.feasible else (1, float(len(cand.why)))
+
+
+class EvolutionStrategy:
+    """The refinement's (mu/mu_w, lambda) strategy from one start (see the module docstring).
+
+    Pure numpy, seeded through the generator given to ``ask``: x are the natural logarithms
+    of ``GAINS`` per joint, in ``BOX``.
     """
-    out = []
-    for _ in range(count):
-        values = {}
-        for name in BOX:
-            vals = []
-            for j in range(2):
-                lo, hi = BOX[name][j]
-                x = getattr(cfg, name)[j] * math.exp(rng.normal(0.0, scale))
-                vals.append(min(max(x, lo), hi))
-            values[name] = tuple(vals)
-        form = cfg.fin_form
-        if rng.random() < 0.1:
-            form = FinForm.PAPER if form is FinForm.CONTINUOUS else FinForm.CONTINUOUS
-        lead = cfg.lead_time
-        if len(leads) > 1 and rng.random() < 0.1:
-            lead = leads[int(rng.integers(len(leads)))]
-        out.append(_config(cfg.law, {**values, 'fin_form': form, 'lead_time': lead}))
-    return out
+
+    def __init__(self, start: ControllerConfig, population: int):
+        if population < 2:
+            raise ValueError(f'population={population} must be >= 2')
+        self.start = start
+        self.population = population
+        self.mean = np.clip(np.log([getattr(start, name)[j] for name in GAINS
+                                    for j in range(2)]), LOG_BOX[:, 0], LOG_BOX[:, 1])
+        self.sigma = ES_SIGMA0
+        self.cov = np.eye(len(self.mean))
+        parents = max(2, population // 4)
+        w = math.log(parents + 0.5) - np.log(np.arange(1, parents + 1))
+        self.weights = w / w.sum()
+
+    def ask(self, rng: np.random.Generator) -> np.ndarray:
+        """Draw a generation: (population, 10) log gains, clipped to the box."""
+        z = rng.standard_normal((self.population, len(self.mean)))
+        xs = self.mean + self.sigma * z @ np.linalg.cholesky(self.cov).T
+        return np.clip(xs, LOG_BOX[:, 0], LOG_BOX[:, 1])
+
+    def configs(self, xs: np.ndarray) -> List[ControllerConfig]:
+        """Return the gain sets of ``xs``: the start's, with its fin_form and lead_time."""
+        return [self.start.updated(**{name: (written(math.exp(x[2 * i])),
+                                             written(math.exp(x[2 * i + 1])))
+                                      for i, name in enumerate(GAINS)}) for x in xs]
+
+    def tell(self, xs: np.ndarray, cands: Sequence['Candidate']) -> None:
+        """Move the mean, the covariance and sigma by the scored generation ``cands``."""
+        order = sorted(range(len(cands)), key=lambda i: _rank_key(cands[i]))
+        y = (xs[order[:len(self.weights)]] - self.mean) / self.sigma
+        self.mean = self.mean + self.sigma * self.weights @ y
+        rate = ES_COVARIANCE_RATE
+        cov = (1.0 - rate) * self.cov + rate * (y.T * self.weights) @ y
+        self.cov = (cov + cov.T) / 2.0 + 1e-12 * np.eye(len(self.mean))
+        feasible = sum(c.feasible for c in cands) / len(cands)
+        self.sigma *= ES_SHRINK[0] if feasible >= 1.0 / 3.0 else ES_SHRINK[1]
 
 
 def _check(cfg: ControllerConfig, link: Link, matrices) -> Tuple[str, float]:
@@ -205,20 +270,34 @@ def _check(cfg: ControllerConfig, link: Link, matrices) -> Tuple[str, float]:
     return stability.worst(findings).value, radius
 
 
+def decay_rate(radius: float, period: float) -> float:
+    """Return the decay rate -ln(radius) / period [1/s] of a sampled loop's slowest mode."""
+    return -math.log(radius) / period if radius > 0.0 else math.inf
+
+
 def score(configs: Sequence[ControllerConfig], link: Link, constraints: Constraints,
           duration: Optional[float] = None, seed: Optional[int] = None,
           matrices=None, scenario: Optional[Scenario] = None) -> List[Candidate]:
     """Check, run and rank ``configs`` (see the module docstring); in their order.
 
     The discrete-time check goes first (14 ms a set): only the sets it passes are simulated.
-    ``scenario``: the tracking scenario (default Section 4.3's).
+    ``matrices``: the inertia matrices of the coupled check (default
+    ``stability.arm_inertia_matrices()``).  ``scenario``: the tracking scenario (default
+    Section 4.3's).
     """
     cands = [Candidate(cfg) for cfg in configs]
     if constraints.check:
+        if matrices is None:
+            matrices = stability.arm_inertia_matrices()
         for cand in cands:
             cand.check, cand.check_radius = _check(cand.config, link, matrices)
             if cand.check == stability.Severity.UNSTABLE.value:
                 cand.why.append(f'check unstable (coupled radius {cand.check_radius:.4f})')
+                continue
+            decay = decay_rate(cand.check_radius, link.control_period)
+            if decay < constraints.min_decay:
+                cand.why.append(f'slow decay {decay:.3f} 1/s (coupled radius '
+                                f'{cand.check_radius:.4f})')
     live = [c for c in cands if not c.why]
     timing = link.timing()
     track = run_batch(scenario or tracking_scenario(),
@@ -226,27 +305,35 @@ def score(configs: Sequence[ControllerConfig], link: Link, constraints: Constrai
                       duration=duration)
     steps = run_batch(setpoint_scenario(), [RunSpec(config=c.config, **timing) for c in live],
                       steady_fraction=STEP_SETTLED_FRACTION)
-    holds = [run_batch(hold_scenario(q), [RunSpec(config=c.config, **timing) for c in live],
-                       steady_fraction=STEP_SETTLED_FRACTION) for q in HOLD_POSES]
-    for i, (cand, tr, st) in enumerate(zip(live, track, steps)):
+    for cand, tr, st in zip(live, track, steps):
         cand.tracking, cand.step = tr, st
-        cand.holds = [h[i] for h in holds]
         why = cand.why
-        if tr.diverged or st.diverged or any(h.diverged for h in cand.holds):
+        if tr.diverged or st.diverged:
             why.append('diverged')
-        else:
-            if max(st.overshoot) > constraints.max_overshoot:
-                why.append(f'step overshoot {max(st.overshoot):.3f} rad')
-            if max(st.torque_pkpk) > constraints.max_chatter:
-                why.append(f'step chatter {max(st.torque_pkpk):.3f} N m')
-            for q, h in zip(HOLD_POSES, cand.holds):
-                if max(h.torque_pkpk) > constraints.max_chatter:
-                    why.append(f'hold chatter {max(h.torque_pkpk):.3f} N m at {pose_label(q)}')
-            if max(tr.saturated_share) > constraints.max_saturation:
-                why.append(f'saturated {max(tr.saturated_share):.1%}')
-        cand.feasible = not why
+            continue
+        if max(st.overshoot) > constraints.max_overshoot:
+            why.append(f'step overshoot {max(st.overshoot):.3f} rad')
+        if max(st.torque_pkpk) > constraints.max_chatter:
+            why.append(f'step chatter {max(st.torque_pkpk):.3f} N m')
+        if max(tr.saturated_share) > constraints.max_saturation:
+            why.append(f'saturated {max(tr.saturated_share):.1%}')
+    # Only the sets that are feasible so far are held: the holds are 3/4 of a set's run.
+    quiet = [c for c in live if not c.why]
+    holds = [run_batch(hold_scenario(q), [RunSpec(config=c.config, **timing) for c in quiet],
+                       steady_fraction=STEP_SETTLED_FRACTION) for q in HOLD_POSES]
+    for i, cand in enumerate(quiet):
+        cand.holds = [h[i] for h in holds]
+        if any(h.diverged for h in cand.holds):
+            cand.why.append('diverged')
+            continue
+        for q, h in zip(HOLD_POSES, cand.holds):
+            if max(h.torque_pkpk) > constraints.max_chatter:
+                cand.why.append(f'hold chatter {max(h.torque_pkpk):.3f} N m at '
+                                f'{pose_label(q)}')
+    for cand in live:
+        cand.feasible = not cand.why
         if cand.feasible:
-            cand.score = max(tr.rmse[j] / constraints.rmse_bar[j] for j in range(2))
+            cand.score = max(cand.tracking.rmse[j] / constraints.rmse_bar[j] for j in range(2))
     return cands
 
 
@@ -271,12 +358,14 @@ class TuneResult:
 
 
 def tune(link: Link, law: Law = Law.TDE_NRLSMC, constraints: Constraints = Constraints(),
-         samples: int = 1024, keep: int = 8, refine: int = 64, seed: int = 1,
-         validate_seeds: Sequence[int] = (101, 102, 103, 104),
+         samples: int = 1024, keep: int = 2, refine: int = 48, seed: int = 1,
+         generations: int = 40, validate_seeds: Sequence[int] = (101, 102, 103, 104),
          start: Optional[ControllerConfig] = None, compensate: bool = True,
          scenario: str = 'tracking') -> TuneResult:
     """Search for the gain set (see the module docstring).
 
+    ``keep`` starts of the evolution strategy, ``refine`` sets a generation each,
+    ``generations`` generations.
     ``compensate``: lead_time is searched too, 0 or the link's latency (half the grid each).
     ``scenario``: the name of the tracking scenario scored and validated
     (``TRACKING_SCENARIOS``).
@@ -290,14 +379,17 @@ def tune(link: Link, law: Law = Law.TDE_NRLSMC, constraints: Constraints = Const
         configs.append(start.updated(law=law))
     pool = score(configs, link, constraints, matrices=matrices, scenario=tracking)
     evaluated = len(pool)
+    starts = sorted((c for c in pool if c.feasible), key=lambda c: c.score)[:keep]
+    strategies = [EvolutionStrategy(c.config, refine) for c in starts]
     rng = np.random.default_rng(seed)
-    for spread in REFINE_SPREADS:
-        best = sorted((c for c in pool if c.feasible), key=lambda c: c.score)[:keep]
-        if not best:
-            break
-        more = [p for c in best for p in perturb(c.config, refine, spread, rng, leads)]
-        pool += score(more, link, constraints, matrices=matrices, scenario=tracking)
-        evaluated += len(more)
+    for _ in range(generations if strategies else 0):
+        draws = [es.ask(rng) for es in strategies]
+        scored = score([cfg for es, xs in zip(strategies, draws) for cfg in es.configs(xs)],
+                       link, constraints, matrices=matrices, scenario=tracking)
+        pool += scored
+        evaluated += len(scored)
+        for i, (es, xs) in enumerate(zip(strategies, draws)):
+            es.tell(xs, scored[i * refine:(i + 1) * refine])
     ranked = sorted(pool, key=lambda c: c.score)
     winner = ranked[0] if ranked and ranked[0].feasible else None
     validation: Dict = {}
@@ -362,7 +454,7 @@ def params_yaml(result: TuneResult, command: str, path: str = 'my_link.yaml') ->
     ]
     for name, unit in (('c', '1/s'), ('k1', 'rad/s^2'), ('k2', 'rad/s^2'), ('k3', '1/s^2'),
                        ('alpha', '-'), ('delta', 'rad/s'), ('mbar', 'kg m^2')):
-        vals = ', '.join(repr(round(float(x), 4)) for x in getattr(cfg, name))
+        vals = ', '.join(repr(written(x)) for x in getattr(cfg, name))
         lines.append(f'    {name}: [{vals}]'.ljust(40) + f'# [{unit}]')
     lines += [
         f'    fin_form: {cfg.fin_form.value}',
@@ -409,8 +501,12 @@ def add_parser(sub) -> None:
                    help='the tracking scenario scored: Section 4.3 (tracking) or Section 5 '
                    'with the sway (experiment)')
     t.add_argument('--samples', type=int, default=4096, help='grid size (Latin hypercube)')
-    t.add_argument('--keep', type=int, default=16, help='best feasible sets refined')
-    t.add_argument('--refine', type=int, default=64, help='perturbations per kept set')
+    t.add_argument('--keep', type=int, default=3,
+                   help='best feasible grid sets the evolution strategy starts from')
+    t.add_argument('--refine', type=int, default=64,
+                   help="sets a generation, per start (the strategy's population)")
+    t.add_argument('--generations', type=int, default=50,
+                   help='generations of the evolution strategy')
     t.add_argument('--seed', type=int, default=1, help='seed of the search')
     t.add_argument('--max-chatter', type=float, default=0.1,
                    help='step torque pk-pk after settling [N m] (default 0.1)')
@@ -418,6 +514,9 @@ def add_parser(sub) -> None:
                    help='Section 4.2 step overshoot [rad] (default 0.05)')
     t.add_argument('--max-saturation', type=float, default=0.01,
                    help='share of tracking control samples clipped (default 0.01)')
+    t.add_argument('--min-decay', type=float, default=0.25,
+                   help="decay rate of the check's slowest coupled mode [1/s] (default 0.25; "
+                   '0: any set the check passes)')
     t.add_argument('--rmse-bar', type=float, nargs=2, default=(0.035, 0.025),
                    metavar=('J1', 'J2'), help='tracking RMSE bar [rad] (ranking scale)')
     t.add_argument('--no-compensation', action='store_true',
@@ -446,9 +545,13 @@ def run_cli(args, argv: Sequence[str]) -> int:
         if baud <= 0:
             return cli.fail(PROG, f'--baud={baud} must be > 0')
         link = Link.from_baud(baud)
-    for name in ('samples', 'keep', 'refine', 'top'):
+    for name in ('samples', 'keep', 'generations', 'top'):
         if getattr(args, name) < 1:
             return cli.fail(PROG, f'--{name} must be >= 1')
+    if args.refine < 2:
+        return cli.fail(PROG, f'--refine={args.refine} must be >= 2')
+    if not (math.isfinite(args.min_decay) and args.min_decay >= 0.0):
+        return cli.fail(PROG, f'--min-decay={args.min_decay} must be >= 0 1/s')
     bounds = (args.max_chatter, args.max_overshoot, args.max_saturation) + tuple(args.rmse_bar)
     if not all(math.isfinite(x) and x > 0.0 for x in bounds):
         return cli.fail(PROG, 'the bounds and the bar must be > 0')
@@ -459,9 +562,9 @@ def run_cli(args, argv: Sequence[str]) -> int:
             return 2
         start = settings.config
     constraints = Constraints(args.max_chatter, args.max_overshoot, args.max_saturation,
-                              tuple(args.rmse_bar), not args.no_check)
+                              args.min_decay, tuple(args.rmse_bar), not args.no_check)
     result = tune(link, Law(args.law), constraints, args.samples, args.keep, args.refine,
-                  args.seed, start=start, compensate=not args.no_compensation,
+                  args.seed, args.generations, start=start, compensate=not args.no_compensation,
                   scenario=args.scenario)
     command = 'uwmanip-sim ' + ' '.join(shlex.quote(a) for a in argv)
     if result.best is not None and args.output:
