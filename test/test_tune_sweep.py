@@ -1,5 +1,6 @@
 """uwmanip-sim tune and sweep, and the coupled discrete-time check against the simulation."""
 
+from dataclasses import replace
 import json
 import math
 
@@ -240,10 +241,9 @@ def test_a_set_on_the_edge_of_the_check_is_refused_by_the_margin_and_swings_when
     """The check passes it and the simulation holds it still on the nominal arm, so without
     a margin it would be the winner.  With the arm's inertia 10 % larger, an end of the range
     the check covers, it swings: the margin (``min_decay``) is what refuses it."""
-    from dataclasses import replace
-
     from uwmanip_control.study.scenarios import hold_scenario
-    loose, strict = (tune.score([ON_THE_EDGE], LINK, tune.Constraints(min_decay=d))[0]
+    loose, strict = (tune.score([ON_THE_EDGE], LINK, tune.Constraints(min_decay=d,
+                                                                      latency_margin=0.0))[0]
                      for d in (0.0, tune.Constraints().min_decay))
     assert loose.feasible, loose.why
     assert loose.check == 'warn' and 0.9999 < loose.check_radius < 1.0
@@ -258,6 +258,31 @@ def test_a_set_on_the_edge_of_the_check_is_refused_by_the_margin_and_swings_when
                            steady_fraction=tune.STEP_SETTLED_FRACTION)
     assert edge.torque_pkpk[0] > 1.0  # N m, still swinging after 28 s
     assert max(kept.torque_pkpk) < 0.05
+
+
+# tune's winner before the latency margin (e37e65b's serial_link.yaml): 0.046 / 0.033 rad,
+# and on the serial chain 0.042 / 0.035 rad, but 0.058 / 0.141 beside three busy processes.
+LATE_SENSITIVE = ControllerConfig.create(
+    2, law=Law.TDE_NRLSMC, alpha=(0.5, 0.5), k3=(0.0, 0.0), c=(3.4981, 2.771),
+    k1=(1.2314, 9.6556), k2=(4.2114, 11.408), delta=(0.24363, 0.36973),
+    mbar=(0.58006, 0.046303), fin_form=FinForm.CONTINUOUS)
+
+
+def test_a_set_that_the_check_fails_a_little_late_is_refused_by_the_latency_margin():
+    """It passes the check at the link's latency with the decay margin, and fails it 2 ms
+    later (the driver's latency p99 WARN bound): refused before it is simulated."""
+    cons = tune.Constraints()
+    assert cons.latency_margin == pytest.approx(0.002)
+    loose, strict = (tune.score([LATE_SENSITIVE], LINK, replace(cons, latency_margin=m))[0]
+                     for m in (0.0, cons.latency_margin))
+    assert loose.feasible, loose.why
+    assert tune.decay_rate(loose.check_radius, LINK.control_period) >= cons.min_decay
+    late = stability.check(LATE_SENSITIVE, LINK.control_period, stability.ARM_INERTIA_BOUNDS,
+                           LINK.latency + 0.002, stability.arm_inertia_matrices())
+    radius = next(f.value for f in late if f.rule == 'tde_loop_coupled')
+    assert radius > 1.0
+    assert strict.why == [f'unstable 2 ms late (coupled radius {radius:.4f})']
+    assert strict.tracking is None
 
 
 def test_tune_cli_writes_json_and_the_file_and_refuses_bad_input(tmp_path, capsys):
@@ -278,7 +303,7 @@ def test_tune_cli_writes_json_and_the_file_and_refuses_bad_input(tmp_path, capsy
     for bad in (['--period', '0.01'], ['--baud', '-3'], ['--samples', '0'],
                 ['--max-chatter', '-1'], ['--start', str(tmp_path / 'missing.yaml')],
                 ['--refine', '1'], ['--generations', '0'], ['--min-decay', '-0.1'],
-                ['--min-decay', 'nan']):
+                ['--min-decay', 'nan'], ['--latency-margin', '-0.001']):
         assert sim.main(['tune', *bad]) == 2, bad
         err = capsys.readouterr().err
         assert err.startswith('uwmanip-sim tune:') and err.count('\n') == 1

@@ -30,6 +30,9 @@ The search (``tune``):
      (0.25 1/s: within 4 s; at 9600 bps a coupled pole radius of at most 0.9953).  Sets on
      the edge of the check (radius 0.99999) hold still on the nominal arm but swing by
      0.96 N m pk-pk with its inertia 10 % larger, an end of the range the check covers.
+     And the check passes with ``latency_margin`` [s] more latency (2 ms, the driver's
+     latency p99 WARN bound): a set tuned without it tracked 0.042 / 0.035 rad on the
+     serial chain, but 0.058 / 0.141 rad beside three busy processes (5.4 ms jitter).
 
    Feasible candidates rank by the larger of RMSE_j / bar_j over the joints (the tracking
    RMSE against the bar, 0.035 / 0.025 rad by default).
@@ -64,7 +67,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from uwmanip_control.core import stability
+from uwmanip_control.core import hardware, stability
 from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.study import cli
@@ -129,6 +132,8 @@ class Constraints:
     max_overshoot: float = 0.05  # [rad] Section 4.2 step
     max_saturation: float = 0.01  # share of tracking control samples clipped
     min_decay: float = 0.25  # [1/s] the coupled loop's slowest mode, when the check is on
+    # [s] the check must pass this much later too (the driver's latency p99 WARN bound)
+    latency_margin: float = hardware.MAX_DRIVER_LATENCY_P99_MS * 1e-3
     rmse_bar: Tuple[float, float] = (0.035, 0.025)  # [rad] ranking scale, and the bar
     check: bool = True  # the discrete-time check must pass
 
@@ -263,9 +268,10 @@ class EvolutionStrategy:
         self.sigma *= ES_SHRINK[0] if feasible >= 1.0 / 3.0 else ES_SHRINK[1]
 
 
-def _check(cfg: ControllerConfig, link: Link, matrices) -> Tuple[str, float]:
+def _check(cfg: ControllerConfig, link: Link, matrices, extra_latency: float = 0.0
+           ) -> Tuple[str, float]:
     findings = stability.check(cfg, link.control_period, stability.ARM_INERTIA_BOUNDS,
-                               link.latency, matrices)
+                               link.latency + extra_latency, matrices)
     radius = next((f.value for f in findings if f.rule == 'tde_loop_coupled'), math.nan)
     return stability.worst(findings).value, radius
 
@@ -298,6 +304,12 @@ def score(configs: Sequence[ControllerConfig], link: Link, constraints: Constrai
             if decay < constraints.min_decay:
                 cand.why.append(f'slow decay {decay:.3f} 1/s (coupled radius '
                                 f'{cand.check_radius:.4f})')
+                continue
+            if constraints.latency_margin > 0.0:
+                late, radius = _check(cand.config, link, matrices, constraints.latency_margin)
+                if late == stability.Severity.UNSTABLE.value:
+                    cand.why.append(f'unstable {constraints.latency_margin * 1e3:g} ms late '
+                                    f'(coupled radius {radius:.4f})')
     live = [c for c in cands if not c.why]
     timing = link.timing()
     track = run_batch(scenario or tracking_scenario(),
@@ -514,6 +526,9 @@ def add_parser(sub) -> None:
                    help='Section 4.2 step overshoot [rad] (default 0.05)')
     t.add_argument('--max-saturation', type=float, default=0.01,
                    help='share of tracking control samples clipped (default 0.01)')
+    t.add_argument('--latency-margin', type=float, default=Constraints().latency_margin,
+                   help='the check must also pass this much later [s] (default 0.002, the '
+                   "driver's latency p99 WARN bound; 0: off)")
     t.add_argument('--min-decay', type=float, default=0.25,
                    help="decay rate of the check's slowest coupled mode [1/s] (default 0.25; "
                    '0: any set the check passes)')
@@ -552,6 +567,8 @@ def run_cli(args, argv: Sequence[str]) -> int:
         return cli.fail(PROG, f'--refine={args.refine} must be >= 2')
     if not (math.isfinite(args.min_decay) and args.min_decay >= 0.0):
         return cli.fail(PROG, f'--min-decay={args.min_decay} must be >= 0 1/s')
+    if not (math.isfinite(args.latency_margin) and args.latency_margin >= 0.0):
+        return cli.fail(PROG, f'--latency-margin={args.latency_margin} must be >= 0 s')
     bounds = (args.max_chatter, args.max_overshoot, args.max_saturation) + tuple(args.rmse_bar)
     if not all(math.isfinite(x) and x > 0.0 for x in bounds):
         return cli.fail(PROG, 'the bounds and the bar must be > 0')
@@ -562,7 +579,8 @@ def run_cli(args, argv: Sequence[str]) -> int:
             return 2
         start = settings.config
     constraints = Constraints(args.max_chatter, args.max_overshoot, args.max_saturation,
-                              args.min_decay, tuple(args.rmse_bar), not args.no_check)
+                              args.min_decay, args.latency_margin, tuple(args.rmse_bar),
+                              not args.no_check)
     result = tune(link, Law(args.law), constraints, args.samples, args.keep, args.refine,
                   args.seed, args.generations, start=start, compensate=not args.no_compensation,
                   scenario=args.scenario)
