@@ -38,15 +38,14 @@ def test_serial_gains_restore_smooth_torque_at_9600_bps():
         scn, Law.TDE_NRLSMC, config=from_yaml(LINK_YAML).config, **timing))
     assert min(default['torque_pk_pk_steady_nm']) > 5.0  # Table 3 chatters on the link
     assert max(link['torque_pk_pk_steady_nm']) < 0.2
-    # and holds the setpoint: 1.1 mrad over the last 2 s of the 10 s step, still converging
-    # at the tuned set's slow c = 0.85 1/s (the coupled check leaves no faster one).
+    # and holds the setpoint: within 2 mrad over the last 2 s of the 10 s step.
     assert max(link['rmse_steady_rad']) < 2e-3
 
 
 def test_the_shipped_sway_set_is_what_tune_reports_and_beats_the_link_set_with_sway():
     """config/serial_link_sway.yaml: its header's RMSE is the Section 5 scenario's, its check
     passes with the joints coupled, and it holds the swaying arm better than serial_link.yaml
-    by tune's measure (the larger RMSE_j / bar_j): 2.67 against 3.41."""
+    by tune's measure (the larger RMSE_j / bar_j): 2.58 against 4.56."""
     import re
 
     from uwmanip_control.study.batch import run_batch, RunSpec

@@ -55,14 +55,14 @@ class Recorder(DiagRecorder):
 
 
 @pytest.mark.parametrize('config,sway,lead', [
-    (os.path.join(CONFIG, 'serial_link.yaml'), False, False),
-    (os.path.join(CONFIG, 'serial_link_sway.yaml'), True, False),
+    (os.path.join(CONFIG, 'serial_link.yaml'), False, True),
+    (os.path.join(CONFIG, 'serial_link_sway.yaml'), True, True),
     (os.path.join(DATA, 'sway_compensated.yaml'), True, True)], ids=['plain', 'sway', 'lead'])
 def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway, lead):
     """The tuned sets over the chain as shipped: serial_link.yaml, and the set tuned for the
-    vehicle's sway, the mock swaying as in Section 5's scenario; and the latency
-    compensation, with a sway-tuned set that passes the check with it (lead_time = the
-    link's latency; the sway set shipped before).
+    vehicle's sway, the mock swaying as in Section 5's scenario, both with the latency
+    compensation (lead_time = the link's latency); and an earlier sway-tuned set with it
+    (shipped before the search's margins).
 
     (The previous serial_link.yaml with the compensation was a set the check calls unstable:
     it followed its simulation to 1.02-1.36x on a quiet or loaded host and 1.54x on a busier
@@ -96,10 +96,9 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway, lead):
     tail = e[int(0.4 * n):]  # after the reaching phase
     rmse = np.sqrt(np.mean(tail ** 2, axis=0))
     # Against the link simulation of the same 9 s window (the mock's defaults are the
-    # Section 4.3 scenario's): 0.051 / 0.042 rad for serial_link.yaml, 0.095 / 0.072 rad for
-    # the sway set in Section 5's, 0.122 / 0.089 with the compensation.  The chain is within
-    # 1.5x of it, the
-    # issue's bar; real time on a shared machine adds jitter.
+    # Section 4.3 scenario's): 0.045 / 0.034 rad for serial_link.yaml, 0.092 / 0.064 rad for
+    # the sway set in Section 5's, 0.122 / 0.089 for the earlier sway set.  The chain is
+    # within 1.5x of it, the issue's bar; real time on a shared machine adds jitter.
     shipped = from_yaml(config).config
     sim = engine.run(scn, Law.TDE_NRLSMC, duration=9.0, config=shipped, **link_timing(9600))
     sim_e = sim.q_ref - sim.q
