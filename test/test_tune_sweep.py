@@ -101,7 +101,7 @@ def test_tune_finds_a_feasible_set_that_meets_its_constraints(tmp_path):
     findings = stability.check(best.config, LINK.control_period, stability.ARM_INERTIA_BOUNDS,
                                LINK.latency, stability.arm_inertia_matrices())
     assert stability.worst(findings) is not stability.Severity.UNSTABLE
-    assert tune.decay_rate(best.check_radius, LINK.control_period) >= cons.min_decay
+    assert stability.decay_rate(best.check_radius, LINK.control_period) >= cons.min_decay
     scores = [c.score for c in result.ranked]
     assert scores == sorted(scores) and math.isfinite(scores[0])
     assert result.validation['seeds'] == [101, 102, 103, 104]
@@ -249,8 +249,9 @@ def test_a_set_on_the_edge_of_the_check_is_refused_by_the_margin_and_swings_when
     assert loose.check == 'warn' and 0.9999 < loose.check_radius < 1.0
     assert max(loose.tracking.rmse[j] / (0.035, 0.025)[j] for j in range(2)) < 1.21
     assert not strict.feasible and strict.tracking is None  # refused before it is simulated
-    assert strict.why == [f'slow decay {tune.decay_rate(strict.check_radius, 0.01875):.3f} 1/s '
-                          f'(coupled radius {strict.check_radius:.4f})']
+    decay = stability.decay_rate(strict.check_radius, 0.01875)
+    assert strict.why == [f'slow decay {decay:.3f} 1/s (coupled radius '
+                          f'{strict.check_radius:.4f})']
     shipped = from_yaml('config/serial_link.yaml').config
     heavier = replace(hold_scenario((math.pi / 2, 0.0)), uncertainty=Uncertainty(d_m=0.1))
     edge, kept = run_batch(heavier, [RunSpec(config=cfg, **LINK.timing())
@@ -276,7 +277,7 @@ def test_a_set_that_the_check_fails_a_little_late_is_refused_by_the_latency_marg
     loose, strict = (tune.score([LATE_SENSITIVE], LINK, replace(cons, latency_margin=m))[0]
                      for m in (0.0, cons.latency_margin))
     assert loose.feasible, loose.why
-    assert tune.decay_rate(loose.check_radius, LINK.control_period) >= cons.min_decay
+    assert stability.decay_rate(loose.check_radius, LINK.control_period) >= cons.min_decay
     late = stability.check(LATE_SENSITIVE, LINK.control_period, stability.ARM_INERTIA_BOUNDS,
                            LINK.latency + 0.002, stability.arm_inertia_matrices())
     radius = next(f.value for f in late if f.rule == 'tde_loop_coupled')

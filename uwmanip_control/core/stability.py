@@ -149,13 +149,18 @@ def arm_inertia_matrices(samples: int = 13, scales: Sequence[float] = (0.9, 1.0,
     return out
 
 
+def decay_rate(radius: float, dt: float) -> float:
+    """Return the decay rate -ln(radius) / dt [1/s] of a sampled loop's slowest mode."""
+    return -math.log(radius) / dt if radius > 0.0 else math.inf
+
+
 def loop_severity(radius: float, dt: float) -> Tuple[Severity, float]:
     """Judge a sampled loop's pole radius at period dt [s]; (severity, decay rate [1/s]).
 
     UNSTABLE at a radius of 1 or more; WARN when the decay rate -ln(radius) / dt is below
     1/s (it rings for seconds); else OK.
     """
-    decay = -math.log(radius) / dt if radius > 0.0 else math.inf
+    decay = decay_rate(radius, dt)
     if radius >= 1.0:
         return Severity.UNSTABLE, decay
     return (Severity.WARN if decay < 1.0 else Severity.OK), decay

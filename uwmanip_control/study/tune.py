@@ -28,8 +28,9 @@ The search (``tune``):
      joints coupled over the arm's inertia matrices: no UNSTABLE finding), and the coupled
      loop's slowest mode decays at ``min_decay`` [1/s] or faster: -ln(radius) / period
      (0.25 1/s: within 4 s; at 9600 bps a coupled pole radius of at most 0.9953).  Sets on
-     the edge of the check (radius 0.99999) hold still on the nominal arm but swing by
-     0.96 N m pk-pk with its inertia 10 % larger, an end of the range the check covers.
+     the edge of the check (radius 0.9999) hold still on the nominal arm but, held 40 s at
+     (pi/2, 0) with its inertia 10 % larger, an end of the range the check covers, swing
+     by 1.8 N m pk-pk.
      And the check passes with ``latency_margin`` [s] more latency (2 ms, the driver's
      latency p99 WARN bound): a set tuned without it tracked 0.042 / 0.035 rad on the
      serial chain, but 0.058 / 0.141 rad beside three busy processes (5.4 ms jitter).
@@ -276,11 +277,6 @@ def _check(cfg: ControllerConfig, link: Link, matrices, extra_latency: float = 0
     return stability.worst(findings).value, radius
 
 
-def decay_rate(radius: float, period: float) -> float:
-    """Return the decay rate -ln(radius) / period [1/s] of a sampled loop's slowest mode."""
-    return -math.log(radius) / period if radius > 0.0 else math.inf
-
-
 def score(configs: Sequence[ControllerConfig], link: Link, constraints: Constraints,
           duration: Optional[float] = None, seed: Optional[int] = None,
           matrices=None, scenario: Optional[Scenario] = None) -> List[Candidate]:
@@ -300,7 +296,7 @@ def score(configs: Sequence[ControllerConfig], link: Link, constraints: Constrai
             if cand.check == stability.Severity.UNSTABLE.value:
                 cand.why.append(f'check unstable (coupled radius {cand.check_radius:.4f})')
                 continue
-            decay = decay_rate(cand.check_radius, link.control_period)
+            decay = stability.decay_rate(cand.check_radius, link.control_period)
             if decay < constraints.min_decay:
                 cand.why.append(f'slow decay {decay:.3f} 1/s (coupled radius '
                                 f'{cand.check_radius:.4f})')
@@ -526,12 +522,13 @@ def add_parser(sub) -> None:
                    help='Section 4.2 step overshoot [rad] (default 0.05)')
     t.add_argument('--max-saturation', type=float, default=0.01,
                    help='share of tracking control samples clipped (default 0.01)')
-    t.add_argument('--latency-margin', type=float, default=Constraints().latency_margin,
-                   help='the check must also pass this much later [s] (default 0.002, the '
-                   "driver's latency p99 WARN bound; 0: off)")
-    t.add_argument('--min-decay', type=float, default=0.25,
-                   help="decay rate of the check's slowest coupled mode [1/s] (default 0.25; "
-                   '0: any set the check passes)')
+    defaults = Constraints()
+    t.add_argument('--latency-margin', type=float, default=defaults.latency_margin,
+                   help='the check must also pass this much later [s] (default '
+                   f"{defaults.latency_margin:g}, the driver's latency p99 WARN bound; 0: off)")
+    t.add_argument('--min-decay', type=float, default=defaults.min_decay,
+                   help="decay rate of the check's slowest coupled mode [1/s] (default "
+                   f'{defaults.min_decay:g}; 0: any set the check passes)')
     t.add_argument('--rmse-bar', type=float, nargs=2, default=(0.035, 0.025),
                    metavar=('J1', 'J2'), help='tracking RMSE bar [rad] (ranking scale)')
     t.add_argument('--no-compensation', action='store_true',
@@ -565,10 +562,10 @@ def run_cli(args, argv: Sequence[str]) -> int:
             return cli.fail(PROG, f'--{name} must be >= 1')
     if args.refine < 2:
         return cli.fail(PROG, f'--refine={args.refine} must be >= 2')
-    if not (math.isfinite(args.min_decay) and args.min_decay >= 0.0):
-        return cli.fail(PROG, f'--min-decay={args.min_decay} must be >= 0 1/s')
-    if not (math.isfinite(args.latency_margin) and args.latency_margin >= 0.0):
-        return cli.fail(PROG, f'--latency-margin={args.latency_margin} must be >= 0 s')
+    for name, unit in (('min_decay', '1/s'), ('latency_margin', 's')):
+        value = getattr(args, name)
+        if not (math.isfinite(value) and value >= 0.0):
+            return cli.fail(PROG, f"--{name.replace('_', '-')}={value} must be >= 0 {unit}")
     bounds = (args.max_chatter, args.max_overshoot, args.max_saturation) + tuple(args.rmse_bar)
     if not all(math.isfinite(x) and x > 0.0 for x in bounds):
         return cli.fail(PROG, 'the bounds and the bar must be > 0')
