@@ -95,6 +95,22 @@ def test_latency_compensation_is_the_same_in_both_engines(law):
     assert np.max(np.abs(res.run.q - new.q)) < 1e-9
 
 
+@pytest.mark.parametrize('lead', [0.0, 1.0])
+def test_the_tde_extrapolation_is_the_same_in_every_engine(lead):
+    link = link_timing(9600)
+    cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, mbar=(0.3, 0.02), c=(3.0, 3.0),
+                                  lead_time=lead * link['latency'], tde_lead_time=0.02)
+    old = simulate(tracking_scenario(), cfg.law, duration=3.0, config=cfg, **link)
+    new = engine.run(tracking_scenario(), cfg.law, duration=3.0, config=cfg, **link)
+    assert _worst(old, new) < 1e-12
+    off = engine.run(tracking_scenario(), cfg.law, duration=3.0,
+                     config=cfg.updated(tde_lead_time=0.0), **link)
+    assert _worst(off, new) > 1e-4  # the extrapolation changed the run
+    (res,) = run_batch(tracking_scenario(), [RunSpec(config=cfg, baud=9600)], duration=3.0,
+                       record=True)
+    assert np.max(np.abs(res.run.q - new.q)) < 1e-9
+
+
 def test_the_same_source_as_plain_python_is_bitwise_the_reference_loop():
     code = (
         'import json, numpy as np\n'

@@ -18,7 +18,10 @@ from rosbags.typesys import get_typestore, Stores
 from sensor_msgs.msg import JointState
 
 from ros_harness import Harness, Proc, ros2_run_env
+from uwmanip_control.core.params import defaults
 from uwmanip_control.ros.qos import QOS
+from uwmanip_control.study.experiment import ExperimentError, start_point
+from uwmanip_control.supervision import trajectory_params
 from uwmanip_control.supervision.controller_params import from_yaml
 
 REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
@@ -140,6 +143,15 @@ def test_two_laws_on_the_serial_chain_are_recorded_completely_and_analysed(seria
     for j, joint in enumerate(own['joints']):
         assert joint['rmse_rad'] == pytest.approx(float(np.sqrt(np.mean(e[:, j] ** 2))),
                                                   rel=1e-2 if lead else 1e-6)
+    # It left the trajectory holding the sine's start point: a second experiment runs
+    # from there without a change by hand (refused, it would exit 2 before any run).  So
+    # short a run may record a sample or two short of the 99 % (exit code 1): not judged.
+    again = _experiment(lib, env, '--law', 'tde_nrlsmc', '--duration', '1', '--rest', '1',
+                        '--out', str(tmp_path / 'again'))
+    stdout2, stderr2 = again.communicate(timeout=60)
+    assert again.returncode in (0, 1) and 'tde_nrlsmc  /joint_states: recorded' in stdout2, \
+        stdout2 + stderr2
+    assert (tmp_path / 'again' / 'bag_tde_nrlsmc' / 'metadata.yaml').exists()
     # The bag holds the documented topics, QoS and every parameter set.
     with AnyReader([out / 'bag_tde_nrlsmc'],
                    default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
@@ -249,3 +261,16 @@ def test_bad_options_are_refused(install, domain_id, tmp_path):
                               timeout=60)
         assert done.returncode == 2, (args, done.stderr)
         assert 'Traceback' not in done.stderr
+
+
+def test_the_experiment_starts_from_the_sine_or_from_where_an_experiment_left_it():
+    values = defaults(trajectory_params.SPECS)
+    sine = dict(values, profile='sine')
+    start, profile = start_point(sine)
+    assert profile == 'sine'
+    assert start == trajectory_params.Settings(sine).sine.sample(0.0)[0]
+    left = dict(values, profile='setpoint', target=list(start))  # as an experiment ends
+    assert start_point(left) == (start, 'sine')
+    for other in (dict(left, target=[start[0] + 0.1, start[1]]), dict(values, profile='hold')):
+        with pytest.raises(ExperimentError, match='set profile sine first'):
+            start_point(other)

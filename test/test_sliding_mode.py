@@ -205,3 +205,60 @@ def test_gain_change_applies_at_the_next_sample():
     b = ctrl.step(0.001, *args)
     assert b.tau_command[0] - a.tau_command[0] == pytest.approx(0.1 * 6.0 * math.tanh(2.5),
                                                                 rel=1e-6)
+
+
+class RampingLoad(DoubleIntegrator):
+    """A DoubleIntegrator whose load H [N m] grows by ``slope`` [N m/s], held per interval."""
+
+    def __init__(self, m, h, slope):
+        super().__init__(m, h)
+        self.slope = slope
+        self.t = 0.0
+
+    def step(self, tau, dt):
+        super().step(tau, dt)
+        self.t += dt
+        self.h = [self.h[i] + self.slope[i] * dt for i in range(len(self.h))]
+
+
+@settings(max_examples=40, deadline=None)
+@given(slope=st.floats(-50.0, 50.0), lead=st.floats(0.001, 0.1), dt=st.floats(0.001, 0.03))
+def test_tde_extrapolation_carries_a_ramping_load_along_its_slope(slope, lead, dt):
+    # Mbar = M: the raw H_hat is the load of the last interval whatever the torque, so the
+    # extrapolated estimate must be that plus lead times the ramp's slope, from the second
+    # measured sample on, and the raw one before.
+    m, h0 = (0.1, 0.2), (1.0, -2.0)
+    outs = {}
+    for hl in (0.0, lead):
+        cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, mbar=m, tde_lead_time=hl,
+                                      torque_limits=(1e6, 1e6))
+        outs[hl] = run_loop(SlidingModeController(cfg), RampingLoad(m, h0, (slope, -slope)),
+                            dt, 8)
+    for k, (off, on) in enumerate(zip(outs[0.0], outs[lead])):
+        if k < 2:  # sample 0 is the restart's tau0, sample 1 the first measured estimate
+            assert on.h_hat == pytest.approx(off.h_hat, abs=1e-9)
+        else:
+            assert on.h_hat == pytest.approx([off.h_hat[0] + lead * slope,
+                                              off.h_hat[1] - lead * slope], abs=1e-6)
+
+
+def test_tde_extrapolation_does_not_kick_at_a_restart_or_a_gain_change():
+    # The arm holds a 16 N m load; the controller starts from no torque.  Its first measured
+    # H_hat jumps from the restart's 0 to 16 N m: extrapolating that jump would command
+    # tens of N m more.  Nor does it extrapolate across a change of Mbar.
+    m, h = (0.5, 0.1), (16.0, 4.0)
+    cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, mbar=m, tde_lead_time=0.05,
+                                  blend_time=0.0)
+    ctrl = SlidingModeController(cfg)
+    plant = DoubleIntegrator(m, h)
+    outs = run_loop(ctrl, plant, 0.02, 3, ref=(0.0, 0.0))
+    assert [o.h_hat[0] for o in outs] == pytest.approx([0.0, 16.0, 16.0], abs=1e-9)
+    ctrl.set_config(cfg.updated(mbar=(0.25, 0.05)))  # H_hat now differs: no slope across it
+    out = ctrl.step(0.06, plant.q, plant.qd, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
+    raw = ctrl.tde.estimate((0.25, 0.05))
+    assert out.h_hat == pytest.approx(raw, abs=1e-12)
+    gap = ctrl.step(0.06 + 2 * cfg.max_gap, plant.q, plant.qd, (0.0, 0.0), (0.0, 0.0),
+                    (0.0, 0.0))
+    assert gap.restarted  # a gap restarts TDE from the applied torque: raw, not carried
+    assert gap.h_hat == pytest.approx(ctrl.tde.estimate((0.25, 0.05)), abs=1e-12)
+    assert gap.h_hat == pytest.approx(out.tau, abs=1e-12)

@@ -89,10 +89,12 @@ def test_the_arms_inertia_matrices_come_from_the_urdf():
 def test_tune_finds_a_feasible_set_that_meets_its_constraints(tmp_path):
     cons = tune.Constraints()
     shipped = from_yaml('config/serial_link.yaml').config  # a feasible start, as --start
-    result = tune.tune(LINK, samples=256, keep=2, refine=16, seed=3, generations=3,
+    # keep=1: a grid this small holds no feasible set of its own (half its sets carry the
+    # TDE extrapolation at random), so the strategy starts from the shipped set.
+    result = tune.tune(LINK, samples=256, keep=1, refine=16, seed=3, generations=3,
                        start=shipped)
     assert result.best is not None and result.best.feasible
-    assert result.evaluated == 256 + 2 + 2 * 16 * 3  # grid, default, start; 3 generations
+    assert result.evaluated == 256 + 2 + 16 * 3  # grid, default, start; 3 generations
     best = result.best
     assert max(best.step.overshoot) <= cons.max_overshoot
     assert max(best.step.torque_pkpk) <= cons.max_chatter
@@ -109,12 +111,44 @@ def test_tune_finds_a_feasible_set_that_meets_its_constraints(tmp_path):
     path = tmp_path / 'link.yaml'
     path.write_text(tune.params_yaml(result, 'uwmanip-sim tune --samples 256'))
     loaded = from_yaml(str(path)).config
-    for name in ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'mbar', 'fin_form', 'lead_time'):
+    for name in ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'mbar', 'fin_form', 'lead_time',
+                 'tde_lead_time'):
         # exactly as scored: the search draws the gains it writes
         assert getattr(loaded, name) == getattr(best.config, name), name
-    again = tune.tune(LINK, samples=256, keep=2, refine=16, seed=3, generations=3,
+    again = tune.tune(LINK, samples=256, keep=1, refine=16, seed=3, generations=3,
                       start=shipped)
     assert again.best.config == best.config  # seeded: the same search finds the same set
+
+
+# tune's winner with the TDE extrapolation (the default search, 15:31 on 2026-12-15).
+EXTRAPOLATED = ControllerConfig.create(
+    2, law=Law.TDE_NRLSMC, alpha=(0.5, 0.5), k3=(0.0, 0.0), c=(4.05, 3.05),
+    k1=(0.0509, 0.0124), k2=(7.93, 44.6), delta=(0.0669, 0.0146), mbar=(0.392, 0.022),
+    fin_form=FinForm.PAPER, lead_time=0.028625, tde_lead_time=0.015273)
+
+
+def test_the_check_sees_the_tde_extrapolation_and_agrees_with_the_simulation():
+    """Carrying H_hat further ahead makes the sampled loop ring: the check's coupled radius
+    at the held pose crosses 1 between 25 and 30 ms, and the simulation, held there from a
+    0.05 rad offset, settles below it and swings at the torque limits above it."""
+    sc = replace(_hold_straight_elbow(), duration=20.0)
+    mat = np.array(UnderwaterArm(ArmParameters()).mass_matrix((0.3, 0.0)))
+    leads = (EXTRAPOLATED.tde_lead_time, 0.025, 0.03, 0.04)
+    cfgs = [EXTRAPOLATED.updated(tde_lead_time=h) for h in leads]
+    radii = [stability.coupled(cfg, LINK.control_period, [mat], LINK.latency)[1].value
+             for cfg in cfgs]
+    runs = run_batch(sc, [RunSpec(config=cfg, **LINK.timing()) for cfg in cfgs],
+                     steady_fraction=tune.STEP_SETTLED_FRACTION)
+    assert [r >= 1.0 for r in radii] == [False, False, True, True], radii
+    for radius, run in zip(radii, runs):
+        if radius < 1.0:
+            assert max(run.torque_pkpk) < 0.05, (radius, run.torque_pkpk)  # [N m] settled
+        else:
+            assert max(run.torque_pkpk) > 10.0, (radius, run.torque_pkpk)  # swinging
+    # Off, the same gains settle more slowly (radius nearer 1): the extrapolation is damping.
+    off = stability.coupled(EXTRAPOLATED.updated(tde_lead_time=0.0), LINK.control_period,
+                            [mat], LINK.latency)[1].value
+    assert off > radii[0]
 
 
 class _Scored:
@@ -149,6 +183,39 @@ def test_the_evolution_strategy_finds_the_minimum_of_a_known_bowl():
     best = es.configs(mean[None, :])[0]  # the start's law, form and lead; the gains moved
     assert best.fin_form is start.fin_form and best.lead_time == start.lead_time
     assert best.c == pytest.approx(np.exp(target[:2]), rel=0.01)
+
+
+def test_the_grid_draws_the_tde_extrapolation_in_half_its_sets():
+    """With ``tde_lead`` half the sets have tde_lead_time 0 (off), the others a value in
+    ``TDE_LEAD_BOX`` spread over it; without, every set has it off."""
+    on = tune.grid(Law.TDE_NRLSMC, 64, 7, tde_lead=True)
+    leads = np.array([cfg.tde_lead_time for cfg in on])
+    assert np.sum(leads == 0.0) == 32
+    lo, hi = tune.TDE_LEAD_BOX
+    drawn = np.sort(leads[leads > 0.0])
+    assert drawn[0] >= lo and drawn[-1] <= hi and drawn[-1] / drawn[0] > 10.0
+    off = tune.grid(Law.TDE_NRLSMC, 64, 7)
+    assert all(cfg.tde_lead_time == 0.0 for cfg in off)
+    assert off[0].c != on[0].c or off[0].k1 != on[0].k1  # another hypercube: one more axis
+
+
+@pytest.mark.parametrize('on', [(), ('tde_lead_time',), ('lead_time', 'tde_lead_time')])
+def test_the_evolution_strategy_moves_the_tde_extrapolation_only_where_it_is_on(on):
+    rng = np.random.default_rng(2)
+    start = ControllerConfig.create(2, law=Law.TDE_NRLSMC, **dict.fromkeys(on, 0.01))
+    es = tune.EvolutionStrategy(start, 16)
+    moved = 'tde_lead_time' in on
+    assert len(es.mean) == 10 + moved
+    drawn = es.configs(es.ask(rng))
+    assert all(cfg.lead_time == start.lead_time for cfg in drawn)  # the start's, as fin_form
+    values = [cfg.tde_lead_time for cfg in drawn]
+    if moved:
+        lo, hi = tune.LEAD_BOXES['tde_lead_time']
+        assert es.mean[10] == pytest.approx(math.log(0.01))
+        assert len(set(values)) == 16 and all(lo <= x <= hi for x in values)
+        assert all(x == tune.written(x) for x in values)  # scored as written
+    else:
+        assert values == [0.0] * 16
 
 
 def test_the_evolution_strategy_steers_away_from_broken_bounds():
@@ -322,6 +389,7 @@ def test_tune_scores_the_scenario_it_is_given(capsys):
     cfg = ControllerConfig.create(
         2, law=Law(best['law']), alpha=(0.5, 0.5), k3=(0.0, 0.0),
         fin_form=FinForm(best['fin_form']), lead_time=best['lead_time'],
+        tde_lead_time=best['tde_lead_time'],
         **{k: tuple(best[k]) for k in ('c', 'k1', 'k2', 'delta', 'mbar')})
     scenario = experiment_scenario()
     assert scenario.sway is not None

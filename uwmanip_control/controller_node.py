@@ -10,7 +10,8 @@ JointGroupEffortController) and, for bags, what the law used and computed:
                      (a robot_state_publisher on it shows the reference arm in RViz)
   ~/error            sensor_msgs/JointState  position = e [rad], velocity = e_dot [rad/s]
   ~/sliding_surface  sensor_msgs/JointState  velocity = s = c e + e_dot [rad/s]
-  ~/tde_estimate     sensor_msgs/JointState  effort = H_hat [N m]
+  ~/tde_estimate     sensor_msgs/JointState  effort = H_hat [N m] (as the law used it,
+                                             extrapolated with tde_lead_time)
   ~/torque_command   sensor_msgs/JointState  effort = unsaturated law output [N m]
   ~/torque_applied   sensor_msgs/JointState  effort = saturated, commanded torque [N m]
 

@@ -88,6 +88,10 @@ class ControllerConfig:
     lead_time: latency compensation [s], in [0, 1], 0 = off: the law acts on q and qd
     predicted this far past the sample with TDE's own acceleration estimate
     (q + qd L + qdd L^2 / 2, qd + qdd L), and the caller gives it the reference at t + L.
+    tde_lead_time: TDE extrapolation [s], in [0, 1], 0 = off: the law adds
+    H_hat + T (H_hat_k - H_hat_{k-1}) / dt_k, the estimate carried linearly from its last
+    two measured samples to when the torque acts (about latency + one sample on a slow
+    link).  Not from the restart's H_hat = tau0, nor across a config change.
     """
 
     law: Law = Law.TDE_NRLSMC
@@ -106,6 +110,7 @@ class ControllerConfig:
     blend_time: float = 0.2
     fin_form: FinForm = FinForm.PAPER
     lead_time: float = 0.0
+    tde_lead_time: float = 0.0
     n_joints: int = field(default=2)
 
     @staticmethod
@@ -155,6 +160,7 @@ class ControllerConfig:
         in_range('max_gap', self.max_gap, 0.0, math.inf, low_open=True)
         in_range('blend_time', self.blend_time, 0.0, math.inf)
         in_range('lead_time', self.lead_time, 0.0, 1.0)
+        in_range('tde_lead_time', self.tde_lead_time, 0.0, 1.0)
         try:
             form = FinForm(self.fin_form)
         except ValueError:
@@ -162,12 +168,13 @@ class ControllerConfig:
                                  'one of ' + ', '.join(x.value for x in FinForm)) from None
         return replace(self, law=law, fin_form=form, accel_cutoff_hz=float(self.accel_cutoff_hz),
                        max_gap=float(self.max_gap), blend_time=float(self.blend_time),
-                       lead_time=float(self.lead_time), **vals)
+                       lead_time=float(self.lead_time),
+                       tde_lead_time=float(self.tde_lead_time), **vals)
 
 
 PER_JOINT = ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'torque_limits')
 _FIELDS = set(PER_JOINT) | {'law', 'delay_samples', 'accel_cutoff_hz', 'max_gap',
-                            'blend_time', 'fin_form', 'lead_time'}
+                            'blend_time', 'fin_form', 'lead_time', 'tde_lead_time'}
 
 
 class SampleRejected(ValueError):
@@ -179,7 +186,8 @@ class ControlOutput:
     """One control step.  All lists are per joint.
 
     tau_command: unsaturated law output [N m]; tau: applied (saturated) torque [N m];
-    e [rad], e_dot [rad/s], s [rad/s]; h_hat: TDE estimate [N m] (computed under every law);
+    e [rad], e_dot [rad/s], s [rad/s]; h_hat: TDE estimate [N m] (computed under every law,
+    extrapolated by ``tde_lead_time`` when that is on);
     saturated: per-joint flag; restarted: True when this sample restarted the TDE.
     """
 
@@ -208,6 +216,7 @@ class SlidingModeController:
         self._offset: List[float] = [0.0] * self.n
         self._t_switch = 0.0
         self._switched = False
+        self._h_prev: Optional[List[float]] = None  # the last raw H_hat, for tde_lead_time
         self.restarts = 0
 
     @property
@@ -225,6 +234,7 @@ class SlidingModeController:
         self._t_prev = None
         self._offset = [0.0] * self.n
         self._blend_pending = False
+        self._h_prev = None
 
     def set_config(self, config: ControllerConfig) -> None:
         """Apply a validated config at the next sample, bumplessly."""
@@ -236,6 +246,7 @@ class SlidingModeController:
         self.tde.accel_cutoff_hz = config.accel_cutoff_hz
         if config != self.config:
             self._blend_pending = self._t_prev is not None
+            self._h_prev = None  # H_hat's slope across a change of Mbar means nothing
         self.config = config
 
     def step(self, t: float, q: Sequence[float], qd: Sequence[float],
@@ -276,6 +287,13 @@ class SlidingModeController:
         self._t_prev = t
         mbar = cfg.mbar
         h_hat = self.tde.estimate(mbar)
+        # tde_lead_time: H_hat carried ahead along the slope of its last two measured values
+        # (not from the restart's tau0, which is no measurement).
+        measured = self.tde.measured
+        h_prev, self._h_prev = self._h_prev, (h_hat if measured else None)
+        hl = cfg.tde_lead_time
+        if hl > 0.0 and h_prev is not None and measured:
+            h_hat = [h_hat[i] + hl * (h_hat[i] - h_prev[i]) / dt for i in range(n)]
         law = cfg.law
         use_tde = law.uses_tde
         nrl = law.uses_nrl

@@ -14,9 +14,10 @@ as decoupled with an effective inertia M_i somewhere in ``inertia_bounds``:
 3. TDE loop (TDE laws).  The sampled loop of one joint, M qdd = tau with the law
    linearised at s = 0 (slope kappa), the TDE's acceleration difference, and the command
    reaching the actuator ``latency`` after the sample (a serial link adds 1.5 samples), is
-   a linear map x_{k+1} = A x_k; its spectral radius must stay below 1 at both ends of the
-   inertia range.  A radius whose decay rate -ln|z|/dt is below 1/s rings for seconds and
-   is flagged.
+   a linear map x_{k+1} = A x_k (with the law's latency compensation and TDE extrapolation,
+   ``lead_time`` and ``tde_lead_time``, in it); its spectral radius must stay below 1 at both
+   ends of the inertia range.  A radius whose decay rate -ln|z|/dt is below 1/s rings for
+   seconds and is flagged.
 4. Sign law: the discrete sliding band is |s| ~ epsilon dt, and the torque chatters by
    about 2 Mbar epsilon / rho; reported for information.
 5. Coupled (TDE laws, given inertia matrices).  Rules 2 and 3 again with the joints coupled
@@ -72,50 +73,55 @@ def linear_gain(cfg: ControllerConfig, i: int) -> float:
 
 
 def loop_radius(inertia: float, mbar: float, c: float, kappa: float, dt: float,
-                latency: float = 0.0, measured_torque: bool = True, lead: float = 0.0) -> float:
+                latency: float = 0.0, measured_torque: bool = True, lead: float = 0.0,
+                tde_lead: float = 0.0) -> float:
     """Spectral radius of the linearised sampled TDE loop of one joint (rule 3).
 
     inertia M [kg m^2], mbar [kg m^2], c [1/s], kappa [1/s], dt [s], latency [s] from the
     sample to the command taking effect.  With ``measured_torque`` TDE pairs each
     acceleration with the torque applied over its interval (a fraction of two commands when
     the latency is not a whole number of samples), else with the previous command.
-    ``lead`` [s]: the law's latency compensation (``ControllerConfig.lead_time``).
+    ``lead`` [s]: the law's latency compensation (``ControllerConfig.lead_time``);
+    ``tde_lead`` [s]: its TDE extrapolation (``ControllerConfig.tde_lead_time``).
     """
     return coupled_loop_radius(((inertia,),), (mbar,), (c,), (kappa,), dt, latency,
-                               measured_torque, lead)
+                               measured_torque, lead, tde_lead)
 
 
 def coupled_loop_radius(inertia: Sequence[Sequence[float]], mbar: Sequence[float],
                         c: Sequence[float], kappa: Sequence[float], dt: float,
                         latency: float = 0.0, measured_torque: bool = True,
-                        lead: float = 0.0) -> float:
+                        lead: float = 0.0, tde_lead: float = 0.0) -> float:
     """Spectral radius of the sampled TDE loop of n joints coupled by their inertia matrix.
 
     The arm linearised at rest, M qdd = tau with the full n x n M [kg m^2] (its
     off-diagonal terms couple the joints), each joint's law linearised at s = 0 with its
-    own slope kappa_i, TDE with the diagonal Mbar, and the commands reaching the actuators
-    ``latency`` [s] after the sample; otherwise as ``loop_radius``.
+    own slope kappa_i, TDE with the diagonal Mbar (extrapolated ``tde_lead`` [s] ahead from
+    its last two samples), and the commands reaching the actuators ``latency`` [s] after the
+    sample; otherwise as ``loop_radius``.
     """
     n = len(mbar)
     m = int(math.floor(latency / dt + 1e-9))
     f = latency / dt - m
-    per = m + 5  # per joint: q, qd, qd_prev, u_{k-1} ... u_{k-m-2}
+    per = m + 6  # per joint: q, qd, qd_prev, H_hat_prev, u_{k-1} ... u_{k-m-2}
     inv = np.linalg.inv(np.asarray(inertia, dtype=float))
 
     def step(x: np.ndarray) -> np.ndarray:
         out = np.empty_like(x)
         applied = np.empty(n)
         for i in range(n):
-            q, qd, qd_prev = x[i * per], x[i * per + 1], x[i * per + 2]
-            us = x[i * per + 3:(i + 1) * per]
+            q, qd, qd_prev, h_prev = x[i * per:i * per + 4]
+            us = x[i * per + 4:(i + 1) * per]
             applied_prev = (1.0 - f) * us[m] + f * us[m + 1]
             a = (qd - qd_prev) / dt
             h = (applied_prev if measured_torque else us[0]) - mbar[i] * a
+            out[i * per + 3] = h
+            h = h + tde_lead * (h - h_prev) / dt  # the TDE extrapolation (0: off)
             # The law acts on the state predicted ``lead`` ahead with TDE's acceleration.
             e, ed = -(q + qd * lead + 0.5 * a * lead * lead), -(qd + a * lead)
             u = mbar[i] * (c[i] * ed + kappa[i] * (c[i] * e + ed)) + h
             shifted = np.concatenate(([u], us[:-1]))
-            out[i * per + 3:(i + 1) * per] = shifted
+            out[i * per + 4:(i + 1) * per] = shifted
             applied[i] = (1.0 - f) * shifted[m] + f * shifted[m + 1]
         acc = inv @ applied
         for i in range(n):
@@ -206,7 +212,8 @@ def check(cfg: ControllerConfig, dt: float,
                            f'|1 - Mbar/M| <= {worst:.3f} for M in [{m_lo}, {m_hi}] kg m^2 '
                            '(needs < 1)'))
         radius = max(loop_radius(m, cfg.mbar[i], cfg.c[i], kappa, dt, latency,
-                                 lead=cfg.lead_time) for m in (m_lo, m_hi))
+                                 lead=cfg.lead_time, tde_lead=cfg.tde_lead_time)
+                     for m in (m_lo, m_hi))
         sev, decay = loop_severity(radius, dt)
         out.append(Finding(i, 'tde_loop', sev, radius,
                            f'pole radius {radius:.4f} (decay {decay:.2f} 1/s) at dt = '
@@ -243,7 +250,7 @@ def coupled(cfg: ControllerConfig, dt: float,
         worst17 = max(worst17, float(max(abs(np.linalg.eigvals(
             np.eye(n) - np.linalg.solve(arr, mbar))))))
         radius = coupled_loop_radius(arr, cfg.mbar, cfg.c, kappas, dt, latency,
-                                     lead=cfg.lead_time)
+                                     lead=cfg.lead_time, tde_lead=cfg.tde_lead_time)
         if radius > worst_loop:
             worst_loop, where = radius, arr
     loop_sev, decay = loop_severity(worst_loop, dt)

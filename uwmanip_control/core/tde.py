@@ -45,6 +45,7 @@ class TimeDelayEstimator:
         self._tau_prev: List[float] = [0.0] * n_joints
         self._qd_prev: Optional[List[float]] = None
         self._acc: List[float] = [0.0] * n_joints
+        self._pairs = 0
         self.reset()
 
     def reset(self, tau0: Optional[Sequence[float]] = None) -> None:
@@ -53,6 +54,7 @@ class TimeDelayEstimator:
         self._tau_prev = tau
         self._qd_prev = None
         self._acc = [0.0] * self.n
+        self._pairs = 0
         self._buf.clear()
         for _ in range(self.delay_samples):
             self._buf.append((tuple(tau), (0.0,) * self.n))
@@ -85,7 +87,13 @@ class TimeDelayEstimator:
                 self._acc = raw
             tau = self._tau_prev if tau_measured is None else tau_measured
             self._buf.append((tuple(tau), tuple(self._acc)))
+            self._pairs += 1
         self._qd_prev = list(qd)
+
+    @property
+    def measured(self) -> bool:
+        """True when ``estimate`` comes from a measured pair, not the restart's (tau0, 0)."""
+        return self._pairs >= self.delay_samples
 
     def estimate(self, mbar: Sequence[float]) -> List[float]:
         """H_hat [N m] per joint from the oldest buffered (tau, qdd) pair."""

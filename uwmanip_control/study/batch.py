@@ -4,7 +4,7 @@ Each run has its own law and gains, wave seed and sea state, model uncertainty a
 timing (``RunSpec``); they share the scenario's reference, start and duration.  Every run is
 ``engine._loop``, the single-run engine's own arithmetic, so a batch equals the runs made one
 by one (``test_engine.py`` holds it to 1e-9 rad); with numba the runs are spread over the
-cores (``numba.prange``), and the wave table of each distinct sea state is built once.
+cores (``engine.run_many``), and the wave table of each distinct sea state is built once.
 
 Per run the batch returns the figures the searches need (``BatchResult``), computed at the
 plant rate inside the loop, and, with ``record=True``, the whole time series.
@@ -18,16 +18,11 @@ import numpy as np
 
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.study import engine
-from uwmanip_control.study.engine import _loop as loop_one, compiled, JIT, N_STATS, Stats
+from uwmanip_control.study.engine import JIT, N_STATS, run_many, Stats
 from uwmanip_control.study.loop import default_config, link_timing, RunResult, timing_steps
 from uwmanip_control.study.scenarios import Scenario
 from uwmanip_driver.mock.plant import ArmParameters, Uncertainty, UnderwaterArm
 from uwmanip_driver.mock.waves import SwayField, WaveField, WaveParameters
-
-try:
-    from numba import prange
-except ImportError:
-    prange = range
 
 
 @dataclass(frozen=True)
@@ -91,25 +86,6 @@ class BatchResult:
                 'diverged': self.diverged}
 
 
-@compiled(parallel=True)
-def _batch(pcs, lcs, ref, refcs, lead_idx, waves, field, q01, q02, n, dt, everys, lags,
-           counts, measured, rows, record, from_k, steady_k, stats):
-    for r in prange(len(pcs)):
-        _run_one(pcs, lcs, ref, refcs, lead_idx, waves, field, q01, q02, n, dt, everys, lags,
-                 counts, measured, rows, record, from_k, steady_k, stats, r)
-
-
-@compiled()
-def _run_one(pcs, lcs, ref, refcs, lead_idx, waves, field, q01, q02, n, dt, everys, lags,
-             counts, measured, rows, record, from_k, steady_k, stats, r):
-    slot = r - r  # the type of r (prange's index may be unsigned)
-    if record:
-        slot = r
-    loop_one(pcs[r], lcs[r], ref, refcs[lead_idx[r]], waves[field[r]], q01, q02, n, dt,
-             everys[r], lags[r], counts, measured[r], rows[slot], record, from_k, steady_k,
-             stats[r])
-
-
 def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.001,
               duration: Optional[float] = None, from_time: float = 0.0,
               steady_fraction: float = 0.2, quantise_counts: Optional[int] = None,
@@ -166,17 +142,17 @@ def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.
     if JIT:
         rows = np.zeros((count if record else 1, n if record else 1, 9))
         stats = np.zeros((count, N_STATS))
-        _batch(np.asarray(pcs), np.asarray(lcs), ref, np.asarray(refcs),
-               np.asarray(lead_idx, dtype=np.int64), np.asarray(tables),
-               np.asarray(field, dtype=np.int64), q01, q02, n, plant_dt,
-               np.asarray(everys, dtype=np.int64), np.asarray(lags, dtype=np.int64), counts,
-               np.asarray(measured), rows, record, from_k, steady_k, stats)
+        run_many(np.asarray(pcs), np.asarray(lcs), ref, np.asarray(refcs),
+                 np.asarray(lead_idx, dtype=np.int64), np.asarray(tables),
+                 np.asarray(field, dtype=np.int64), q01, q02, n, plant_dt,
+                 np.asarray(everys, dtype=np.int64), np.asarray(lags, dtype=np.int64), counts,
+                 np.asarray(measured), rows, record, from_k, steady_k, stats)
     else:
         rows = [[[0.0] * 9 for _ in range(n if record else 1)]
                 for _ in range(count if record else 1)]
         stats = [[0.0] * N_STATS for _ in range(count)]
-        _batch(pcs, lcs, ref, refcs, lead_idx, tables, field, q01, q02, n, plant_dt, everys,
-               lags, counts, measured, rows, record, from_k, steady_k, stats)
+        run_many(pcs, lcs, ref, refcs, lead_idx, tables, field, q01, q02, n, plant_dt, everys,
+                 lags, counts, measured, rows, record, from_k, steady_k, stats)
     out = []
     for r, spec in enumerate(specs):
         st = [float(x) for x in stats[r]]

@@ -37,6 +37,7 @@ try:  # numba is optional: the same source runs as plain Python without it
     import numba
 except ImportError:
     numba = None
+prange = numba.prange if numba is not None else range
 
 JIT = numba is not None  # True: the loops below are compiled
 # The plant's constants in the order ``_loop`` reads them (UnderwaterArm.coefficients).
@@ -73,7 +74,7 @@ def law_vector(cfg: ControllerConfig) -> List[float]:
     for name in ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'torque_limits'):
         out.extend(float(v) for v in getattr(cfg, name))
     out += [cfg.accel_cutoff_hz, cfg.max_gap, float(cfg.delay_samples),
-            1.0 if cfg.fin_form is FinForm.PAPER else 0.0, cfg.lead_time]
+            1.0 if cfg.fin_form is FinForm.PAPER else 0.0, cfg.lead_time, cfg.tde_lead_time]
     return out
 
 
@@ -242,6 +243,7 @@ def _loop(pc, lc, ref, refc, wave, q01, q02, n, dt, every, lag, counts, measured
     fc, max_gap, lam = lc[20], lc[21], int(lc[22])
     paper = lc[23] != 0.0  # fin's inner segment s / delta (else s delta^(alpha - 1))
     lead = lc[24]  # latency compensation [s]
+    h_lead = lc[25]  # TDE extrapolation [s] (tde_lead_time)
     sl1 = de1 ** (al1 - 1.0)  # reaching_law.fin's slope inside the boundary layer
     sl2 = de2 ** (al2 - 1.0)
     step_q = 2.0 * math.pi / counts if counts > 0 else 0.0
@@ -256,6 +258,9 @@ def _loop(pc, lc, ref, refc, wave, q01, q02, n, dt, every, lag, counts, measured
     tp1 = tp2 = 0.0  # the applied torque TDE pairs next (tde.record_applied)
     qp1 = qp2 = 0.0  # the previous velocity sample
     acc1 = acc2 = 0.0
+    hp1 = hp2 = 0.0  # the last measured raw H_hat (tde_lead_time)
+    have_hp = False
+    pairs = 0  # measured (tau, qdd) pairs since the restart (tde.measured: pairs >= lam)
     t_prev = -1.0
     started = False
     tau1 = tau2 = 0.0
@@ -300,6 +305,8 @@ def _loop(pc, lc, ref, refc, wave, q01, q02, n, dt, every, lag, counts, measured
                 head = 0
                 acc1 = acc2 = 0.0
                 started = True
+                have_hp = False
+                pairs = 0
             else:
                 raw1 = (v1 - qp1) / gap
                 raw2 = (v2 - qp2) / gap
@@ -315,11 +322,23 @@ def _loop(pc, lc, ref, refc, wave, q01, q02, n, dt, every, lag, counts, measured
                 ba1[head] = acc1
                 ba2[head] = acc2
                 head = (head + 1) % lam
+                pairs += 1
             qp1 = v1
             qp2 = v2
             t_prev = t
             h1 = bt1[head] - mb1 * ba1[head]
             h2 = bt2[head] - mb2 * ba2[head]
+            if pairs >= lam:  # a measured H_hat: carried ahead along its last two's slope
+                raw_h1 = h1
+                raw_h2 = h2
+                if h_lead > 0.0 and have_hp:
+                    h1 = h1 + h_lead * (h1 - hp1) / gap
+                    h2 = h2 + h_lead * (h2 - hp2) / gap
+                hp1 = raw_h1
+                hp2 = raw_h2
+                have_hp = True
+            else:
+                have_hp = False
             # The law (core.sliding_mode.SlidingModeController.step), joint by joint.
             cp1, cp2, cv1, cv2, ca1, ca2 = p1, p2, rv1, rv2, ra1, ra2
             w1, w2 = v1, v2
@@ -448,6 +467,31 @@ def _loop(pc, lc, ref, refc, wave, q01, q02, n, dt, every, lag, counts, measured
             stats[ST_DIVERGED] = float(kk)
             return
     return
+
+
+@compiled(parallel=True)
+def run_many(pcs, lcs, ref, refcs, lead_idx, waves, field, q01, q02, n, dt, everys, lags,
+             counts, measured, rows, record, from_k, steady_k, stats):
+    """Run ``_loop`` once per row of ``pcs`` / ``lcs``, spread over the cores (``batch.py``).
+
+    It lives beside ``_loop`` on purpose: numba's cache of a compiled function is keyed by
+    its own file, and holds ``_loop`` compiled into it, so a copy in another module would
+    keep running an old ``_loop`` after this file changed.
+    """
+    for r in prange(len(pcs)):
+        _run_one(pcs, lcs, ref, refcs, lead_idx, waves, field, q01, q02, n, dt, everys, lags,
+                 counts, measured, rows, record, from_k, steady_k, stats, r)
+
+
+@compiled()
+def _run_one(pcs, lcs, ref, refcs, lead_idx, waves, field, q01, q02, n, dt, everys, lags,
+             counts, measured, rows, record, from_k, steady_k, stats, r):
+    slot = r - r  # the type of r (prange's index may be unsigned)
+    if record:
+        slot = r
+    _loop(pcs[r], lcs[r], ref, refcs[lead_idx[r]], waves[field[r]], q01, q02, n, dt,
+          everys[r], lags[r], counts, measured[r], rows[slot], record, from_k, steady_k,
+          stats[r])
 
 
 def run(scenario: Scenario, law: Law, plant_dt: float = 0.001,

@@ -13,8 +13,9 @@ with the mock firmware on a pty, or the real arm), started with ``ros2 run``:
 3. reports the share of the stamped streams it recorded (``/joint_states``,
    ``/controller/torque_applied``) against what their publishers say they published (their
    diagnostics counters, recorded in the bag), and calls a run complete only at >= 99 %;
-4. ends at the start point with the controller's law and gains as they were, and prints the
-   ``uwmanip-analyze`` tables of the bags.
+4. ends at the start point with the controller's law and gains as they were (the
+   trajectory at profile setpoint there, from which the next experiment starts as from the
+   sine), and prints the ``uwmanip-analyze`` tables of the bags.
 
 Ctrl-C stops at once: the bag is closed (readable), the reference holds where it stands
 (profile ``hold``), so the arm holds.  ``--demo`` runs today's in-process path instead (the
@@ -155,13 +156,24 @@ class Experiment:
 
 
 def start_point(values: Dict[str, Any]) -> Tuple[List[float], str]:
-    """Return the trajectory's profile at t = 0: (positions [rad], profile name)."""
+    """Return the sine profile's point at t = 0 [rad] and the profile the experiment runs.
+
+    The trajectory runs the sine, or holds its start point (profile setpoint, target the
+    sine's point at t = 0 to 1e-9 rad): where an experiment leaves it, so the next one
+    runs without a change by hand.  Any other profile or target is refused.
+    """
     from uwmanip_control.supervision.trajectory_params import Settings
     s = Settings(values)
+    start = s.sine.sample(0.0)[0]
     if s.kind.value == 'sine':
-        return s.sine.sample(0.0)[0], 'sine'
-    raise ExperimentError(f"the trajectory's profile is {s.kind.value!r}: the experiment runs "
-                          "the sine profile (Eq. 21 by default); set profile sine first")
+        return start, 'sine'
+    if s.kind.value == 'setpoint' and all(
+            abs(a - b) <= 1e-9 for a, b in zip(s.setpoint.target, start)):
+        return start, 'sine'
+    raise ExperimentError(f"the trajectory's profile is {s.kind.value!r}"
+                          + (" away from the sine's start point" if s.kind.value == 'setpoint'
+                             else '') + ': the experiment runs the sine profile (Eq. 21 by '
+                          'default); set profile sine first')
 
 
 def recorded_share(bag: str, ns: str) -> Dict[str, Tuple[int, int]]:

@@ -4,7 +4,8 @@ The search (``tune``):
 
 1. **Grid.** ``samples`` candidates drawn as a Latin hypercube over the gain box
    (per joint c, k1, k2, delta and Mbar, log-uniform; fin_form either; lead_time 0 or the
-   link's latency; alpha = 0.5 and k3 = 0 as in Table 3), plus the controller's default set
+   link's latency; tde_lead_time 0 in half the sets, log-uniform over ``TDE_LEAD_BOX`` in
+   the rest; alpha = 0.5 and k3 = 0 as in Table 3), plus the controller's default set
    (Table 3 with the elbow's Mbar 0.05) and, if given, the user's own set.
 2. **Score.** Each candidate that the discrete-time check passes runs the tracking
    scenario (Section 4.3, waves and model uncertainty; or Section 5's, which adds the
@@ -40,7 +41,8 @@ The search (``tune``):
 3. **Refinement: an evolution strategy.**  From each of the best ``keep`` feasible grid
    sets, a (mu/mu_w, lambda) evolution strategy with rank-mu covariance adaptation
    (Hansen's CMA-ES without its evolution paths) over the logarithms of the ten gains
-   (c, k1, k2, delta, Mbar per joint; fin_form and lead_time stay the start's):
+   (c, k1, k2, delta, Mbar per joint) and of tde_lead_time where the start has it on
+   (``LEAD_BOXES``; off, it stays off; fin_form and lead_time stay the start's):
 
    * each generation draws ``refine`` sets x = m + sigma A z per start (z standard normal,
      A A^T = C), clipped to ``BOX``, and scores all starts' sets in one batch;
@@ -85,6 +87,12 @@ BOX: Dict[str, Tuple[Tuple[float, float], Tuple[float, float]]] = {
     'delta': ((0.005, 0.5), (0.005, 0.5)),  # [rad/s]
     'mbar': ((0.05, 1.2), (0.01, 0.25)),  # [kg m^2]
 }
+# tde_lead_time's box [s], log-uniform where it is on (half the grid; 0 = off for the rest).
+TDE_LEAD_BOX = (0.002, 0.08)
+# [s] the compensations the strategy moves, where the start has them on.  Not lead_time:
+# the grid draws it 0 or the link's latency, and moving it too ended worse (the default
+# search 1.116 against 1.097, six starts and 80 generations 1.110, at lead_time ~13 ms).
+LEAD_BOXES = {'tde_lead_time': TDE_LEAD_BOX}
 PROG = 'uwmanip-sim tune'
 STEP_SETTLED_FRACTION = 0.3  # the step's last 30 % (3 s of 10 s) is "after settling"
 WRITTEN_DIGITS = 5  # significant digits of every gain the search draws and writes
@@ -158,6 +166,7 @@ class Candidate:
         out = {name: list(getattr(cfg, name)) for name in ('c', 'k1', 'k2', 'delta', 'mbar')}
         out['fin_form'] = cfg.fin_form.value
         out['lead_time'] = cfg.lead_time
+        out['tde_lead_time'] = cfg.tde_lead_time
         out['law'] = cfg.law.value
         out['feasible'] = self.feasible
         out['score'] = self.score
@@ -195,15 +204,19 @@ def latin_hypercube(samples: int, dims: int, rng: np.random.Generator) -> np.nda
     return (strata + rng.random((samples, dims))) / samples
 
 
-def grid(law: Law, samples: int, seed: int,
-         leads: Sequence[float] = (0.0,)) -> List[ControllerConfig]:
+def grid(law: Law, samples: int, seed: int, leads: Sequence[float] = (0.0,),
+         tde_lead: bool = False) -> List[ControllerConfig]:
     """Draw ``samples`` gain sets, a Latin hypercube over ``BOX`` (log-uniform), seeded.
 
     fin_form takes either form, and lead_time each of ``leads`` [s], in equal shares.
+    ``tde_lead``: tde_lead_time is 0 in half the sets, log-uniform over ``TDE_LEAD_BOX`` in
+    the other half (else 0 in all).
     """
     names = [(name, j) for name in BOX for j in range(2)]
-    points = latin_hypercube(samples, len(names) + 2, np.random.default_rng(seed))
+    points = latin_hypercube(samples, len(names) + 2 + int(tde_lead),
+                             np.random.default_rng(seed))
     out = []
+    lo_h, hi_h = np.log(TDE_LEAD_BOX)
     for p in points:
         values: Dict[str, List[float]] = {name: [0.0, 0.0] for name in BOX}
         for (name, j), x in zip(names, p):
@@ -211,8 +224,12 @@ def grid(law: Law, samples: int, seed: int,
             values[name][j] = written(math.exp(math.log(lo) + x * (math.log(hi) - math.log(lo))))
         form = FinForm.PAPER if p[-2] < 0.5 else FinForm.CONTINUOUS
         lead = leads[min(int(p[-1] * len(leads)), len(leads) - 1)]
+        h_lead = 0.0
+        if tde_lead and p[len(names)] >= 0.5:
+            h_lead = written(math.exp(lo_h + (2.0 * p[len(names)] - 1.0) * (hi_h - lo_h)))
         out.append(_config(law, {**{k: tuple(v) for k, v in values.items()},
-                                 'fin_form': form, 'lead_time': lead}))
+                                 'fin_form': form, 'lead_time': lead,
+                                 'tde_lead_time': h_lead}))
     return out
 
 
@@ -229,7 +246,8 @@ class EvolutionStrategy:
     """The refinement's (mu/mu_w, lambda) strategy from one start (see the module docstring).
 
     Pure numpy, seeded through the generator given to ``ask``: x are the natural logarithms
-    of ``GAINS`` per joint, in ``BOX``.
+    of ``GAINS`` per joint, in ``BOX``, then of tde_lead_time, in ``LEAD_BOXES``, where the
+    start has it on (else it stays 0).  fin_form and lead_time stay the start's.
     """
 
     def __init__(self, start: ControllerConfig, population: int):
@@ -237,8 +255,11 @@ class EvolutionStrategy:
             raise ValueError(f'population={population} must be >= 2')
         self.start = start
         self.population = population
-        self.mean = np.clip(np.log([getattr(start, name)[j] for name in GAINS
-                                    for j in range(2)]), LOG_BOX[:, 0], LOG_BOX[:, 1])
+        x0 = [math.log(getattr(start, name)[j]) for name in GAINS for j in range(2)]
+        self.leads = [name for name in LEAD_BOXES if getattr(start, name) > 0.0]
+        x0 += [math.log(getattr(start, name)) for name in self.leads]
+        self.box = np.vstack([LOG_BOX] + [np.log(LEAD_BOXES[name]) for name in self.leads])
+        self.mean = np.clip(np.array(x0), self.box[:, 0], self.box[:, 1])
         self.sigma = ES_SIGMA0
         self.cov = np.eye(len(self.mean))
         parents = max(2, population // 4)
@@ -246,16 +267,21 @@ class EvolutionStrategy:
         self.weights = w / w.sum()
 
     def ask(self, rng: np.random.Generator) -> np.ndarray:
-        """Draw a generation: (population, 10) log gains, clipped to the box."""
+        """Draw a generation: (population, 10 or 11) log gains, clipped to the box."""
         z = rng.standard_normal((self.population, len(self.mean)))
         xs = self.mean + self.sigma * z @ np.linalg.cholesky(self.cov).T
-        return np.clip(xs, LOG_BOX[:, 0], LOG_BOX[:, 1])
+        return np.clip(xs, self.box[:, 0], self.box[:, 1])
 
     def configs(self, xs: np.ndarray) -> List[ControllerConfig]:
         """Return the gain sets of ``xs``: the start's, with its fin_form and lead_time."""
-        return [self.start.updated(**{name: (written(math.exp(x[2 * i])),
-                                             written(math.exp(x[2 * i + 1])))
-                                      for i, name in enumerate(GAINS)}) for x in xs]
+        out = []
+        for x in xs:
+            values = {name: (written(math.exp(x[2 * i])), written(math.exp(x[2 * i + 1])))
+                      for i, name in enumerate(GAINS)}
+            for j, name in enumerate(self.leads):
+                values[name] = written(math.exp(x[2 * len(GAINS) + j]))
+            out.append(self.start.updated(**values))
+        return out
 
     def tell(self, xs: np.ndarray, cands: Sequence['Candidate']) -> None:
         """Move the mean, the covariance and sigma by the scored generation ``cands``."""
@@ -374,7 +400,8 @@ def tune(link: Link, law: Law = Law.TDE_NRLSMC, constraints: Constraints = Const
 
     ``keep`` starts of the evolution strategy, ``refine`` sets a generation each,
     ``generations`` generations.
-    ``compensate``: lead_time is searched too, 0 or the link's latency (half the grid each).
+    ``compensate``: lead_time is searched too, 0 or the link's latency (half the grid each),
+    and so is tde_lead_time (``grid``).
     ``scenario``: the name of the tracking scenario scored and validated
     (``TRACKING_SCENARIOS``).
     """
@@ -382,7 +409,8 @@ def tune(link: Link, law: Law = Law.TDE_NRLSMC, constraints: Constraints = Const
     tracking = TRACKING_SCENARIOS[scenario]()
     matrices = stability.arm_inertia_matrices()
     leads = (0.0, round(link.latency, 6)) if compensate else (0.0,)
-    configs = grid(law, samples, seed, leads) + [ControllerConfig.create(2, law=law)]
+    configs = grid(law, samples, seed, leads, tde_lead=compensate) + [
+        ControllerConfig.create(2, law=law)]
     if start is not None:
         configs.append(start.updated(law=law))
     pool = score(configs, link, constraints, matrices=matrices, scenario=tracking)
@@ -469,6 +497,9 @@ def params_yaml(result: TuneResult, command: str, path: str = 'my_link.yaml') ->
         f'    lead_time: {cfg.lead_time!r}' + ('              # [s] latency compensation'
                                                if cfg.lead_time else '  # [s] no latency '
                                                'compensation'),
+        f'    tde_lead_time: {cfg.tde_lead_time!r}' + (
+            '          # [s] TDE estimate carried ahead' if cfg.tde_lead_time
+            else '  # [s] no TDE extrapolation'),
         '    tde_torque_source: effort  # the driver reports the torque applied over each '
         'interval',
         '    feedback_timeout: 0.2      # [s] ~10 state frames',
@@ -480,12 +511,14 @@ def params_yaml(result: TuneResult, command: str, path: str = 'my_link.yaml') ->
 
 def table(result: TuneResult, top: int = 10) -> str:
     """Format the best ``top`` candidates as a Markdown table."""
-    head = ('| # | fin_form | lead [s] | c | k1 | k2 | delta | Mbar | RMSE [rad] | '
-            'step overshoot [rad] | step pk-pk [N m] | hold pk-pk [N m] | check | score |')
-    out = [head, '|' + '---|' * 14]
+    head = ('| # | fin_form | lead [s] | TDE lead [s] | c | k1 | k2 | delta | Mbar | '
+            'RMSE [rad] | step overshoot [rad] | step pk-pk [N m] | hold pk-pk [N m] | check | '
+            'score |')
+    out = [head, '|' + '---|' * 15]
     for i, c in enumerate(result.ranked[:top], 1):
         cfg = c.config
-        out.append(f'| {i} | {cfg.fin_form.value} | {cfg.lead_time:g} | {_fmt(cfg.c, 3)} | '
+        out.append(f'| {i} | {cfg.fin_form.value} | {cfg.lead_time:g} | '
+                   f'{cfg.tde_lead_time:g} | {_fmt(cfg.c, 3)} | '
                    f'{_fmt(cfg.k1, 3)} | '
                    f'{_fmt(cfg.k2, 3)} | {_fmt(cfg.delta, 3)} | {_fmt(cfg.mbar, 3)} | '
                    f'{_fmt(c.tracking.rmse) if c.tracking else "-"} | '
@@ -532,7 +565,8 @@ def add_parser(sub) -> None:
     t.add_argument('--rmse-bar', type=float, nargs=2, default=(0.035, 0.025),
                    metavar=('J1', 'J2'), help='tracking RMSE bar [rad] (ranking scale)')
     t.add_argument('--no-compensation', action='store_true',
-                   help='search without latency compensation (lead_time 0 only)')
+                   help='search without latency compensation (lead_time and '
+                   'tde_lead_time 0 only)')
     t.add_argument('--no-check', action='store_true',
                    help='do not require the discrete-time check (not advised)')
     t.add_argument('--start', metavar='YAML', help='a controller params file to include')

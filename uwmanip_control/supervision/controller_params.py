@@ -53,6 +53,9 @@ SPECS = [
     ParamSpec('lead_time', 0.0, 'latency compensation, 0 = off: the law acts on q, qd '
               'predicted this far past the sample with the TDE acceleration estimate, and on '
               'the reference this far ahead', 's', 0.0, 1.0),
+    ParamSpec('tde_lead_time', 0.0, 'TDE extrapolation, 0 = off: the law adds the TDE '
+              'estimate carried this far ahead along its slope over the last sample (about '
+              'latency + one sample on a slow link)', 's', 0.0, 1.0),
     ParamSpec('fin_form', FinForm.PAPER.value, 'inner segment of fin, |s| <= delta: paper '
               '(s / delta, Eq. 10 as printed; slope 1/delta near s = 0) or continuous '
               '(s delta^(alpha-1), no jump at delta)', choices=tuple(x.value for x in FinForm)),
@@ -116,7 +119,7 @@ class Settings:
             n, law=Law.parse(v['law']), delay_samples=v['delay_samples'],
             accel_cutoff_hz=v['accel_cutoff_hz'], max_gap=self.feedback_timeout,
             blend_time=v['blend_time'], fin_form=FinForm(v['fin_form']),
-            lead_time=v['lead_time'],
+            lead_time=v['lead_time'], tde_lead_time=v['tde_lead_time'],
             **{g: v[g] for g in GAINS})
         bounds = v['inertia_bounds']
         self.inertia_bounds = [(bounds[2 * i], bounds[2 * i + 1]) for i in range(n)] \
