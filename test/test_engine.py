@@ -95,11 +95,12 @@ def test_latency_compensation_is_the_same_in_both_engines(law):
     assert np.max(np.abs(res.run.q - new.q)) < 1e-9
 
 
-@pytest.mark.parametrize('lead', [0.0, 1.0])
-def test_the_tde_extrapolation_is_the_same_in_every_engine(lead):
+@pytest.mark.parametrize('lead,delay', [(0.0, 1), (1.0, 1), (1.0, 3)])
+def test_the_tde_extrapolation_is_the_same_in_every_engine(lead, delay):
     link = link_timing(9600)
     cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, mbar=(0.3, 0.02), c=(3.0, 3.0),
-                                  lead_time=lead * link['latency'], tde_lead_time=0.02)
+                                  lead_time=lead * link['latency'], tde_lead_time=0.02,
+                                  delay_samples=delay)
     old = simulate(tracking_scenario(), cfg.law, duration=3.0, config=cfg, **link)
     new = engine.run(tracking_scenario(), cfg.law, duration=3.0, config=cfg, **link)
     assert _worst(old, new) < 1e-12

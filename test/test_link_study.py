@@ -45,7 +45,7 @@ def test_serial_gains_restore_smooth_torque_at_9600_bps():
 def test_the_shipped_sway_set_is_what_tune_reports_and_beats_the_link_set_with_sway():
     """config/serial_link_sway.yaml: its header's RMSE is the Section 5 scenario's, its check
     passes with the joints coupled, and it holds the swaying arm better than serial_link.yaml
-    by tune's measure (the larger RMSE_j / bar_j): 2.58 against 4.56."""
+    by tune's measure (the larger RMSE_j / bar_j): 2.74 against 4.21."""
     import re
 
     from uwmanip_control.study.batch import run_batch, RunSpec
@@ -66,3 +66,26 @@ def test_the_shipped_sway_set_is_what_tune_reports_and_beats_the_link_set_with_s
     findings = stability.check(sway, link.control_period, stability.ARM_INERTIA_BOUNDS,
                                link.latency, stability.arm_inertia_matrices())
     assert stability.worst(findings) is not stability.Severity.UNSTABLE
+
+
+def test_the_shipped_link_sets_hold_still_on_an_arm_10_percent_lighter_or_heavier():
+    """Held 40 s in still water at tune's three poses and with the elbow straight, with the
+    arm's inertia 10 % off either way (the range the coupled check covers): both shipped
+    link sets keep the torque within tune's 0.1 N m pk-pk after settling.  (The set shipped
+    before them swung by 0.75 N m hanging down on the lighter arm.)"""
+    from dataclasses import replace
+
+    from uwmanip_control.study.batch import run_batch, RunSpec
+    from uwmanip_control.study.scenarios import hold_scenario
+    from uwmanip_control.study.tune import HOLD_POSES, Link, STEP_SETTLED_FRACTION
+    from uwmanip_driver.mock.plant import Uncertainty
+    link = Link.from_baud(9600)
+    paths = (LINK_YAML, os.path.join(os.path.dirname(LINK_YAML), 'serial_link_sway.yaml'))
+    cfgs = [from_yaml(p).config for p in paths]
+    for q in HOLD_POSES + ((0.3, 0.0),):
+        for d_m in (-0.1, 0.1):
+            scn = replace(hold_scenario(q), uncertainty=Uncertainty(d_m=d_m))
+            for path, run in zip(paths, run_batch(
+                    scn, [RunSpec(config=c, **link.timing()) for c in cfgs],
+                    steady_fraction=STEP_SETTLED_FRACTION)):
+                assert not run.diverged and max(run.torque_pkpk) < 0.1, (path, q, d_m, run)

@@ -96,7 +96,7 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway, lead):
     tail = e[int(0.4 * n):]  # after the reaching phase
     rmse = np.sqrt(np.mean(tail ** 2, axis=0))
     # Against the link simulation of the same 9 s window (the mock's defaults are the
-    # Section 4.3 scenario's): 0.045 / 0.034 rad for serial_link.yaml, 0.092 / 0.064 rad for
+    # Section 4.3 scenario's): 0.053 / 0.042 rad for serial_link.yaml, 0.098 / 0.069 rad for
     # the sway set in Section 5's, 0.122 / 0.089 for the earlier sway set.  The chain is
     # within 1.5x of it, the issue's bar; real time on a shared machine adds jitter.
     shipped = from_yaml(config).config
@@ -106,6 +106,8 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway, lead):
     assert np.all(rmse < 1.5 * sim_tail), (rmse, sim_tail)
     assert ctrl.core.config.lead_time == shipped.lead_time == (
         pytest.approx(link_timing(9600)['latency'], abs=1e-6) if lead else 0.0)
+    assert ctrl.core.config.tde_lead_time == shipped.tde_lead_time
+    assert shipped.tde_lead_time == 0.0  # off in every set: fragile under load (README)
     assert (mock.arm.arm.sway is not None) == sway
     assert ctrl.rejects.total == 0 and drv.decoder.error_total == joined
     assert all(len(m.effort) == 2 for m in rec.js[10:])  # applied torque reconstructed

@@ -120,7 +120,7 @@ def test_tune_finds_a_feasible_set_that_meets_its_constraints(tmp_path):
     assert again.best.config == best.config  # seeded: the same search finds the same set
 
 
-# tune's winner with the TDE extrapolation (the default search, 15:31 on 2026-12-15).
+# tune's winner with the TDE extrapolation (the default search with a 2 ms latency margin).
 EXTRAPOLATED = ControllerConfig.create(
     2, law=Law.TDE_NRLSMC, alpha=(0.5, 0.5), k3=(0.0, 0.0), c=(4.05, 3.05),
     k1=(0.0509, 0.0124), k2=(7.93, 44.6), delta=(0.0669, 0.0146), mbar=(0.392, 0.022),
@@ -260,9 +260,11 @@ def test_a_set_that_swings_at_rest_is_refused_even_without_the_check():
     assert max(swinging.tracking.rmse[j] / (0.035, 0.025)[j] for j in range(2)) < 1.1
     assert not swinging.feasible
     assert swinging.holds[0].torque_pkpk[0] > 5.0  # N m, hanging down
+    expected = [0, 1, 3]  # not at the step's end (HOLDS[2]); hanging down on both arms
     assert [w for w in swinging.why if w.startswith('hold chatter')] == [
-        f'hold chatter {max(h.torque_pkpk):.3f} N m at {tune.pose_label(q)}'
-        for q, h in zip(tune.HOLD_POSES[:2], swinging.holds)]  # not at the step's end
+        f'hold chatter {max(swinging.holds[i].torque_pkpk):.3f} N m at '
+        f'{tune.hold_label(tune.HOLDS[i])}' for i in expected]
+    assert tune.hold_label(tune.HOLDS[3]) == 'q = (0, 0) rad on the arm 10 % lighter'
     assert max(swinging.step.torque_pkpk) < 0.1  # the step alone would have let it pass
     for cand in held:
         assert cand.feasible, cand.why
@@ -288,12 +290,13 @@ def test_the_set_that_meets_the_bar_swings_where_the_step_ends():
     (cand,) = tune.score([MEETS_THE_BAR], LINK, tune.Constraints(check=False))
     assert all(cand.tracking.rmse[j] <= (0.035, 0.025)[j] for j in range(2))
     assert max(cand.step.overshoot) < 0.05 and max(cand.step.torque_pkpk) < 0.1
-    first, second, step_end = cand.holds
+    first, second, step_end, lighter = cand.holds
     assert tune.HOLD_POSES[2] == (math.pi / 2, math.pi / 2)
     assert max(first.torque_pkpk) < 0.1 and max(second.torque_pkpk) < 0.1
     assert step_end.torque_pkpk[0] > 5.0  # N m
-    assert cand.why == [f'hold chatter {max(step_end.torque_pkpk):.3f} N m at '
-                        f'{tune.pose_label(tune.HOLD_POSES[2])}']
+    # (hanging down on the lighter arm it swings too)
+    assert cand.why == [f'hold chatter {max(h.torque_pkpk):.3f} N m at {tune.hold_label(w)}'
+                        for w, h in ((tune.HOLDS[2], step_end), (tune.HOLDS[3], lighter))]
 
 
 # The optimum of the evolution strategy with ``min_decay`` 0 (any set the check passes):
@@ -305,14 +308,18 @@ ON_THE_EDGE = ControllerConfig.create(
 
 
 def test_a_set_on_the_edge_of_the_check_is_refused_by_the_margin_and_swings_when_heavier():
-    """The check passes it and the simulation holds it still on the nominal arm, so without
-    a margin it would be the winner.  With the arm's inertia 10 % larger, an end of the range
-    the check covers, it swings: the margin (``min_decay``) is what refuses it."""
+    """The check passes it and the simulation holds it still at the first three holds, so
+    without a margin it would have been the winner.  With the arm's inertia 10 % larger, an
+    end of the range the check covers, it swings at (pi/2, 0), and 10 % lighter hanging
+    down: the margin (``min_decay``) refuses it before it is simulated."""
     from uwmanip_control.study.scenarios import hold_scenario
     loose, strict = (tune.score([ON_THE_EDGE], LINK, tune.Constraints(min_decay=d,
                                                                       latency_margin=0.0))[0]
                      for d in (0.0, tune.Constraints().min_decay))
-    assert loose.feasible, loose.why
+    # Held hanging down on the arm 10 % lighter it swings as well (the fourth hold, which
+    # came after the margin): that alone refuses it too.
+    assert [w for w in loose.why if 'lighter' not in w] == [], loose.why
+    assert loose.holds[3].torque_pkpk[0] > 1.0  # N m
     assert loose.check == 'warn' and 0.9999 < loose.check_radius < 1.0
     assert max(loose.tracking.rmse[j] / (0.035, 0.025)[j] for j in range(2)) < 1.21
     assert not strict.feasible and strict.tracking is None  # refused before it is simulated
@@ -339,11 +346,13 @@ LATE_SENSITIVE = ControllerConfig.create(
 def test_a_set_that_the_check_fails_a_little_late_is_refused_by_the_latency_margin():
     """It passes the check at the link's latency with the decay margin, and fails it 2 ms
     later (the driver's latency p99 WARN bound): refused before it is simulated."""
-    cons = tune.Constraints()
-    assert cons.latency_margin == pytest.approx(0.002)
+    cons = replace(tune.Constraints(), latency_margin=0.002)
     loose, strict = (tune.score([LATE_SENSITIVE], LINK, replace(cons, latency_margin=m))[0]
                      for m in (0.0, cons.latency_margin))
-    assert loose.feasible, loose.why
+    # Held hanging down on the arm 10 % lighter it swings as well (the fourth hold, which
+    # came after the margin): that alone refuses it too.
+    assert [w for w in loose.why if 'lighter' not in w] == [], loose.why
+    assert loose.holds[3].torque_pkpk[0] > 1.0  # N m
     assert stability.decay_rate(loose.check_radius, LINK.control_period) >= cons.min_decay
     late = stability.check(LATE_SENSITIVE, LINK.control_period, stability.ARM_INERTIA_BOUNDS,
                            LINK.latency + 0.002, stability.arm_inertia_matrices())
@@ -351,6 +360,73 @@ def test_a_set_that_the_check_fails_a_little_late_is_refused_by_the_latency_marg
     assert radius > 1.0
     assert strict.why == [f'unstable 2 ms late (coupled radius {radius:.4f})']
     assert strict.tracking is None
+
+
+# The default search's winner with a 2 ms latency margin and the TDE extrapolation:
+# 0.038 / 0.027 rad; on the serial chain 0.031 / 0.030 quiet, but unstable beside three
+# busy processes in two runs of two (0.19 / 0.29 and 0.27 / 0.55 rad, torque saturating).
+EXTRAPOLATED_2MS = ControllerConfig.create(
+    2, law=Law.TDE_NRLSMC, alpha=(0.5, 0.5), k3=(0.0, 0.0), c=(4.0379, 3.0817),
+    k1=(0.033457, 0.013975), k2=(8.101, 45.102), delta=(0.060518, 0.011926),
+    mbar=(0.39044, 0.021805), fin_form=FinForm.PAPER, lead_time=0.028625,
+    tde_lead_time=0.015167)
+
+
+def test_the_default_latency_margin_refuses_the_extrapolated_set_that_failed_under_load():
+    """With 2 ms it is feasible; the default 6 ms (the chain's jitter under three busy
+    processes) refuses it.  The check's radius rises about 4x faster with latency for it
+    than for the shipped set, which has the extrapolation off."""
+    assert tune.Constraints().latency_margin == pytest.approx(0.006)
+    two_ms, default = (tune.score([EXTRAPOLATED_2MS], LINK, cons)[0] for cons in (
+        replace(tune.Constraints(), latency_margin=0.002), tune.Constraints()))
+    assert two_ms.feasible, two_ms.why
+    assert not default.feasible and default.tracking is None
+    assert default.why[0].startswith('unstable 6 ms late')
+    shipped = from_yaml('config/serial_link.yaml').config
+    assert shipped.tde_lead_time == 0.0
+    mats = stability.arm_inertia_matrices()
+
+    def rise(cfg):
+        at = [stability.coupled(cfg, LINK.control_period, mats, LINK.latency + x)[1].value
+              for x in (0.0, 0.006)]
+        return at[1] - at[0]
+    assert rise(EXTRAPOLATED_2MS) > 3.0 * rise(shipped)
+
+
+# The winner of ``uwmanip-sim tune --baud 9600 --min-decay 0 --latency-margin 0`` (the check
+# alone, with the TDE extrapolation; 246 s): the issue's bar met, 0.031 / 0.022 rad.
+BAR_BY_THE_CHECK_ALONE = ControllerConfig.create(
+    2, law=Law.TDE_NRLSMC, alpha=(0.5, 0.5), k3=(0.0, 0.0), c=(4.6083, 3.6717),
+    k1=(0.025643, 0.010211), k2=(7.86, 22.224), delta=(0.19884, 0.018084),
+    mbar=(0.37703, 0.033099), fin_form=FinForm.PAPER, lead_time=0.028625,
+    tde_lead_time=0.025967)
+
+
+def test_the_set_that_meets_the_bar_by_the_check_alone_is_fragile():
+    """It meets the bar and every bound with the check passing (radius 0.9995), so the
+    search finds it when the margins are off.  But 1 ms more latency makes the loop
+    unstable, and off the nominal inertia (10 % lighter hanging down, 10 % heavier at
+    (pi/2, 0): both inside the range the check covers) it swings by newton-metres.  The
+    margins refuse it: why the shipped link set stays at 1.1x the bar."""
+    from uwmanip_control.study.scenarios import hold_scenario
+    loose = tune.Constraints(min_decay=0.0, latency_margin=0.0)
+    found, refused = (tune.score([BAR_BY_THE_CHECK_ALONE], LINK, cons)[0]
+                      for cons in (replace(loose, check=True), tune.Constraints()))
+    assert all(found.tracking.rmse[j] <= (0.035, 0.025)[j] for j in range(2))
+    assert found.check == 'warn' and found.check_radius < 1.0
+    # On the nominal arm every bound holds; the lighter arm's hold, which came after this
+    # search, refuses it now.
+    assert [w for w in found.why if 'lighter' not in w] == [] and found.why, found.why
+    assert not refused.feasible and refused.tracking is None  # refused before simulation
+    late = stability.coupled(BAR_BY_THE_CHECK_ALONE, LINK.control_period,
+                             stability.arm_inertia_matrices(), LINK.latency + 0.001)
+    assert late[1].severity is stability.Severity.UNSTABLE and late[1].value > 1.02
+    lighter = replace(hold_scenario((0.0, 0.0)), uncertainty=Uncertainty(d_m=-0.1))
+    heavier = replace(hold_scenario((math.pi / 2, 0.0)), uncertainty=Uncertainty(d_m=0.1))
+    for scn in (lighter, heavier):
+        (run,) = run_batch(scn, [RunSpec(config=BAR_BY_THE_CHECK_ALONE, **LINK.timing())],
+                           steady_fraction=tune.STEP_SETTLED_FRACTION)
+        assert run.torque_pkpk[0] > 1.0  # N m, swinging after 28 s
 
 
 def test_tune_cli_writes_json_and_the_file_and_refuses_bad_input(tmp_path, capsys):

@@ -11,7 +11,7 @@ The search (``tune``):
    scenario (Section 4.3, waves and model uncertainty; or Section 5's, which adds the
    vehicle's sway: ``TRACKING_SCENARIOS``) and the Section 4.2 step (still water), in one
    batch, at the link's sample period and latency with the measured torque; those that
-   meet every bound so far are then held at ``HOLD_POSES`` (the holds are 3/4 of a set's
+   meet every bound so far are then held at ``HOLDS`` (the holds are 4/5 of a set's
    simulated time).  A candidate is *feasible* when
 
    * the step's overshoot is at most ``max_overshoot`` [rad] on both joints,
@@ -22,7 +22,8 @@ The search (``tune``):
      least, and a set can hold still there yet swing in a limit cycle where it is largest;
      and at the step's end too, since a limit cycle there can take longer than the step's
      10 s to grow (40 s also lets a set the check passes with a slow-decay warning settle:
-     the sway-tuned set needed about 30 s),
+     the sway-tuned set needed about 30 s); and hanging down on the arm 10 % lighter
+     (``LIGHTER_ARM``), where sets the check passes swung by 0.4-0.75 N m,
    * the torque stays within the actuator limits: at most ``max_saturation`` of the
      tracking run's control samples are clipped,
    * the discrete-time check passes (``core.stability.check``, per joint and with the
@@ -32,9 +33,11 @@ The search (``tune``):
      the edge of the check (radius 0.9999) hold still on the nominal arm but, held 40 s at
      (pi/2, 0) with its inertia 10 % larger, an end of the range the check covers, swing
      by 1.8 N m pk-pk.
-     And the check passes with ``latency_margin`` [s] more latency (2 ms, the driver's
-     latency p99 WARN bound): a set tuned without it tracked 0.042 / 0.035 rad on the
-     serial chain, but 0.058 / 0.141 rad beside three busy processes (5.4 ms jitter).
+     And the check passes with ``latency_margin`` [s] more latency (6 ms,
+     ``LOADED_LATENCY_MARGIN_S``): a set tuned without a margin tracked 0.042 / 0.035 rad
+     on the serial chain, but 0.058 / 0.141 rad beside three busy processes (5.4 ms
+     jitter); and sets with the TDE extrapolation tuned with a 2 ms margin went unstable
+     there (3.3-6.5 ms jitter).
 
    Feasible candidates rank by the larger of RMSE_j / bar_j over the joints (the tracking
    RMSE against the bar, 0.035 / 0.025 rad by default).
@@ -56,14 +59,18 @@ The search (``tune``):
    With ``min_decay`` 0, strategies from the earlier shipped sets and from either fin_form
    all ended at the same score, 1.200 (0.042 / 0.030 rad), each with a coupled pole radius
    within 1e-4 of 1: the optimum lies on the check's boundary, and with the margin on the
-   margin's, so a better set needs a looser bound, not a longer search.
+   margin's, so a better set needs a looser bound, not a longer search.  With the TDE
+   extrapolation the check alone admits sets that meet the bar (0.031 / 0.022 rad), but
+   they are unstable 1 ms late and swing off the nominal inertia; with a 2 ms margin its
+   sets reached 0.038 / 0.027 rad and went unstable on the serial chain under load.  With
+   the 6 ms margin no set with it wins.
 4. **Validation.** The winner runs the tracking scenario again on ``validate_seeds`` fresh
    wave seeds; the figures reported are their mean and worst.
 
 Everything is seeded (``seed``): the same call finds the same set.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 import time
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -78,6 +85,7 @@ from uwmanip_control.study.batch import BatchResult, run_batch, RunSpec
 from uwmanip_control.study.loop import link_timing
 from uwmanip_control.study.scenarios import (experiment_scenario, hold_scenario, Scenario,
                                              setpoint_scenario, tracking_scenario)
+from uwmanip_driver.mock.plant import Uncertainty
 
 # The box of the search, per joint: (low, high), sampled log-uniformly.
 BOX: Dict[str, Tuple[Tuple[float, float], Tuple[float, float]]] = {
@@ -105,6 +113,18 @@ ES_COVARIANCE_RATE = 0.2  # the rank-mu update's weight on the selected steps
 # limit cycle there can take longer to grow than the step's 10 s.
 HOLD_POSES: Tuple[Tuple[float, float], ...] = ((0.0, 0.0), (math.pi / 2, 0.0),
                                                (math.pi / 2, math.pi / 2))
+# The arm 10 % lighter than nominal, the low end of the inertia range the check covers.
+# Hanging down on it, a set the check passes can still swing in a limit cycle: one default
+# search's winner (seed 2, 1.071) by 0.43 N m pk-pk, the link set shipped before by 0.75.
+LIGHTER_ARM = Uncertainty(d_m=-0.1)
+# Every hold: (pose [rad], on the lighter arm).
+HOLDS: Tuple[Tuple[Tuple[float, float], bool], ...] = tuple(
+    (q, False) for q in HOLD_POSES) + (((0.0, 0.0), True),)
+# [s] How much later the check must pass too: the jitter measured on the serial chain beside
+# three busy processes (2.6-6.5 ms), three times the driver's latency p99 WARN bound.  With
+# 2 ms, sets with the TDE extrapolation won (0.038 / 0.027 rad) and went unstable on the
+# chain under that load; the check's radius rises 4x faster with latency with it.
+LOADED_LATENCY_MARGIN_S = 3.0 * hardware.MAX_DRIVER_LATENCY_P99_MS * 1e-3
 # The scenarios a set can be tuned to track (the step is always Section 4.2's).
 TRACKING_SCENARIOS = {'tracking': tracking_scenario, 'experiment': experiment_scenario}
 
@@ -141,8 +161,8 @@ class Constraints:
     max_overshoot: float = 0.05  # [rad] Section 4.2 step
     max_saturation: float = 0.01  # share of tracking control samples clipped
     min_decay: float = 0.25  # [1/s] the coupled loop's slowest mode, when the check is on
-    # [s] the check must pass this much later too (the driver's latency p99 WARN bound)
-    latency_margin: float = hardware.MAX_DRIVER_LATENCY_P99_MS * 1e-3
+    # [s] the check must pass this much later too: LOADED_LATENCY_MARGIN_S
+    latency_margin: float = LOADED_LATENCY_MARGIN_S
     rmse_bar: Tuple[float, float] = (0.035, 0.025)  # [rad] ranking scale, and the bar
     check: bool = True  # the discrete-time check must pass
 
@@ -154,7 +174,7 @@ class Candidate:
     config: ControllerConfig
     tracking: Optional[BatchResult] = None
     step: Optional[BatchResult] = None
-    holds: List[BatchResult] = field(default_factory=list)  # one per HOLD_POSES
+    holds: List[BatchResult] = field(default_factory=list)  # one per HOLDS
     check: str = ''
     check_radius: float = math.nan
     feasible: bool = False
@@ -178,8 +198,8 @@ class Candidate:
             out['step_overshoot_rad'] = self.step.overshoot
             out['step_torque_pkpk_nm'] = self.step.torque_pkpk
         if self.holds:
-            out['hold_torque_pkpk_nm'] = {pose_label(q): h.torque_pkpk
-                                          for q, h in zip(HOLD_POSES, self.holds)}
+            out['hold_torque_pkpk_nm'] = {hold_label(w): h.torque_pkpk
+                                          for w, h in zip(HOLDS, self.holds)}
         out['check'] = self.check
         out['check_coupled_radius'] = self.check_radius
         return out
@@ -351,19 +371,19 @@ def score(configs: Sequence[ControllerConfig], link: Link, constraints: Constrai
             why.append(f'step chatter {max(st.torque_pkpk):.3f} N m')
         if max(tr.saturated_share) > constraints.max_saturation:
             why.append(f'saturated {max(tr.saturated_share):.1%}')
-    # Only the sets that are feasible so far are held: the holds are 3/4 of a set's run.
+    # Only the sets that are feasible so far are held: the holds are 4/5 of a set's run.
     quiet = [c for c in live if not c.why]
-    holds = [run_batch(hold_scenario(q), [RunSpec(config=c.config, **timing) for c in quiet],
-                       steady_fraction=STEP_SETTLED_FRACTION) for q in HOLD_POSES]
+    holds = [run_batch(hold_run(w), [RunSpec(config=c.config, **timing) for c in quiet],
+                       steady_fraction=STEP_SETTLED_FRACTION) for w in HOLDS]
     for i, cand in enumerate(quiet):
         cand.holds = [h[i] for h in holds]
         if any(h.diverged for h in cand.holds):
             cand.why.append('diverged')
             continue
-        for q, h in zip(HOLD_POSES, cand.holds):
+        for w, h in zip(HOLDS, cand.holds):
             if max(h.torque_pkpk) > constraints.max_chatter:
                 cand.why.append(f'hold chatter {max(h.torque_pkpk):.3f} N m at '
-                                f'{pose_label(q)}')
+                                f'{hold_label(w)}')
     for cand in live:
         cand.feasible = not cand.why
         if cand.feasible:
@@ -447,6 +467,19 @@ def _worst(holds: Sequence[BatchResult]) -> List[float]:
     return [max(h.torque_pkpk[j] for h in holds) for j in range(2)]
 
 
+def hold_run(hold: Tuple[Tuple[float, float], bool]) -> Scenario:
+    """Return the scenario of one of ``HOLDS``: hold_scenario, on the lighter arm if so."""
+    q, lighter = hold
+    scenario = hold_scenario(q)
+    return replace(scenario, uncertainty=LIGHTER_ARM) if lighter else scenario
+
+
+def hold_label(hold: Tuple[Tuple[float, float], bool]) -> str:
+    """Name one of ``HOLDS`` as the table, the JSON and the why-not do."""
+    q, lighter = hold
+    return pose_label(q) + (' on the arm 10 % lighter' if lighter else '')
+
+
 def pose_label(q: Sequence[float]) -> str:
     """Format a hold pose as in the table, the JSON and the why-not: 'q = (0, 1.571) rad'."""
     return 'q = (' + ', '.join(f'{x:.4g}' for x in q) + ') rad'
@@ -478,8 +511,8 @@ def params_yaml(result: TuneResult, command: str, path: str = 'my_link.yaml') ->
         f'#   Section 4.2 step: overshoot {_fmt(st.overshoot)} rad, torque pk-pk after '
         f'settling {_fmt(st.torque_pkpk)} N m',
         '#   held still in still water, torque pk-pk after settling: ' + '; '.join(
-            f'{_fmt(h.torque_pkpk)} N m at {pose_label(q)}'
-            for q, h in zip(HOLD_POSES, best.holds)),
+            f'{_fmt(h.torque_pkpk)} N m at {hold_label(w)}'
+            for w, h in zip(HOLDS, best.holds)),
         f'#   saturated share (tracking) {_fmt(tr.saturated_share)}; discrete-time check: '
         f'{best.check} (coupled pole radius {best.check_radius:.4f})',
         '# Load with:',
@@ -558,7 +591,8 @@ def add_parser(sub) -> None:
     defaults = Constraints()
     t.add_argument('--latency-margin', type=float, default=defaults.latency_margin,
                    help='the check must also pass this much later [s] (default '
-                   f"{defaults.latency_margin:g}, the driver's latency p99 WARN bound; 0: off)")
+                   f'{defaults.latency_margin:g}, the jitter of the serial chain beside three '
+                   'busy processes; 0: off)')
     t.add_argument('--min-decay', type=float, default=defaults.min_decay,
                    help="decay rate of the check's slowest coupled mode [1/s] (default "
                    f'{defaults.min_decay:g}; 0: any set the check passes)')
