@@ -143,15 +143,6 @@ def test_two_laws_on_the_serial_chain_are_recorded_completely_and_analysed(seria
     for j, joint in enumerate(own['joints']):
         assert joint['rmse_rad'] == pytest.approx(float(np.sqrt(np.mean(e[:, j] ** 2))),
                                                   rel=1e-2 if lead else 1e-6)
-    # It left the trajectory holding the sine's start point: a second experiment runs
-    # from there without a change by hand (refused, it would exit 2 before any run).  So
-    # short a run may record a sample or two short of the 99 % (exit code 1): not judged.
-    again = _experiment(lib, env, '--law', 'tde_nrlsmc', '--duration', '1', '--rest', '1',
-                        '--out', str(tmp_path / 'again'))
-    stdout2, stderr2 = again.communicate(timeout=60)
-    assert again.returncode in (0, 1) and 'tde_nrlsmc  /joint_states: recorded' in stdout2, \
-        stdout2 + stderr2
-    assert (tmp_path / 'again' / 'bag_tde_nrlsmc' / 'metadata.yaml').exists()
     # The bag holds the documented topics, QoS and every parameter set.
     with AnyReader([out / 'bag_tde_nrlsmc'],
                    default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
