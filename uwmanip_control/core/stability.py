@@ -103,25 +103,29 @@ def coupled_loop_radius(inertia: Sequence[Sequence[float]], mbar: Sequence[float
     n = len(mbar)
     m = int(math.floor(latency / dt + 1e-9))
     f = latency / dt - m
-    per = m + 6  # per joint: q, qd, qd_prev, H_hat_prev, u_{k-1} ... u_{k-m-2}
+    # Per joint: q, qd, qd_prev, [H_hat_prev,] u_{k-1} ... u_{k-m-2}.  H_hat_prev only with
+    # the extrapolation on: off, it adds only a zero eigenvalue, and a quarter to the time.
+    held = 4 if tde_lead else 3  # the states before the commands
+    per = m + 2 + held
     inv = np.linalg.inv(np.asarray(inertia, dtype=float))
 
     def step(x: np.ndarray) -> np.ndarray:
         out = np.empty_like(x)
         applied = np.empty(n)
         for i in range(n):
-            q, qd, qd_prev, h_prev = x[i * per:i * per + 4]
-            us = x[i * per + 4:(i + 1) * per]
+            q, qd, qd_prev = x[i * per:i * per + 3]
+            us = x[i * per + held:(i + 1) * per]
             applied_prev = (1.0 - f) * us[m] + f * us[m + 1]
             a = (qd - qd_prev) / dt
             h = (applied_prev if measured_torque else us[0]) - mbar[i] * a
-            out[i * per + 3] = h
-            h = h + tde_lead * (h - h_prev) / dt  # the TDE extrapolation (0: off)
+            if tde_lead:  # the TDE extrapolation
+                out[i * per + 3] = h
+                h = h + tde_lead * (h - x[i * per + 3]) / dt
             # The law acts on the state predicted ``lead`` ahead with TDE's acceleration.
             e, ed = -(q + qd * lead + 0.5 * a * lead * lead), -(qd + a * lead)
             u = mbar[i] * (c[i] * ed + kappa[i] * (c[i] * e + ed)) + h
             shifted = np.concatenate(([u], us[:-1]))
-            out[i * per + 4:(i + 1) * per] = shifted
+            out[i * per + held:(i + 1) * per] = shifted
             applied[i] = (1.0 - f) * shifted[m] + f * shifted[m + 1]
         acc = inv @ applied
         for i in range(n):
