@@ -328,7 +328,8 @@ def score(configs: Sequence[ControllerConfig], link: Link, constraints: Constrai
           matrices=None, scenario: Optional[Scenario] = None) -> List[Candidate]:
     """Check, run and rank ``configs`` (see the module docstring); in their order.
 
-    The discrete-time check goes first (14 ms a set): only the sets it passes are simulated.
+    The discrete-time check goes first (about 10 ms, twice with the latency margin): only the
+    sets it passes are simulated.
     ``matrices``: the inertia matrices of the coupled check (default
     ``stability.arm_inertia_matrices()``).  ``scenario``: the tracking scenario (default
     Section 4.3's).
