@@ -21,6 +21,7 @@
     delay_samples: 1           # TDE delay lambda [samples]
     accel_cutoff_hz: 0.0       # [Hz] 0 = no filter
     feedback_timeout: 0.1      # [s]
+    max_sample_age: 0.1        # [s] an older sample gets no command (0 = off)
     reference_timeout: 0.5     # [s] silence reported as a timeout
     reference_horizon: 0.1     # [s] extrapolation past a point, then the rest time constant
     blend_time: 0.2            # [s] bumpless transfer time constant

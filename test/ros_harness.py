@@ -47,7 +47,7 @@ class FakeArm:
                                       lambda m: self.commands.append(list(m.data)), QOS)
         self.q, self.qd = list(q), list(qd)
         # Stamps in the node's clock (ROS time), as a real arm's would be.
-        self.t = self.node.get_clock().now().nanoseconds * 1e-9
+        self.t = self._clock()
 
     def reference(self, p, v=(0.0, 0.0), a=(0.0, 0.0), names=('joint1', 'joint2')):
         msg = JointTrajectory(joint_names=list(names), points=[JointTrajectoryPoint(
@@ -56,9 +56,17 @@ class FakeArm:
         msg.header.stamp.nanosec = int(round((self.t - int(self.t)) * 1e9))
         self.ref_pub.publish(msg)
 
+    def _clock(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
     def state(self, dt=0.001, effort=(), names=('joint1', 'joint2'), q=None, qd=None,
               stamp=None):
-        self.t += dt
+        """Publish a JointState stamped ``dt`` [s] after the last, or at ``stamp`` [s].
+
+        Never stamped behind the clock: a real arm's samples are fresh, and the controller
+        refuses one older than max_sample_age.
+        """
+        self.t = max(self.t + dt, self._clock())
         t = self.t if stamp is None else stamp
         msg = JointState(name=list(names), position=list(self.q if q is None else q),
                          velocity=list(self.qd if qd is None else qd), effort=list(effort))

@@ -359,3 +359,36 @@ def test_the_command_count_carries_the_stamp_of_the_newest_commanded_sample():
     assert sup.on_joint_state(NAMES, [0.0], [0.0], [], clock.stamp, clock.now) is None
     assert sup.counts()['commands'] == 3
     assert sup.counts()['commands_last_stamp_ns'] == round(stamp * 1e9)
+
+
+@pytest.mark.parametrize('max_age,wall', [(0.1, True), (0.0, True), (0.1, False)])
+def test_a_backlog_left_by_a_stalled_host_is_skipped_not_answered_late(max_age, wall):
+    """Samples 20 ms apart, each 20 ms old at receipt (the link); then the host stalls 0.5 s
+    and receives the 25 samples it missed at once, plus a fresh one.  Those older than
+    max_sample_age get no command and leave the law alone; the first young one restarts TDE
+    (the gap since the last answered sample exceeds feedback_timeout).  max_sample_age 0,
+    or no wall clock (use_sim_time), answers every one as before."""
+    sup, clock = make(feedback_timeout=0.2, max_sample_age=max_age), Clock()
+    reference(sup, clock, (1.0, 0.5))
+
+    def receive(stamp: float, wall_now: float):
+        return sup.on_joint_state(NAMES, [1.0, 0.5], [0.0, 0.0], [12.0, 2.0], stamp,
+                                  clock.now, clock.stamp, wall_now if wall else None)
+    for _ in range(10):
+        clock.advance(0.02)
+        assert receive(clock.stamp, clock.stamp + 0.02) is not None
+    stamps = [clock.stamp + 0.02 * (k + 1) for k in range(26)]
+    clock.advance(0.52)  # the host wakes: every stamp at once, the newest 20 ms old
+    steps = [receive(s, clock.stamp + 0.02) for s in stamps]
+    answered = [s for s, step in zip(stamps, steps) if step is not None]
+    if max_age and wall:
+        # Sample k is 0.52 - 0.02 k s old: k >= 21 are within 0.1 s.
+        assert answered == stamps[21:]
+        assert sup.counts()['rejected_late_sample'] == 21
+        assert steps[21].out.restarted  # 0.44 s since the last answered sample
+        assert any('late_sample' in text and 'not answered' in text
+                   for _, text in sup.drain_log())
+    else:
+        assert answered == stamps and 'rejected_late_sample' not in sup.counts()
+        assert not any(step.out.restarted for step in steps)
+    assert steps[-1].out.tau == pytest.approx([12.0, 2.0], abs=1e-9)  # no kick either way

@@ -160,6 +160,30 @@ def test_a_command_rate_above_the_state_rate_is_a_second_commander(rate):
     assert g.conflicts == 1
 
 
+def test_a_commander_catching_up_after_a_stall_is_no_second_commander():
+    """A 0.8 s stall at 51 Hz: 11 answers in one window, 91 in the next (the driver once
+    reported 86 Hz against 51 as a second commander); over both, one answer per sample."""
+    from uwmanip_control.core.commanders import CommanderGuard, RATE_FACTOR, RATE_SLACK
+    g = CommanderGuard()
+    g.update(1, 0.0)
+    assert _run_guard(g, 0.0, 2.0, 50, 1) == []
+    for k in range(51):  # the stalled window: every sample published, 11 answered
+        g.on_state()
+        if k < 11:
+            g.on_command()
+    assert g.update(1, 3.0) is None
+    for _ in range(51):  # the next: its own 51 answered, and the 40 it missed
+        g.on_state()
+        g.on_command()
+    for _ in range(40):
+        g.on_command()
+    assert 91 > RATE_FACTOR * 51 + RATE_SLACK  # one window alone would call it a conflict
+    assert g.update(1, 4.0) is None and g.allows and g.command_rate_hz == pytest.approx(91)
+    # A second commander that goes on publishing is caught by the next window.
+    events = _run_guard(g, 4.0, 2.0, 50, 2)
+    assert events == ['conflict'] and not g.allows
+
+
 def test_commands_with_no_state_samples_beyond_the_slack_are_a_conflict():
     from uwmanip_control.core.commanders import CommanderGuard, RATE_SLACK
     g = CommanderGuard()

@@ -44,6 +44,22 @@ def test_feedback_loss_stops_commanding_and_resumes_without_a_kick(harness):
     assert ctrl.counters['restarts'] >= 2
 
 
+def test_a_sample_older_than_max_sample_age_gets_no_command(harness):
+    """Half a second old at receipt (a backlog after a stall): refused, counted, not
+    answered; the next fresh sample is."""
+    ctrl = harness.add(ControllerNode, {'max_sample_age': 0.1})
+    arm = FakeArm(harness, q=(1.0, 0.5))
+    connect(harness, arm, ctrl)
+    arm.reference((1.0, 0.5))
+    harness.spin_until(lambda: ctrl.has_reference, 5.0)
+    arm.state(stamp=arm.node.get_clock().now().nanoseconds * 1e-9 - 0.5, effort=(12.0, 2.0))
+    assert harness.spin_until(lambda: ctrl.counters.get('rejected_late_sample') == 1, 5.0)
+    harness.spin_for(0.1)
+    assert arm.commands == []
+    assert arm.exchange(effort=(12.0, 2.0)) == pytest.approx([12.0, 2.0], abs=1e-9)
+    assert ctrl.counters['rejected_late_sample'] == 1 and ctrl.counters['commands'] == 1
+
+
 def test_reference_loss_comes_to_rest_smoothly_and_is_reported(harness):
     ctrl = harness.add(ControllerNode, {'reference_timeout': 0.1, 'reference_horizon': 0.05})
     arm = FakeArm(harness)

@@ -65,6 +65,7 @@ class ControllerNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self._study_joints: List[str] = []
         self._clock_cache = 0.0
+        self._wall_clock = True  # the node's clock is the wall clock (no use_sim_time)
         self._clock_now()
         self._other_commanders = 0
         self._check_cache: Optional[tuple] = None  # (inputs, findings) of the last check
@@ -148,8 +149,13 @@ class ControllerNode(Node):
             self._flush_log()
 
     def _clock_now(self) -> float:
-        """Read the node's clock [s] (ROS time: simulated under use_sim_time) into the cache."""
-        self._clock_cache = self.get_clock().now().nanoseconds * 1e-9
+        """Read the node's clock [s] (ROS time: simulated under use_sim_time) into the cache.
+
+        Also notes whether that clock is the wall clock (no simulated time in force).
+        """
+        clock = self.get_clock()
+        self._clock_cache = clock.now().nanoseconds * 1e-9
+        self._wall_clock = not clock.ros_time_is_active
         return self._clock_cache
 
     def _on_joint_state_raw(self, raw: bytes) -> None:
@@ -172,10 +178,13 @@ class ControllerNode(Node):
         clock_now = self._clock_cache
         if stamp > clock_now + hardware.MAX_CLOCK_SKEW_S:
             clock_now = self._clock_now()
+        # The sample's age: ROS time is the wall clock unless simulated time is in force
+        # (then not checked: simulated time may run ahead of the /clock messages).
+        wall_now = time.time() if self._wall_clock else None
         with self._lock:
             step = self.supervisor.on_joint_state(
                 js.name, js.position, js.velocity, js.effort, stamp, time.monotonic(),
-                clock_now)
+                clock_now, wall_now)
             self._flush_log()
             if step is None:
                 return

@@ -7,7 +7,11 @@ every sample.  The arm's side (the driver, the mock) watches two signals:
 * the command rate against its own state rate: a commander answers each state sample once,
   so over a window of RATE_WINDOW_S more than RATE_FACTOR commands per state sample (plus
   RATE_SLACK for start-up bursts) means a second commander the graph does not show (one
-  behind a relay, or a node whose publisher is not yet discovered).
+  behind a relay, or a node whose publisher is not yet discovered).  The bound must hold
+  over the last window and over the last two together: a lone commander that stalled
+  answers the samples it missed in a burst in the next window (a 0.8 s stall at 51 Hz: 91
+  commands in one window after 11 in the one before), yet over both it sent no more than
+  one per sample.  A second commander that keeps publishing exceeds both.
 
 While either signal holds it refuses every command and holds position; it resumes only when
 both have cleared: one publisher and, over a whole window, a command rate within the bound.
@@ -44,6 +48,7 @@ class CommanderGuard:
         self._commands = 0
         self._states = 0
         self._window_start: Optional[float] = None
+        self._previous = (0, 0)  # (commands, states) of the window before the last
         self._count_lock = threading.Lock()
 
     @property
@@ -76,7 +81,10 @@ class CommanderGuard:
         self._window_start = now
         self.command_rate_hz = commands / span
         self.state_rate_hz = states / span
-        self._rate_conflict = commands > self.factor * states + self.slack
+        both = (commands + self._previous[0], states + self._previous[1])
+        self._previous = (commands, states)
+        self._rate_conflict = (commands > self.factor * states + self.slack and
+                               both[0] > self.factor * both[1] + self.slack)
 
     def update(self, publishers: int, now: float) -> Optional[str]:
         """Take the publisher count at ``now`` [s]; 'conflict' or 'resolved' when that changes."""

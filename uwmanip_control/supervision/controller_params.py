@@ -73,6 +73,10 @@ SPECS = [
               choices=('effort', 'command')),
     ParamSpec('feedback_timeout', 0.1, 'joint_states silence that stops commanding and '
               'restarts TDE', 's', 0.001, 10.0),
+    ParamSpec('max_sample_age', 0.1, 'a joint_states sample older than this at receipt (the '
+              'wall clock minus its stamp) gets no command: the backlog a host stall leaves '
+              'is skipped, never answered late; 0 = off; not checked under use_sim_time', 's',
+              0.0, 10.0),
     ParamSpec('reference_timeout', 0.5, 'reference silence reported as a timeout (WARN); the '
               'reference has come to rest by then', 's', 0.001, 3600.0),
     ParamSpec('reference_horizon', 0.1, 'how far past its stamp a reference point is '
@@ -112,6 +116,7 @@ class Settings:
         self.joints: List[str] = v['joints']
         n = len(self.joints)
         self.feedback_timeout: float = v['feedback_timeout']
+        self.max_sample_age: float = v['max_sample_age']
         self.reference_timeout: float = v['reference_timeout']
         self.reference_horizon: float = v['reference_horizon']
         self.blend_time: float = v['blend_time']

@@ -157,11 +157,17 @@ class ControllerSupervisor:
 
     def on_joint_state(self, names: Sequence[str], position: Sequence[float],
                        velocity: Sequence[float], effort: Sequence[float], stamp: float,
-                       now: float, clock_now: Optional[float] = None) -> Optional[Step]:
+                       now: float, clock_now: Optional[float] = None,
+                       wall_now: Optional[float] = None) -> Optional[Step]:
         """Run one step on a JointState at steady time ``now`` [s]; the step, or None.
 
         ``clock_now`` [s]: the node's clock (ROS time); a stamp more than MAX_CLOCK_SKEW_S
         ahead of it is refused, so one bad stamp cannot make every later sample look stale.
+        ``wall_now`` [s]: the wall clock the stamps are taken on, read at receipt (None: no
+        age check, as under use_sim_time); a sample older than ``max_sample_age`` is refused
+        ('late_sample') and leaves the law untouched: the backlog a stalled host leaves is
+        skipped, and the law goes on from the first fresh sample (a restart when the gap
+        exceeds ``feedback_timeout``).
         """
         try:
             idx = self._joints.index(names)
@@ -172,6 +178,11 @@ class ControllerSupervisor:
             if self._last_stamp is not None and stamp <= self._last_stamp:
                 raise Rejected('stale_stamp', f'stamp {stamp:.6f} s does not follow '
                                f'{self._last_stamp:.6f} s')
+            max_age = self._settings.max_sample_age
+            if wall_now is not None and max_age > 0.0 and wall_now - stamp > max_age:
+                raise Rejected('late_sample', f'sample {wall_now - stamp:.3f} s old at receipt '
+                               f'(max_sample_age {max_age} s): not answered; a stalled '
+                               'host, or clocks not synchronised between hosts')
         except Rejected as err:
             self._reject(err, now)
             return None
