@@ -392,3 +392,23 @@ def test_a_backlog_left_by_a_stalled_host_is_skipped_not_answered_late(max_age, 
         assert answered == stamps and 'rejected_late_sample' not in sup.counts()
         assert not any(step.out.restarted for step in steps)
     assert steps[-1].out.tau == pytest.approx([12.0, 2.0], abs=1e-9)  # no kick either way
+
+
+def test_feedback_that_only_arrives_late_is_reported_as_late_not_silent():
+    """Every sample 0.5 s old (the sender's clock behind): no command, and the watchdog's
+    ERROR says why instead of calling the stream silent."""
+    sup, clock = make(feedback_timeout=0.1, max_sample_age=0.1), Clock()
+    reference(sup, clock, (1.0, 0.5))
+    assert sample(sup, clock, q=(1.0, 0.5), effort=(12.0, 2.0)) is not None
+    sup.drain_log()
+    for _ in range(20):
+        clock.advance(0.01)
+        assert sup.on_joint_state(NAMES, [1.0, 0.5], [0.0, 0.0], [12.0, 2.0], clock.stamp,
+                                  clock.now, clock.stamp, clock.stamp + 0.5) is None
+        sup.tick(clock.now)
+    level, message = sup.state()
+    assert level == 'error' and 'late (20 older than max_sample_age 0.1 s' in message
+    assert any(lv == 'error' and 'joint_states late' in text for lv, text in sup.drain_log())
+    # A fresh sample ends it: the law restarts from the measured torque.
+    step = sample(sup, clock, q=(1.0, 0.5), effort=(12.0, 2.0))
+    assert step.out.restarted and sup.state()[0] == 'ok'

@@ -68,6 +68,7 @@ class ControllerSupervisor:
         self._command_stamp: Optional[float] = None  # the newest commanded sample's [s]
         self._stopped = False
         self._fresh = True  # the next accepted sample is the law's first: start from effort
+        self._late_run = 0  # samples refused as late since the last one accepted
         self.counters: Dict[str, int] = {'saturated': 0, 'commands': 0, 'restarts': 0,
                                          'joints_changes': 0, 'estops': 0,
                                          'reference_clamped': 0}
@@ -185,7 +186,10 @@ class ControllerSupervisor:
                                'host, or clocks not synchronised between hosts')
         except Rejected as err:
             self._reject(err, now)
+            if err.reason == 'late_sample':
+                self._late_run += 1
             return None
+        self._late_run = 0
         if self._stopped:
             return None
         if self.estopped:
@@ -249,10 +253,17 @@ class ControllerSupervisor:
             return False
         self._last_stamp = None
         self.core.reset()
-        self.rejects.note('error', f'joint_states silent for > {self.feedback.timeout} s: '
+        self.rejects.note('error', f'{self._no_feedback()} for > {self.feedback.timeout} s: '
                           'stopped commanding (the servos hold position on their command '
                           'timeout); TDE reset')
         return True
+
+    def _no_feedback(self) -> str:
+        if self._late_run:
+            return (f'joint_states late ({self._late_run} older than max_sample_age '
+                    f'{self._settings.max_sample_age} s: a stalled host, or the clocks not '
+                    'synchronised)')
+        return 'joint_states silent'
 
     def set_estop(self, stopped: bool) -> None:
         """Emergency stop: no commands while ``stopped``; then restart from the measured torque.
@@ -282,6 +293,8 @@ class ControllerSupervisor:
         if self.estopped:
             return 'warn', 'emergency stop: not commanding'
         if self.feedback.lost:
+            if self._late_run:
+                return 'error', f'{self._no_feedback()}: not commanding'
             return 'error', 'no joint_states: not commanding'
         if self.feedback.last is None:
             return 'warn', 'waiting for joint_states'
