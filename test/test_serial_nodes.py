@@ -269,7 +269,11 @@ def test_set_zero_over_the_link_makes_the_current_pose_zero(link):
     assert drv.settings.position_offsets == pytest.approx(list(mock.arm.state[:2]), abs=2e-3)
     n = len(rec.js)
     assert h.spin_until(lambda: len(rec.js) > n + 10, 3.0)
-    assert np.allclose(rec.js[-1].position, [0.0, 0.0], atol=2e-3)  # the servos hold here
+    # The reported pose is the arm's less the new offsets (the waves move the held arm by
+    # a few mrad, so "near zero" alone would not tell), and near zero: the servos hold.
+    offsets = np.array(drv.settings.position_offsets)
+    assert np.allclose(rec.js[-1].position, np.array(mock.arm.state[:2]) - offsets, atol=5e-4)
+    assert np.allclose(rec.js[-1].position, [0.0, 0.0], atol=5e-3)
     pub = h.nodes[-1].create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
     h.spin_until(lambda: pub.get_subscription_count() > 0, 3.0)
     pub.publish(Float64MultiArray(data=[0.0, 0.0]))

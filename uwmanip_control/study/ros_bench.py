@@ -21,6 +21,11 @@ from uwmanip_control.core import hardware
 from uwmanip_control.core.metrics import percentile
 
 ROUND_TRIPS = 6000
+# [s] a sample unanswered this long is sent again, freshly stamped: longer than the
+# controller's default max_sample_age (0.1 s), past which a stalled host's sample gets no
+# command.
+RESEND_S = 0.25
+NO_REPLY_S = 2.0  # [s] no reply to a sample and its resends for this long: the bench fails
 
 
 def _percentiles(xs: List[float]) -> Dict[str, float]:
@@ -96,7 +101,10 @@ class BenchClient:
 
         Each sample is stamped with the wall clock (ROS time without /clock), strictly
         later than the one before, as a driver stamps its samples: the controller refuses a
-        stamp more than ``hardware.MAX_CLOCK_SKEW_S`` ahead of its clock.
+        stamp more than ``hardware.MAX_CLOCK_SKEW_S`` ahead of its clock, and gives no
+        command for one that reached it older than its ``max_sample_age`` (a host stall).
+        A sample without a reply after ``RESEND_S`` is sent again, freshly stamped (counted
+        in ``resent``; its round trip counts from the first send).
         """
         self.ref_pub.publish(self._ref)
         msg = self.JointState(name=list(hardware.JOINT_NAMES), position=[0.0, 0.0],
@@ -104,23 +112,34 @@ class BenchClient:
         rtts = []
         t_start = time.perf_counter()
         t = 0.0
-        for k in range(n + 100):
+        resent = 0
+
+        def send() -> None:
+            nonlocal t
             t = max(time.time(), t + 1e-6)
             msg.header.stamp.sec = int(t)
             msg.header.stamp.nanosec = int((t - int(t)) * 1e9)
-            before = self.replies
-            t0 = time.perf_counter()
             self.pub.publish(msg)
+        for k in range(n + 100):
+            before = self.replies
+            t0 = t_sent = time.perf_counter()
+            send()
             while self.replies == before:
-                self.executor.spin_once(timeout_sec=0.5)
-                if time.perf_counter() - t0 > 2.0:
-                    raise RuntimeError('no reply within 2 s')
+                self.executor.spin_once(timeout_sec=RESEND_S / 5.0)
+                now = time.perf_counter()
+                if now - t0 > NO_REPLY_S:
+                    raise RuntimeError(f'no reply within {NO_REPLY_S:g} s')
+                if now - t_sent > RESEND_S:
+                    t_sent = now
+                    resent += 1
+                    send()
             if k >= 100:  # warm-up
                 rtts.append(time.perf_counter() - t0)
             else:
                 t_start = time.perf_counter()
         out = _percentiles(rtts)
         out['round_trips_per_s'] = n / (time.perf_counter() - t_start)
+        out['resent'] = resent
         return out
 
     def close(self) -> None:
