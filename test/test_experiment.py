@@ -237,6 +237,19 @@ def test_an_error_of_a_stack_just_started_is_waited_out_and_a_lasting_one_refuse
                               text=True, timeout=60)
         assert done.returncode == 2, done.stdout + done.stderr
         assert 'serial_driver: servo link reports ERROR' in done.stderr, done.stderr
+        # A node that publishes joint_states and reports no arm status (a second arm, or a
+        # driver whose first diagnostics are still to come) is waited for, then refused.
+        assert procs.pop().stop(signal.SIGINT) == 0
+        h = Harness(domain_id)
+        try:
+            h.node('rogue_arm').create_publisher(JointState, 'joint_states', QOS)
+            done = subprocess.run([str(lib / 'uwmanip-experiment'), '--wait', '3', '--out',
+                                   str(tmp_path / 'third')], env=env, capture_output=True,
+                                  text=True, timeout=60)
+        finally:
+            h.close()
+        assert done.returncode == 2, done.stdout + done.stderr
+        assert '/rogue_arm publishes /joint_states but reported no arm status' in done.stderr
     finally:
         for p in reversed(procs):
             if p.p.poll() is None:

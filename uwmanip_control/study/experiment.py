@@ -4,8 +4,9 @@ Against whatever stack is running in this domain (the mock in real time, the ser
 with the mock firmware on a pty, or the real arm), started with ``ros2 run``:
 
 1. checks the stack: diagnostics from the controller and from the arm (``mock arm`` or
-   ``servo link``) within ``--wait``, none at ERROR by then, and the parameter services of the
-   controller and the trajectory; it refuses to start otherwise (exit code 2);
+   ``servo link``) within ``--wait``, an arm status from every node that publishes
+   ``joint_states``, none at ERROR by then, and the parameter services of the controller
+   and the trajectory; it refuses to start otherwise (exit code 2);
 2. per law: brings the reference to the profile's start point with a quintic move and rests
    there (``--rest``), switches ``law`` (and the gains of ``--gains LAW=FILE``) through the
    parameter services, starts a bag, restarts the profile at t = 0 (``trajectory
@@ -86,6 +87,20 @@ class Experiment:
                 return st
         return None
 
+    def unreported(self) -> List[str]:
+        """Names of the nodes publishing joint_states with no arm status seen (sorted).
+
+        A driver just started has its publisher before its first diagnostics; until it
+        reports, the stack cannot be judged (a driver without its device reports ERROR).
+        """
+        suffixes = tuple(f': {a}' for a in ARM_STATUS)
+        seen = {name.rsplit(': ', 1)[0] for name in self.diag.last if name.endswith(suffixes)}
+        pubs = set()
+        for info in self.node.get_publishers_info_by_topic(f'{self.ns}/joint_states'):
+            ns = info.node_namespace.rstrip('/')
+            pubs.add(f'{ns}/{info.node_name}')
+        return sorted(pubs - seen)
+
     def check(self) -> str:
         """Wait for a healthy stack; the arm's status name, or ExperimentError.
 
@@ -104,12 +119,13 @@ class Experiment:
         def healthy() -> bool:
             ctrl, seen = self.status('controller'), arms()
             return ctrl is not None and bool(seen) and DiagnosticStatus.ERROR not in (
-                ctrl.level, next(iter(seen.values())).level)
+                ctrl.level, next(iter(seen.values())).level) and not self.unreported()
         s = self.session
         if s.spin_until(healthy, self.wait):
             s.spin_for(1.5 * hardware.DIAGNOSTICS_PERIOD_S)
         ctrl, seen = self.status('controller'), arms()
         arm = next(iter(seen), None)
+        silent = self.unreported()
         if ctrl is None:
             raise ExperimentError(f'no diagnostics from {self.ns}/controller within '
                                   f'{self.wait:g} s: is the stack running (ros2 run uwmanip '
@@ -121,6 +137,10 @@ class Experiment:
         for st in [ctrl, *seen.values()]:
             if st.level == DiagnosticStatus.ERROR:
                 raise ExperimentError(f'{st.name} reports ERROR: {st.message}')
+        if silent:
+            raise ExperimentError(f'{", ".join(silent)} publish{"es" if len(silent) == 1 else ""}'
+                                  f' {self.ns}/joint_states but reported no arm status within '
+                                  f'{self.wait:g} s: a second arm or driver on the topic?')
         for client, name in ((self.controller, 'controller'), (self.trajectory, 'trajectory')):
             if not client.wait_for_services(timeout_sec=self.wait):
                 raise ExperimentError(f'no parameter services of {self.ns}/{name}')
