@@ -407,7 +407,7 @@ def test_the_set_that_meets_the_bar_by_the_check_alone_is_fragile():
     search finds it when the margins are off.  But 1 ms more latency makes the loop
     unstable, and off the nominal inertia (10 % lighter hanging down, 10 % heavier at
     (pi/2, 0): both inside the range the check covers) it swings by newton-metres.  The
-    margins refuse it: why the shipped link set stays at 1.1x the bar."""
+    margins refuse it: why the shipped link set stays at 1.6x the bar."""
     from uwmanip_control.study.scenarios import hold_scenario
     loose = tune.Constraints(min_decay=0.0, latency_margin=0.0)
     found, refused = (tune.score([BAR_BY_THE_CHECK_ALONE], LINK, cons)[0]
