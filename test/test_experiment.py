@@ -243,7 +243,9 @@ def test_an_error_of_a_stack_just_started_is_waited_out_and_a_lasting_one_refuse
         h = Harness(domain_id)
         try:
             h.node('rogue_arm').create_publisher(JointState, 'joint_states', QOS)
-            done = subprocess.run([str(lib / 'uwmanip-experiment'), '--wait', '3', '--out',
+            # (it waits all of --wait for the rogue's status: 3 s was once too short on this
+            # shared host for a fresh process to see even the mock's first diagnostics)
+            done = subprocess.run([str(lib / 'uwmanip-experiment'), '--wait', '8', '--out',
                                    str(tmp_path / 'third')], env=env, capture_output=True,
                                   text=True, timeout=60)
         finally:

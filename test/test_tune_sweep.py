@@ -374,8 +374,8 @@ EXTRAPOLATED_2MS = ControllerConfig.create(
 
 def test_the_default_latency_margin_refuses_the_extrapolated_set_that_failed_under_load():
     """With 2 ms it is feasible; the default 6 ms (the chain's jitter under three busy
-    processes) refuses it.  The check's radius rises about 4x faster with latency for it
-    than for the shipped set, which has the extrapolation off."""
+    processes) refuses it.  The check's radius rises about 40x faster with 6 ms more latency
+    for it than for the shipped set, which carries TDE 4.3 ms ahead, not 15 ms."""
     assert tune.Constraints().latency_margin == pytest.approx(0.006)
     two_ms, default = (tune.score([EXTRAPOLATED_2MS], LINK, cons)[0] for cons in (
         replace(tune.Constraints(), latency_margin=0.002), tune.Constraints()))
@@ -383,14 +383,14 @@ def test_the_default_latency_margin_refuses_the_extrapolated_set_that_failed_und
     assert not default.feasible and default.tracking is None
     assert default.why[0].startswith('unstable 6 ms late')
     shipped = from_yaml('config/serial_link.yaml').config
-    assert shipped.tde_lead_time == 0.0
+    assert 0.0 < shipped.tde_lead_time < 0.3 * EXTRAPOLATED_2MS.tde_lead_time
     mats = stability.arm_inertia_matrices()
 
     def rise(cfg):
         at = [stability.coupled(cfg, LINK.control_period, mats, LINK.latency + x)[1].value
               for x in (0.0, 0.006)]
         return at[1] - at[0]
-    assert rise(EXTRAPOLATED_2MS) > 3.0 * rise(shipped)
+    assert rise(EXTRAPOLATED_2MS) > 10.0 * rise(shipped)
 
 
 # The winner of ``uwmanip-sim tune --baud 9600 --min-decay 0 --latency-margin 0`` (the check
@@ -407,7 +407,7 @@ def test_the_set_that_meets_the_bar_by_the_check_alone_is_fragile():
     search finds it when the margins are off.  But 1 ms more latency makes the loop
     unstable, and off the nominal inertia (10 % lighter hanging down, 10 % heavier at
     (pi/2, 0): both inside the range the check covers) it swings by newton-metres.  The
-    margins refuse it: why the shipped link set stays at 1.6x the bar."""
+    margins refuse it: why the shipped link set stays at 1.5x the bar."""
     from uwmanip_control.study.scenarios import hold_scenario
     loose = tune.Constraints(min_decay=0.0, latency_margin=0.0)
     found, refused = (tune.score([BAR_BY_THE_CHECK_ALONE], LINK, cons)[0]
