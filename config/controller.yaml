@@ -14,6 +14,7 @@
     fin_form: paper            # paper (s/delta, Eq. 10) | continuous (s delta^(alpha-1))
     lead_time: 0.0             # [s] latency compensation, 0 = off
     tde_lead_time: 0.0         # [s] TDE extrapolation, 0 = off
+    reference_lead_time: [0.0, 0.0]  # [s] reference preview per joint, 0 = off
     epsilon: 5.0               # [rad/s^2] sign law gain
     mbar: [0.1, 0.05]          # [kg m^2] TDE inertia Mbar (Table 3: 0.1; the elbow's 0.1 rings
                                # with the elbow straight: README, "Mbar and the coupled loop")

@@ -412,3 +412,44 @@ def test_feedback_that_only_arrives_late_is_reported_as_late_not_silent():
     # A fresh sample ends it: the law restarts from the measured torque.
     step = sample(sup, clock, q=(1.0, 0.5), effort=(12.0, 2.0))
     assert step.out.restarted and sup.state()[0] == 'ok'
+
+
+@pytest.mark.parametrize('lead', [0.0, 0.0286])
+def test_the_reference_preview_gives_each_joint_its_reference_that_far_ahead(lead):
+    """reference_lead_time [s] per joint, on top of lead_time: the law's error is against
+    the reference extrapolated to the sample + lead + preview; the published reference is
+    the one at the sample.  A preview past ``reference_horizon`` still extrapolates (the
+    horizon is extended by the lead), and with the horizon 0 nothing is extrapolated."""
+    p, v, a = (0.2, -0.1), (0.3, 0.5), (-0.4, 1.0)
+    preview = (0.05, 0.2)
+    sup, clock = make(reference_lead_time=list(preview), lead_time=lead), Clock()
+    reference(sup, clock, p, v, a)
+    step = sample(sup, clock, q=(0.0, 0.0), effort=(1.0, 0.0), dt=0.01)
+    h0 = 0.01  # the sample is 10 ms past the point's stamp
+    assert step.p == pytest.approx([p[i] + v[i] * h0 + 0.5 * a[i] * h0 ** 2 for i in range(2)])
+    assert step.e == step.p and step.e_dot == step.v  # published: the error at the sample
+    for i in range(2):
+        h = h0 + lead + preview[i]
+        ahead = p[i] + v[i] * h + 0.5 * a[i] * h * h
+        # (the arm at rest and the first sample: the lead's state prediction is q itself)
+        assert step.out.e[i] == pytest.approx(ahead, abs=1e-12)
+        assert step.out.e_dot[i] == pytest.approx(v[i] + a[i] * h, abs=1e-12)
+    off = make(lead_time=lead)
+    clock2 = Clock()
+    reference(off, clock2, p, v, a)
+    plain = sample(off, clock2, q=(0.0, 0.0), effort=(1.0, 0.0), dt=0.01)
+    assert plain.p == step.p
+    assert all(abs(plain.out.e[i] - step.out.e[i]) > 0.005 for i in range(2))
+    still = make(reference_lead_time=list(preview), reference_horizon=0.0)
+    clock3 = Clock()
+    reference(still, clock3, p, v, a)
+    held = sample(still, clock3, q=(0.0, 0.0), effort=(1.0, 0.0), dt=0.01)
+    assert held.out.e == pytest.approx(list(p), abs=1e-12)
+
+
+@pytest.mark.parametrize('value', [-0.01, 1.5, [0.1, 0.2, 0.3], 'x'])
+def test_a_bad_reference_preview_is_refused_with_its_rule(value):
+    from uwmanip_control.core.validation import ParameterError
+    with pytest.raises(ParameterError) as err:
+        make(reference_lead_time=value)
+    assert 'reference_lead_time' in str(err.value)

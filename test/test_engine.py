@@ -112,6 +112,33 @@ def test_the_tde_extrapolation_is_the_same_in_every_engine(lead, delay):
     assert np.max(np.abs(res.run.q - new.q)) < 1e-9
 
 
+@pytest.mark.parametrize('lead', [0.0, 1.0])
+def test_the_reference_preview_is_the_same_in_every_engine(lead):
+    """reference_lead_time per joint (whole plant steps, as the engines take it), alone and
+    on top of the latency compensation: the reference loop, the fast engine and the batch
+    agree; a preview between plant steps is taken to the nearest one in all of them."""
+    link = link_timing(9600)
+    cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, mbar=(0.3, 0.04), c=(1.5, 2.0),
+                                  lead_time=lead * link['latency'],
+                                  reference_lead_time=(0.07, 0.2))
+    old = simulate(tracking_scenario(), cfg.law, duration=3.0, config=cfg, **link)
+    new = engine.run(tracking_scenario(), cfg.law, duration=3.0, config=cfg, **link)
+    assert _worst(old, new) < 1e-12
+    off = engine.run(tracking_scenario(), cfg.law, duration=3.0,
+                     config=cfg.updated(reference_lead_time=(0.0, 0.0)), **link)
+    assert _worst(off, new) > 1e-4  # the preview changed the run
+    between = engine.run(tracking_scenario(), cfg.law, duration=3.0,
+                         config=cfg.updated(reference_lead_time=(0.0702, 0.1998)), **link)
+    assert _worst(between, new) == 0.0
+    (res, other) = run_batch(tracking_scenario(), [
+        RunSpec(config=cfg, baud=9600), RunSpec(config=cfg.updated(
+            reference_lead_time=(0.0, 0.3)), baud=9600)], duration=3.0, record=True)
+    assert np.max(np.abs(res.run.q - new.q)) < 1e-9
+    alone = engine.run(tracking_scenario(), cfg.law, duration=3.0,
+                       config=cfg.updated(reference_lead_time=(0.0, 0.3)), **link)
+    assert np.max(np.abs(other.run.q - alone.q)) < 1e-9  # one batch, two previews
+
+
 def test_the_same_source_as_plain_python_is_bitwise_the_reference_loop():
     code = (
         'import json, numpy as np\n'

@@ -136,13 +136,11 @@ def test_two_laws_on_the_serial_chain_are_recorded_completely_and_analysed(seria
     assert len(used) == own['samples'] > 250
     assert [t for t in used if t not in live] == []
     e = np.array([live[t] for t in used])
-    # Without latency compensation to 1e-6.  With it (the shipped set: lead_time = the
-    # link's latency) the live error is the law's, on the state it predicts lead_time ahead,
-    # which the bag's measured q does not hold: to 1 % (measured 0.03 %).
-    lead = from_yaml(os.path.join(CONFIG, 'serial_link.yaml')).config.lead_time
+    # To 1e-6: the live error is the reference at the sample less the measured q, whatever
+    # the law predicts (lead_time) or previews (reference_lead_time).
     for j, joint in enumerate(own['joints']):
         assert joint['rmse_rad'] == pytest.approx(float(np.sqrt(np.mean(e[:, j] ** 2))),
-                                                  rel=1e-2 if lead else 1e-6)
+                                                  rel=1e-6)
     # The bag holds the documented topics, QoS and every parameter set.
     with AnyReader([out / 'bag_tde_nrlsmc'],
                    default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:

@@ -45,7 +45,7 @@ def test_serial_gains_restore_smooth_torque_at_9600_bps():
 def test_the_shipped_sway_set_is_what_tune_reports_and_beats_the_link_set_with_sway():
     """config/serial_link_sway.yaml: its header's RMSE is the Section 5 scenario's, its check
     passes with the joints coupled, and it holds the swaying arm better than serial_link.yaml
-    by tune's measure (the larger RMSE_j / bar_j): 2.74 against 4.21."""
+    by tune's measure (the larger RMSE_j / bar_j): 2.74 against 4.22."""
     import re
 
     from uwmanip_control.study.batch import run_batch, RunSpec
@@ -89,3 +89,32 @@ def test_the_shipped_link_sets_hold_still_on_an_arm_10_percent_lighter_or_heavie
                     scn, [RunSpec(config=c, **link.timing()) for c in cfgs],
                     steady_fraction=STEP_SETTLED_FRACTION)):
                 assert not run.diverged and max(run.torque_pkpk) < 0.1, (path, q, d_m, run)
+
+
+def test_the_shipped_link_set_meets_the_bar_with_every_margin():
+    """config/serial_link.yaml, as tune scores it with its default constraints (the check
+    passing 6 ms late, the decay margin, the step, the four holds): feasible, tracking the
+    Section 4.3 scenario within 0.035 / 0.025 rad, on four fresh wave seeds too, as its
+    header says.  Without its reference preview the same gains track 0.044 / 0.041 rad."""
+    import re
+
+    from uwmanip_control.study.batch import run_batch, RunSpec
+    from uwmanip_control.study.scenarios import tracking_scenario
+    from uwmanip_control.study.tune import Constraints, Link, score
+    link = Link.from_baud(9600)
+    shipped = from_yaml(LINK_YAML).config
+    assert all(r > 0.0 for r in shipped.reference_lead_time)
+    (cand,) = score([shipped], link, Constraints())
+    assert cand.feasible, cand.why
+    bar = Constraints().rmse_bar
+    assert all(cand.tracking.rmse[j] <= bar[j] for j in range(2)), cand.tracking.rmse
+    header = open(LINK_YAML).read()
+    stated = [float(x) for x in re.search(r'tracking RMSE \[([\d.]+), ([\d.]+)\]',
+                                          header).groups()]
+    assert cand.tracking.rmse == pytest.approx(stated, abs=1e-4)
+    runs = run_batch(tracking_scenario(), [RunSpec(config=shipped, seed=s, **link.timing())
+                                           for s in (101, 102, 103, 104)])
+    assert all(r.rmse[j] <= bar[j] for r in runs for j in range(2))
+    (plain,) = run_batch(tracking_scenario(), [RunSpec(
+        config=shipped.updated(reference_lead_time=(0.0, 0.0)), **link.timing())])
+    assert all(plain.rmse[j] > bar[j] for j in range(2))

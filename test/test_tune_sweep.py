@@ -199,6 +199,32 @@ def test_the_grid_draws_the_tde_extrapolation_in_half_its_sets():
     assert off[0].c != on[0].c or off[0].k1 != on[0].k1  # another hypercube: one more axis
 
 
+def test_the_grid_draws_a_reference_preview_in_every_set_and_the_strategy_moves_it():
+    """With ``preview`` each set's reference_lead_time is drawn per joint over
+    ``PREVIEW_BOX``; a strategy started from a set with it moves both joints' values (a
+    joint at 0 starts at the box's low end), and from a set without it keeps it 0."""
+    on = tune.grid(Law.TDE_NRLSMC, 64, 7, tde_lead=True, preview=True)
+    lo, hi = tune.PREVIEW_BOX
+    for j in range(2):
+        drawn = np.sort([cfg.reference_lead_time[j] for cfg in on])
+        assert drawn[0] >= lo and drawn[-1] <= hi and drawn[-1] / drawn[0] > 30.0
+    assert all(cfg.reference_lead_time == (0.0, 0.0)
+               for cfg in tune.grid(Law.TDE_NRLSMC, 64, 7, tde_lead=True))
+    start = ControllerConfig.create(2, law=Law.TDE_NRLSMC, reference_lead_time=(0.0, 0.1))
+    es = tune.EvolutionStrategy(start, 16)
+    assert len(es.mean) == 12
+    assert es.mean[-2:] == pytest.approx([math.log(lo), math.log(0.1)])
+    drawn = es.configs(es.ask(np.random.default_rng(3)))
+    values = [x for cfg in drawn for x in cfg.reference_lead_time]
+    assert all(lo <= x <= hi for x in values)  # joint 1's clipped at the low end, some
+    assert len({cfg.reference_lead_time[1] for cfg in drawn}) == 16
+    assert all(x == tune.written(x) for x in values)  # scored as written
+    plain = tune.EvolutionStrategy(ControllerConfig.create(2, law=Law.TDE_NRLSMC), 16)
+    assert len(plain.mean) == 10 and all(
+        cfg.reference_lead_time == (0.0, 0.0)
+        for cfg in plain.configs(plain.ask(np.random.default_rng(3))))
+
+
 @pytest.mark.parametrize('on', [(), ('tde_lead_time',), ('lead_time', 'tde_lead_time')])
 def test_the_evolution_strategy_moves_the_tde_extrapolation_only_where_it_is_on(on):
     rng = np.random.default_rng(2)
@@ -375,7 +401,7 @@ EXTRAPOLATED_2MS = ControllerConfig.create(
 def test_the_default_latency_margin_refuses_the_extrapolated_set_that_failed_under_load():
     """With 2 ms it is feasible; the default 6 ms (the chain's jitter under three busy
     processes) refuses it.  The check's radius rises about 40x faster with 6 ms more latency
-    for it than for the shipped set, which carries TDE 4.3 ms ahead, not 15 ms."""
+    for it than for the shipped set, which carries TDE 5.5 ms ahead, not 15 ms."""
     assert tune.Constraints().latency_margin == pytest.approx(0.006)
     two_ms, default = (tune.score([EXTRAPOLATED_2MS], LINK, cons)[0] for cons in (
         replace(tune.Constraints(), latency_margin=0.002), tune.Constraints()))
@@ -383,7 +409,7 @@ def test_the_default_latency_margin_refuses_the_extrapolated_set_that_failed_und
     assert not default.feasible and default.tracking is None
     assert default.why[0].startswith('unstable 6 ms late')
     shipped = from_yaml('config/serial_link.yaml').config
-    assert 0.0 < shipped.tde_lead_time < 0.3 * EXTRAPOLATED_2MS.tde_lead_time
+    assert 0.0 < shipped.tde_lead_time < 0.4 * EXTRAPOLATED_2MS.tde_lead_time
     mats = stability.arm_inertia_matrices()
 
     def rise(cfg):
@@ -407,7 +433,8 @@ def test_the_set_that_meets_the_bar_by_the_check_alone_is_fragile():
     search finds it when the margins are off.  But 1 ms more latency makes the loop
     unstable, and off the nominal inertia (10 % lighter hanging down, 10 % heavier at
     (pi/2, 0): both inside the range the check covers) it swings by newton-metres.  The
-    margins refuse it: why the shipped link set stays at 1.5x the bar."""
+    margins refuse it; the shipped link set meets the bar with them by the reference
+    preview, which the check cannot see."""
     from uwmanip_control.study.scenarios import hold_scenario
     loose = tune.Constraints(min_decay=0.0, latency_margin=0.0)
     found, refused = (tune.score([BAR_BY_THE_CHECK_ALONE], LINK, cons)[0]
@@ -466,7 +493,8 @@ def test_tune_scores_the_scenario_it_is_given(capsys):
         2, law=Law(best['law']), alpha=(0.5, 0.5), k3=(0.0, 0.0),
         fin_form=FinForm(best['fin_form']), lead_time=best['lead_time'],
         tde_lead_time=best['tde_lead_time'],
-        **{k: tuple(best[k]) for k in ('c', 'k1', 'k2', 'delta', 'mbar')})
+        **{k: tuple(best[k]) for k in ('c', 'k1', 'k2', 'delta', 'mbar',
+                                       'reference_lead_time')})
     scenario = experiment_scenario()
     assert scenario.sway is not None
     (run,) = run_batch(scenario, [RunSpec(config=cfg, **LINK.timing())])

@@ -8,8 +8,10 @@ JointGroupEffortController) and, for bags, what the law used and computed:
   ~/reference        trajectory_msgs/JointTrajectory  one point: q_r [rad], qd_r, qdd_r
   ~/reference_joint_states  sensor_msgs/JointState  position = q_r [rad], velocity = qd_r
                      (a robot_state_publisher on it shows the reference arm in RViz)
-  ~/error            sensor_msgs/JointState  position = e [rad], velocity = e_dot [rad/s]
-  ~/sliding_surface  sensor_msgs/JointState  velocity = s = c e + e_dot [rad/s]
+  ~/error            sensor_msgs/JointState  position = e = q_r - q at the sample [rad],
+                                             velocity = e_dot [rad/s]
+  ~/sliding_surface  sensor_msgs/JointState  velocity = s = c e + e_dot [rad/s], the law's
+                     (on the state predicted lead_time ahead and the previewed reference)
   ~/tde_estimate     sensor_msgs/JointState  effort = H_hat [N m] (as the law used it,
                                              extrapolated with tde_lead_time)
   ~/torque_command   sensor_msgs/JointState  effort = unsaturated law output [N m]
@@ -218,7 +220,7 @@ class ControllerNode(Node):
         m.header.stamp, m.position, m.velocity = stamp, step.p, step.v
         self._pub_ref_js.publish(m)
         m = self._m_err
-        m.header.stamp, m.position, m.velocity = stamp, out.e, out.e_dot
+        m.header.stamp, m.position, m.velocity = stamp, step.e, step.e_dot
         self._pub_err.publish(m)
         m = self._m_s
         m.header.stamp, m.velocity = stamp, out.s

@@ -92,6 +92,11 @@ class ControllerConfig:
     H_hat + T (H_hat_k - H_hat_{k-1}) / dt_k, the estimate carried linearly from its last
     two measured samples to when the torque acts (about latency + one sample on a slow
     link).  Not from the restart's H_hat = tau0, nor across a config change.
+    reference_lead_time: reference preview [s] per joint, in [0, 1], 0 = off: the caller
+    gives joint i the reference taken lead_time + reference_lead_time_i past the sample.
+    The law itself does not use it: it is feedforward, outside the feedback loop (the
+    discrete-time check, linearised at rest, cannot see it), and it makes up for the
+    closed loop's lag behind a reference that changes slowly against it.
     """
 
     law: Law = Law.TDE_NRLSMC
@@ -111,6 +116,7 @@ class ControllerConfig:
     fin_form: FinForm = FinForm.PAPER
     lead_time: float = 0.0
     tde_lead_time: float = 0.0
+    reference_lead_time: Tuple[float, ...] = (0.0, 0.0)
     n_joints: int = field(default=2)
 
     @staticmethod
@@ -152,6 +158,8 @@ class ControllerConfig:
             'mbar': per_joint('mbar', self.mbar, n, 0.0, low_open=True),
             'torque_limits': per_joint('torque_limits', self.torque_limits, n, 0.0,
                                        low_open=True),
+            'reference_lead_time': per_joint('reference_lead_time', self.reference_lead_time,
+                                             n, 0.0, 1.0),
         }
         if isinstance(self.delay_samples, bool) or not isinstance(self.delay_samples, int) \
                 or not 1 <= self.delay_samples <= 1000:
@@ -172,7 +180,8 @@ class ControllerConfig:
                        tde_lead_time=float(self.tde_lead_time), **vals)
 
 
-PER_JOINT = ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'torque_limits')
+PER_JOINT = ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'torque_limits',
+             'reference_lead_time')
 _FIELDS = set(PER_JOINT) | {'law', 'delay_samples', 'accel_cutoff_hz', 'max_gap',
                             'blend_time', 'fin_form', 'lead_time', 'tde_lead_time'}
 

@@ -27,6 +27,10 @@ as decoupled with an effective inertia M_i somewhere in ``inertia_bounds``:
    approves can make the coupled loop unstable.  Still linearised at rest: gravity's
    stiffness, drag and the saturation are not in it.
 
+The reference is zero in the linearisation, so the reference preview
+(``reference_lead_time``, feedforward) is in none of the rules: it cannot make a stable loop
+unstable, and the check cannot rate what it does to the tracking.
+
 The inertia bounds are operator knowledge of the arm, not a model: the defaults are the
 paper's arm in water (added mass included), +-10 % (see ``uwmanip_driver/mock/plant.py``).
 """

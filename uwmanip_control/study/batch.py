@@ -128,11 +128,15 @@ def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.
     leads: Dict[float, int] = {}
     refcs: List = []
     lead_idx = []
-    for cfg in configs:  # the reference each law gets: ahead by its lead time
+    # The reference each law reads: ahead by its lead time, every table as long as the
+    # longest preview needs (one shape for the compiled batch).
+    preview = max(max(engine.preview_steps(cfg, plant_dt)) for cfg in configs) \
+        if configs else 0
+    for cfg in configs:
         if cfg.lead_time not in leads:
             leads[cfg.lead_time] = len(refcs)
-            refcs.append(ref if cfg.lead_time == 0.0 else engine.reference_table(
-                scenario.reference, n, plant_dt, cfg.lead_time))
+            refcs.append(engine.law_reference_table(scenario.reference, n, plant_dt,
+                                                    cfg.lead_time, preview, ref))
         lead_idx.append(leads[cfg.lead_time])
     from_k = max(0, min(n - 1, int(round(from_time / plant_dt))))
     steady_k = max(0, min(n - 1, int(round(n * (1.0 - steady_fraction)))))

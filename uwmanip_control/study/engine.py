@@ -19,7 +19,7 @@ The controller half of the loop still sees only measured q, qd, the sample time 
 
 import math
 import os
-from typing import List, Optional, Sequence
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -75,7 +75,13 @@ def law_vector(cfg: ControllerConfig) -> List[float]:
         out.extend(float(v) for v in getattr(cfg, name))
     out += [cfg.accel_cutoff_hz, cfg.max_gap, float(cfg.delay_samples),
             1.0 if cfg.fin_form is FinForm.PAPER else 0.0, cfg.lead_time, cfg.tde_lead_time]
+    out.extend(float(v) for v in cfg.reference_lead_time)
     return out
+
+
+def preview_steps(cfg: ControllerConfig, dt: float) -> Tuple[int, int]:
+    """Return each joint's reference preview in plant steps of ``dt`` [s] (rounded)."""
+    return tuple(int(round(r / dt)) for r in cfg.reference_lead_time)
 
 
 def wave_table(waves: Optional[WaveField], n: int, sway: Optional[SwayField] = None):
@@ -130,6 +136,17 @@ def reference_table(reference, n: int, dt: float, ahead: float = 0.0):
     return np.asarray(out, dtype=np.float64).reshape(-1, 6) if JIT else out
 
 
+def law_reference_table(reference, n: int, dt: float, lead: float, preview: int, ref):
+    """Return the reference table the law reads, ``lead`` [s] ahead and ``preview`` rows longer.
+
+    The extra rows let a joint's preview read rows ahead of the step; ``ref``, the run's
+    own table, when both are 0.
+    """
+    if lead == 0.0 and preview == 0:
+        return ref
+    return reference_table(reference, n + preview, dt, lead)
+
+
 def as_inputs(*values):
     """Return the inputs as ``_loop`` wants them: float arrays when compiled, lists when not."""
     if JIT:
@@ -176,7 +193,8 @@ def _loop(pc, lc, ref, refc, wave, q01, q02, n, dt, every, lag, counts, measured
     """Advance one run n plant steps; write rows if ``record``; accumulate ``stats``.
 
     pc: plant_vector, lc: law_vector, ref: reference_table, refc: the reference the law
-    gets (``ref`` itself, or with a lead time the table taken that far ahead), wave:
+    gets (``law_reference_table``: ``ref`` itself, or taken lead_time ahead, and with a
+    preview rows enough longer), wave:
     wave_table; rows[k] gets (t, p1, p2, q1, q2, tau1, tau2, s1, s2) as ``loop.simulate``
     records them.
     """
@@ -244,6 +262,9 @@ def _loop(pc, lc, ref, refc, wave, q01, q02, n, dt, every, lag, counts, measured
     paper = lc[23] != 0.0  # fin's inner segment s / delta (else s delta^(alpha - 1))
     lead = lc[24]  # latency compensation [s]
     h_lead = lc[25]  # TDE extrapolation [s] (tde_lead_time)
+    # The reference preview (reference_lead_time), in plant steps: rows of refc ahead.
+    d1 = int(round(lc[26] / dt))
+    d2 = int(round(lc[27] / dt))
     sl1 = de1 ** (al1 - 1.0)  # reaching_law.fin's slope inside the boundary layer
     sl2 = de2 ** (al2 - 1.0)
     step_q = 2.0 * math.pi / counts if counts > 0 else 0.0
@@ -284,7 +305,7 @@ def _loop(pc, lc, ref, refc, wave, q01, q02, n, dt, every, lag, counts, measured
     for kk in range(n):
         t = kk * dt
         rr = ref[kk]
-        p1, p2, rv1, rv2, ra1, ra2 = rr[0], rr[1], rr[2], rr[3], rr[4], rr[5]
+        p1, p2 = rr[0], rr[1]
         if kk % every == 0:
             m1, m2 = q1, q2
             if counts > 0:
@@ -339,12 +360,14 @@ def _loop(pc, lc, ref, refc, wave, q01, q02, n, dt, every, lag, counts, measured
                 have_hp = True
             else:
                 have_hp = False
-            # The law (core.sliding_mode.SlidingModeController.step), joint by joint.
-            cp1, cp2, cv1, cv2, ca1, ca2 = p1, p2, rv1, rv2, ra1, ra2
+            # The law (core.sliding_mode.SlidingModeController.step), joint by joint, on
+            # the reference it gets: refc (``ref`` itself with neither a lead nor a
+            # preview), joint i's d_i rows ahead.
+            r1 = refc[kk + d1]
+            r2 = refc[kk + d2]
+            cp1, cp2, cv1, cv2, ca1, ca2 = r1[0], r2[1], r1[2], r2[3], r1[4], r2[5]
             w1, w2 = v1, v2
-            if lead > 0.0:  # the state predicted to t + lead, the reference taken there
-                rr = refc[kk]
-                cp1, cp2, cv1, cv2, ca1, ca2 = rr[0], rr[1], rr[2], rr[3], rr[4], rr[5]
+            if lead > 0.0:  # the state predicted to t + lead
                 m1 = m1 + v1 * lead + 0.5 * acc1 * lead * lead
                 m2 = m2 + v2 * lead + 0.5 * acc2 * lead * lead
                 w1 = v1 + acc1 * lead
@@ -506,8 +529,8 @@ def run(scenario: Scenario, law: Law, plant_dt: float = 0.001,
     every, lag, _ = timing_steps(plant_dt, control_period, latency, n * plant_dt)
     pc, lc = as_inputs(plant_vector(arm), law_vector(config))
     ref = reference_table(scenario.reference, n, plant_dt)
-    refc = reference_table(scenario.reference, n, plant_dt, config.lead_time) \
-        if config.lead_time > 0.0 else ref
+    refc = law_reference_table(scenario.reference, n, plant_dt, config.lead_time,
+                               max(preview_steps(config, plant_dt)), ref)
     wave = wave_table(waves, n, arm.sway)
     rows = np.zeros((n, 9)) if JIT else [[0.0] * 9 for _ in range(n)]
     stats = np.zeros(N_STATS) if JIT else [0.0] * N_STATS

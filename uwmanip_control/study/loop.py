@@ -80,6 +80,16 @@ def prepare(scenario: Scenario, law: Law, plant_dt: float, duration: Optional[fl
     return int(round(duration / plant_dt)), arm, config.validated(), waves
 
 
+def _ahead(sample, k: int, dt: float, lead: float, ahead: Sequence[int]
+           ) -> Tuple[List[float], ...]:
+    """Return the reference (p, v, a) with joint i's taken at (k + ahead[i]) dt + lead [s].
+
+    That is the time the fast engines' table holds, to the last bit.
+    """
+    at = {d: sample((k + d) * dt + lead if lead else (k + d) * dt) for d in set(ahead)}
+    return tuple([at[d][part][i] for i, d in enumerate(ahead)] for part in range(3))
+
+
 def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
              control_period: Optional[float] = None, latency: float = 0.0,
              duration: Optional[float] = None, seed: Optional[int] = None,
@@ -108,7 +118,10 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
     saturate = arm.saturate
     control = ctrl.step
     sample = ref.sample
+    # The reference preview in whole plant steps, as the fast engines take it.
     lead = config.lead_time
+    ahead = [int(round(r / plant_dt)) for r in config.reference_lead_time]
+    preview = lead > 0.0 or any(ahead)
     finite = math.isfinite
     for k in range(n):
         t = k * plant_dt
@@ -121,8 +134,8 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
             if measured_torque and k:
                 measured = [x / every for x in interval_sum]
             interval_sum = [0.0, 0.0]
-            if lead:  # latency compensation: the law gets the reference at t + lead
-                pc, vc, ac = sample(t + lead)
+            if preview:  # latency compensation and preview: joint i's ahead[i] steps on
+                pc, vc, ac = _ahead(sample, k, plant_dt, lead, ahead)
                 out = control(t, q, (state[2], state[3]), pc, vc, ac, measured)
             else:
                 out = control(t, q, (state[2], state[3]), p, v, a, measured)

@@ -101,6 +101,10 @@ TDE_LEAD_BOX = (0.002, 0.08)
 # the grid draws it 0 or the link's latency, and moving it too ended worse (the default
 # search 1.116 against 1.097, six starts and 80 generations 1.110, at lead_time ~13 ms).
 LEAD_BOXES = {'tde_lead_time': TDE_LEAD_BOX}
+# reference_lead_time's box [s] per joint, log-uniform: the preview of the reference, on in
+# every set of a compensated search (it is feedforward: the check, the step and the holds,
+# whose references stand still, cannot see it; only the tracking can).
+PREVIEW_BOX = (0.005, 0.5)
 PROG = 'uwmanip-sim tune'
 STEP_SETTLED_FRACTION = 0.3  # the step's last 30 % (3 s of 10 s) is "after settling"
 WRITTEN_DIGITS = 5  # significant digits of every gain the search draws and writes
@@ -187,6 +191,7 @@ class Candidate:
         out['fin_form'] = cfg.fin_form.value
         out['lead_time'] = cfg.lead_time
         out['tde_lead_time'] = cfg.tde_lead_time
+        out['reference_lead_time'] = list(cfg.reference_lead_time)
         out['law'] = cfg.law.value
         out['feasible'] = self.feasible
         out['score'] = self.score
@@ -225,16 +230,18 @@ def latin_hypercube(samples: int, dims: int, rng: np.random.Generator) -> np.nda
 
 
 def grid(law: Law, samples: int, seed: int, leads: Sequence[float] = (0.0,),
-         tde_lead: bool = False) -> List[ControllerConfig]:
+         tde_lead: bool = False, preview: bool = False) -> List[ControllerConfig]:
     """Draw ``samples`` gain sets, a Latin hypercube over ``BOX`` (log-uniform), seeded.
 
     fin_form takes either form, and lead_time each of ``leads`` [s], in equal shares.
     ``tde_lead``: tde_lead_time is 0 in half the sets, log-uniform over ``TDE_LEAD_BOX`` in
-    the other half (else 0 in all).
+    the other half (else 0 in all).  ``preview``: reference_lead_time log-uniform over
+    ``PREVIEW_BOX`` per joint in every set (else 0).
     """
     names = [(name, j) for name in BOX for j in range(2)]
-    points = latin_hypercube(samples, len(names) + 2 + int(tde_lead),
+    points = latin_hypercube(samples, len(names) + 2 + int(tde_lead) + 2 * int(preview),
                              np.random.default_rng(seed))
+    lo_p, hi_p = np.log(PREVIEW_BOX)
     out = []
     lo_h, hi_h = np.log(TDE_LEAD_BOX)
     for p in points:
@@ -247,9 +254,13 @@ def grid(law: Law, samples: int, seed: int, leads: Sequence[float] = (0.0,),
         h_lead = 0.0
         if tde_lead and p[len(names)] >= 0.5:
             h_lead = written(math.exp(lo_h + (2.0 * p[len(names)] - 1.0) * (hi_h - lo_h)))
+        ahead = (0.0, 0.0)
+        if preview:
+            at = len(names) + int(tde_lead)
+            ahead = tuple(written(math.exp(lo_p + x * (hi_p - lo_p))) for x in p[at:at + 2])
         out.append(_config(law, {**{k: tuple(v) for k, v in values.items()},
                                  'fin_form': form, 'lead_time': lead,
-                                 'tde_lead_time': h_lead}))
+                                 'tde_lead_time': h_lead, 'reference_lead_time': ahead}))
     return out
 
 
@@ -267,7 +278,9 @@ class EvolutionStrategy:
 
     Pure numpy, seeded through the generator given to ``ask``: x are the natural logarithms
     of ``GAINS`` per joint, in ``BOX``, then of tde_lead_time, in ``LEAD_BOXES``, where the
-    start has it on (else it stays 0).  fin_form and lead_time stay the start's.
+    start has it on (else it stays 0), then of reference_lead_time per joint, in
+    ``PREVIEW_BOX``, where the start has it on for a joint (else it stays 0; a joint's
+    value below the box starts at its low end).  fin_form and lead_time stay the start's.
     """
 
     def __init__(self, start: ControllerConfig, population: int):
@@ -278,7 +291,11 @@ class EvolutionStrategy:
         x0 = [math.log(getattr(start, name)[j]) for name in GAINS for j in range(2)]
         self.leads = [name for name in LEAD_BOXES if getattr(start, name) > 0.0]
         x0 += [math.log(getattr(start, name)) for name in self.leads]
-        self.box = np.vstack([LOG_BOX] + [np.log(LEAD_BOXES[name]) for name in self.leads])
+        self.preview = any(start.reference_lead_time)
+        if self.preview:
+            x0 += [math.log(max(r, PREVIEW_BOX[0])) for r in start.reference_lead_time]
+        self.box = np.vstack([LOG_BOX] + [np.log(LEAD_BOXES[name]) for name in self.leads]
+                             + [np.log(PREVIEW_BOX)] * (2 * int(self.preview)))
         self.mean = np.clip(np.array(x0), self.box[:, 0], self.box[:, 1])
         self.sigma = ES_SIGMA0
         self.cov = np.eye(len(self.mean))
@@ -287,7 +304,7 @@ class EvolutionStrategy:
         self.weights = w / w.sum()
 
     def ask(self, rng: np.random.Generator) -> np.ndarray:
-        """Draw a generation: (population, 10 or 11) log gains, clipped to the box."""
+        """Draw a generation: (population, 10 to 13) log gains, clipped to the box."""
         z = rng.standard_normal((self.population, len(self.mean)))
         xs = self.mean + self.sigma * z @ np.linalg.cholesky(self.cov).T
         return np.clip(xs, self.box[:, 0], self.box[:, 1])
@@ -300,6 +317,8 @@ class EvolutionStrategy:
                       for i, name in enumerate(GAINS)}
             for j, name in enumerate(self.leads):
                 values[name] = written(math.exp(x[2 * len(GAINS) + j]))
+            if self.preview:
+                values['reference_lead_time'] = tuple(written(math.exp(v)) for v in x[-2:])
             out.append(self.start.updated(**values))
         return out
 
@@ -422,7 +441,7 @@ def tune(link: Link, law: Law = Law.TDE_NRLSMC, constraints: Constraints = Const
     ``keep`` starts of the evolution strategy, ``refine`` sets a generation each,
     ``generations`` generations.
     ``compensate``: lead_time is searched too, 0 or the link's latency (half the grid each),
-    and so is tde_lead_time (``grid``).
+    and so are tde_lead_time and reference_lead_time (``grid``).
     ``scenario``: the name of the tracking scenario scored and validated
     (``TRACKING_SCENARIOS``).
     """
@@ -430,7 +449,7 @@ def tune(link: Link, law: Law = Law.TDE_NRLSMC, constraints: Constraints = Const
     tracking = TRACKING_SCENARIOS[scenario]()
     matrices = stability.arm_inertia_matrices()
     leads = (0.0, round(link.latency, 6)) if compensate else (0.0,)
-    configs = grid(law, samples, seed, leads, tde_lead=compensate) + [
+    configs = grid(law, samples, seed, leads, tde_lead=compensate, preview=compensate) + [
         ControllerConfig.create(2, law=law)]
     if start is not None:
         configs.append(start.updated(law=law))
@@ -500,6 +519,7 @@ def params_yaml(result: TuneResult, command: str, path: str = 'my_link.yaml') ->
         raise ValueError('no feasible gain set')
     cfg, v = best.config, result.validation
     tr, st = best.tracking, best.step
+    preview = cfg.reference_lead_time
     lines = [
         f'# Controller gains tuned for the link: {result.link.describe()}.',
         f'# Found by: {command}',
@@ -534,6 +554,9 @@ def params_yaml(result: TuneResult, command: str, path: str = 'my_link.yaml') ->
         f'    tde_lead_time: {cfg.tde_lead_time!r}' + (
             '          # [s] TDE estimate carried ahead' if cfg.tde_lead_time
             else '  # [s] no TDE extrapolation'),
+        (f'    reference_lead_time: [{", ".join(repr(written(x)) for x in preview)}] '
+         ).ljust(40) + ('# [s] reference preview' if any(preview)
+                        else '# [s] no reference preview'),
         '    tde_torque_source: effort  # the driver reports the torque applied over each '
         'interval',
         '    feedback_timeout: 0.2      # [s] ~10 state frames',
@@ -545,14 +568,15 @@ def params_yaml(result: TuneResult, command: str, path: str = 'my_link.yaml') ->
 
 def table(result: TuneResult, top: int = 10) -> str:
     """Format the best ``top`` candidates as a Markdown table."""
-    head = ('| # | fin_form | lead [s] | TDE lead [s] | c | k1 | k2 | delta | Mbar | '
-            'RMSE [rad] | step overshoot [rad] | step pk-pk [N m] | hold pk-pk [N m] | check | '
-            'score |')
-    out = [head, '|' + '---|' * 15]
+    head = ('| # | fin_form | lead [s] | TDE lead [s] | preview [s] | c | k1 | k2 | delta | '
+            'Mbar | RMSE [rad] | step overshoot [rad] | step pk-pk [N m] | hold pk-pk [N m] | '
+            'check | score |')
+    out = [head, '|' + '---|' * 16]
     for i, c in enumerate(result.ranked[:top], 1):
         cfg = c.config
         out.append(f'| {i} | {cfg.fin_form.value} | {cfg.lead_time:g} | '
-                   f'{cfg.tde_lead_time:g} | {_fmt(cfg.c, 3)} | '
+                   f'{cfg.tde_lead_time:g} | {_fmt(cfg.reference_lead_time, 3)} | '
+                   f'{_fmt(cfg.c, 3)} | '
                    f'{_fmt(cfg.k1, 3)} | '
                    f'{_fmt(cfg.k2, 3)} | {_fmt(cfg.delta, 3)} | {_fmt(cfg.mbar, 3)} | '
                    f'{_fmt(c.tracking.rmse) if c.tracking else "-"} | '
@@ -600,8 +624,8 @@ def add_parser(sub) -> None:
     t.add_argument('--rmse-bar', type=float, nargs=2, default=(0.035, 0.025),
                    metavar=('J1', 'J2'), help='tracking RMSE bar [rad] (ranking scale)')
     t.add_argument('--no-compensation', action='store_true',
-                   help='search without latency compensation (lead_time and '
-                   'tde_lead_time 0 only)')
+                   help='search without latency compensation (lead_time, '
+                   'tde_lead_time and reference_lead_time 0 only)')
     t.add_argument('--no-check', action='store_true',
                    help='do not require the discrete-time check (not advised)')
     t.add_argument('--start', metavar='YAML', help='a controller params file to include')

@@ -56,6 +56,10 @@ SPECS = [
     ParamSpec('tde_lead_time', 0.0, 'TDE extrapolation, 0 = off: the law adds the TDE '
               'estimate carried this far ahead along its slope over the last sample (about '
               'latency + one sample on a slow link)', 's', 0.0, 1.0),
+    _gain('reference_lead_time', 0.0, 'reference preview, 0 = off: the law follows the '
+          'reference taken lead_time plus this far past the sample (feedforward: it makes '
+          'up for the lag of the loop behind a slow reference; the check cannot see it)', 's',
+          high=1.0, low_open=False),
     ParamSpec('fin_form', FinForm.PAPER.value, 'inner segment of fin, |s| <= delta: paper '
               '(s / delta, Eq. 10 as printed; slope 1/delta near s = 0) or continuous '
               '(s delta^(alpha-1), no jump at delta)', choices=tuple(x.value for x in FinForm)),

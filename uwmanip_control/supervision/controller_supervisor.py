@@ -25,7 +25,7 @@ from uwmanip_control.core.sliding_mode import ControlOutput, SampleRejected, Sli
 from uwmanip_control.supervision.controller_params import Settings
 from uwmanip_control.supervision.feedback import FeedbackMonitor
 from uwmanip_control.supervision.joint_map import JointMap
-from uwmanip_control.supervision.reference import ReferenceTracker
+from uwmanip_control.supervision.reference import ReferenceTracker, Triple
 from uwmanip_control.supervision.samples import JointSample, ReferencePoint
 
 MAX_PERIODS = 100_000  # sample periods kept between two diagnostics reads
@@ -33,12 +33,20 @@ RECENT_REFERENCES = 8  # points remembered to drop the copy heard on the second 
 
 
 class Step(NamedTuple):
-    """One control step: the law's output and the reference (p, v, a) it used."""
+    """One control step: the law's output, the reference and the error at the sample.
+
+    p, v, a: the reference at the sample; e = p - q [rad] and e_dot = v - qd [rad/s], the
+    tracking error there.  (The law's own e, in ``out``, is on the state it predicts
+    ``lead_time`` ahead against the reference it previews; this one is what the arm
+    tracks, as a bag analysis sees it.)
+    """
 
     out: ControlOutput
     p: List[float]
     v: List[float]
     a: List[float]
+    e: List[float]
+    e_dot: List[float]
 
 
 def _plausible_reference(point: ReferencePoint) -> None:
@@ -222,10 +230,7 @@ class ControllerSupervisor:
         if timed_out:
             self.rejects.note('warn', f'reference silent for > {self.reference.timeout} s: '
                               'holding the last point with zero velocity and acceleration')
-        lead = self.core.config.lead_time
-        pc, vc, ac = (p, v, a)
-        if lead > 0.0:  # latency compensation: the law gets the reference at stamp + lead
-            (pc, vc, ac), _ = clamp_reference(self.reference.ahead(stamp + lead), limits.limits)
+        pc, vc, ac = self._law_reference(stamp, (p, v, a), limits.limits)
         try:
             out = self.core.step(stamp, sample.q, sample.qd, pc, vc, ac,
                                  sample.effort if self._settings.use_effort else None,
@@ -244,7 +249,29 @@ class ControllerSupervisor:
         if out.restarted:
             self.counters['restarts'] += 1
         self.counters['saturated'] += sum(out.saturated)
-        return Step(out, p, v, a)
+        q, qd = sample.q, sample.qd
+        return Step(out, p, v, a, [p[i] - q[i] for i in range(len(p))],
+                    [v[i] - qd[i] for i in range(len(v))])
+
+    def _law_reference(self, stamp: float, at_sample: Triple, limits) -> Triple:
+        """Return the reference the law gets (the latency compensation and the preview).
+
+        Joint i's is taken ``lead_time`` + ``reference_lead_time[i]`` [s] past the sample,
+        each clamped into the soft limits; ``at_sample`` when both are 0.
+        """
+        cfg = self.core.config
+        leads = [cfg.lead_time + r for r in cfg.reference_lead_time]
+        if not any(leads):
+            return at_sample
+        out: Triple = ([], [], [])
+        ahead: Dict[float, Triple] = {}
+        for i, lead in enumerate(leads):
+            if lead not in ahead:
+                ahead[lead], _ = clamp_reference(self.reference.ahead(stamp + lead, lead),
+                                                 limits)
+            for part, values in zip(out, ahead[lead]):
+                part.append(values[i])
+        return out
 
     # ------------------------------------------------------------------ safety
     def tick(self, now: float) -> bool:

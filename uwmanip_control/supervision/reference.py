@@ -95,8 +95,8 @@ class ReferenceTracker:
         self.timed_out = False
         return back
 
-    def _at(self, t: float) -> Triple:
-        p, v, a = evaluate(self._point, t, self.horizon)
+    def _at(self, t: float, horizon: Optional[float] = None) -> Triple:
+        p, v, a = evaluate(self._point, t, self.horizon if horizon is None else horizon)
         if self._offset is not None:
             dp, dv, t0 = self._offset
             s = max(t - t0, 0.0)
@@ -111,12 +111,15 @@ class ReferenceTracker:
                 v = [v[i] + (dv[i] - (dp[i] / T + dv[i]) * s / T) * k for i in range(len(v))]
         return p, v, a
 
-    def ahead(self, t: float) -> Triple:
+    def ahead(self, t: float, lead: float = 0.0) -> Triple:
         """Evaluate the reference at time t [s] with no side effect (latency compensation).
 
-        Call after ``at`` for the same sample, which holds the arm when nothing came yet.
+        ``lead`` [s]: how far t is past the sample; the extrapolation's horizon is extended
+        by it, so a preview comes to rest that much later, never sooner (a horizon of 0, no
+        extrapolation, stays 0).  Call after ``at`` for the same sample, which holds the arm
+        when nothing came yet.
         """
-        return self._at(t)
+        return self._at(t, self.horizon + lead if self.horizon > 0.0 else 0.0)
 
     def at(self, t: float, q: Sequence[float], now: float) -> Tuple[Triple, bool]:
         """Evaluate the reference (p, v, a) for sample time ``t`` [s].
