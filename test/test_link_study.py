@@ -45,7 +45,7 @@ def test_serial_gains_restore_smooth_torque_at_9600_bps():
 def test_the_shipped_sway_set_is_what_tune_reports_and_beats_the_link_set_with_sway():
     """config/serial_link_sway.yaml: its header's RMSE is the Section 5 scenario's, its check
     passes with the joints coupled, and it holds the swaying arm better than serial_link.yaml
-    by tune's measure (the larger RMSE_j / bar_j): 2.74 against 4.22."""
+    by tune's measure (the larger RMSE_j / bar_j): 1.99 against 4.22."""
     import re
 
     from uwmanip_control.study.batch import run_batch, RunSpec

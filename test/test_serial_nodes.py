@@ -56,14 +56,14 @@ class Recorder(DiagRecorder):
 
 @pytest.mark.parametrize('config,sway,lead', [
     (os.path.join(CONFIG, 'serial_link.yaml'), False, False),
-    (os.path.join(CONFIG, 'serial_link_sway.yaml'), True, True),
+    (os.path.join(CONFIG, 'serial_link_sway.yaml'), True, False),
     (os.path.join(DATA, 'sway_compensated.yaml'), True, True)], ids=['plain', 'sway', 'lead'])
 def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway, lead):
     """The tuned sets over the chain as shipped: serial_link.yaml (TDE carried 5.5 ms ahead,
     the reference previewed 70 / 230 ms, no latency compensation), and the set tuned for
-    the vehicle's sway, the mock swaying as in Section 5's scenario, with the latency
-    compensation (lead_time = the link's latency); and an earlier sway-tuned set with it
-    (shipped before the search's margins).
+    the vehicle's sway (5.2 ms, 183 / 248 ms), the mock swaying as in Section 5's
+    scenario; and an earlier sway-tuned set with the latency compensation (lead_time = the
+    link's latency, shipped before the search's margins).
 
     (The previous serial_link.yaml with the compensation was a set the check calls unstable:
     it followed its simulation to 1.02-1.36x on a quiet or loaded host and 1.54x on a busier
@@ -97,7 +97,7 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway, lead):
     tail = e[int(0.4 * n):]  # after the reaching phase
     rmse = np.sqrt(np.mean(tail ** 2, axis=0))
     # Against the link simulation of the same 9 s window (the mock's defaults are the
-    # Section 4.3 scenario's): 0.016 / 0.022 rad for serial_link.yaml, 0.098 / 0.069 rad for
+    # Section 4.3 scenario's): 0.016 / 0.022 rad for serial_link.yaml, 0.065 / 0.049 rad for
     # the sway set in Section 5's, 0.122 / 0.089 for the earlier sway set.  The chain is
     # within 1.5x of it, the issue's bar; real time on a shared machine adds jitter.
     shipped = from_yaml(config).config
@@ -108,7 +108,7 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway, lead):
     assert ctrl.core.config.lead_time == shipped.lead_time == (
         pytest.approx(link_timing(9600)['latency'], abs=1e-6) if lead else 0.0)
     assert ctrl.core.config.tde_lead_time == shipped.tde_lead_time
-    # TDE carried at most 5.5 ms ahead (serial_link.yaml; off in the sway sets): the 15 ms of
+    # TDE carried at most 5.5 ms ahead (off in the earlier sway set): the 15 ms of
     # the sets tuned with a 2 ms latency margin went unstable under load (README).
     assert shipped.tde_lead_time < 0.006
     # The preview reaches the law: joint i's reference taken reference_lead_time_i ahead.

@@ -84,7 +84,8 @@ SPECS = [
     ParamSpec('reference_timeout', 0.5, 'reference silence reported as a timeout (WARN); the '
               'reference has come to rest by then', 's', 0.001, 3600.0),
     ParamSpec('reference_horizon', 0.1, 'how far past its stamp a reference point is '
-              'extrapolated; then it comes to rest with this time constant', 's', 0.0, 1.0),
+              'extrapolated; then it comes to rest with this time constant (for the preview '
+              'of the law, lead_time + reference_lead_time longer)', 's', 0.0, 1.0),
     ParamSpec('blend_time', 0.2, 'time constant of the bumpless transfer on law/gain changes '
               'and of joining a reference stream that resumed after a timeout', 's', 0.0,
               10.0),
