@@ -5,7 +5,8 @@ The search (``tune``):
 1. **Grid.** ``samples`` candidates drawn as a Latin hypercube over the gain box
    (per joint c, k1, k2, delta and Mbar, log-uniform; fin_form either; lead_time 0 or the
    link's latency; tde_lead_time 0 in half the sets, log-uniform over ``TDE_LEAD_BOX`` in
-   the rest; alpha = 0.5 and k3 = 0 as in Table 3), plus the controller's default set
+   the rest; reference_lead_time per joint log-uniform over ``PREVIEW_BOX`` in every set;
+   alpha = 0.5 and k3 = 0 as in Table 3), plus the controller's default set
    (Table 3 with the elbow's Mbar 0.05) and, if given, the user's own set.
 2. **Score.** Each candidate that the discrete-time check passes runs the tracking
    scenario (Section 4.3, waves and model uncertainty; or Section 5's, which adds the
@@ -44,8 +45,9 @@ The search (``tune``):
 3. **Refinement: an evolution strategy.**  From each of the best ``keep`` feasible grid
    sets, a (mu/mu_w, lambda) evolution strategy with rank-mu covariance adaptation
    (Hansen's CMA-ES without its evolution paths) over the logarithms of the ten gains
-   (c, k1, k2, delta, Mbar per joint) and of tde_lead_time where the start has it on
-   (``LEAD_BOXES``; off, it stays off; fin_form and lead_time stay the start's):
+   (c, k1, k2, delta, Mbar per joint), of tde_lead_time where the start has it on
+   (``LEAD_BOXES``; off, it stays off) and of the reference preview per joint where the
+   start has one (``PREVIEW_BOX``); fin_form and lead_time stay the start's:
 
    * each generation draws ``refine`` sets x = m + sigma A z per start (z standard normal,
      A A^T = C), clipped to ``BOX``, and scores all starts' sets in one batch;
@@ -59,11 +61,15 @@ The search (``tune``):
    With ``min_decay`` 0, strategies from the earlier shipped sets and from either fin_form
    all ended at the same score, 1.200 (0.042 / 0.030 rad), each with a coupled pole radius
    within 1e-4 of 1: the optimum lies on the check's boundary, and with the margin on the
-   margin's, so a better set needs a looser bound, not a longer search.  With the TDE
-   extrapolation the check alone admits sets that meet the bar (0.031 / 0.022 rad), but
-   they are unstable 1 ms late and swing off the nominal inertia; with a 2 ms margin its
-   sets reached 0.038 / 0.027 rad and went unstable on the serial chain under load.  With
-   the 6 ms margin no set with it wins.
+   margin's, so a better set needs a looser bound or a term outside the loop, not a
+   longer search.  With the TDE extrapolation the check alone admits sets that meet the
+   bar (0.031 / 0.022 rad), but they are unstable 1 ms late and swing off the nominal
+   inertia; with a 2 ms margin its sets reached 0.038 / 0.027 rad and went unstable on the
+   serial chain under load.  With
+   the 6 ms margin only short extrapolations (4-6 ms) win.  The reference preview is
+   outside the loop the check sees: with it the default search meets the bar with every
+   margin (0.032 / 0.022 rad, ``config/serial_link.yaml``), without it it ended at
+   1.47-1.61x the bar.
 4. **Validation.** The winner runs the tracking scenario again on ``validate_seeds`` fresh
    wave seeds; the figures reported are their mean and worst.
 
@@ -278,9 +284,10 @@ class EvolutionStrategy:
 
     Pure numpy, seeded through the generator given to ``ask``: x are the natural logarithms
     of ``GAINS`` per joint, in ``BOX``, then of tde_lead_time, in ``LEAD_BOXES``, where the
-    start has it on (else it stays 0), then of reference_lead_time per joint, in
-    ``PREVIEW_BOX``, where the start has it on for a joint (else it stays 0; a joint's
-    value below the box starts at its low end).  fin_form and lead_time stay the start's.
+    start has it on (else it stays 0), then of both joints' reference_lead_time, in
+    ``PREVIEW_BOX``, where the start has it on for either joint (else both stay 0; a
+    joint's value below the box starts at its low end).  fin_form and lead_time stay the
+    start's.
     """
 
     def __init__(self, start: ControllerConfig, population: int):
