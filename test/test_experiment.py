@@ -256,6 +256,21 @@ def test_an_error_of_a_stack_just_started_is_waited_out_and_a_lasting_one_refuse
                 p.stop(signal.SIGINT)
 
 
+def test_a_ctrl_c_whose_exception_is_lost_still_stops_the_experiment():
+    """The handler flags the signal as well as raising: the run's loop raises again at its
+    next spin even if a library call swallowed the first KeyboardInterrupt."""
+    from uwmanip_control.study import experiment
+    experiment.raise_if_interrupted()  # nothing came: it returns
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            experiment._interrupt(signal.SIGINT, None)  # ... and say this one is lost
+        with pytest.raises(KeyboardInterrupt):
+            experiment.raise_if_interrupted()
+    finally:
+        experiment._INTERRUPTED.clear()
+    experiment.raise_if_interrupted()
+
+
 def test_bad_options_are_refused(install, domain_id, tmp_path):
     env = ros2_run_env(install, domain_id)
     lib = install / 'uwmanip' / 'lib' / 'uwmanip'

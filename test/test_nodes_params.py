@@ -27,10 +27,13 @@ def test_valid_gains_are_applied_and_change_the_torque(harness):
     harness.spin_until(lambda: ctrl.has_reference, 5.0)
     before = arm.exchange()
     client = AsyncParameterClient(arm.node, 'controller')
+    # (a reference preview leaves a reference that stands still where it is)
     results = set_params(harness, client, [Parameter('k2', value=12.0),
-                                           Parameter('mbar', value=[0.2, 0.1])])
+                                           Parameter('mbar', value=[0.2, 0.1]),
+                                           Parameter('reference_lead_time', value=[0.05, 0.2])])
     assert all(r.successful for r in results)
     assert ctrl.core.config.k2 == (12.0, 12.0) and ctrl.core.config.mbar == (0.2, 0.1)
+    assert ctrl.core.config.reference_lead_time == (0.05, 0.2)
     after = arm.exchange()
     s1 = 5.0 * (0.5 - 0.3)
     r_old = 3.0 * math.sqrt(s1) + 6.0 * math.tanh(s1)
@@ -50,6 +53,8 @@ def test_valid_gains_are_applied_and_change_the_torque(harness):
     ('torque_limits', [28.0, 0.0], 'torque_limits[1]=0.0 is invalid'),
     ('delay_samples', 0, 'out of range'),
     ('inertia_bounds', [1.0, 0.5, 0.1, 0.2], 'min <= max'),
+    ('reference_lead_time', [0.1, 1.5], 'reference_lead_time[1]=1.5 is invalid: must be in '
+     '[0, 1]'),
 ])
 def test_invalid_values_are_rejected_with_their_rule(harness, name, value, reason):
     ctrl = harness.add(ControllerNode)

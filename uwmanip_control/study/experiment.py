@@ -286,6 +286,7 @@ def run_live(args) -> int:
             print(f'{law}: to the start point, rest {args.rest:g} s', flush=True)
             exp.set_values(exp.trajectory, to_start, 'trajectory')
             exp.session.spin_for(args.rest)
+            raise_if_interrupted()
             exp.set_values(exp.controller, dict(gains.get(law, {}), law=law), 'controller')
             bag = os.path.join(args.out, f'bag_{law}')
             if os.path.exists(bag):
@@ -298,6 +299,7 @@ def run_live(args) -> int:
             next_report = args.progress
             while time.monotonic() - t0 < args.duration:
                 exp.session.spin_for(min(0.1, args.duration - (time.monotonic() - t0)))
+                raise_if_interrupted()
                 if time.monotonic() - t0 >= next_report:
                     n = recorder.counts.get(f'{exp.ns}/joint_states', 0)
                     print(f'  {law:<11} t = {time.monotonic() - t0:5.1f} / '
@@ -402,13 +404,27 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               file=sys.stderr)
         return 2
     os.makedirs(args.out, exist_ok=True)
-    # SIGTERM stops like Ctrl-C: the bag is closed and the arm left holding.
+    # SIGTERM stops like Ctrl-C: the bag is closed and the arm left holding.  Both set a
+    # flag as well as raising, so a KeyboardInterrupt some library call swallows still stops
+    # the run within a spin (once in CI, a Ctrl-C was lost and the experiment ran on).
+    _INTERRUPTED.clear()
     signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, _interrupt)
     return run_demo(args) if args.demo else run_live(args)
 
 
+_INTERRUPTED: List[int] = []  # the signals received, for raise_if_interrupted
+
+
 def _interrupt(signum, frame) -> None:
+    _INTERRUPTED.append(signum)
     raise KeyboardInterrupt
+
+
+def raise_if_interrupted() -> None:
+    """Raise KeyboardInterrupt when SIGINT or SIGTERM came, even if its own was lost."""
+    if _INTERRUPTED:
+        raise KeyboardInterrupt
 
 
 if __name__ == '__main__':
