@@ -238,16 +238,27 @@ def test_an_error_of_a_stack_just_started_is_waited_out_and_a_lasting_one_refuse
         # A node that publishes joint_states and reports no arm status (a second arm, or a
         # driver whose first diagnostics are still to come) is waited for, then refused.
         assert procs.pop().stop(signal.SIGINT) == 0
-        h = Harness(domain_id)
-        try:
-            h.node('rogue_arm').create_publisher(JointState, 'joint_states', QOS)
-            # (it waits all of --wait for the rogue's status: 3 s was once too short on this
-            # shared host for a fresh process to see even the mock's first diagnostics)
-            done = subprocess.run([str(lib / 'uwmanip-experiment'), '--wait', '8', '--out',
-                                   str(tmp_path / 'third')], env=env, capture_output=True,
-                                  text=True, timeout=60)
-        finally:
-            h.close()
+        # It waits all of --wait for the rogue's status (3 s was once too short on this
+        # shared host for a fresh process to see even the mock's first diagnostics) and
+        # refuses it then, or, when DDS discovers it only during the run (once in CI it had
+        # not by the end of the check), --wait after that.  Should DDS not pair the two
+        # participants for the whole 12 s run as well (not seen so far), no client could
+        # know of the rogue: that attempt is repeated once with a new rogue participant,
+        # and a second miss fails.
+        for attempt in range(2):
+            h = Harness(domain_id)
+            try:
+                h.node('rogue_arm').create_publisher(JointState, 'joint_states', QOS)
+                done = subprocess.run([str(lib / 'uwmanip-experiment'), '--wait', '8',
+                                       '--law', 'tde_nrlsmc', '--duration', '12', '--rest',
+                                       '0.5', '--out', str(tmp_path / f'third{attempt}')],
+                                      env=env, capture_output=True, text=True, timeout=60)
+            finally:
+                h.close()
+            if done.returncode == 2 or attempt == 1:
+                break
+            assert done.returncode in (0, 1) and 'rogue' not in done.stderr, (
+                done.stdout + done.stderr)
         assert done.returncode == 2, done.stdout + done.stderr
         assert '/rogue_arm publishes /joint_states but reported no arm status' in done.stderr
     finally:
@@ -269,6 +280,30 @@ def test_a_ctrl_c_whose_exception_is_lost_still_stops_the_experiment():
     finally:
         experiment._INTERRUPTED.clear()
     experiment.raise_if_interrupted()
+
+
+def test_a_publisher_discovered_during_a_run_gets_wait_seconds_then_stops_it():
+    """``Experiment.watch`` with a fake clock and a fake graph: a joint_states publisher
+    with no arm status is refused ``wait`` after it is first seen, not before; one that
+    reports (or goes) in time resets the count."""
+    from uwmanip_control.study.experiment import Experiment
+    exp = object.__new__(Experiment)  # no ROS: only the graph is faked
+    exp.ns, exp.wait, exp._silent_since = '', 8.0, None
+    graph = {'silent': []}
+    exp.unreported = lambda: graph['silent']
+    exp.watch(100.0)
+    graph['silent'] = ['/rogue_arm']
+    exp.watch(101.0)
+    exp.watch(108.9)  # 7.9 s: still waiting for its status
+    graph['silent'] = []
+    exp.watch(109.0)  # it reported: forgotten
+    graph['silent'] = ['/rogue_arm']
+    exp.watch(110.0)
+    exp.watch(117.9)
+    with pytest.raises(ExperimentError) as err:
+        exp.watch(118.0)
+    assert str(err.value).startswith('/rogue_arm publishes /joint_states but reported no arm '
+                                     'status within 8 s')
 
 
 def test_bad_options_are_refused(install, domain_id, tmp_path):

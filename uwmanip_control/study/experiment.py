@@ -79,6 +79,7 @@ class Experiment:
         self.restart_client = self.node.create_client(Trigger, f'{self.ns}/trajectory/restart')
         self._trigger = Trigger
         self.wait = wait
+        self._silent_since: Optional[float] = None  # when watch first saw a silent publisher
 
     # ------------------------------------------------------------------ health
     def status(self, what: str):
@@ -100,6 +101,26 @@ class Experiment:
             ns = info.node_namespace.rstrip('/')
             pubs.add(f'{ns}/{info.node_name}')
         return sorted(pubs - seen)
+
+    def _silent_message(self, silent: Sequence[str]) -> str:
+        return (f'{", ".join(silent)} publish{"es" if len(silent) == 1 else ""} '
+                f'{self.ns}/joint_states but reported no arm status within {self.wait:g} s: '
+                'a second arm or driver on the topic?')
+
+    def watch(self, now: float) -> None:
+        """Refuse, during a run, a joint_states publisher silent for ``wait`` [s].
+
+        ``now``: a steady time [s].  DDS can discover a node after ``check`` passed (it
+        happened on a loaded host: the experiment then recorded the mock beside a second
+        publisher); such a node gets the same ``wait`` to report an arm status.
+        """
+        silent = self.unreported()
+        if not silent:
+            self._silent_since = None
+        elif self._silent_since is None:
+            self._silent_since = now
+        elif now - self._silent_since >= self.wait:
+            raise ExperimentError(self._silent_message(silent))
 
     def check(self) -> str:
         """Wait for a healthy stack; the arm's status name, or ExperimentError.
@@ -138,9 +159,7 @@ class Experiment:
             if st.level == DiagnosticStatus.ERROR:
                 raise ExperimentError(f'{st.name} reports ERROR: {st.message}')
         if silent:
-            raise ExperimentError(f'{", ".join(silent)} publish{"es" if len(silent) == 1 else ""}'
-                                  f' {self.ns}/joint_states but reported no arm status within '
-                                  f'{self.wait:g} s: a second arm or driver on the topic?')
+            raise ExperimentError(self._silent_message(silent))
         for client, name in ((self.controller, 'controller'), (self.trajectory, 'trajectory')):
             if not client.wait_for_services(timeout_sec=self.wait):
                 raise ExperimentError(f'no parameter services of {self.ns}/{name}')
@@ -300,6 +319,7 @@ def run_live(args) -> int:
             while time.monotonic() - t0 < args.duration:
                 exp.session.spin_for(min(0.1, args.duration - (time.monotonic() - t0)))
                 raise_if_interrupted()
+                exp.watch(time.monotonic())
                 if time.monotonic() - t0 >= next_report:
                     n = recorder.counts.get(f'{exp.ns}/joint_states', 0)
                     print(f'  {law:<11} t = {time.monotonic() - t0:5.1f} / '
@@ -322,24 +342,32 @@ def run_live(args) -> int:
               flush=True)
     except ExperimentError as err:
         print(f'uwmanip-experiment: {err}', file=sys.stderr)
+        if original:  # a run had begun: stop it as Ctrl-C does
+            _stop(exp, recorder, 'stopped')
+            recorder = None
         return 2
     except KeyboardInterrupt:
-        if recorder is not None:
-            recorder.close()
-            print(f'interrupted: {recorder.path} closed (readable)', file=sys.stderr)
-            recorder = None
-        try:
-            exp.set_values(exp.trajectory, {'profile': 'hold'}, 'trajectory')
-            print('interrupted: the reference holds where it stood (trajectory profile hold)',
-                  file=sys.stderr)
-        except ExperimentError as err:
-            print(f'interrupted: could not set profile hold: {err}', file=sys.stderr)
+        _stop(exp, recorder, 'interrupted')
+        recorder = None
         return 130
     finally:
         if recorder is not None:
             recorder.close()
         exp.close()
     return _report(args, bags, incomplete)
+
+
+def _stop(exp: Experiment, recorder, why: str) -> None:
+    """Close the bag being written (readable) and leave the reference holding where it is."""
+    if recorder is not None:
+        recorder.close()
+        print(f'{why}: {recorder.path} closed (readable)', file=sys.stderr)
+    try:
+        exp.set_values(exp.trajectory, {'profile': 'hold'}, 'trajectory')
+        print(f'{why}: the reference holds where it stood (trajectory profile hold)',
+              file=sys.stderr)
+    except ExperimentError as err:
+        print(f'{why}: could not set profile hold: {err}', file=sys.stderr)
 
 
 def _gain_keys(gains: Dict[str, Dict[str, Any]]) -> List[str]:
