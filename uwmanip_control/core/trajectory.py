@@ -10,11 +10,21 @@ and acceleration) is carried as a quadratic and faded out by a quintic smoothste
 from dataclasses import dataclass
 import enum
 import math
-from typing import List, Optional, Sequence, Tuple
+from typing import Callable, Hashable, List, Optional, Sequence, Tuple
 
 from uwmanip_control.core.validation import in_range, ParameterError, per_joint
 
 Point = Tuple[List[float], List[float], List[float]]  # positions, velocities, accelerations
+
+
+def per_joint_point(at: Callable[[Hashable], Point], keys: Sequence[Hashable]) -> Point:
+    """Return the point whose joint i is joint i of ``at(keys[i])``, each key's point once.
+
+    For a reference taken a different time ahead per joint (the reference preview).
+    """
+    points = {key: at(key) for key in set(keys)}
+    p, v, a = ([points[key][part][i] for i, key in enumerate(keys)] for part in range(3))
+    return p, v, a
 
 
 class StartFrom(str, enum.Enum):

@@ -19,7 +19,8 @@ import numpy as np
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.study import engine
 from uwmanip_control.study.engine import JIT, N_STATS, run_many, Stats
-from uwmanip_control.study.loop import default_config, link_timing, RunResult, timing_steps
+from uwmanip_control.study.loop import (default_config, link_timing, preview_steps, RunResult,
+                                        timing_steps)
 from uwmanip_control.study.scenarios import Scenario
 from uwmanip_driver.mock.plant import ArmParameters, Uncertainty, UnderwaterArm
 from uwmanip_driver.mock.waves import SwayField, WaveField, WaveParameters
@@ -130,7 +131,7 @@ def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.
     lead_idx = []
     # The reference each law reads: ahead by its lead time, every table as long as the
     # longest preview needs (one shape for the compiled batch).
-    preview = max(max(engine.preview_steps(cfg, plant_dt)) for cfg in configs) \
+    preview = max(max(preview_steps(cfg, plant_dt)) for cfg in configs) \
         if configs else 0
     for cfg in configs:
         if cfg.lead_time not in leads:

@@ -19,14 +19,14 @@ The controller half of the loop still sees only measured q, qd, the sample time 
 
 import math
 import os
-from typing import List, Optional, Sequence, Tuple
+from typing import List, Optional, Sequence
 
 import numpy as np
 
 from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.core.trajectory import HoldProfile, SineProfile
-from uwmanip_control.study.loop import prepare, RunResult, timing_steps
+from uwmanip_control.study.loop import prepare, preview_steps, RunResult, timing_steps
 from uwmanip_control.study.scenarios import Scenario, setpoint_scenario, tracking_scenario
 from uwmanip_driver.mock.plant import ArmParameters, UnderwaterArm
 from uwmanip_driver.mock.waves import SwayField, WaveField
@@ -77,11 +77,6 @@ def law_vector(cfg: ControllerConfig) -> List[float]:
             1.0 if cfg.fin_form is FinForm.PAPER else 0.0, cfg.lead_time, cfg.tde_lead_time]
     out.extend(float(v) for v in cfg.reference_lead_time)
     return out
-
-
-def preview_steps(cfg: ControllerConfig, dt: float) -> Tuple[int, int]:
-    """Return each joint's reference preview in plant steps of ``dt`` [s] (rounded)."""
-    return tuple(int(round(r / dt)) for r in cfg.reference_lead_time)
 
 
 def wave_table(waves: Optional[WaveField], n: int, sway: Optional[SwayField] = None):
@@ -262,7 +257,8 @@ def _loop(pc, lc, ref, refc, wave, q01, q02, n, dt, every, lag, counts, measured
     paper = lc[23] != 0.0  # fin's inner segment s / delta (else s delta^(alpha - 1))
     lead = lc[24]  # latency compensation [s]
     h_lead = lc[25]  # TDE extrapolation [s] (tde_lead_time)
-    # The reference preview (reference_lead_time), in plant steps: rows of refc ahead.
+    # The reference preview (reference_lead_time) in plant steps, rounded as
+    # loop.preview_steps (numba's round is Python's, half to even): rows of refc ahead.
     d1 = int(round(lc[26] / dt))
     d2 = int(round(lc[27] / dt))
     sl1 = de1 ** (al1 - 1.0)  # reaching_law.fin's slope inside the boundary layer

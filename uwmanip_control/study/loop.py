@@ -17,6 +17,7 @@ import numpy as np
 from uwmanip_control.core import metrics
 from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law, SlidingModeController
+from uwmanip_control.core.trajectory import per_joint_point
 from uwmanip_control.study.scenarios import JOINT_NAMES, rmse_floor, Scenario
 from uwmanip_driver.link import protocol
 from uwmanip_driver.mock.plant import ArmParameters, quantise, UnderwaterArm
@@ -80,14 +81,12 @@ def prepare(scenario: Scenario, law: Law, plant_dt: float, duration: Optional[fl
     return int(round(duration / plant_dt)), arm, config.validated(), waves
 
 
-def _ahead(sample, k: int, dt: float, lead: float, ahead: Sequence[int]
-           ) -> Tuple[List[float], ...]:
-    """Return the reference (p, v, a) with joint i's taken at (k + ahead[i]) dt + lead [s].
+def preview_steps(cfg: ControllerConfig, dt: float) -> Tuple[int, ...]:
+    """Return each joint's reference preview in whole plant steps of ``dt`` [s] (rounded).
 
-    That is the time the fast engines' table holds, to the last bit.
+    Every study engine takes the preview so (``engine._loop`` rounds alike).
     """
-    at = {d: sample((k + d) * dt + lead if lead else (k + d) * dt) for d in set(ahead)}
-    return tuple([at[d][part][i] for i, d in enumerate(ahead)] for part in range(3))
+    return tuple(int(round(r / dt)) for r in cfg.reference_lead_time)
 
 
 def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
@@ -118,9 +117,8 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
     saturate = arm.saturate
     control = ctrl.step
     sample = ref.sample
-    # The reference preview in whole plant steps, as the fast engines take it.
     lead = config.lead_time
-    ahead = [int(round(r / plant_dt)) for r in config.reference_lead_time]
+    ahead = preview_steps(config, plant_dt)
     preview = lead > 0.0 or any(ahead)
     finite = math.isfinite
     for k in range(n):
@@ -134,8 +132,11 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
             if measured_torque and k:
                 measured = [x / every for x in interval_sum]
             interval_sum = [0.0, 0.0]
-            if preview:  # latency compensation and preview: joint i's ahead[i] steps on
-                pc, vc, ac = _ahead(sample, k, plant_dt, lead, ahead)
+            if preview:  # latency compensation and preview: joint i's ahead[i] steps on,
+                # at (k + d) dt + lead, the time the fast engines' table holds, to the bit
+                pc, vc, ac = per_joint_point(
+                    lambda d: sample((k + d) * plant_dt + lead if lead else (k + d) * plant_dt),
+                    ahead)
                 out = control(t, q, (state[2], state[3]), pc, vc, ac, measured)
             else:
                 out = control(t, q, (state[2], state[3]), p, v, a, measured)

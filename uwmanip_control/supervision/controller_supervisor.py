@@ -22,6 +22,7 @@ from uwmanip_control.core import hardware
 from uwmanip_control.core.joint_limits import clamp_reference
 from uwmanip_control.core.rejects import Rejected, RejectLog
 from uwmanip_control.core.sliding_mode import ControlOutput, SampleRejected, SlidingModeController
+from uwmanip_control.core.trajectory import per_joint_point
 from uwmanip_control.supervision.controller_params import Settings
 from uwmanip_control.supervision.feedback import FeedbackMonitor
 from uwmanip_control.supervision.joint_map import JointMap
@@ -263,15 +264,9 @@ class ControllerSupervisor:
         leads = [cfg.lead_time + r for r in cfg.reference_lead_time]
         if not any(leads):
             return at_sample
-        out: Triple = ([], [], [])
-        ahead: Dict[float, Triple] = {}
-        for i, lead in enumerate(leads):
-            if lead not in ahead:
-                ahead[lead], _ = clamp_reference(self.reference.ahead(stamp + lead, lead),
-                                                 limits)
-            for part, values in zip(out, ahead[lead]):
-                part.append(values[i])
-        return out
+        return per_joint_point(
+            lambda lead: clamp_reference(self.reference.ahead(stamp + lead, lead), limits)[0],
+            leads)
 
     # ------------------------------------------------------------------ safety
     def tick(self, now: float) -> bool:
