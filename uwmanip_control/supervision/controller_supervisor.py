@@ -34,20 +34,30 @@ RECENT_REFERENCES = 8  # points remembered to drop the copy heard on the second 
 
 
 class Step(NamedTuple):
-    """One control step: the law's output, the reference and the error at the sample.
+    """One control step: the law's output, the reference and the sample it answered.
 
-    p, v, a: the reference at the sample; e = p - q [rad] and e_dot = v - qd [rad/s], the
-    tracking error there.  (The law's own e, in ``out``, is on the state it predicts
-    ``lead_time`` ahead against the reference it previews; this one is what the arm
-    tracks, as a bag analysis sees it.)
+    p, v, a: the reference at the sample; q [rad], qd [rad/s]: the sample.  ``e`` and
+    ``e_dot`` are the tracking error there, derived only when asked for (publishing).
+    (The law's own e, in ``out``, is on the state it predicts ``lead_time`` ahead against
+    the reference it previews; this one is what the arm tracks, as a bag analysis sees it.)
     """
 
     out: ControlOutput
     p: List[float]
     v: List[float]
     a: List[float]
-    e: List[float]
-    e_dot: List[float]
+    q: Sequence[float]
+    qd: Sequence[float]
+
+    @property
+    def e(self) -> List[float]:
+        """Return e = p - q [rad] per joint."""
+        return [p - q for p, q in zip(self.p, self.q)]
+
+    @property
+    def e_dot(self) -> List[float]:
+        """Return e_dot = v - qd [rad/s] per joint."""
+        return [v - qd for v, qd in zip(self.v, self.qd)]
 
 
 def _plausible_reference(point: ReferencePoint) -> None:
@@ -250,9 +260,7 @@ class ControllerSupervisor:
         if out.restarted:
             self.counters['restarts'] += 1
         self.counters['saturated'] += sum(out.saturated)
-        q, qd = sample.q, sample.qd
-        return Step(out, p, v, a, [p[i] - q[i] for i in range(len(p))],
-                    [v[i] - qd[i] for i in range(len(v))])
+        return Step(out, p, v, a, sample.q, sample.qd)
 
     def _law_reference(self, stamp: float, at_sample: Triple, limits) -> Triple:
         """Return the reference the law gets (the latency compensation and the preview).
