@@ -25,8 +25,13 @@
     max_sample_age: 0.1        # [s] an older sample gets no command (0 = off)
     reference_timeout: 0.5     # [s] silence reported as a timeout
     reference_horizon: 0.1     # [s] extrapolation past a point, then the rest time constant
-    blend_time: 0.2            # [s] bumpless transfer time constant
+    blend_time: 0.2            # [s] bumpless transfer time constant, shortest reference join
+    join_speed: 0.3            # [rad/s] a reference join's offset moves at most this fast
+    join_acceleration: 1.0     # [rad/s^2] and accelerates at most this much
+    join_from_arm: true        # join the reference from the arm when torque begins to act
+    require_arm_state: true    # command only while servo_modes shows torque acting
     inertia_bounds: [0.74, 2.5, 0.17, 0.22]  # [kg m^2] for the discrete-time check
+    allow_unstable_gains: false  # gains the check calls UNSTABLE are refused
     check_latency: 0.0         # [s] sample-to-torque latency for the discrete-time check
     publish_study_topics: true
     tde_torque_source: effort  # effort (JointState.effort) | command

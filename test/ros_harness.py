@@ -11,6 +11,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from uwmanip_control.ros import process
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
+from uwmanip_control.ros.servo_modes import announce_ready_arm
 from uwmanip_control.ros.session import DiagnosticsReader, Session
 
 
@@ -35,11 +36,17 @@ def set_params(h, client, params):
 
 
 class FakeArm:
-    """Publishes JointStates and a reference, records commands."""
+    """The arm's side by hand: publishes JointStates and a reference, records commands.
 
-    def __init__(self, h, q=(0.3, 0.2), qd=(0.0, 0.0)):
+    ``ready``: it says, latched, that no stop is latched and torque acts on every joint
+    (``servo_modes``), as the serial driver or the mock does once enabled.
+    """
+
+    def __init__(self, h, q=(0.3, 0.2), qd=(0.0, 0.0), ready=True):
         self.h = h
         self.node = h.node('fake_arm')
+        self.arm_side = announce_ready_arm(self.node, ['joint1', 'joint2'], 'fake_arm') \
+            if ready else []
         self.pub = self.node.create_publisher(JointState, 'joint_states', QOS)
         self.ref_pub = self.node.create_publisher(JointTrajectory, 'reference', REFERENCE_QOS)
         self.commands = []
@@ -83,8 +90,14 @@ class FakeArm:
 
 
 def connect(h, arm, ctrl):
+    """Wait until the controller hears the arm: its samples, and its word (a ready FakeArm).
+
+    That word: no stop is latched, and torque acts.
+    """
     assert h.spin_until(lambda: ctrl.count_publishers('joint_states') >= 1
-                        and arm.node.count_subscribers('effort_controller/commands') >= 1, 5.0)
+                        and arm.node.count_subscribers('effort_controller/commands') >= 1
+                        and (not arm.arm_side or (ctrl.supervisor.estop_known and
+                                                  ctrl.supervisor.arm_accepting)), 5.0)
 
 
 DiagRecorder = DiagnosticsReader

@@ -97,7 +97,12 @@ def to_store(msg, store):
     return cls(**fields)
 
 
-def write_bag(path: str, storage: str = 'mcap', skip=(), states: bool = True) -> None:
+def write_bag(path: str, storage: str = 'mcap', skip=(), states: bool = True,
+              states_type: str = 'sensor_msgs/msg/JointState', gripper: bool = False,
+              duplicate: bool = False, ref_names=JOINTS, params: bool = True) -> None:
+    """A bag of the known signals; ``gripper``: a gripper's JointState on /joint_states
+    first and between; ``duplicate``: every sample recorded twice; ``ref_names``: the
+    reference's joint names; ``states_type``: the type /joint_states is declared as."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_typestore, Stores
     store = get_typestore(Stores.ROS2_JAZZY)
@@ -106,7 +111,7 @@ def write_bag(path: str, storage: str = 'mcap', skip=(), states: bool = True) ->
     w = Writer(path, version=9, storage_plugin=plugin)
     w.open()
     conns = {}
-    for topic, kind in (('/joint_states', 'sensor_msgs/msg/JointState'),
+    for topic, kind in (('/joint_states', states_type),
                         ('/reference', 'trajectory_msgs/msg/JointTrajectory'),
                         ('/controller/torque_applied', 'sensor_msgs/msg/JointState'),
                         ('/controller/parameters', 'rcl_interfaces/msg/ParameterEvent')):
@@ -117,12 +122,23 @@ def write_bag(path: str, storage: str = 'mcap', skip=(), states: bool = True) ->
         if topic in conns:
             raw = store.serialize_cdr(to_store(msg, store), conns[topic].msgtype)
             w.write(conns[topic], int(round(t_log * 1e9)), bytes(raw))
-    put('/controller/parameters', _event(T0 - 1.0, 'tde_nrlsmc', 3.0), T0 - 1.0)
+    if params:
+        put('/controller/parameters', _event(T0 - 1.0, 'tde_nrlsmc', 3.0), T0 - 1.0)
+    if states_type != 'sensor_msgs/msg/JointState':
+        from std_msgs.msg import Float64MultiArray
+        put('/joint_states', Float64MultiArray(data=[1.0]), T0)
+        w.close()
+        return
     for k in range(len(t) if states else 0):
+        if gripper and k % 100 == 0:
+            grip = JointState(name=['gripper_joint'], position=[0.5], velocity=[0.0],
+                              effort=[0.0])
+            _stamp(grip, t[k] - 0.0001)
+            put('/joint_states', grip, t[k] - 0.0001)
         if abs(t[k] - (T0 + SWITCH)) < 0.5 / RATE:
             put('/controller/parameters', _event(t[k], 'smc', 8.0), t[k])
         tr = t[k] - T0
-        ref = JointTrajectory(joint_names=JOINTS, points=[JointTrajectoryPoint(
+        ref = JointTrajectory(joint_names=list(ref_names), points=[JointTrajectoryPoint(
             positions=list(q_ref[k]), velocities=[0.5 * math.cos(tr), 0.2 * math.cos(tr)],
             accelerations=[-0.5 * math.sin(tr), -0.2 * math.sin(tr)])])
         _stamp(ref, t[k])
@@ -131,6 +147,8 @@ def write_bag(path: str, storage: str = 'mcap', skip=(), states: bool = True) ->
                         velocity=[0.0, 0.0], effort=[0.0, 0.0])  # joints taken by name
         _stamp(js, t[k])
         put('/joint_states', js, t[k])
+        if duplicate:
+            put('/joint_states', js, t[k])
         ta = JointState(name=JOINTS, effort=list(tau[k]))
         _stamp(ta, t[k])
         put('/controller/torque_applied', ta, t[k])
@@ -238,6 +256,30 @@ def test_bad_bags_give_one_line_and_exit_code_2(tmp_path, capsys):
     data = (tmp_path / 'cut' / mcap_file).read_bytes()
     (tmp_path / 'cut' / mcap_file).write_bytes(data[:len(data) // 2])
     assert 'truncated or corrupted' in _bad(capsys, tmp_path / 'cut')
+    write_bag(str(tmp_path / 'wrong_type'), states_type='std_msgs/msg/Float64MultiArray')
+    assert '/joint_states is std_msgs/msg/Float64MultiArray, not sensor_msgs/msg/JointState' \
+        in _bad(capsys, tmp_path / 'wrong_type')
+    write_bag(str(tmp_path / 'bad_metadata'))
+    metadata = tmp_path / 'bad_metadata' / 'metadata.yaml'
+    metadata.write_text('rosbag2_bagfile_information: {version: [\n')
+    assert 'truncated or corrupted' in _bad(capsys, tmp_path / 'bad_metadata')
+    write_bag(str(tmp_path / 'other_names'), ref_names=['shoulder', 'elbow'], params=False)
+    err = _bad(capsys, tmp_path / 'other_names')
+    assert "['shoulder', 'elbow']" in err and "['joint2', 'joint1']" in err
+
+
+def test_a_gripper_message_is_skipped_and_a_duplicated_sample_is_one(tmp_path, capsys):
+    """A gripper's JointState on the topic (first, and every 100 samples) is another
+    device's; a sample recorded twice (same stamp) is one: the metrics are unchanged."""
+    plain = tmp_path / 'plain'
+    write_bag(str(plain))
+    want = run_json(capsys, str(plain))['runs'][0]
+    for name, kw in (('gripper', {'gripper': True}), ('twice', {'duplicate': True})):
+        write_bag(str(tmp_path / name), **kw)
+        got = run_json(capsys, str(tmp_path / name))['runs'][0]
+        assert got['samples'] == want['samples'], name
+        assert got['sample_rate_hz'] == pytest.approx(want['sample_rate_hz']), name
+        assert got['joints'] == want['joints'], name
 
 
 def test_bad_options_exit_2(bag, capsys):

@@ -15,7 +15,8 @@ def test_the_controller_round_trip_bench_gets_every_reply(domain_id, monkeypatch
     the bench sends it again, freshly stamped, and counts it.)
     """
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
-    out = ros_bench.measure_round_trips([executable('controller')], n=3000)
+    out = ros_bench.measure_round_trips([executable('controller')] + ros_bench.CONTROLLER_ARGS,
+                                        n=3000)
     assert out['resent'] < 30  # a stall now and then, not a refused stream
     assert math.isfinite(out['median_us']) and 0.0 < out['median_us'] <= out['p99_us']
     assert out['round_trips_per_s'] > 50.0

@@ -15,10 +15,23 @@ from uwmanip_control.supervision.feedback import FeedbackMonitor
 NAMES = ['joint1', 'joint2']
 
 
-def make(**overrides) -> ControllerSupervisor:
+TORQUE = {'joint1': 'TORQUE', 'joint2': 'TORQUE'}
+
+
+def make(arm_ready: bool = True, **overrides) -> ControllerSupervisor:
+    """A supervisor; ``arm_ready``: the arm side has said no stop is latched and torque acts.
+
+    The default (Table 3) gains are for 1 kHz: at the periods these tests sample with the
+    check may call them unstable, which only its own test is about.
+    """
     values = defaults(SPECS)
+    values['allow_unstable_gains'] = True
     values.update(overrides)
-    return ControllerSupervisor(Settings(values))
+    sup = ControllerSupervisor(Settings(values))
+    if arm_ready:
+        sup.set_estop(False, known=True)
+        sup.on_servo_modes(TORQUE, True)
+    return sup
 
 
 class Clock:
@@ -74,7 +87,9 @@ def test_feedback_loss_stops_commanding_reports_error_and_resumes_from_the_measu
 def test_reference_loss_comes_to_rest_without_a_step_and_warns():
     sup, clock = make(reference_timeout=0.2, reference_horizon=0.05), Clock()
     reference(sup, clock, (0.5, 0.1), v=(1.0, 0.0), a=(0.0, 0.0))
-    trace = [sample(sup, clock, q=(0.5, 0.1), dt=0.01) for _ in range(40)]
+    # The arm is where the stream is at the first sample: the join from it is nil.
+    trace = [sample(sup, clock, q=(0.51, 0.1), qd=(1.0, 0.0), dt=0.01)]
+    trace += [sample(sup, clock, q=(0.5, 0.1), dt=0.01) for _ in range(39)]
     p = np.array([s.p for s in trace])
     v = np.array([s.v for s in trace])
     assert trace[0].v == [1.0, 0.0] and trace[0].p[0] == pytest.approx(0.51)  # extrapolated
@@ -89,7 +104,10 @@ def test_reference_loss_comes_to_rest_without_a_step_and_warns():
 def test_a_long_reference_timeout_cannot_make_the_reference_run_away():
     sup, clock = make(reference_timeout=3600.0, reference_horizon=0.05), Clock()
     reference(sup, clock, (0.0, 0.0), v=(1.0, -1.0), a=(5.0, 5.0))
-    for _ in range(300):
+    h = 0.01  # the first sample is at the stream: no join
+    sample(sup, clock, q=(h + 2.5 * h * h, -h + 2.5 * h * h), qd=(1.0 + 5 * h, -1.0 + 5 * h),
+           dt=h)
+    for _ in range(299):
         step = sample(sup, clock, dt=0.01)  # 3 s of silence
     tau = 0.05
     reach = 1.0 * tau + 0.5 * 5.0 * tau ** 2  # the horizon's own travel
@@ -99,17 +117,20 @@ def test_a_long_reference_timeout_cannot_make_the_reference_run_away():
 
 
 def test_a_stream_that_resumes_is_joined_without_a_step():
+    """Joined at join_speed (0.3 rad/s) and join_acceleration (1 rad/s^2) at most."""
     sup, clock = make(reference_timeout=0.1, blend_time=0.2), Clock()
     reference(sup, clock, (0.3, 0.3))
     for _ in range(30):
-        last = sample(sup, clock, dt=0.01)
+        last = sample(sup, clock, q=(0.3, 0.3), dt=0.01)
     assert sup.reference.timed_out
     reference(sup, clock, (0.8, 0.3))  # a restarted trajectory node, 0.5 rad away
-    steps = [sample(sup, clock, dt=0.01) for _ in range(200)]
-    p = [last.p[0]] + [s.p[0] for s in steps]
-    assert abs(p[1] - p[0]) < 0.01  # no step
-    assert p[-1] == pytest.approx(0.8, abs=1e-3)  # joined the new stream
-    assert max(abs(b - a) for a, b in zip(p, p[1:])) < 0.03
+    steps = [sample(sup, clock, q=(0.3, 0.3), dt=0.01) for _ in range(500)]
+    p = np.array([last.p[0]] + [s.p[0] for s in steps])
+    v = np.array([last.v[0]] + [s.v[0] for s in steps])
+    assert abs(p[1] - p[0]) < 0.01 * 0.3 + 1e-9  # no step
+    assert p[-1] == pytest.approx(0.8, abs=1e-6)  # joined the new stream
+    assert np.max(np.abs(v)) <= 0.3 + 1e-9 and np.max(np.abs(np.diff(v))) <= 0.01 + 1e-9
+    assert np.max(np.abs(np.diff(p))) <= 0.3 * 0.01 + 1e-9
 
 
 def test_stale_future_and_implausible_points_are_refused_and_counted():
@@ -242,6 +263,9 @@ def test_changing_joints_builds_a_new_law_and_forgets_the_reference():
     sup.apply(Settings(values))
     assert not sup.has_reference
     assert sample(sup, clock) is None  # the old names no longer fit
+    # and the arm side's modes name the old joints: nothing is commanded until they fit
+    assert sample(sup, clock, names=['shoulder', 'elbow']) is None
+    sup.on_servo_modes({'shoulder': 'TORQUE', 'elbow': 'HOLD'}, True)
     assert sample(sup, clock, names=['shoulder', 'elbow']) is not None
 
 
@@ -294,6 +318,7 @@ def test_a_new_law_after_a_joints_change_starts_from_the_measured_torque():
     values = defaults(SPECS)
     values['joints'] = ['shoulder', 'elbow']
     sup.apply(Settings(values))
+    sup.on_servo_modes({'shoulder': 'TORQUE', 'elbow': 'TORQUE'}, True)
     reference(sup, clock, (0.2, 0.1), names=['shoulder', 'elbow'])
     step = sample(sup, clock, q=(0.2, 0.1), effort=(9.0, 2.1), names=['shoulder', 'elbow'])
     assert step.out.tau == pytest.approx([9.0, 2.1], abs=1e-12)
@@ -341,9 +366,10 @@ def test_the_estop_latch_ends_only_on_release_while_not_demanded():
 def test_a_reference_beyond_the_soft_limits_is_clamped_and_counted():
     sup, clock = make(position_limits=[-1.0, 1.0, -2.0, 2.0]), Clock()
     reference(sup, clock, (1.5, 0.2), v=(0.4, 0.1))
-    step = sample(sup, clock, q=(0.9, 0.2), effort=(1.0, 0.0))
-    assert step.p[0] == 1.0 and step.v[0] == 0.0 and step.p[1] == pytest.approx(0.2, abs=1e-3)
-    assert sup.counts()['reference_clamped'] == 1
+    for _ in range(600):  # 6 s: the join from the arm is over
+        step = sample(sup, clock, q=(0.9, 0.2), effort=(1.0, 0.0), dt=0.01)
+    assert step.p[0] == 1.0 and step.v[0] == 0.0 and step.p[1] == pytest.approx(0.23, abs=0.01)
+    assert sup.counts()['reference_clamped'] > 0
 
 
 def test_the_command_count_carries_the_stamp_of_the_newest_commanded_sample():
@@ -424,27 +450,29 @@ def test_the_reference_preview_gives_each_joint_its_reference_that_far_ahead(lea
     preview = (0.05, 0.2)
     sup, clock = make(reference_lead_time=list(preview), lead_time=lead), Clock()
     reference(sup, clock, p, v, a)
-    step = sample(sup, clock, q=(0.0, 0.0), effort=(1.0, 0.0), dt=0.01)
-    h0 = 0.01  # the sample is 10 ms past the point's stamp
-    assert step.p == pytest.approx([p[i] + v[i] * h0 + 0.5 * a[i] * h0 ** 2 for i in range(2)])
-    assert step.e == step.p and step.e_dot == step.v  # published: the error at the sample
+    h0 = 0.01  # the sample is 10 ms past the point's stamp; the arm is on the stream there
+    q = [p[i] + v[i] * h0 + 0.5 * a[i] * h0 ** 2 for i in range(2)]
+    qd = [v[i] + a[i] * h0 for i in range(2)]
+    step = sample(sup, clock, q=q, qd=qd, effort=(1.0, 0.0), dt=0.01)
+    assert step.p == pytest.approx(q, abs=1e-12) and step.v == pytest.approx(qd, abs=1e-12)
+    assert step.e == pytest.approx([0.0, 0.0], abs=1e-12)  # published: at the sample
     for i in range(2):
         h = h0 + lead + preview[i]
         ahead = p[i] + v[i] * h + 0.5 * a[i] * h * h
-        # (the arm at rest and the first sample: the lead's state prediction is q itself)
-        assert step.out.e[i] == pytest.approx(ahead, abs=1e-12)
-        assert step.out.e_dot[i] == pytest.approx(v[i] + a[i] * h, abs=1e-12)
+        # (the first sample: the lead's state prediction is q + qd lead, no acceleration)
+        assert step.out.e[i] == pytest.approx(ahead - q[i] - qd[i] * lead, abs=1e-12)
+        assert step.out.e_dot[i] == pytest.approx(v[i] + a[i] * h - qd[i], abs=1e-12)
     off = make(lead_time=lead)
     clock2 = Clock()
     reference(off, clock2, p, v, a)
-    plain = sample(off, clock2, q=(0.0, 0.0), effort=(1.0, 0.0), dt=0.01)
+    plain = sample(off, clock2, q=q, qd=qd, effort=(1.0, 0.0), dt=0.01)
     assert plain.p == step.p
     assert all(abs(plain.out.e[i] - step.out.e[i]) > 0.005 for i in range(2))
     still = make(reference_lead_time=list(preview), reference_horizon=0.0)
     clock3 = Clock()
     reference(still, clock3, p, v, a)
-    held = sample(still, clock3, q=(0.0, 0.0), effort=(1.0, 0.0), dt=0.01)
-    assert held.out.e == pytest.approx(list(p), abs=1e-12)
+    held = sample(still, clock3, q=p, effort=(1.0, 0.0), dt=0.01)
+    assert held.out.e == pytest.approx([0.0, 0.0], abs=1e-12)  # nothing extrapolated
 
 
 @pytest.mark.parametrize('value', [-0.01, 1.5, [0.1, 0.2, 0.3], 'x'])
@@ -453,3 +481,106 @@ def test_a_bad_reference_preview_is_refused_with_its_rule(value):
     with pytest.raises(ParameterError) as err:
         make(reference_lead_time=value)
     assert 'reference_lead_time' in str(err.value)
+
+
+def test_nothing_is_commanded_until_the_arm_side_says_torque_acts_and_no_stop_is_latched():
+    """A controller that starts (or whose servos are disabled) integrates nothing: no
+    command, TDE reset; the first command starts from the measured torque, and the
+    reference joins from where the arm is."""
+    sup, clock = make(arm_ready=False), Clock()
+    reference(sup, clock, (0.8, 0.4), v=(0.5, 0.0))
+    for _ in range(100):
+        assert sample(sup, clock, q=(0.1, 0.1), effort=(0.0, 0.0), dt=0.02) is None
+    assert 'emergency stop' in sup.state()[1]  # not yet known
+    sup.set_estop(False, known=True)
+    assert sample(sup, clock, q=(0.1, 0.1), effort=(0.0, 0.0)) is None
+    sup.on_servo_modes({'joint1': 'DISABLED', 'joint2': 'DISABLED'}, False,
+                       'the arm is not enabled on this link (~/enable)')
+    assert sample(sup, clock, q=(0.1, 0.1), effort=(0.0, 0.0)) is None
+    assert '~/enable' in sup.state()[1]
+    sup.on_servo_modes({'joint1': 'HOLD', 'joint2': 'HOLD'}, True)
+    assert sample(sup, clock, q=(0.1, 0.1)) is None  # no effort: not yet known what acts
+    step = sup.retry(clock.now)  # the newest sample is answered once it acts
+    assert step is None  # (still without effort)
+    step = sample(sup, clock, q=(0.1, 0.1), effort=(7.0, 1.5), dt=0.02)
+    assert step.out.tau == pytest.approx([7.0, 1.5], abs=0.01)  # the board's hold torque
+    assert step.p == pytest.approx([0.1, 0.1]) and step.v == pytest.approx([0.0, 0.0])
+    assert sup.counts()['joins'] == 1 and sup.counts()['torque_off_samples'] == 104
+    for _ in range(500):  # then onto the stream at join_speed at most
+        last = sample(sup, clock, q=(0.1, 0.1), effort=(7.0, 1.5), dt=0.02)
+    assert abs(last.v[0]) <= 0.3 + 0.5 + 1e-9
+
+
+def test_a_servo_that_leaves_torque_mode_restarts_the_law_from_the_arm():
+    sup, clock = make(), Clock()
+    reference(sup, clock, (0.3, 0.2))
+    for _ in range(20):
+        sample(sup, clock, q=(0.3, 0.2), effort=(5.0, 1.0), dt=0.02)
+    joins = sup.counts()['joins']
+    sup.on_servo_modes({'joint1': 'HOLD', 'joint2': 'TORQUE'}, True)  # the watchdog's HOLD
+    step = sample(sup, clock, q=(0.25, 0.2), qd=(0.1, 0.0), effort=(4.0, 1.0), dt=0.02)
+    assert sup.counts()['joins'] == joins + 1
+    assert step.p[0] == pytest.approx(0.25) and step.v[0] == pytest.approx(0.1)
+    assert step.out.tau[0] == pytest.approx(4.0, abs=0.5)
+
+
+def test_a_sample_without_effort_from_a_source_that_sends_it_is_not_torque_applied():
+    sup, clock = make(), Clock()
+    reference(sup, clock, (0.3, 0.2))
+    assert sample(sup, clock, q=(0.3, 0.2), effort=(5.0, 1.0)) is not None
+    assert sample(sup, clock, q=(0.3, 0.2)) is None
+    assert 'without effort' in sup.state()[1]
+    step = sample(sup, clock, q=(0.3, 0.2), effort=(5.0, 1.0))
+    assert step is not None and step.out.tau == pytest.approx([5.0, 1.0], abs=0.05)
+
+
+def test_actuator_peaks_bind_to_joint_names_not_positions():
+    """Reordering joints with the limits swapped to match is accepted; swapping the names
+    alone (28 N m on the elbow's 11 N m actuator) is refused."""
+    from uwmanip_control.core.validation import ParameterError
+    values = dict(defaults(SPECS), joints=['joint2', 'joint1'], torque_limits=[11.0, 28.0])
+    assert Settings(values).config.torque_limits == (11.0, 28.0)
+    with pytest.raises(ParameterError, match='joint2 at most 11'):
+        Settings(dict(defaults(SPECS), joints=['joint2', 'joint1']))
+
+
+def test_gains_the_check_calls_unstable_are_refused_unless_allowed():
+    """mbar [6.0, 0.5] on the 9600 bps link, a set the discrete-time check calls UNSTABLE
+    (it made the arm oscillate 56 N m peak to peak): refused from the second sample, when
+    the period is known, and as a runtime change; allow_unstable_gains runs it."""
+    from uwmanip_control.supervision.controller_params import from_yaml
+    import os
+    link = from_yaml(os.path.join(os.path.dirname(__file__), '..', 'config',
+                                  'serial_link.yaml')).values
+    for allow in (False, True):
+        sup, clock = make(**dict(link, mbar=[6.0, 0.5], allow_unstable_gains=allow)), Clock()
+        reference(sup, clock, (0.3, 0.2))
+        steps = [sample(sup, clock, q=(0.3, 0.2), effort=(5.0, 1.0), dt=0.01875)
+                 for _ in range(5)]
+        if allow:
+            assert all(s is not None for s in steps)
+        else:
+            assert steps[0] is not None and steps[1:] == [None] * 4
+            assert 'UNSTABLE' in sup.state()[1] and 'allow_unstable_gains' in sup.state()[1]
+    sup, clock = make(**link), Clock()
+    reference(sup, clock, (0.3, 0.2))
+    for _ in range(5):
+        assert sample(sup, clock, q=(0.3, 0.2), effort=(5.0, 1.0), dt=0.01875) is not None
+    assert sup.gain_refusal(Settings(dict(link, mbar=[6.0, 0.5]))).startswith(
+        'the discrete-time check calls the gains UNSTABLE')
+    assert sup.gain_refusal(Settings(dict(link))) == ''
+
+
+def test_position_limits_outside_the_arm_sides_are_refused_once_known():
+    """Limits of [-3, 3] against the driver's +-2.4: the elbow ran into the mock's hard stop
+    at 2.56 rad.  Refused once the arm side has said its own (servo_modes)."""
+    sup, clock = make(position_limits=[-1.7, 1.7, -3.0, 3.0]), Clock()
+    reference(sup, clock, (0.3, 0.2))
+    assert sample(sup, clock, q=(0.3, 0.2), effort=(5.0, 1.0)) is not None  # not known yet
+    sup.on_servo_modes(TORQUE, True, '', {'joint1': (-1.9, 1.9), 'joint2': (-2.4, 2.4)})
+    assert sample(sup, clock, q=(0.3, 0.2), effort=(5.0, 1.0)) is None
+    assert "joint2 [-3, 3] are not inside the arm side's [-2.4, 2.4]" in sup.state()[1]
+    inside = Settings(dict(defaults(SPECS), position_limits=[-1.7, 1.7, -2.2, 2.2]))
+    assert sup.limits_refusal(inside) == ''
+    sup.apply(inside)
+    assert sample(sup, clock, q=(0.3, 0.2), effort=(5.0, 1.0)) is not None

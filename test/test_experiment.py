@@ -151,11 +151,14 @@ def test_two_laws_on_the_serial_chain_are_recorded_completely_and_analysed(seria
         assert counts.get(topic, 0) > 0, (topic, counts)
 
 
-def test_ctrl_c_leaves_the_bag_readable_and_the_reference_holding(serial_stack, tmp_path):
+def test_ctrl_c_leaves_the_bag_readable_the_reference_holding_and_the_law_restored(
+        serial_stack, tmp_path):
     lib, env, domain = serial_stack
     out = tmp_path / 'exp'
-    exp = _experiment(lib, env, '--law', 'tde_nrlsmc', '--duration', '30', '--rest', '1',
-                      '--out', str(out), '--progress', '1')
+    gains = tmp_path / 'tde_smc_gains.yaml'
+    gains.write_text('/**/controller:\n  ros__parameters:\n    k2: 4.5\n')
+    exp = _experiment(lib, env, '--law', 'tde_smc', '--gains', f'tde_smc={gains}',
+                      '--duration', '30', '--rest', '1', '--out', str(out), '--progress', '1')
     h = Harness(domain)
     try:
         deadline = time.monotonic() + 60.0
@@ -171,6 +174,15 @@ def test_ctrl_c_leaves_the_bag_readable_and_the_reference_holding(serial_stack, 
         future = client.get_parameters(['profile'])
         assert h.spin_until(future.done, 5.0)
         assert future.result().values[0].string_value == 'hold'
+        # The controller has its own law and gains back, as after a normal end.
+        shipped = from_yaml(os.path.join(CONFIG, 'serial_link.yaml'))
+        client = AsyncParameterClient(h.node('probe2'), 'controller')
+        assert client.wait_for_services(timeout_sec=5.0)
+        future = client.get_parameters(['law', 'k2'])
+        assert h.spin_until(future.done, 5.0)
+        law, k2 = future.result().values
+        assert law.string_value == 'tde_nrlsmc' and 'law tde_nrlsmc again' in stderr
+        assert list(k2.double_array_value) == list(shipped.values['k2'])
     finally:
         h.close()
     with AnyReader([out / 'bag_tde_nrlsmc'],

@@ -108,6 +108,8 @@ def test_the_fields_feed_the_controller_as_the_message_did(effort):
     outs = []
     for decoded in (True, False):
         sup = ControllerSupervisor(Settings(defaults(SPECS)))
+        sup.set_estop(False, known=True)  # the arm side: no stop, torque acts
+        sup.on_servo_modes({'joint1': 'TORQUE', 'joint2': 'TORQUE'}, True)
         sup.on_reference(['joint1', 'joint2'], [0.5, 0.3], [0.0, 0.0], [0.0, 0.0], 1.0, 0.0,
                          1.0)
         taus = []

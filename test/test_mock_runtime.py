@@ -123,77 +123,63 @@ def test_the_commander_guard_reports_a_conflict_once_and_its_end():
     assert g.update(0, 0.4) is None and g.conflicts == 1
 
 
-def _run_guard(g, t0: float, seconds: float, states_hz: int, commands_per_state: int):
-    """Feed ``g`` a fake second of traffic per call, updating every 0.1 s; the events."""
+def _run_guard(g, t0: float, seconds: float, states_hz: int, commanders, seqs):
+    """Feed ``g`` ``seconds`` of traffic, updating every 0.1 s: each state sample answered
+    by each of ``commanders`` (command rates per state sample, may be fractions, > 1 too),
+    numbered by ``seqs`` (one counter per publisher); the events."""
     events = []
+    due = [0.0] * len(commanders)
     for k in range(int(seconds * 10)):
         for _ in range(states_hz // 10):
             g.on_state()
-            for _ in range(commands_per_state):
-                g.on_command()
+            for i, per_state in enumerate(commanders):
+                due[i] += per_state
+                while due[i] >= 1.0:
+                    due[i] -= 1.0
+                    seqs[i] += 1
+                    g.on_command(seqs[i])
         events.append(g.update(1, t0 + 0.1 * (k + 1)))
     return [e for e in events if e]
 
 
-def test_one_commander_at_the_state_rate_is_no_conflict():
+@pytest.mark.parametrize('per_state', [1.0, 100.0 / 53.0, 0.5])
+def test_one_commander_at_any_steady_rate_is_no_conflict(per_state):
+    """At the state rate (the controller), faster (ros2_control's manager at 100 Hz against
+    the link's 53 Hz of states) and slower: one publisher's numbers only increase."""
     from uwmanip_control.core.commanders import CommanderGuard
     for rate in (50, 1000):  # about the serial link, the 1 kHz mock
         g = CommanderGuard()
         g.update(1, 0.0)
-        assert _run_guard(g, 0.0, 5.0, rate, 1) == [] and g.allows
-        assert g.command_rate_hz == pytest.approx(rate, rel=0.01)
+        assert _run_guard(g, 0.0, 5.0, rate, [per_state], [0]) == [] and g.allows
+        assert g.command_rate_hz == pytest.approx(rate * per_state, rel=0.05)
 
 
 @pytest.mark.parametrize('rate', [50, 1000])
-def test_a_command_rate_above_the_state_rate_is_a_second_commander(rate):
-    """One publisher in the graph but two answers per state: conflict, then resolved."""
-    from uwmanip_control.core.commanders import CommanderGuard, RATE_WINDOW_S
+def test_two_publishers_behind_one_graph_entry_are_a_second_commander(rate):
+    """One publisher in the graph (the other not yet discovered) but two numbering their
+    commands: conflict within the window, resolved after a whole window of one."""
+    from uwmanip_control.core.commanders import CommanderGuard, WINDOW_S
     g = CommanderGuard()
     g.update(1, 0.0)
-    events = _run_guard(g, 0.0, 2.0, rate, 2)
-    assert events == ['conflict'] and not g.allows
-    assert 'commands at' in g.reason and g.state_rate_hz == pytest.approx(rate, rel=0.01)
-    # Still doubled: the conflict holds; back to one answer per state: resolved within
-    # two windows (the first clean window ends it).
-    assert _run_guard(g, 2.0, 1.0, rate, 2) == [] and not g.allows
-    assert _run_guard(g, 3.0, 2 * RATE_WINDOW_S, rate, 1) == ['resolved'] and g.allows
-    assert g.conflicts == 1
+    seqs = [0, 1000]
+    events = _run_guard(g, 0.0, 2.0, rate, [1.0, 1.0], seqs)
+    assert events == ['conflict'] and not g.allows and 'interleave' in g.reason
+    assert _run_guard(g, 2.0, 1.0, rate, [1.0, 1.0], seqs) == [] and not g.allows
+    assert _run_guard(g, 3.0, 2 * WINDOW_S, rate, [1.0], seqs[:1]) == ['resolved']
+    assert g.allows and g.conflicts == 1
 
 
-def test_a_commander_catching_up_after_a_stall_is_no_second_commander():
-    """A 0.8 s stall at 51 Hz: 11 answers in one window, 91 in the next (the driver once
-    reported 86 Hz against 51 as a second commander); over both, one answer per sample."""
-    from uwmanip_control.core.commanders import CommanderGuard, RATE_FACTOR, RATE_SLACK
+def test_a_commander_that_restarts_or_catches_up_is_no_second_commander():
+    """A restarted controller numbers from 1 again: one regression, no conflict; a lone
+    controller that stalled and answers the samples it missed in a burst: none."""
+    from uwmanip_control.core.commanders import CommanderGuard
     g = CommanderGuard()
     g.update(1, 0.0)
-    assert _run_guard(g, 0.0, 2.0, 50, 1) == []
-    for k in range(51):  # the stalled window: every sample published, 11 answered
-        g.on_state()
-        if k < 11:
-            g.on_command()
-    assert g.update(1, 3.0) is None
-    for _ in range(51):  # the next: its own 51 answered, and the 40 it missed
-        g.on_state()
-        g.on_command()
-    for _ in range(40):
-        g.on_command()
-    assert 91 > RATE_FACTOR * 51 + RATE_SLACK  # one window alone would call it a conflict
-    assert g.update(1, 4.0) is None and g.allows and g.command_rate_hz == pytest.approx(91)
-    # A second commander that goes on publishing is caught by the next window.
-    events = _run_guard(g, 4.0, 2.0, 50, 2)
-    assert events == ['conflict'] and not g.allows
-
-
-def test_commands_with_no_state_samples_beyond_the_slack_are_a_conflict():
-    from uwmanip_control.core.commanders import CommanderGuard, RATE_SLACK
-    g = CommanderGuard()
-    g.update(1, 0.0)
-    for _ in range(RATE_SLACK):
-        g.on_command()
-    assert g.update(1, 1.0) is None  # a start-up burst within the slack
-    for _ in range(100):
-        g.on_command()
-    assert g.update(1, 2.0) == 'conflict'
+    assert _run_guard(g, 0.0, 2.0, 50, [1.0], [500]) == []
+    assert _run_guard(g, 2.0, 2.0, 50, [1.0], [0]) == [] and g.allows  # restarted
+    for k in range(91):  # 91 commands in one window after a stall
+        g.on_command(1000 + k)
+    assert g.update(1, 4.5) is None and g.allows
 
 
 def test_a_pty_link_whose_plant_fails_reports_it(tmp_path):

@@ -36,8 +36,10 @@ def stack(h, law, namespace=None, extra=None):
                  namespace=namespace, remap=remap)
     # In one process the test's own threads share a GIL with three nodes: allow 1 s of
     # feedback silence so a stall of the test machine is not taken for a lost arm.
+    # join_from_arm off: the study starts the law from the whole error (its reaching phase).
     ctrl = h.add(ControllerNode, dict({'use_sim_time': True, 'law': law, 'feedback_timeout': 1.0,
-                                       'epsilon': 5.0, 'k3': 3.0 if 'smc' == law[-3:] else 0.0},
+                                       'epsilon': 5.0, 'k3': 3.0 if 'smc' == law[-3:] else 0.0,
+                                       'join_from_arm': False},
                                       **(extra or {})), namespace=namespace, remap=remap)
     traj = h.add(TrajectoryNode, {'use_sim_time': True, 'start_time': 0.0},
                  namespace=namespace, remap=remap)
@@ -157,7 +159,9 @@ def test_an_emergency_stop_mid_motion_holds_and_release_resumes_without_a_torque
         h.close()
 
 
-@pytest.mark.parametrize('gains', [{}, {'k1': 30.0, 'k2': 60.0, 'c': 20.0}])
+# (the stiff set's coupled TDE loop is one the check calls unstable: allowed explicitly)
+@pytest.mark.parametrize('gains', [{}, {'k1': 30.0, 'k2': 60.0, 'c': 20.0,
+                                        'allow_unstable_gains': True}])
 def test_a_reference_beyond_the_limit_ends_inside_the_soft_band(domain_id, gains):
     """An elbow reference at 2.8 rad (beyond its 2.4 rad limit), with the Table 3 gains and
     with a stiff set: the arm ends inside the soft band (2.228 rad here, gravity holding it
@@ -167,7 +171,10 @@ def test_a_reference_beyond_the_limit_ends_inside_the_soft_band(domain_id, gains
         mock = h.add(MockHardwareNode, {'mode': 'lockstep', 'lockstep_timeout': 2.0,
                                         'waves_enabled': False,
                                         'initial_positions': [0.0, 1.5]})
-        ctrl = h.add(ControllerNode, dict({'use_sim_time': True, 'feedback_timeout': 1.0},
+        # The join from the arm at the actuators' speed, so the reference reaches the
+        # limit within the run.
+        ctrl = h.add(ControllerNode, dict({'use_sim_time': True, 'feedback_timeout': 1.0,
+                                           'join_speed': 6.0, 'join_acceleration': 100.0},
                                           **gains))
         probe = h.node('bad_reference')
         pub = probe.create_publisher(JointTrajectory, 'reference', QOS)

@@ -20,7 +20,9 @@ CONFIG = os.path.join(os.path.dirname(__file__), '..', 'config')
 
 
 def test_valid_gains_are_applied_and_change_the_torque(harness):
-    ctrl = harness.add(ControllerNode, {'law': 'nrlsmc', 'blend_time': 0.0})
+    # No join from the arm: the law gets the reference as sent, its torque the formula's.
+    ctrl = harness.add(ControllerNode, {'law': 'nrlsmc', 'blend_time': 0.0,
+                                        'join_from_arm': False})
     arm = FakeArm(harness)
     connect(harness, arm, ctrl)
     arm.reference((0.5, 0.5))
@@ -48,7 +50,7 @@ def test_valid_gains_are_applied_and_change_the_torque(harness):
     ('law', 'pid', "law='pid' is invalid: must be one of smc, nrlsmc, tde_smc, tde_nrlsmc"),
     ('mbar', [0.1, 0.1, 0.1], 'exactly 2 numbers (one per joint)'),
     ('c', math.nan, 'c[0]=nan is invalid: must be a finite number in (0, inf)'),
-    ('torque_limits', [28.0, 12.0], 'torque_limits[1]=12.0 is invalid: must be in (0, 11]'),
+    ('torque_limits', [28.0, 12.0], 'joint2 at most 11 N m, the peak of its actuator'),
     ('torque_limits', [28.0], 'exactly 2 numbers (one per joint)'),
     ('torque_limits', [28.0, 0.0], 'torque_limits[1]=0.0 is invalid'),
     ('delay_samples', 0, 'out of range'),

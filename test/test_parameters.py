@@ -58,7 +58,7 @@ def test_the_mock_spec_defaults_are_the_cores():
 @pytest.mark.parametrize('name,value,fragment', [
     ('delta', 1.0, '(0, 1)'), ('delta', 0.0, '(0, 1)'), ('c', -1.0, '(0, inf)'),
     ('torque_limits', [28.0], 'exactly 2 numbers'), ('torque_limits', 1e9, '(0, 28]'),
-    ('torque_limits', [28.0, 12.0], '(0, 11]'), ('mbar', [0.1, math.nan], 'finite'),
+    ('torque_limits', [28.0, 12.0], 'joint2 at most 11 N m'), ('mbar', [0.1, math.nan], 'finite'),
     ('law', 'pid', 'one of smc'), ('law', 1, 'a string'), ('delay_samples', 0, '[1, 1000]'),
     ('delay_samples', 1.5, 'an integer'), ('feedback_timeout', 0.0, '[0.001, 10]'),
     ('joints', ['a', 'a'], 'distinct'), ('inertia_bounds', [1.0, 0.5, 0.1, 0.2], 'min <= max'),

@@ -110,6 +110,7 @@ EXAMPLES = {  # one frame of every type, with non-trivial payloads
     T.COMMAND: p.Command((1.28, 1.379)), T.ENABLE: p.Enable(0b011), T.HOLD: p.Empty(),
     T.GRIPPER: p.Gripper(0.5), T.HEARTBEAT: p.Empty(), T.VERSION_REQUEST: p.Empty(),
     T.CLEAR_FAULTS: p.Empty(), T.ESTOP: p.Estop(p.EstopAction.DISABLE), T.RELEASE: p.Empty(),
+    T.HOLD_TORQUE: p.HoldTorque((19.5, -3.25)),
 }
 
 

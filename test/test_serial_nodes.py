@@ -234,7 +234,8 @@ def test_port_and_baud_are_read_only(link):
 
 
 def test_a_second_commander_makes_the_driver_send_hold(link):
-    """Two publishers, then one publisher answering each sample twice: HOLD, commands refused."""
+    """Two publishers: HOLD, commands refused; then one answering each sample twice: one
+    commander, accepted."""
     h, mock, drv = link
     rec = Recorder(h.node('observer'))
     relay = h.node('relay')
@@ -260,10 +261,14 @@ def test_a_second_commander_makes_the_driver_send_hold(link):
     second.destroy_publisher(other)
     assert h.spin_until(lambda: not drv.commanders.conflict, 5.0)
     assert h.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 3.0)
-    answers['per_state'] = 2  # 2 x 53 Hz of commands against 53 Hz of state
-    assert h.spin_until(lambda: drv.commanders.conflict, 5.0)
-    assert 'commands at' in drv.commanders.reason and drv.commanders.conflicts == 2
-    assert h.spin_until(lambda: mock.arm.mode is ServoMode.HOLD, 2.0)
+    # One commander faster than the states (ros2_control's manager at 100 Hz against the
+    # link's 53 Hz): accepted, the link sending the newest of each pair (conflated).
+    answers['per_state'] = 2
+    conflated = drv.counters['commands_conflated']
+    h.spin_for(2.0)
+    assert not drv.commanders.conflict and drv.commanders.conflicts == 1
+    assert drv.counters['commands_conflated'] > conflated + 20
+    assert mock.arm.mode is ServoMode.TORQUE
 
 
 def test_set_zero_over_the_link_makes_the_current_pose_zero(link):
@@ -355,8 +360,7 @@ def test_past_its_limit_a_joint_holds_shows_limit_and_enable_is_refused(link):
 
 def test_a_burst_of_commands_is_conflated_on_the_link_never_queued(link):
     """COMMAND takes 9.4 ms at 9600 bps: three commands at once send the first and then
-    only the newest, never a queue.  (A steady rate above the state rate is refused
-    as a second commander, see README: the burst is what a late executor delivers.)"""
+    only the newest, never a queue (the burst is what a late executor delivers)."""
     h, mock, drv, rec, pub, hold = _streaming(link)
 
     def burst():
@@ -371,3 +375,176 @@ def test_a_burst_of_commands_is_conflated_on_the_link_never_queued(link):
     h.spin_for(0.5)
     late = rec.js[n:]
     assert late and sum(len(m.effort) == 2 for m in late) >= 0.9 * len(late)
+
+
+# ---------------------------------------------------------------- the board's word, e-stop
+@pytest.fixture
+def board(domain_id, tmp_path):
+    """The mock firmware on a pty and a driver as shipped (servos left disabled)."""
+    h = Harness(domain_id)
+    path = str(tmp_path / 'uwarm')
+    mock = h.add(MockHardwareNode, {'serial_port': path, 'baud': 9600, 'waves_enabled': False})
+    h.path = path
+    yield h, mock
+    h.close()
+
+
+def _driver(h, **params):
+    values = {'port': h.path, 'reconnect_initial': 0.05, 'reconnect_max': 0.4}
+    values.update(params)
+    return h.add(SerialDriverNode, values)
+
+
+def _ignored(mock):
+    return sum(mock.link.firmware.ignored_commands.values())
+
+
+class Operator:
+    """Services, the e-stop topics and a command publisher, as an operator's terminal."""
+
+    def __init__(self, h):
+        self.h = h
+        n = h.node('operator')
+        self.enable_client = n.create_client(SetBool, '/serial_driver/enable')
+        self.release_client = n.create_client(Trigger, '/serial_driver/release')
+        self.typed = n.create_publisher(Bool, 'emergency_stop', QOS)  # `ros2 topic pub`
+        self.latched = n.create_publisher(Bool, 'emergency_stop', ESTOP_QOS)
+        self.cmd = n.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
+        self.active = []
+        n.create_subscription(Bool, 'emergency_stop/active', lambda m: self.active.append(
+            m.data), ESTOP_QOS)
+
+    def enable(self, on=True):
+        return self.h.call(self.enable_client, SetBool.Request(data=on))
+
+    def release(self):
+        return self.h.call(self.release_client, Trigger.Request())
+
+    def command(self, tau, times=5):
+        for _ in range(times):
+            self.cmd.publish(Float64MultiArray(data=list(tau)))
+            self.h.spin_for(0.02)
+
+
+def _up(h, drv):
+    assert h.spin_until(lambda: drv.host.version_ok and drv.host.reading is not None, 10.0)
+
+
+def test_enable_is_what_the_board_shows_and_a_board_that_ignores_it_is_never_commanded(board):
+    h, mock = board
+    mock.link.firmware.board_faults.ignore_enable = True
+    drv = _driver(h)
+    op = Operator(h)
+    _up(h, drv)
+    r = op.enable()
+    assert not r.success and 'did not enable' in r.message and 'DISABLED' in r.message
+    assert not drv.host.enabled and not drv.host.armed
+    op.command([1.0, 0.5])
+    assert drv.counters['commands_sent'] == 0 and _ignored(mock) == 0
+    level, message, _ = drv.host.state()
+    assert level == 'error' and 'did not enable' in message
+    mock.link.firmware.board_faults.ignore_enable = False
+    r = op.enable()
+    assert r.success and 'HOLD' in r.message  # the board's word: enabling starts holding
+    assert h.spin_until(lambda: drv.host.hold_torque is not None, 3.0)  # 2.1: hold torque
+
+
+@pytest.mark.parametrize('faults', [{'version': None}, {'version': (3, 0), 'version_delay': 2}])
+def test_no_enable_and_no_command_before_a_version_of_the_drivers_major(board, faults):
+    """A board that never answers VERSION_REQUEST, and one that answers 3.0 two frames late:
+    neither is ever enabled or commanded, even with enable_on_start."""
+    h, mock = board
+    for k, v in faults.items():
+        setattr(mock.link.firmware.board_faults, k, v)
+    drv = _driver(h, enable_on_start=True)
+    op = Operator(h)
+    assert h.spin_until(lambda: drv.counters['state_frames'] > 40, 10.0)
+    assert not op.enable().success
+    op.command([1.0, 0.5])
+    fw = mock.link.firmware
+    assert mock.arm.mode is ServoMode.DISABLED and _ignored(mock) == 0
+    assert drv.counters['commands_sent'] == 0 and fw.decoder.frames >= 1
+    assert drv.host.state()[0] in ('warn', 'error')
+
+
+def test_a_stop_typed_by_hand_is_heard_and_a_true_then_false_still_latches(board):
+    h, mock = board
+    drv = _driver(h, enable_on_start=True)
+    op = Operator(h)
+    assert h.spin_until(lambda: drv.host.enabled, 10.0)
+    op.typed.publish(Bool(data=True))  # volatile, as `ros2 topic pub` sends it
+    assert h.spin_until(lambda: drv.estop.active and mock.link.firmware.estop is not None,
+                        3.0)
+    op.typed.publish(Bool(data=False))
+    assert h.spin_until(lambda: not drv.estop.latch.demand, 3.0)
+    assert op.release().success
+    assert h.spin_until(lambda: not drv.estop.active, 3.0)
+    for _ in range(5):  # a stop is an event: a true replaced at once by a false latches
+        op.latched.publish(Bool(data=True))
+        op.latched.publish(Bool(data=False))
+        assert h.spin_until(lambda: drv.estop.active, 3.0)
+        h.spin_for(0.1)
+        assert op.release().success
+        assert h.spin_until(lambda: not drv.estop.active, 3.0)
+    assert drv.estop.latch.engagements == 6
+
+
+def test_the_boards_own_estop_is_the_systems_and_release_sends_release(board):
+    h, mock = board
+    drv = _driver(h, enable_on_start=True)
+    op = Operator(h)
+    assert h.spin_until(lambda: drv.host.enabled, 10.0)
+    with mock.lock:
+        mock.link.firmware.press_estop()  # the stop button on the board
+    assert h.spin_until(lambda: op.active and op.active[-1] and drv.estop.active, 3.0)
+    op.command([1.0, 0.5])
+    assert _ignored(mock) == 0 and drv.counters['commands_sent'] == 0
+    r = op.enable()
+    assert not r.success and 'emergency stop' in r.message
+    r = op.release()
+    assert r.success and 'released' in r.message
+    assert h.spin_until(lambda: mock.link.firmware.estop is None and not op.active[-1], 3.0)
+    assert mock.arm.mode is ServoMode.HOLD  # nothing moves on RELEASE itself
+
+
+def test_a_driver_restarted_during_a_stop_keeps_it_and_a_power_cycled_board_gets_it_again(
+        board):
+    h, mock = board
+    drv = _driver(h, enable_on_start=True, estop_action='disable')
+    op = Operator(h)
+    assert h.spin_until(lambda: drv.host.enabled, 10.0)
+    op.latched.publish(Bool(data=True))
+    assert h.spin_until(lambda: mock.link.firmware.estop is p.EstopAction.DISABLE, 3.0)
+    op.latched.publish(Bool(data=False))
+    h.remove(drv)  # the driver killed and started again during the stop
+    drv = _driver(h, estop_action='disable')
+    assert h.spin_until(lambda: drv.estop.active and drv.host.board_estop, 10.0)  # read back
+    op.command([1.0, 0.5])
+    assert _ignored(mock) == 0 and drv.counters['commands_sent'] == 0
+    with mock.lock:
+        mock.link.firmware.power_cycle()  # the board lost power during the stop
+    assert h.spin_until(lambda: drv.counters['estops_resent'] >= 1 and
+                        mock.link.firmware.estop is not None, 5.0)
+    h.spin_for(0.5)
+    assert mock.arm.mode is ServoMode.DISABLED  # never enabled again on its own
+    assert _ignored(mock) == 0
+
+
+def test_a_link_that_comes_back_never_reenables_the_arm_on_its_own(board):
+    h, mock = board
+    drv = _driver(h)
+    op = Operator(h)
+    _up(h, drv)
+    assert op.enable().success
+    op.command(list(mock.arm.arm.holding_torque(mock.arm.state[:2])))
+    assert h.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 3.0)
+    mock.link.disconnect(0.3)  # unplugged for 0.3 s
+    assert h.spin_until(lambda: drv.transport.reconnects >= 1 and drv.host.version_ok, 10.0)
+    h.spin_for(0.3)
+    assert not drv.host.armed and drv.host.enabled  # the board held; nobody re-enabled
+    sent = drv.counters['commands_sent']
+    op.command([1.0, 0.5])
+    assert drv.counters['commands_sent'] == sent and mock.arm.mode is ServoMode.HOLD
+    assert op.enable().success  # the operator decides
+    op.command(list(mock.arm.arm.holding_torque(mock.arm.state[:2])))
+    assert drv.counters['commands_sent'] > sent

@@ -9,7 +9,7 @@ import serial
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.link.serial_transport import Backoff, SerialTransport
-from uwmanip_driver.mock.firmware import ServoFirmware
+from uwmanip_driver.mock.firmware import FIRMWARE_VERSION, ServoFirmware
 from uwmanip_driver.mock.mock_arm import MockArm, MockSettings
 
 
@@ -115,7 +115,7 @@ def test_firmware_applies_commands_and_holds_on_timeout():
     assert arm.mode is ServoMode.DISABLED
     fw.receive(p.encode(p.FrameType.VERSION_REQUEST, 0), 0.3)
     (ver,) = p.StreamDecoder().feed(fw.next_frame(0.3))
-    assert ver.payload == p.Version(p.PROTOCOL_VERSION, (2, 0))
+    assert ver.payload == p.Version(p.PROTOCOL_VERSION, FIRMWARE_VERSION)
 
 
 def test_estop_latches_until_release():

@@ -39,39 +39,117 @@ def make(**overrides):
 
 
 TORQUE = (ServoMode.TORQUE, ServoMode.TORQUE)
+HOLDING = (ServoMode.HOLD, ServoMode.HOLD)
+DISABLED = (ServoMode.DISABLED, ServoMode.DISABLED)
+VERSION = p.encode(p.FrameType.VERSION, 0, p.Version(p.PROTOCOL_VERSION, (2, 1)))
 
 
 def state_bytes(seq, ack=0, fraction=1.0, modes=TORQUE, q=(0.1, 0.2), limits=(False, False),
-                estop=False):
-    return p.encode(p.FrameType.STATE, seq, p.State(q, (0.0, 0.0), modes, limits, estop,
+                estop=False, qd=(0.0, 0.0)):
+    return p.encode(p.FrameType.STATE, seq, p.State(q, qd, modes, limits, estop,
                                                     False, ack, fraction))
 
 
-def test_link_up_asks_the_version_then_enables():
+def ready(**overrides):
+    """A host on a link that came up at -1 s: the board's VERSION and a disabled STATE came,
+    the operator enabled it, and a STATE at -0.97 s shows it in torque mode; wire cleared."""
+    host, wire = make(**overrides)
+    host.link_up(-1.0)
+    host.feed(VERSION + state_bytes(250, fraction=None, modes=DISABLED), -0.99)
+    assert host.enable(True, -0.98)
+    host.feed(state_bytes(251, fraction=None, modes=TORQUE), -0.97)
+    assert host.enable_confirmed(-0.97) is True and host.accepts_commands()
+    wire.frames.clear()
+    host.drain_log()
+    return host, wire
+
+
+def test_link_up_asks_the_version_and_enables_only_on_start_once_it_came():
     host, wire = make(enable_on_start=True)
     host.link_up(0.0)
-    assert wire.kinds() == [p.FrameType.VERSION_REQUEST]  # ENABLE waits for a STATE
-    host.feed(state_bytes(0, fraction=None, modes=(ServoMode.DISABLED,) * 2), 0.02)
-    assert wire.kinds() == [p.FrameType.VERSION_REQUEST, p.FrameType.ENABLE]
-    assert wire.frames[1].payload.mask == 0b111
-    host, wire = make()  # the default: the arm stays disabled until ~/enable
+    assert wire.kinds() == [p.FrameType.VERSION_REQUEST]  # ENABLE waits for VERSION, STATE
+    host.feed(state_bytes(0, fraction=None, modes=DISABLED), 0.02)
+    assert wire.kinds() == [p.FrameType.VERSION_REQUEST]  # no VERSION yet: never enabled
+    host.tick(0.6)  # asked again while unanswered
+    assert wire.kinds().count(p.FrameType.VERSION_REQUEST) == 2
+    host.feed(VERSION, 0.61)
+    assert wire.kinds()[-1] is p.FrameType.ENABLE and wire.frames[-1].payload.mask == 0b111
+    assert not host.enabled  # sent is not enabled: the board's STATE decides
+    host.feed(state_bytes(1, fraction=None, modes=HOLDING), 0.63)
+    assert host.enabled and host.enable_confirmed(0.63)
+    host.link_up(1.0)  # unplugged and back: nothing enables it again on its own
+    host.feed(VERSION + state_bytes(0, fraction=None, modes=HOLDING), 1.02)
+    assert p.FrameType.ENABLE not in wire.kinds()[wire.kinds().index(p.FrameType.ENABLE) + 1:]
+    assert host.enabled and not host.armed and not host.accepts_commands()
+    assert 'not enabled on this link' in host.command_refusal()
+    host, wire = make()  # the default: the arm stays as it is until ~/enable
     host.link_up(0.0)
-    assert wire.frames[1].payload.mask == 0
+    host.feed(VERSION + state_bytes(0, fraction=None, modes=DISABLED), 0.02)
+    assert wire.kinds() == [p.FrameType.VERSION_REQUEST]
+
+
+def test_no_enable_and_no_command_before_a_version_of_this_major():
+    host, wire = make()
+    host.link_up(0.0)
+    host.feed(state_bytes(0, fraction=None, modes=HOLDING), 0.01)
+    assert not host.enable(True, 0.02)
+    with pytest.raises(Rejected, match='no VERSION'):
+        host.command([1.0, 1.0], 0.03)
+    assert wire.kinds() == [p.FrameType.VERSION_REQUEST]
+    assert host.state()[:2] == ('warn', 'no VERSION from the servo board yet')
+    # A board that answers 3.0 late, after STATE frames: still never enabled or commanded.
+    host.feed(p.encode(p.FrameType.VERSION, 0, p.Version((3, 0), (3, 0))), 0.05)
+    assert not host.enable(True, 0.06) and host.incompatible
+    assert wire.kinds() == [p.FrameType.VERSION_REQUEST]
+
+
+def test_enable_is_confirmed_by_the_board_or_reported_as_ignored():
+    host, wire = make()
+    host.link_up(0.0)
+    host.feed(VERSION + state_bytes(0, fraction=None, modes=DISABLED), 0.01)
+    assert host.enable(True, 0.02) and host.enable_confirmed(0.03) is None  # waiting
+    for k in range(1, 10):  # a board that ignores ENABLE: STATE goes on showing DISABLED
+        host.feed(state_bytes(k, fraction=None, modes=DISABLED), 0.02 + 0.019 * k)
+    host.tick(0.2)
+    assert host.enable_confirmed(0.2) is False and not host.armed
+    level, message, _ = host.state()
+    assert level == 'error' and 'did not enable' in message
+    with pytest.raises(Rejected, match='not enabled'):
+        host.command([1.0, 1.0], 0.21)
+    assert p.FrameType.COMMAND not in wire.kinds()
+
+
+def test_commands_go_only_to_servos_the_board_shows_enabled():
+    host, wire = ready()
+    assert host.command([1.0, 1.0], 0.05)
+    host.feed(state_bytes(252, ack=0, modes=DISABLED), 0.07)  # disabled on the board
+    with pytest.raises(Rejected, match='servos are not enabled'):
+        host.command([1.0, 1.0], 0.08)
+    host.feed(state_bytes(253, ack=0, modes=(ServoMode.HOLD, ServoMode.FAULT)), 0.09)
+    with pytest.raises(Rejected, match='FAULT'):
+        host.command([1.0, 1.0], 0.10)
+    host.feed(state_bytes(254, ack=0, modes=HOLDING, qd=(0.2, 0.0)), 0.11)
+    with pytest.raises(Rejected, match='settling'):  # the hold has not caught the arm yet
+        host.command([1.0, 1.0], 0.115)
+    for k in range(10):  # a COMMAND acts on a hold, once it has settled (10 still frames)
+        host.feed(state_bytes(k, ack=0, modes=HOLDING), 0.13 + 0.019 * k)
+    assert host.command([1.0, 1.0], 0.4)
+    assert [f.kind for f in wire.frames].count(p.FrameType.COMMAND) == 2
 
 
 def test_the_arm_is_not_enabled_outside_its_limits():
     host, wire = make(enable_on_start=True)
     host.link_up(0.0)
-    host.feed(state_bytes(0, q=(2.0, 0.0), fraction=None), 0.02)  # joint1 past 1.9 rad
+    host.feed(VERSION + state_bytes(0, q=(2.0, 0.0), fraction=None, modes=DISABLED), 0.02)
     assert wire.kinds() == [p.FrameType.VERSION_REQUEST]  # no ENABLE: the servos stay off
     assert any('outside its limits' in text for _, text in host.drain_log())
-    host.feed(state_bytes(1, q=(1.0, 0.0), fraction=None), 0.04)
-    assert host.enable(True, 0.05) and wire.frames[-1].payload.mask == 0b111
+    host.feed(state_bytes(1, q=(1.0, 0.0), fraction=None, modes=DISABLED), 0.5)
+    assert host.enable(True, 0.51) and wire.frames[-1].payload.mask == 0b111
 
 
 def test_torque_pushing_past_a_limit_is_refused_with_a_hold():
-    host, wire = make()
-    host.feed(state_bytes(0, q=(1.95, 0.0)), 0.0)  # past joint1's 1.9 rad
+    host, wire = ready()
+    host.feed(state_bytes(0, q=(1.95, 0.0)), 0.5)  # past joint1's 1.9 rad (limits, later)
     with pytest.raises(Rejected, match='past its limit'):
         host.command([5.0, 0.0], 0.01)
     assert wire.kinds()[-1] is p.FrameType.HOLD
@@ -79,7 +157,7 @@ def test_torque_pushing_past_a_limit_is_refused_with_a_hold():
 
 
 def test_overspeed_holds_and_refuses_commands_until_cleared():
-    host, wire = make(velocity_limits=[2.0, 6.0])
+    host, wire = ready(velocity_limits=[2.0, 6.0])
     raw = p.encode(p.FrameType.STATE, 0, p.State((0.1, 0.2), (2.5, 0.0), TORQUE,
                                                  (False, False), False, False, 0, 1.0))
     host.feed(raw, 0.0)
@@ -93,7 +171,7 @@ def test_overspeed_holds_and_refuses_commands_until_cleared():
 
 
 def test_commands_are_clamped_to_the_limits_and_sent_in_channel_order():
-    host, wire = make(servo_ids=[1, 0], torque_limits=[11.0, 28.0])
+    host, wire = ready(servo_ids=[1, 0], torque_limits=[11.0, 28.0])
     assert host.command([100.0, -100.0], 0.0)
     assert wire.frames[-1].payload.torques == (-28.0, 11.0)
     assert host.counters['commands_clamped'] == 1 and host.counters['commands_sent'] == 1
@@ -103,7 +181,7 @@ def test_commands_are_clamped_to_the_limits_and_sent_in_channel_order():
                                             ([math.nan, 0.0], 'non_finite'),
                                             ([0.0, math.inf], 'non_finite')])
 def test_bad_commands_are_refused_and_counted(torques, reason):
-    host, wire = make()
+    host, wire = ready()
     with pytest.raises(Rejected):
         host.command(torques, 0.0)
     assert wire.frames == [] and host.rejects.counts == {reason: 1}
@@ -121,7 +199,7 @@ def test_torque_limits_cannot_exceed_each_actuators_peak():
 
 
 def test_command_silence_sends_one_hold_then_heartbeats():
-    host, wire = make(command_timeout=0.1, heartbeat_period=0.1)
+    host, wire = ready(command_timeout=0.1, heartbeat_period=0.1)
     host.command([1.0, 1.0], 0.0)
     host.tick(0.05)
     assert p.FrameType.HOLD not in wire.kinds()
@@ -142,7 +220,7 @@ def test_no_hold_before_the_first_command():
 
 
 def test_a_heartbeat_goes_out_only_when_nothing_else_did():
-    host, wire = make(heartbeat_period=0.1, command_timeout=10.0)
+    host, wire = ready(heartbeat_period=0.1, command_timeout=10.0)
     host.command([0.0, 0.0], 0.0)
     host.tick(0.05)
     assert p.FrameType.HEARTBEAT not in wire.kinds()
@@ -164,26 +242,35 @@ def test_state_silence_is_flagged_once_and_clears():
     assert not host.state_timed_out
 
 
-def test_effort_is_the_acknowledged_command_and_empty_while_holding():
-    host, _ = make()
-    host.command([2.0, 1.0], 0.0)  # seq 0
-    host.command([4.0, 3.0], 0.01)  # seq 1
-    (r,) = host.feed(state_bytes(0, ack=1, fraction=0.5), 0.02)
+def test_effort_is_the_acknowledged_command_or_the_boards_hold_torque():
+    host, _ = ready()
+    host.command([2.0, 1.0], 0.1)  # seq 0
+    host.command([4.0, 3.0], 0.11)  # seq 1
+    (r,) = host.feed(state_bytes(0, ack=1, fraction=0.5), 0.12)
     assert r.effort == pytest.approx([3.0, 2.0], abs=2e-3)
-    (r,) = host.feed(state_bytes(1, ack=1, modes=(ServoMode.HOLD, ServoMode.TORQUE)), 0.04)
-    assert r.effort is None  # one channel holds: the applied torque is the drive's
-    (r,) = host.feed(state_bytes(2, ack=1, fraction=None), 0.05)
+    (r,) = host.feed(state_bytes(1, ack=1, modes=(ServoMode.HOLD, ServoMode.TORQUE)), 0.14)
+    assert r.effort is None  # one channel holds, and the board has not said with what
+    hold = p.encode(p.FrameType.HOLD_TORQUE, 0, p.HoldTorque((5.0, -1.0)))
+    for k in range(2, 12):  # ten still frames: the hold has settled
+        (r,) = host.feed(hold + state_bytes(k, ack=1, modes=HOLDING), 0.16 + 0.02 * k)
+        assert r.effort == pytest.approx([5.0, -1.0], abs=2e-3)  # the drives' own loops
+    host.command([4.0, 3.0], 0.5)  # seq 2: torque mode again, from the hold
+    (r,) = host.feed(state_bytes(12, ack=2, fraction=0.5), 0.52)
+    assert r.effort == pytest.approx([0.5 * 4.0 + 0.5 * 5.0, 0.5 * 3.0 - 0.5 * 1.0], abs=2e-3)
+    (r,) = host.feed(state_bytes(13, ack=2, modes=DISABLED), 0.54)
+    assert r.effort == [0.0, 0.0]  # a disabled servo applies nothing
+    (r,) = host.feed(state_bytes(14, ack=1, fraction=None), 0.56)
     assert r.effort is None  # no command acknowledged yet (power-up)
-    (r,) = host.feed(state_bytes(3, ack=200), 0.06)  # never sent: unknown
+    (r,) = host.feed(state_bytes(15, ack=200), 0.58)  # never sent: unknown
     assert r.effort is None
 
 
 def test_a_failed_write_is_not_remembered_as_sent():
-    host, wire = make()
+    host, wire = ready()
     wire.up = False
-    assert not host.command([1.0, 1.0], 0.0)
+    assert not host.command([1.0, 1.0], 0.05)
     wire.up = True
-    (r,) = host.feed(state_bytes(0, ack=0), 0.01)
+    (r,) = host.feed(state_bytes(0, ack=0), 0.06)
     assert r.effort is None and host.counters['commands_sent'] == 0
 
 
@@ -218,7 +305,7 @@ def test_hold_is_the_safe_stop():
 
 
 def test_sequence_numbers_count_per_frame_type_and_wrap():
-    host, wire = make()
+    host, wire = ready()
     for i in range(300):
         host.command([0.0, 0.0], i * 0.01)  # slower than the wire: each one goes out
     seqs = [f.seq for f in wire.frames]
@@ -232,17 +319,17 @@ def test_a_servo_of_another_protocol_major_is_refused():
     host.link_up(0.0)
     host.feed(p.encode(p.FrameType.VERSION, 0, p.Version((1, 0), (1, 0))), 0.01)
     assert host.incompatible and 'protocol 1.0' in host.incompatible
-    assert wire.frames[-1].kind is p.FrameType.ENABLE and wire.frames[-1].payload.mask == 0
-    with pytest.raises(Rejected):
+    with pytest.raises(Rejected, match='protocol 1.0'):
         host.command([1.0, 1.0], 0.02)
-    assert host.rejects.counts['incompatible_servo'] == 1
+    assert host.rejects.counts['not_accepting'] == 1
     assert not host.enable(True, 0.03) and not host.enabled  # never enabled
+    assert wire.kinds() == [p.FrameType.VERSION_REQUEST]
     assert host.state()[0] == 'error' and any(lvl == 'error' for lvl, _ in host.drain_log())
 
 
 def test_estop_and_release_frames_and_the_latched_flag():
-    host, wire = make()
-    assert host.estop(p.EstopAction.DISABLE, 0.0) and host.release(0.1)
+    host, wire = make(estop_action='disable')
+    assert host.estop(0.0) and host.release(0.1)
     assert wire.kinds()[-2:] == [p.FrameType.ESTOP, p.FrameType.RELEASE]
     assert wire.frames[-2].payload.action is p.EstopAction.DISABLE
     (r,) = host.feed(state_bytes(0, estop=True, limits=(False, True),
@@ -253,8 +340,8 @@ def test_estop_and_release_frames_and_the_latched_flag():
 
 
 def test_calibration_maps_servo_angles_to_the_joint_convention_both_ways():
-    host, wire = make(position_offsets=[0.5, -0.25], directions=[-1, 1], gripper_offset=0.2,
-                      gripper_direction=-1)
+    host, wire = ready(position_offsets=[0.5, -0.25], directions=[-1, 1], gripper_offset=0.2,
+                       gripper_direction=-1)
     assert host.command([2.0, 1.0], 0.0)
     assert wire.frames[-1].payload.torques == pytest.approx((-2.0, 1.0))  # servo's sign
     raw = p.encode(p.FrameType.STATE, 0, p.State((0.7, 0.25), (0.3, -0.1), TORQUE,
@@ -271,23 +358,28 @@ def test_set_zero_measures_the_offsets_and_is_refused_while_commanding():
     host, _ = make()
     with pytest.raises(Rejected):
         host.zero(0.0)  # nothing heard yet
-    host.feed(p.encode(p.FrameType.STATUS, 0, p.Status((2, 2, 0), (0, 0, 0), 0.3, 0)), 0.0)
-    held = (ServoMode.HOLD, ServoMode.HOLD)
-    host.feed(p.encode(p.FrameType.STATE, 0, p.State((0.12, -0.05), (0.0, 0.0), held,
+    host.link_up(0.0)
+    host.feed(VERSION + p.encode(p.FrameType.STATUS, 0, p.Status((2, 2, 0), (0, 0, 0), 0.3,
+                                                                 0)), 0.0)
+    host.feed(p.encode(p.FrameType.STATE, 0, p.State((0.12, -0.05), (0.0, 0.0), HOLDING,
                                                      applied_fraction=None)), 0.0)
     zero = host.zero(0.01)
     assert zero['position_offsets'] == pytest.approx([0.12, -0.05], abs=1e-5)
     assert zero['gripper_offset'] == pytest.approx(0.3)
-    host.command([0.0, 0.0], 0.02)
+    host.enable(True, 0.015)
+    for k in range(1, 11):  # the hold settles
+        host.feed(p.encode(p.FrameType.STATE, k, p.State((0.12, -0.05), (0.0, 0.0), HOLDING,
+                                                         applied_fraction=None)), 0.02 * k)
+    host.command([0.0, 0.0], 0.21)
     with pytest.raises(Rejected, match='torque is being commanded'):
-        host.zero(0.03)
+        host.zero(0.22)
     assert host.rejects.counts['zero_while_commanding'] == 1
 
 
 def test_commands_faster_than_the_wire_are_conflated_never_queued():
     """At 9600 bps a COMMAND is 9.4 ms on the wire: a second within that waits, a third
     replaces it, and the newest goes out once the wire is free."""
-    host, wire = make()
+    host, wire = ready()
     t_frame = host.frame_time(p.FrameType.COMMAND)
     assert t_frame == pytest.approx(9 * 10 / 9600)
     assert host.command([1.0, 0.0], 0.0) and len(wire.frames) == 1
@@ -305,7 +397,7 @@ def test_commands_faster_than_the_wire_are_conflated_never_queued():
 
 
 def test_every_acknowledged_command_is_found_at_200_hz():
-    host, wire = make()
+    host, wire = ready()
     efforts = []
     t = 0.0
     for k in range(400):  # 2 s of commands at 200 Hz, STATE at 53.3 Hz
@@ -338,3 +430,90 @@ def test_a_slow_or_late_link_is_called_degraded():
     assert slow is not None and '40.0 Hz' in slow and '53.3 Hz' in slow
     late = ServoHost.link_degraded(52.4, wire, 7.5)
     assert late is not None and '7.50 ms' in late
+
+
+def test_a_state_that_jumped_further_than_the_actuators_move_is_refused():
+    """A STATE 1.2 rad away from its neighbours (64 rad/s over one 18.75 ms frame, with
+    velocity 0) is not published; three in a row are a real jump: taken, HOLD, a fault."""
+    host, wire = ready()
+    t = 0.1
+    for k in range(5):
+        assert len(host.feed(state_bytes(k, q=(0.1 + 0.001 * k, 0.2)), t)) == 1
+        t += 0.01875
+    assert host.feed(state_bytes(5, q=(1.3, 0.2)), t) == []
+    assert host.counters['implausible_states'] == 1
+    (r,) = host.feed(state_bytes(6, q=(0.106, 0.2)), t + 0.01875)
+    assert r.q[0] == pytest.approx(0.106, abs=1e-5) and host.position_jump is None
+    t += 0.0375
+    for k in range(7, 10):  # the encoder really moved (re-homed): stays 1.2 rad away
+        out = host.feed(state_bytes(k, q=(1.3, 0.2)), t)
+        t += 0.01875
+    assert len(out) == 1 and host.position_jump and wire.kinds()[-1] is p.FrameType.HOLD
+    with pytest.raises(Rejected, match='jumped'):
+        host.command([0.0, 0.0], t)
+    assert host.state()[0] == 'error'
+    host.clear_faults(t)
+    host.feed(state_bytes(10, q=(1.3, 0.2)), t + 0.02)
+    assert host.command([0.0, 0.0], t + 0.03)
+
+
+def test_the_boards_own_estop_is_the_systems_and_a_lost_one_is_sent_again():
+    host, wire = ready()
+    host.feed(state_bytes(0, estop=True, modes=HOLDING), 0.1)  # its own stop button
+    assert host.take_board_estop() and not host.take_board_estop()  # once per stop
+    assert host.board_estop and host.stop_latched
+    with pytest.raises(Rejected, match='emergency stop'):
+        host.command([1.0, 1.0], 0.11)
+    assert 'emergency stop' in host.enable_refusal(True)
+    host.estop(0.12)  # the node's latch takes it: ESTOP (harmless, the board has one)
+    host.release(0.5)
+    # STATEs sampled before RELEASE arrived still show the stop: no new event in the grace
+    host.feed(state_bytes(1, estop=True, modes=HOLDING), 0.52)
+    assert not host.take_board_estop()
+    for k in range(2, 13):  # (the hold settles: 10 still frames)
+        host.feed(state_bytes(k, modes=HOLDING), 0.54 + 0.019 * k)
+    assert host.command([1.0, 1.0], 0.8)
+    # A board power-cycled during a stop comes back with none: ESTOP again, never ENABLE.
+    host.estop(1.0)
+    n_enable = wire.kinds().count(p.FrameType.ENABLE)
+    host.feed(state_bytes(3, modes=DISABLED, fraction=None), 1.5)
+    assert wire.kinds()[-1] is p.FrameType.ESTOP and host.counters['estops_resent'] == 1
+    assert wire.kinds().count(p.FrameType.ENABLE) == n_enable
+    host.link_up(2.0)  # and a link that comes back during a stop sends it at once
+    assert wire.kinds()[-2:] == [p.FrameType.VERSION_REQUEST, p.FrameType.ESTOP]
+
+
+def test_a_state_rate_the_wire_cannot_carry_is_an_error():
+    wire = 9600 / 10 / 18
+    assert ServoHost.rate_impossible(53.0, wire, 9600) is None
+    assert ServoHost.rate_impossible(None, wire, 9600) is None
+    why = ServoHost.rate_impossible(1877.0, wire, 9600)
+    assert why and '1877 Hz' in why and 'baud' in why
+
+
+def test_calibration_changes_only_with_the_arm_at_rest_and_zero_not_in_motion():
+    """ros2 param set position_offsets / directions under a running loop moved the arm by
+    the change (0.31 and 0.61 rad); a zero taken while a disabled joint swung was wrong."""
+    host, _ = ready()
+    moved = dict(defaults(SPECS), position_offsets=[0.3, 0.0])
+    host.command([1.0, 1.0], 0.0)
+    assert 'torque is being commanded' in host.change_refusal(Settings(moved), 0.01)
+    flipped = dict(defaults(SPECS), directions=[-1, 1])
+    assert 'directions' in host.change_refusal(Settings(flipped), 0.01)
+    gains = dict(defaults(SPECS), command_timeout=0.2)  # not calibration: any time
+    assert host.change_refusal(Settings(gains), 0.01) == ''
+    host.feed(state_bytes(0, modes=DISABLED, qd=(1.0, 0.0)), 1.0)  # swinging, disabled
+    assert 'moves at 1.000 rad/s' in host.change_refusal(Settings(moved), 1.0)
+    with pytest.raises(Rejected, match='moves'):
+        host.zero(1.0)
+    host.feed(state_bytes(1, modes=DISABLED, q=(0.1, 0.2)), 1.02)
+    assert host.change_refusal(Settings(moved), 1.02) == ''
+
+
+def test_a_servo_of_protocol_2_0_is_refused_for_lack_of_hold_torque():
+    host, wire = make(enable_on_start=True)
+    host.link_up(0.0)
+    host.feed(p.encode(p.FrameType.VERSION, 0, p.Version((2, 0), (2, 0))) +
+              state_bytes(0, fraction=None, modes=DISABLED), 0.01)
+    assert host.incompatible and 'HOLD_TORQUE' in host.incompatible
+    assert not host.enable(True, 0.02) and wire.kinds() == [p.FrameType.VERSION_REQUEST]

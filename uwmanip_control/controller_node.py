@@ -38,7 +38,8 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from uwmanip_control.core import hardware, stability
-from uwmanip_control.ros import diagnostics, hot_path, joint_state_cdr, parameters, process
+from uwmanip_control.ros import (diagnostics, hot_path, joint_state_cdr, parameters, process,
+                                 servo_modes)
 from uwmanip_control.ros.estop import EstopFollower
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 from uwmanip_control.supervision.controller_params import NAMES, Settings, SPECS
@@ -70,12 +71,10 @@ class ControllerNode(Node):
         self._wall_clock = True  # the node's clock is the wall clock (no use_sim_time)
         self._clock_now()
         self._other_commanders = 0
-        self._check_cache: Optional[tuple] = None  # (inputs, findings) of the last check
         # joint_states is served by its own thread (hot_path.HotPath); ``_lock`` serialises
         # it with the reference, parameter changes and the watchdog.
         self._lock = threading.Lock()
-        self._hot: Optional[hot_path.HotPath] = hot_path.HotPath(
-            self, [(JointState, 'joint_states', self._on_joint_state_raw, QOS, True)])
+        self._hot: Optional[hot_path.HotPath] = None  # started last, once the node is built
         # Two subscriptions on `reference`: the latched one gets a latched publisher's current
         # point at start-up, the volatile one hears every publisher (a volatile publisher
         # cannot serve a latched subscription).  The supervisor drops the second copy.
@@ -85,9 +84,12 @@ class ControllerNode(Node):
         self._watchdog = self.create_timer(self._watchdog_period(), self._tick,
                                            clock=self._steady)
         self.estop = EstopFollower(self, self._on_estop)
+        servo_modes.subscribe(self, self._on_servo_modes)
         self.create_timer(hardware.DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
                           clock=self._steady)
-        parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
+        parameters.install_parameter_handlers(self, NAMES, self._check, self._apply)
+        self._hot = hot_path.HotPath(
+            self, [(JointState, 'joint_states', self._on_joint_state_raw, QOS, True)])
         s = self.settings
         self.get_logger().info(f'{s.config.law.value} on {s.joints}, '
                                f'feedback_timeout {s.feedback_timeout} s')
@@ -126,6 +128,15 @@ class ControllerNode(Node):
     def _flush_log(self) -> None:
         for level, text in self.supervisor.drain_log():
             diagnostics.log(self.get_logger(), level, text)
+
+    def _check(self, values: Dict[str, Any]) -> Settings:
+        """Validate a change (raises ValueError): specs, allowed gains, limits inside the arm's."""
+        new = Settings(values)
+        with self._lock:
+            why = self.supervisor.gain_refusal(new) or self.supervisor.limits_refusal(new)
+        if why:
+            raise ValueError(why)
+        return new
 
     def _apply(self, values: Dict[str, Any]) -> None:
         new = Settings(values)
@@ -188,12 +199,24 @@ class ControllerNode(Node):
                 js.name, js.position, js.velocity, js.effort, stamp, time.monotonic(),
                 clock_now, wall_now)
             self._flush_log()
-            if step is None:
-                return
-            self.cmd_pub.publish(Float64MultiArray(data=step.out.tau))
-            self._latency.add(time.perf_counter() - t_recv)
-            if self.settings.publish_study:
-                self._publish_study(Time(sec=js.sec, nanosec=js.nanosec), step)
+            if step is not None:
+                self._command(step, js.sec, js.nanosec, t_recv)
+
+    def _command(self, step: Step, sec: int, nanosec: int, t_recv: float) -> None:
+        """Publish a step's command, and the study topics stamped sec.nanosec (lock held)."""
+        self.cmd_pub.publish(Float64MultiArray(data=step.out.tau))
+        self._latency.add(time.perf_counter() - t_recv)
+        if self.settings.publish_study:
+            self._publish_study(Time(sec=sec, nanosec=nanosec), step)
+
+    def _retry(self) -> None:
+        """Answer the newest sample held back, now the arm side's word changed (lock held)."""
+        t_recv = time.perf_counter()
+        step = self.supervisor.retry(time.monotonic(), time.time() if self._wall_clock else None)
+        self._flush_log()
+        if step is not None:
+            ns = round(step.stamp * 1e9)
+            self._command(step, ns // 1_000_000_000, ns % 1_000_000_000, t_recv)
 
     def _study_messages(self) -> None:
         """Preallocated study messages (reused every sample; fields are overwritten)."""
@@ -250,8 +273,13 @@ class ControllerNode(Node):
 
     def _on_estop(self, stopped: bool) -> None:
         with self._lock:
-            self.supervisor.set_estop(stopped)
-            self._flush_log()
+            self.supervisor.set_estop(stopped, self.estop.known)
+            self._retry()
+
+    def _on_servo_modes(self, arm: servo_modes.ArmState) -> None:
+        with self._lock:
+            self.supervisor.on_servo_modes(arm.modes, arm.accepting, arm.why, arm.limits)
+            self._retry()
 
     def safe_stop(self) -> None:
         """Stop commanding: the servos hold position when their command timeout expires."""
@@ -290,7 +318,8 @@ class ControllerNode(Node):
             dt = statistics.median(periods)
             if dt > 0.0:
                 values['sample_period_ms'] = dt * 1e3
-                findings = self._discrete_check(settings, dt)
+                with self._lock:
+                    findings = self.supervisor.discrete_check(settings, dt)
                 values['discrete_check'] = stability.worst(findings).value
                 bad = [str(f) for f in findings
                        if f.severity in (stability.Severity.WARN, stability.Severity.UNSTABLE)]
@@ -298,22 +327,6 @@ class ControllerNode(Node):
                     level, message = 'warn', '; '.join(bad)
         diagnostics.publish_status(self, self.diag_pub, 'controller', 'uwmanip', level,
                                    message, values)
-
-    def _discrete_check(self, settings: Settings, dt: float) -> list:
-        """Return the check at the median sample period dt [s], kept until the inputs change.
-
-        With two joints and inertia bounds it includes the coupled rule over the URDF's
-        inertia matrices (about 14 ms), so it is worked out once per gain set and period
-        (rounded to 0.1 ms), not every second beside the hot path.
-        """
-        dt = round(dt, 4)
-        key = (settings.config, dt, repr(settings.inertia_bounds), settings.check_latency)
-        if self._check_cache is None or self._check_cache[0] != key:
-            coupled = stability.arm_inertia_matrices() \
-                if settings.config.n_joints == 2 and settings.inertia_bounds else None
-            self._check_cache = (key, stability.check(
-                settings.config, dt, settings.inertia_bounds, settings.check_latency, coupled))
-        return self._check_cache[1]
 
 
 def main(args: Optional[List[str]] = None) -> int:

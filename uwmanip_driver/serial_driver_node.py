@@ -5,10 +5,13 @@ Replaces ``mock_hardware`` behind the same topics: publishes ``joint_states``
 last state interval, reconstructed from the firmware's ack, empty while the servos hold),
 subscribes ``effort_controller/commands`` (std_msgs/Float64MultiArray, ``joints`` order)
 and ``gripper/command`` (std_msgs/Float64, gripper position [rad]).  Services ``~/enable``
-(std_srvs/SetBool), ``~/gripper`` (std_srvs/SetBool: true = open, false = close) and
-``~/clear_faults`` (std_srvs/Trigger).  Layers: codec (``link/protocol.py``), transport with
-reconnect (``link/serial_transport.py``), the host side of the protocol
-(``supervision/servo_host.py``), this node.  Safety: README, "Safety behaviour".
+(std_srvs/SetBool; answers success only once STATE shows the servos enabled or disabled),
+``~/gripper`` (std_srvs/SetBool: true = open, false = close) and ``~/clear_faults``
+(std_srvs/Trigger).  Publishes ``servo_modes`` (``uwmanip_control/ros/servo_modes.py``)
+from every STATE: the board's mode per joint and whether commands go on to it.  Layers:
+codec (``link/protocol.py``), transport with reconnect (``link/serial_transport.py``), the
+host side of the protocol (``supervision/servo_host.py``), this node.  Safety: README,
+"Safety behaviour".
 """
 
 from collections import deque
@@ -26,16 +29,18 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from uwmanip_control.core import hardware
+from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.metrics import percentile
 from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.ros import diagnostics, hot_path, parameters, process, realtime
 from uwmanip_control.ros.commanders import CommanderWatch
 from uwmanip_control.ros.estop import ArmEstop
 from uwmanip_control.ros.qos import QOS
+from uwmanip_control.ros.servo_modes import ServoModesPublisher
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.link.serial_transport import SerialTransport
 from uwmanip_driver.supervision.driver_params import NAMES, Settings, SPECS
-from uwmanip_driver.supervision.servo_host import ServoHost
+from uwmanip_driver.supervision.servo_host import confirm_deadline, ENABLED_MODES, ServoHost
 
 __all__ = ['SerialDriverNode', 'main', 'NAMES', 'SPECS', 'Settings']
 
@@ -53,6 +58,7 @@ class SerialDriverNode(Node):
                                          on_state=self._on_link)
         # ``_lock`` serialises every call into the host (reader, commands, services, timer).
         self._lock = threading.Lock()
+        self._state_seen = threading.Condition(self._lock)  # notified on every STATE
         self.host = ServoHost(s, self.transport.write)
         self._latency = diagnostics.WindowStats()
         self._latency_recent: Deque[float] = deque(maxlen=LATENCY_HISTORY)
@@ -63,9 +69,8 @@ class SerialDriverNode(Node):
         self.published: Tuple[int, int] = (0, 0)
         self.js_pub = self.create_publisher(JointState, 'joint_states', QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
-        self._hot: Optional[hot_path.HotPath] = hot_path.HotPath(
-            self, [(Float64MultiArray, 'effort_controller/commands', self._on_command, QOS,
-                    False)])
+        self.modes_pub = ServoModesPublisher(self, s.port)
+        self._hot: Optional[hot_path.HotPath] = None  # started last, once the node is built
         self.create_subscription(Float64, 'gripper/command', self._on_gripper, QOS)
         self.create_service(SetBool, '~/enable', self._srv_enable)
         self.create_service(SetBool, '~/gripper', self._srv_gripper)
@@ -77,7 +82,11 @@ class SerialDriverNode(Node):
         self.commanders = self._commander_watch.guard
         self.create_timer(0.02, self._watchdog, clock=steady)
         self.create_timer(hardware.DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
-        parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
+        parameters.install_parameter_handlers(self, NAMES, self._check, self._apply)
+        # Only now, with every attribute in place, may commands and frames arrive.
+        self._hot = hot_path.HotPath(
+            self, [(Float64MultiArray, 'effort_controller/commands', self._on_command, QOS,
+                    False, True)])
         self._reader = threading.Thread(target=self._read_loop, daemon=True,
                                         name='serial_reader')
         self._reader.start()
@@ -150,6 +159,17 @@ class SerialDriverNode(Node):
                 self.commanders.on_state(len(readings))
                 self._flush_log()
                 joints = self.settings.joints
+                board_stop = self.host.take_board_estop()
+                board_estop = self.host.board_estop
+                modes = [ServoMode(m).name for m in self.host.channel_modes()]
+                refusal = self.host.command_refusal()
+                limits = self.settings.position_limits
+                if readings:
+                    self._state_seen.notify_all()
+            if board_stop:
+                self.estop.board_latched()
+            self.estop.set_board(board_estop)
+            self.modes_pub.update(joints, modes, not refusal, refusal, limits)
             for r in readings:
                 msg = JointState(name=joints, position=r.q, velocity=r.qd)
                 if r.effort is not None:
@@ -174,14 +194,15 @@ class SerialDriverNode(Node):
 
     def _estop_engage(self) -> None:
         with self._lock:
-            self.host.estop(self.settings.estop_action, time.monotonic())
+            self.host.estop(time.monotonic())
 
     def _estop_release(self) -> None:
         with self._lock:
             self.host.release(time.monotonic())
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
-        if not self.commanders.on_command() or self.estop.active:
+    def _on_command(self, msg: Float64MultiArray, info: dict) -> None:
+        if not self.commanders.on_command(info.get('publication_sequence_number')) or \
+                self.estop.active:
             return
         with self._lock:
             try:
@@ -199,16 +220,38 @@ class SerialDriverNode(Node):
             self._flush_log()
 
     def _srv_enable(self, request, response):
+        """ENABLE (or disable) the servos; success only once STATE shows it (the board's word).
+
+        Refused during an emergency stop, before the board's VERSION, outside the limits.
+        Waits at most ``confirm_deadline`` (a few STATE frames) for the board to answer.
+        """
+        on = bool(request.data)
         with self._lock:
-            refused = self.host.enable_refusal(request.data)
-            ok = not refused and self.host.enable(request.data, time.monotonic())
+            refused = 'an emergency stop is latched: ~/release first' \
+                if on and self.estop.active else self.host.enable_refusal(on)
+            sent = not refused and self.host.enable(on, time.monotonic())
             self._flush_log()
-        response.success = ok
+            if sent:
+                deadline = time.monotonic() + confirm_deadline(self.settings.baud)
+                while True:
+                    done = self.host.enable_confirmed(time.monotonic()) if on else \
+                        not any(m in ENABLED_MODES for m in self.host.channel_modes())
+                    if done or time.monotonic() > deadline:
+                        break
+                    self._state_seen.wait(timeout=max(deadline - time.monotonic(), 0.0))
+                self._flush_log()
+                modes = ', '.join(f'{n} {ServoMode(m).name}' for n, m in
+                                  zip(self.settings.joints, self.host.channel_modes()))
+        response.success = bool(sent and done)
         if refused:
             response.message = f'not enabled: {refused}'
+        elif not sent:
+            response.message = f'link down: {self.transport.last_error}'
+        elif response.success:
+            response.message = f'{"enabled" if on else "disabled"}: the servos report {modes}'
         else:
-            response.message = ('enabled' if request.data else 'disabled') if ok else \
-                f'link down: {self.transport.last_error}'
+            response.message = (f'the servo board did not {"enable" if on else "disable"} '
+                                f'when asked: it reports {modes}')
         return response
 
     def _srv_gripper(self, request, response):
@@ -255,6 +298,15 @@ class SerialDriverNode(Node):
         with self._lock:
             self.host.tick(time.monotonic())
             self._flush_log()
+
+    def _check(self, values: Dict[str, Any]) -> Settings:
+        """Validate a change (raises ValueError): the specs, then calibration only at rest."""
+        new = Settings(values)
+        with self._lock:
+            why = self.host.change_refusal(new, time.monotonic())
+        if why:
+            raise ValueError(why)
+        return new
 
     def _apply(self, values: Dict[str, Any]) -> None:
         new = Settings(values)
@@ -314,11 +366,15 @@ class SerialDriverNode(Node):
         values['link_degraded'] = degraded or ''
         if degraded and level == 'ok':
             level, message = 'warn', degraded
+        impossible = ServoHost.rate_impossible(values['state_rate_hz'],
+                                               values['wire_limit_state_hz'], s.baud)
+        if impossible:
+            level, message = 'error', impossible
         if not t.connected:
             level, message = 'error', f'link down: {t.last_error}'
         if self.failure is not None:
             level, message = 'error', f'the serial reader died: {self.failure}'
-        diagnostics.publish_status(self, self.diag_pub, 'servo link', 'uwmanip-rs232', level,
+        diagnostics.publish_status(self, self.diag_pub, 'servo link', s.port, level,
                                    message, values)
 
 

@@ -38,6 +38,9 @@ MAX_JOINT_STATE_BYTES = 65536
 # rate at least this share of the wire's limit, and the driver's last-byte-to-publish
 # latency p99 (over the last 100+ frames) at most this [ms], a tenth of a 9600 bps frame.
 MIN_STATE_RATE_SHARE = 0.9
+# A STATE rate above this share of the wire's limit cannot come over the configured baud:
+# the board runs faster than the driver was told (its samples would be misdated): ERROR.
+MAX_STATE_RATE_SHARE = 1.1
 MAX_DRIVER_LATENCY_P99_MS = 2.0
 
 # Effective joint inertia about each joint [kg m^2], (min, max), the range the discrete-time

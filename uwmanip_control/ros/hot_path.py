@@ -88,8 +88,10 @@ class HotPath:
     """Time-critical subscriptions on a helper node, served by a thread of their own.
 
     Topic names are resolved with the owner's remapping rules, so ``-r`` arguments apply.
-    ``topics``: (msg_type, topic, callback, qos, raw) tuples.  A callback that raises is
-    reported (``error``, a FATAL log) and shuts the context down, as ``rclpy.spin`` would.
+    ``topics``: (msg_type, topic, callback, qos, raw) tuples, or with a sixth element True
+    for a callback that takes the message's info too, ``callback(msg, info)`` (rclpy's dict:
+    ``publication_sequence_number``, the timestamps).  A callback that raises is reported
+    (``error``, a FATAL log) and shuts the context down, as ``rclpy.spin`` would.
     """
 
     def __init__(self, owner: Node, topics: Sequence[tuple], spin: bool = True,
@@ -104,11 +106,12 @@ class HotPath:
                          enable_rosout=False, use_global_arguments=False)
         self._subs: List[tuple] = []
         self.delivered = 0
-        for msg_type, topic, callback, qos, raw in topics:
-            counted = self._counted(callback)
+        for msg_type, topic, callback, qos, raw, *info in topics:
+            with_info = bool(info and info[0])
+            counted = self._counted(callback, with_info)
             sub = self.node.create_subscription(msg_type, owner.resolve_topic_name(topic),
                                                 counted, qos, raw=raw)
-            self._subs.append((sub, msg_type, raw, counted))
+            self._subs.append((sub, msg_type, raw, counted, with_info))
         self._stop = threading.Event()
         self._logger = owner.get_logger()
         self.error: Optional[str] = None
@@ -127,11 +130,19 @@ class HotPath:
                                             name=self.node.get_name())
             self._thread.start()
 
-    def _counted(self, callback: Callable) -> Callable:
-        def deliver(msg) -> None:
+    def _counted(self, callback: Callable, with_info: bool) -> Callable:
+        # With two parameters rclpy hands over the message's info as well; the events
+        # executor (experimental) calls with the message alone, so the info is then empty.
+        if not with_info:
+            def deliver(msg) -> None:
+                self.delivered += 1
+                callback(msg)
+            return deliver
+
+        def deliver_with_info(msg, info=None) -> None:
             self.delivered += 1
-            callback(msg)
-        return deliver
+            callback(msg, info or {})
+        return deliver_with_info
 
     # ------------------------------------------------------------------ serving
     def _serve(self) -> None:
@@ -157,7 +168,7 @@ class HotPath:
         while not self._stop.is_set() and context.ok():
             wait_set.clear_entities()
             with contextlib.ExitStack() as stack:
-                for sub, _, _, _ in self._subs:
+                for sub, *_ in self._subs:
                     stack.enter_context(sub.handle)
                     wait_set.add_subscription(sub.handle)
                 stack.enter_context(self._wake.handle)
@@ -175,13 +186,16 @@ class HotPath:
                 self._executor.spin_once(timeout_sec=0.0)
                 if self.delivered == before:
                     return
-        for sub, msg_type, raw, callback in self._subs:
+        for sub, msg_type, raw, callback, with_info in self._subs:
             with sub.handle:
                 while True:
                     taken = sub.handle.take_message(msg_type, raw)
                     if taken is None:
                         break
-                    callback(taken[0])
+                    if with_info:
+                        callback(*taken)
+                    else:
+                        callback(taken[0])
 
     # ------------------------------------------------------------------ state
     @property

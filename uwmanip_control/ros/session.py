@@ -68,6 +68,12 @@ class Session:
         self.nodes.append(n)
         return n
 
+    def remove(self, node: Node) -> None:
+        """Take a node out and destroy it (as its process ending would)."""
+        self.executor.remove_node(node)
+        self.nodes.remove(node)
+        node.destroy_node()
+
     def spin_until(self, predicate: Callable[[], bool], timeout: float,
                    step: float = 0.01) -> bool:
         """Spin until predicate() is true or ``timeout`` seconds of wall time pass."""

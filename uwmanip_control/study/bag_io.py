@@ -12,7 +12,6 @@ Every failure is a ``BagError`` whose message names the bag and what is wrong.
 """
 
 from pathlib import Path
-import struct
 from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
@@ -23,6 +22,13 @@ from uwmanip_control.study.recording import Recording, Series
 _VALUE_FIELDS = {1: 'bool_value', 2: 'integer_value', 3: 'double_value', 4: 'string_value',
                  5: 'byte_array_value', 6: 'bool_array_value', 7: 'integer_array_value',
                  8: 'double_array_value', 9: 'string_array_value'}
+
+
+# The type each topic read must have (rosbags' names).
+TYPES = {'states': 'sensor_msgs/msg/JointState',
+         'reference': 'trajectory_msgs/msg/JointTrajectory',
+         'law_reference': 'trajectory_msgs/msg/JointTrajectory',
+         'torque': 'sensor_msgs/msg/JointState', 'parameters': 'rcl_interfaces/msg/ParameterEvent'}
 
 
 class BagError(ValueError):
@@ -69,8 +75,7 @@ def _rows(rows: List[Tuple[float, List[float]]], what: str, n: int) -> Series:
 
 def read_bag(bag: str, ns: str = '', controller: str = 'controller') -> Recording:
     """Read ``bag`` (a rosbag2 folder, or a file inside one) into a Recording."""
-    from rosbags.highlevel import AnyReader, AnyReaderError
-    from rosbags.rosbag2 import ReaderError
+    from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
     path = Path(bag)
     if path.is_file():
@@ -91,12 +96,18 @@ def read_bag(bag: str, ns: str = '', controller: str = 'controller') -> Recordin
                 have = ', '.join(sorted({c.topic for c in reader.connections})) or 'no topics'
                 raise BagError(bag, f'no {topics["states"]} (sensor_msgs/JointState) in the '
                                f'bag; it has {have}')
+            for conn in conns:
+                want = TYPES[by_topic[conn.topic]]
+                if conn.msgtype != want:
+                    raise BagError(bag, f'{conn.topic} is {conn.msgtype}, not {want}')
             for conn, log_ns, data in reader.messages(connections=conns):
                 raw[by_topic[conn.topic]].append((log_ns * 1e-9,
                                                   reader.deserialize(data, conn.msgtype)))
-    except (AnyReaderError, ReaderError, OSError, struct.error, EOFError, KeyError,
-            IndexError) as err:
-        raise BagError(bag, f'cannot be read ({type(err).__name__}: {err}); truncated or '
+    except BagError:
+        raise
+    except Exception as err:  # noqa: B902 - rosbags, its YAML and the codecs raise many kinds
+        what = str(err).split('\n', 1)[0][:200]
+        raise BagError(bag, f'cannot be read ({type(err).__name__}: {what}); truncated or '
                        'corrupted?') from None
     return _recording(bag, raw, topics)
 
@@ -105,30 +116,23 @@ def _recording(bag: str, raw: Dict[str, List], topics: Dict[str, str]) -> Record
     states = raw['states']
     if not states:
         raise BagError(bag, f'{topics["states"]} holds no messages (an empty bag?)')
-    joints = list(states[0][1].name)
-    events = [parameter_values(ev) for _, ev in raw['parameters']]
-    order = next((e['joints'] for e in events if 'joints' in e), None)
-    if order and sorted(order) == sorted(joints):
-        joints = list(order)  # the controller's command order
+    joints = _joints(bag, raw, topics)
     n = len(joints)
-    if n == 0:
-        raise BagError(bag, f'the first {topics["states"]} message names no joints')
     st: List[Tuple[float, List[float], List[float], Optional[List[float]]]] = []
+    skipped = 0
     for item in states:
         m = item[1]
         names = list(m.name)
-        if names != joints:
-            if sorted(names) != sorted(joints):
-                continue
-            idx = [names.index(j) for j in joints]
-        else:
-            idx = list(range(n))
-        if len(m.position) != len(names):
+        if len(m.position) != len(names) or any(j not in names for j in joints):
+            skipped += 1  # another device's JointState (the gripper's), or malformed
             continue
+        idx = [names.index(j) for j in joints]
         vel = [float(m.velocity[i]) for i in idx] if len(m.velocity) == len(names) else [0.0] * n
         eff = [float(m.effort[i]) for i in idx] if len(m.effort) == len(names) else None
         st.append((_stamp(item), [float(m.position[i]) for i in idx], vel, eff))
     st.sort(key=lambda r: r[0])
+    unique = [r for k, r in enumerate(st) if k == 0 or r[0] != st[k - 1][0]]
+    duplicates, st = len(st) - len(unique), unique  # one sample recorded twice is one
     t = np.array([r[0] for r in st])
     values = {'position': np.array([r[1] for r in st]).reshape(len(st), n),
               'velocity': np.array([r[2] for r in st]).reshape(len(st), n)}
@@ -147,7 +151,41 @@ def _recording(bag: str, raw: Dict[str, List], topics: Dict[str, str]) -> Record
             rec.parameters.append((stamp if stamp else log_time, values))
     if not raw['reference'] and not raw['law_reference']:
         rec.notes.append(f'no {topics["reference"]} or {topics["law_reference"]}')
+    if skipped:
+        rec.notes.append(f'{skipped} {topics["states"]} messages without {joints} skipped')
+    if duplicates:
+        rec.notes.append(f'{duplicates} duplicated samples (the same stamp) counted once')
     return rec
+
+
+def _joints(bag: str, raw: Dict[str, List], topics: Dict[str, str]) -> List[str]:
+    """Return the arm's joints, in the controller's command order when its parameters are there.
+
+    From the controller's ``joints`` parameter, else the reference's joint names, else the
+    name set most joint_states messages carry (a gripper's JointState on the same topic
+    is another device's); refused, naming both, when the joints are not all carried or the
+    reference names others.
+    """
+    counts: Dict[Tuple[str, ...], int] = {}
+    for _, m in raw['states']:
+        counts[tuple(m.name)] = counts.get(tuple(m.name), 0) + 1
+    carried = {name for names in counts for name in names}
+    events = [parameter_values(ev) for _, ev in raw['parameters']]
+    order = next((list(e['joints']) for e in events if 'joints' in e), None)
+    ref = next((list(m.joint_names) for _, m in raw['reference'] + raw['law_reference']
+                if m.joint_names), None)
+    joints = order or ref or list(max(counts, key=counts.get))
+    if not joints:
+        raise BagError(bag, f'the {topics["states"]} messages name no joints')
+    seen = ', '.join(str(list(k)) for k in counts)
+    missing = [j for j in joints if j not in carried]
+    if missing:
+        raise BagError(bag, f'{"the controller" if order else "the reference"} names joints '
+                       f'{joints}, but {topics["states"]} carries {seen}: {missing} never')
+    if ref is not None and any(j not in ref for j in joints):
+        raise BagError(bag, f'{topics["reference"]} names joints {ref}, {topics["states"]} '
+                       f'carries {seen}: they do not match')
+    return joints
 
 
 def _ordered(names, values, joints: List[str]) -> Optional[List[float]]:

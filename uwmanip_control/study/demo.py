@@ -119,7 +119,12 @@ class DemoLoop:
         self.recorder = BagRecorder(recorder_node, self.bag, TOPICS, sim_time=True)
         controller = ControllerNode(context=context,
                                     parameter_overrides=params(dict(
-                                        law_overrides(self.law), use_sim_time=True)))
+                                        law_overrides(self.law), use_sim_time=True,
+                                        # Section 4.3 as the paper runs it: the reaching
+                                        # phase, and Table 3's Mbar (0.1, 0.1), whose
+                                        # coupled TDE loop the check calls unstable with
+                                        # the elbow straight (the run never gets there)
+                                        join_from_arm=False, allow_unstable_gains=True)))
         self._nodes += [TrajectoryNode(context=context, parameter_overrides=params(
             {'use_sim_time': True, 'start_time': 0.0})), controller]
         for n in self._nodes:

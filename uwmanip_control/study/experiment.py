@@ -336,18 +336,17 @@ def run_live(args) -> int:
                 if share < COMPLETE_SHARE:
                     incomplete.append(f'{law} {topic}')
         exp.set_values(exp.trajectory, to_start, 'trajectory')
-        restore = {k: original[k] for k in ('law',) + tuple(_gain_keys(gains))}
-        exp.set_values(exp.controller, restore, 'controller')
+        exp.set_values(exp.controller, _restore(original, gains), 'controller')
         print(f'done: the arm holds the start point; controller law {original["law"]} again',
               flush=True)
     except ExperimentError as err:
         print(f'uwmanip-experiment: {err}', file=sys.stderr)
         if original:  # a run had begun: stop it as Ctrl-C does
-            _stop(exp, recorder, 'stopped')
+            _stop(exp, recorder, 'stopped', _restore(original, gains))
             recorder = None
         return 2
     except KeyboardInterrupt:
-        _stop(exp, recorder, 'interrupted')
+        _stop(exp, recorder, 'interrupted', _restore(original, gains) if original else {})
         recorder = None
         return 130
     finally:
@@ -357,8 +356,16 @@ def run_live(args) -> int:
     return _report(args, bags, incomplete)
 
 
-def _stop(exp: Experiment, recorder, why: str) -> None:
-    """Close the bag being written (readable) and leave the reference holding where it is."""
+def _restore(original: Dict[str, Any], gains: Dict[str, Dict[str, Any]]) -> Dict[str, Any]:
+    """Return the controller values the experiment changes, as they were before it."""
+    return {k: original[k] for k in ('law',) + tuple(_gain_keys(gains))}
+
+
+def _stop(exp: Experiment, recorder, why: str, restore: Dict[str, Any]) -> None:
+    """Stop a run: the bag closed (readable), the reference holding, the law restored.
+
+    The controller gets back the law and gains it had (``restore``), as the end does.
+    """
     if recorder is not None:
         recorder.close()
         print(f'{why}: {recorder.path} closed (readable)', file=sys.stderr)
@@ -368,6 +375,12 @@ def _stop(exp: Experiment, recorder, why: str) -> None:
               file=sys.stderr)
     except ExperimentError as err:
         print(f'{why}: could not set profile hold: {err}', file=sys.stderr)
+    if restore:
+        try:
+            exp.set_values(exp.controller, restore, 'controller')
+            print(f'{why}: controller law {restore["law"]} again', file=sys.stderr)
+        except ExperimentError as err:
+            print(f'{why}: could not restore the controller: {err}', file=sys.stderr)
 
 
 def _gain_keys(gains: Dict[str, Dict[str, Any]]) -> List[str]:

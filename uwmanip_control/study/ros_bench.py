@@ -28,6 +28,12 @@ RESEND_S = 0.25
 NO_REPLY_S = 2.0  # [s] no reply to a sample and its resends for this long: the bench fails
 
 
+# The bench paces its samples by the round trip, not as a plant would: the discrete-time
+# check would judge the 1 kHz gains at that period and refuse them, which is not what the
+# bench measures (the transport's latency).
+CONTROLLER_ARGS = ['--ros-args', '-p', 'allow_unstable_gains:=true']
+
+
 def _percentiles(xs: List[float]) -> Dict[str, float]:
     return {'median_us': statistics.median(xs) * 1e6, 'p99_us': percentile(xs, 99.0) * 1e6}
 
@@ -64,6 +70,7 @@ class BenchClient:
         from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
         from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
+        from uwmanip_control.ros.servo_modes import announce_ready_arm
         from uwmanip_control.ros.session import DiagnosticsReader, Session
         self.session = Session()
         self.node = self.session.node('uwmanip_bench')
@@ -71,6 +78,8 @@ class BenchClient:
         self.JointState = JointState
         self.pub = self.node.create_publisher(JointState, 'joint_states', QOS)
         self.ref_pub = self.node.create_publisher(JointTrajectory, 'reference', REFERENCE_QOS)
+        # The bench is the arm's side: it says no stop is latched and torque acts.
+        self._arm = announce_ready_arm(self.node, hardware.JOINT_NAMES, 'uwmanip-bench')
         self._ref = JointTrajectory(joint_names=list(hardware.JOINT_NAMES), points=[
             JointTrajectoryPoint(positions=[0.3, 0.1], velocities=[0.0, 0.0],
                                  accelerations=[0.0, 0.0])])
@@ -201,7 +210,7 @@ def measure_pair(mock_args: List[str], seconds: float) -> Dict[str, float]:
     """Run mock + controller for ``seconds`` of wall time; read the mock's diagnostics."""
     client = BenchClient()
     procs = [spawn([_exe('mock_hardware'), '--ros-args'] + mock_args),
-             spawn([_exe('controller')])]
+             spawn([_exe('controller')] + CONTROLLER_ARGS)]
     try:
         if not client.spin_until(lambda: (client.diag_value('mock arm', 'steps') or 0) > 0,
                                  30.0):
@@ -224,7 +233,7 @@ def measure_pair(mock_args: List[str], seconds: float) -> Dict[str, float]:
 
 def run() -> Dict:
     floor = measure_round_trips([sys.executable, '-m', 'uwmanip_control.study.ros_bench', 'echo'])
-    ctrl = measure_round_trips([_exe('controller')])
+    ctrl = measure_round_trips([_exe('controller')] + CONTROLLER_ARGS)
     lockstep = measure_pair(['-p', 'mode:=lockstep'], 10.0)
     realtime = measure_pair(['-p', 'mode:=realtime'], 10.0)
     return {

@@ -34,6 +34,13 @@ INERTIA_BOUNDS = Check('empty, or 2 positive numbers per joint [min1, max1, ...]
                        _inertia_bounds)
 
 
+def joint_peaks(joints: List[str]) -> List[float]:
+    """Each joint's actuator peak [N m]: by its name in the URDF, else by its position."""
+    by_name = {j.name: j.effort for j in ARM.joints}
+    return [by_name.get(j, PEAKS[i] if i < len(PEAKS) else min(PEAKS))
+            for i, j in enumerate(joints)]
+
+
 def _gain(name, default, description, units, low=0.0, high=INF, low_open=True,
           high_open=False):
     return ParamSpec(name, default, description, units, low, high, per_joint=True,
@@ -66,8 +73,10 @@ SPECS = [
     _gain('epsilon', 5.0, 'sign-law gain (smc, tde_smc)', 'rad/s^2', low_open=False),
     _gain('mbar', [0.1, 0.05], 'TDE inertia Mbar (diagonal); the elbow below the 0.1 of '
           'Table 3, which the coupled loop cannot take with the elbow straight', 'kg m^2'),
-    _gain('torque_limits', list(PEAKS), 'saturation per joint, at most the actuator peak '
-          '(FHA-14C / FHA-11C; joints beyond two take the smaller)', 'N m', high=PEAKS),
+    _gain('torque_limits', list(PEAKS), 'saturation per joint, at most the peak of its '
+          'actuator, found by the joint name in the URDF (joint1 FHA-14C 28, joint2 FHA-11C '
+          '11), else by position (joints beyond two take the smaller)', 'N m',
+          high=max(PEAKS)),
     ParamSpec('delay_samples', 1, 'TDE delay lambda', 'samples', 1, 1000),
     ParamSpec('accel_cutoff_hz', 0.0, 'low-pass cutoff of the TDE acceleration, 0 = off', 'Hz',
               0.0, 10000.0),
@@ -86,12 +95,29 @@ SPECS = [
     ParamSpec('reference_horizon', 0.1, 'how far past its stamp a reference point is '
               'extrapolated; then it comes to rest with this time constant (for the preview '
               'of the law, lead_time + reference_lead_time longer)', 's', 0.0, 1.0),
-    ParamSpec('blend_time', 0.2, 'time constant of the bumpless transfer on law/gain changes '
-              'and of joining a reference stream that resumed after a timeout', 's', 0.0,
-              10.0),
+    ParamSpec('blend_time', 0.2, 'time constant of the bumpless transfer on law/gain changes, '
+              'and the shortest join of the reference onto a stream', 's', 0.0, 10.0),
+    ParamSpec('join_speed', 0.3, 'joining the reference onto a stream (the first point, one '
+              'after a timeout) or from the measured state when torque begins to act '
+              '(enable, a hold, a fault or an e-stop ended): the offset moves at most this '
+              'fast', 'rad/s', 0.0, hardware.MAX_SPEED_RAD_S, low_open=True),
+    ParamSpec('join_acceleration', 1.0, "the join's offset accelerates at most this much",
+              'rad/s^2', 0.0, hardware.MAX_REFERENCE_ACCEL, low_open=True),
+    ParamSpec('join_from_arm', True, 'when torque begins to act (start-up, enable, a hold, a '
+              'fault or an e-stop ended) and for the first reference, join the reference from '
+              'where the arm is; false takes the reference as it comes, so the law reaches '
+              "from the whole error as in the paper's simulations (Section 4, the lockstep "
+              'mock): never on the real arm'),
+    ParamSpec('require_arm_state', True, "command only while the arm's side (serial_driver, "
+              "mock_hardware) reports on servo_modes that every joint's torque acts, and has "
+              'said on emergency_stop/active whether a stop is latched; false only for a '
+              'simulator that publishes neither'),
     ParamSpec('inertia_bounds', [b for pair in hardware.INERTIA_BOUNDS_KGM2 for b in pair],
               'effective joint inertia range for the discrete-time check; empty = unknown',
               'kg m^2', check=INERTIA_BOUNDS),
+    ParamSpec('allow_unstable_gains', False, 'run gains the discrete-time check calls '
+              'UNSTABLE at the measured sample period (refused otherwise: no command at '
+              'start-up, and a runtime change refused); only for a study of instability'),
     ParamSpec('check_latency', 0.0, 'sample-to-torque latency assumed by the discrete-time '
               'check in the diagnostics (0.0286 on the 9600 bps link)', 's', 0.0, 1.0),
     ParamSpec('position_limits', ARM.soft_limits, 'soft position limits [lower1, upper1, ...]: '
@@ -125,6 +151,16 @@ class Settings:
         self.reference_timeout: float = v['reference_timeout']
         self.reference_horizon: float = v['reference_horizon']
         self.blend_time: float = v['blend_time']
+        self.join_speed: float = v['join_speed']
+        self.join_acceleration: float = v['join_acceleration']
+        self.require_arm_state: bool = v['require_arm_state']
+        self.join_from_arm: bool = v['join_from_arm']
+        peaks = joint_peaks(self.joints)
+        over = [(j, x, pk) for j, x, pk in zip(self.joints, v['torque_limits'], peaks) if x > pk]
+        if over:
+            j, x, pk = over[0]
+            raise ParameterError('torque_limits', v['torque_limits'], f'{j} at most {pk:g} N m, '
+                                 "the peak of its actuator (by name from the URDF)")
         self.config = ControllerConfig.create(
             n, law=Law.parse(v['law']), delay_samples=v['delay_samples'],
             accel_cutoff_hz=v['accel_cutoff_hz'], max_gap=self.feedback_timeout,
@@ -136,6 +172,7 @@ class Settings:
             if bounds else None
         self.publish_study: bool = v['publish_study_topics']
         self.check_latency: float = v['check_latency']
+        self.allow_unstable: bool = v['allow_unstable_gains']
         self.use_effort = v['tde_torque_source'] == 'effort'
         self.soft_limits = SoftLimits(tuple(pairs(v['position_limits'])),
                                       v['soft_limit_k_position'], v['soft_limit_k_velocity'],

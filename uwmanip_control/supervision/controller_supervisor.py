@@ -6,6 +6,12 @@
   (``JointSample``); stamps must increase; a sample that passes runs one law step.
 * the watchdog (``tick``): joint_states silent for ``feedback_timeout`` -> stop commanding
   and reset the law; when samples come back the law restarts from the measured effort.
+* torque that does not act is never integrated: while the arm's side says a joint's servo
+  does not apply torque (``on_servo_modes``: disabled, faulted, not enabled on the link),
+  while an emergency stop is in force or not yet known (``set_estop``), and while a source
+  that sends effort sends a sample without it, no command goes out and TDE stays reset.
+  When torque begins to act the law starts from the measured torque and the reference is
+  joined from the measured position and velocity (``ReferenceTracker.join_from``).
 * the reference (``ReferenceTracker``): validated, extrapolated, held after
   ``reference_timeout``, and before the first point the arm's own position.
 * settings changes: bumpless (the core's blend), a change of ``joints`` builds a new law.
@@ -16,9 +22,10 @@ Times: ``now`` is the node's steady clock [s] (watchdogs), ``stamp`` the message
 
 from collections import deque
 import math
-from typing import Deque, Dict, List, NamedTuple, Optional, Sequence, Tuple
+import statistics
+from typing import Deque, Dict, List, Mapping, NamedTuple, Optional, Sequence, Tuple
 
-from uwmanip_control.core import hardware
+from uwmanip_control.core import hardware, stability
 from uwmanip_control.core.joint_limits import clamp_reference
 from uwmanip_control.core.rejects import Rejected, RejectLog
 from uwmanip_control.core.sliding_mode import ControlOutput, SampleRejected, SlidingModeController
@@ -29,14 +36,20 @@ from uwmanip_control.supervision.joint_map import JointMap
 from uwmanip_control.supervision.reference import ReferenceTracker, Triple
 from uwmanip_control.supervision.samples import JointSample, ReferencePoint
 
+TORQUE_MODES = ('TORQUE', 'HOLD')  # servo modes in which a command acts (PROTOCOL.md)
 MAX_PERIODS = 100_000  # sample periods kept between two diagnostics reads
+PERIOD_SAMPLES = 9  # stamp differences whose median is the sample period the check takes
+CHECK_CACHE = 8  # discrete-time checks kept (by gains, period and bounds)
+GROWTH_RULES = ('eq17', 'tde_loop', 'eq17_coupled', 'tde_loop_coupled')  # value: a radius
+MARGINAL = 1e-6  # a radius within this of 1 is marginal, not growing
 RECENT_REFERENCES = 8  # points remembered to drop the copy heard on the second subscription
 
 
 class Step(NamedTuple):
     """One control step: the law's output, the reference and the sample it answered.
 
-    p, v, a: the reference at the sample; q [rad], qd [rad/s]: the sample.  ``e`` and
+    p, v, a: the reference at the sample; q [rad], qd [rad/s]: the sample; stamp [s]: its
+    stamp.  ``e`` and
     ``e_dot`` are the tracking error there, derived only when asked for (publishing).
     (The law's own e, in ``out``, is on the state it predicts ``lead_time`` ahead against
     the reference it previews; this one is what the arm tracks, as a bag analysis sees it.)
@@ -48,6 +61,7 @@ class Step(NamedTuple):
     a: List[float]
     q: Sequence[float]
     qd: Sequence[float]
+    stamp: float = 0.0
 
     @property
     def e(self) -> List[float]:
@@ -80,18 +94,33 @@ class ControllerSupervisor:
         self._joints = JointMap(settings.joints)
         self._ref_joints = JointMap(settings.joints, reason='reference_joint_names')
         self.reference = ReferenceTracker(settings.reference_timeout,
-                                          settings.reference_horizon, settings.blend_time)
+                                          settings.reference_horizon, settings.blend_time,
+                                          settings.join_speed, settings.join_acceleration,
+                                          settings.join_from_arm)
         self.feedback = FeedbackMonitor(settings.feedback_timeout)
         self._recent_refs: Deque[tuple] = deque(maxlen=RECENT_REFERENCES)
         self._last_stamp: Optional[float] = None
         self._command_stamp: Optional[float] = None  # the newest commanded sample's [s]
         self._stopped = False
-        self._fresh = True  # the next accepted sample is the law's first: start from effort
+        # Torque did not act at the last sample (or there was none): the next sample where it
+        # does starts the law from the measured torque and joins the reference from the arm.
+        self._torque_off = True
+        self._why_off = 'no sample yet'
+        self._effort_seen = False  # the source sends effort: a sample without it is suspect
         self._late_run = 0  # samples refused as late since the last one accepted
+        self._pending: Optional[Tuple[JointSample, float]] = None  # refused: torque off
+        self._periods: Deque[float] = deque(maxlen=PERIOD_SAMPLES)  # recent stamp steps [s]
+        self._checks: Dict[tuple, list] = {}  # the discrete-time check's findings by inputs
         self.counters: Dict[str, int] = {'saturated': 0, 'commands': 0, 'restarts': 0,
                                          'joints_changes': 0, 'estops': 0,
-                                         'reference_clamped': 0}
+                                         'reference_clamped': 0, 'torque_off_samples': 0,
+                                         'joins': 0}
         self.estopped = False  # an emergency stop is in force
+        self.estop_known = not settings.require_arm_state  # the arm side said if one is
+        self.servo_modes: Dict[str, str] = {}  # joint -> the arm side's servo mode
+        self.arm_accepting = not settings.require_arm_state  # the arm side takes commands
+        self._arm_why = ''  # why it does not, in its words
+        self.arm_limits: Optional[Dict[str, Tuple[float, float]]] = None  # the arm side's
         self.sample_periods: List[float] = []  # stamp differences since the last drain [s]
 
     # ------------------------------------------------------------------ state
@@ -121,7 +150,8 @@ class ControllerSupervisor:
         old, self._settings = self._settings, settings
         if settings.joints != old.joints:
             self.core = SlidingModeController(settings.config)
-            self._fresh = True
+            self._torque_off, self._why_off = True, 'joints changed'
+
             self.counters['joints_changes'] += 1
             self.rejects.note('warn', f'joints changed {old.joints} -> {settings.joints}: the '
                               'command order changed; the law restarts from the measured '
@@ -134,7 +164,12 @@ class ControllerSupervisor:
         self.reference.timeout = settings.reference_timeout
         self.reference.horizon = settings.reference_horizon
         self.reference.blend_time = settings.blend_time
+        self.reference.join_speed = settings.join_speed
+        self.reference.join_acceleration = settings.join_acceleration
+        self.reference.join_first = settings.join_from_arm
         self.feedback.timeout = settings.feedback_timeout
+        if not settings.require_arm_state:
+            self.estop_known = self.arm_accepting = True
 
     # ------------------------------------------------------------------ inputs
     def on_reference(self, names: Sequence[str], positions: Sequence[float],
@@ -169,6 +204,103 @@ class ControllerSupervisor:
         if self.reference.offer(point, now):
             self.rejects.note('info', 'reference is back')
         return True
+
+    def on_servo_modes(self, modes: Mapping[str, str], accepting: bool, why: str = '',
+                       limits: Optional[Mapping[str, Tuple[float, float]]] = None) -> None:
+        """Take the arm side's servo modes by joint name; whether, and why not, it takes commands.
+
+        ``why`` is the arm side's own words; ``limits`` its position limits by joint [rad].
+        """
+        held = [j for j in self._settings.joints if self.servo_modes.get(j) == 'TORQUE'
+                and modes.get(j) not in ('TORQUE', None)]
+        if held and not self._torque_off:
+            # A servo left torque mode (the command watchdog's HOLD, a limit, a fault): the
+            # next command starts torque mode again, from the measured torque and the arm.
+            self._torque_off = True
+            self._why_off = f'{", ".join(held)} left torque mode ({modes[held[0]]})'
+            self.core.reset()
+        self.servo_modes = dict(modes)
+        self.arm_accepting = bool(accepting) or not self._settings.require_arm_state
+        self._arm_why = why
+        self.arm_limits = dict(limits) if limits else None
+
+    def _torque_refusal(self, no_effort: bool) -> str:
+        """Why the torque of a command would not act now ('' when it would).
+
+        ``no_effort``: the sample carries no effort (an implausible one is not missing).
+        """
+        if self.estopped:
+            return 'emergency stop'
+        if not self.estop_known:
+            return 'the arm side has not said whether an emergency stop is latched'
+        if self._settings.require_arm_state:
+            if not self.arm_accepting:
+                return ('the arm side does not take commands: '
+                        f'{self._arm_why or "(servo_modes)"}')
+            off = [f'{j} {self.servo_modes.get(j, "unknown")}' for j in self._settings.joints
+                   if self.servo_modes.get(j) not in TORQUE_MODES]
+            if off:
+                return 'servos not applying torque: ' + ', '.join(off)
+        if no_effort and self._effort_seen and self._settings.use_effort:
+            return 'a sample without effort from a source that sends it'
+        return self.gain_refusal(self._settings) or self.limits_refusal(self._settings)
+
+    def limits_refusal(self, settings: Settings) -> str:
+        """Say why ``settings``' position limits may not run ('' when they may).
+
+        They must lie inside the arm side's (its ``servo_modes``), once those are known.
+        """
+        arm = self.arm_limits
+        if not arm:
+            return ''
+        for joint, (lo, hi) in zip(settings.joints, settings.soft_limits.limits):
+            if joint in arm and not (arm[joint][0] <= lo and hi <= arm[joint][1]):
+                return (f'position_limits of {joint} [{lo:g}, {hi:g}] are not inside the arm '
+                        f"side's [{arm[joint][0]:g}, {arm[joint][1]:g}] rad")
+        return ''
+
+    @property
+    def sample_period(self) -> Optional[float]:
+        """Return the median of the recent stamp differences [s], None before two samples."""
+        return statistics.median(self._periods) if self._periods else None
+
+    def discrete_check(self, settings: Settings, dt: float) -> list:
+        """Return the discrete-time check of ``settings`` at period dt [s] (to 0.1 ms).
+
+        With two joints and inertia bounds it includes the coupled rule over the URDF's
+        inertia matrices (about 10 ms), so it is worked out once per gain set and period
+        and kept.
+        """
+        dt = round(dt, 4)
+        key = (settings.config, dt, repr(settings.inertia_bounds), settings.check_latency)
+        if key not in self._checks:
+            coupled = stability.arm_inertia_matrices() \
+                if settings.config.n_joints == 2 and settings.inertia_bounds else None
+            if len(self._checks) >= CHECK_CACHE:
+                self._checks.pop(next(iter(self._checks)))
+            self._checks[key] = stability.check(settings.config, dt, settings.inertia_bounds,
+                                                settings.check_latency, coupled)
+        return self._checks[key]
+
+    def gain_refusal(self, settings: Settings) -> str:
+        """Why ``settings``' gains may not run ('' when they may).
+
+        The discrete-time check finds a loop that grows (a pole radius above 1) at the
+        measured sample period, rounded to 1 ms so the jitter of a slow link does not
+        recompute it each sample; allow_unstable_gains runs it anyway.  A marginal loop
+        (radius 1: a law without a linear term) is the check's UNSTABLE in the diagnostics,
+        not refused.
+        """
+        dt = self.sample_period
+        if settings.allow_unstable or dt is None or dt <= 0.0:
+            return ''
+        bad = [str(f) for f in self.discrete_check(settings, round(dt, 3))
+               if f.severity is stability.Severity.UNSTABLE and f.rule in GROWTH_RULES and
+               f.value > 1.0 + MARGINAL]
+        if not bad:
+            return ''
+        return (f'the discrete-time check calls the gains UNSTABLE at the sample period '
+                f'{dt * 1e3:.1f} ms ({bad[0]}); set allow_unstable_gains to run them')
 
     def refuse_oversize(self, size: int, now: float) -> None:
         """Count a joint_states message of ``size`` bytes that is too long to decode."""
@@ -211,26 +343,68 @@ class ControllerSupervisor:
         self._late_run = 0
         if self._stopped:
             return None
-        if self.estopped:
-            self.feedback.sample(now)  # the feedback is fine; the law is stopped
+        if self.feedback.sample(now):
+            self._torque_off, self._why_off = True, 'joint_states were lost'
+            self.rejects.note('info', 'joint_states are back')
+        self._effort_seen = self._effort_seen or sample.effort is not None
+        if self._last_stamp is not None:
+            self._periods.append(stamp - self._last_stamp)
+        self._pending = None
+        return self._run(sample, stamp, now)
+
+    def retry(self, now: float, wall_now: Optional[float] = None) -> Optional[Step]:
+        """Answer the newest sample, refused because torque did not act, once it does.
+
+        Call when the arm side's word changes (``on_servo_modes``, ``set_estop``): the
+        newest sample need not wait for the next (a lockstep mock waits for the answer).
+        Not when a newer sample came, nor when it is older than ``max_sample_age`` by
+        ``wall_now`` [s].
+        """
+        pending, self._pending = self._pending, None
+        if pending is None or self._stopped:
+            return None
+        sample, stamp = pending
+        max_age = self._settings.max_sample_age
+        if stamp != self._last_stamp or (wall_now is not None and max_age > 0.0 and
+                                         wall_now - stamp > max_age):
+            return None
+        return self._run(sample, stamp, now)
+
+    def _run(self, sample: JointSample, stamp: float, now: float) -> Optional[Step]:
+        """One law step on an accepted sample, unless the torque would not act."""
+        why = self._torque_refusal(sample.effort is None and not sample.effort_refused)
+        if why:
+            # Torque that does not act is never integrated: no command, TDE stays reset,
+            # and the reference starts from the arm when torque acts again.
             self._last_stamp = stamp
+            self._pending = (sample, stamp)
+            self.counters['torque_off_samples'] += 1
+            if not self._torque_off or why != self._why_off:
+                self.core.reset()
+                self.rejects.note('warn', f'not commanding: {why}; TDE reset')
+            self._torque_off, self._why_off = True, why
             return None
         if sample.effort_refused:
             # The sample is used, with the law's own command in place of the bad effort.
             self._reject(Rejected('effort_implausible', 'effort NaN/Inf or beyond '
                                   f'{hardware.MAX_EFFORT_NM:g} N m: paired with the own '
                                   'command instead'), now)
-        if self.feedback.sample(now):
+        if self._torque_off:
+            # Torque acts from this sample (start-up, enable, a hold, a fault or a stop
+            # ended): the buffers start from the torque the arm applies now, so the first
+            # command is that torque plus Mbar u, and the reference joins from the arm.
+            self._torque_off = False
             self.core.reset(sample.effort)
-            self.rejects.note('info', 'joint_states are back: TDE restarted from '
-                              f'{"the measured" if sample.effort else "the last"} torque')
-        elif self._fresh and sample.effort is not None:
-            # The law's first sample (start-up, or a new law after `joints` changed): the
-            # buffers start from the torque the arm applies now, so the first command is
-            # that torque plus Mbar u, not Mbar u alone.
-            self.core.reset(sample.effort)
-        self._fresh = False
-        if self._last_stamp is not None and len(self.sample_periods) < MAX_PERIODS:
+            joined = ''
+            if self._settings.join_from_arm:
+                self.reference.join_from(sample.q, sample.qd, stamp)
+                self.counters['joins'] += 1
+                joined = ' and joins the reference from the arm'
+            self.rejects.note('info', f'torque acts ({self._why_off} before): the law starts '
+                              f'from {"the measured" if sample.effort else "the last"} '
+                              f'torque{joined}')
+        if self._last_stamp is not None and self._last_stamp < stamp and \
+                len(self.sample_periods) < MAX_PERIODS:
             self.sample_periods.append(stamp - self._last_stamp)
         self._last_stamp = stamp
         (p, v, a), timed_out = self.reference.at(stamp, sample.q, now)
@@ -260,7 +434,7 @@ class ControllerSupervisor:
         if out.restarted:
             self.counters['restarts'] += 1
         self.counters['saturated'] += sum(out.saturated)
-        return Step(out, p, v, a, sample.q, sample.qd)
+        return Step(out, p, v, a, sample.q, sample.qd, stamp)
 
     def _law_reference(self, stamp: float, at_sample: Triple, limits) -> Triple:
         """Return the reference the law gets (the latency compensation and the preview).
@@ -283,6 +457,7 @@ class ControllerSupervisor:
             return False
         self._last_stamp = None
         self.core.reset()
+        self._torque_off, self._why_off = True, 'joint_states were lost'
         self.rejects.note('error', f'{self._no_feedback()} for > {self.feedback.timeout} s: '
                           'stopped commanding (the servos hold position on their command '
                           'timeout); TDE reset')
@@ -295,12 +470,15 @@ class ControllerSupervisor:
                     'synchronised)')
         return 'joint_states silent'
 
-    def set_estop(self, stopped: bool) -> None:
+    def set_estop(self, stopped: bool, known: bool = True) -> None:
         """Emergency stop: no commands while ``stopped``; then restart from the measured torque.
 
-        Engaging resets TDE; when it ends, the next sample starts the law as at start-up
-        (its buffers at the torque the arm applies then), so there is no kick.
+        ``known``: the arm side has said whether a stop is latched (until then, nothing is
+        commanded).  Engaging resets TDE; when it ends, the next sample where torque acts
+        starts the law from the torque the arm applies then and joins the reference from the
+        arm, so there is no kick.
         """
+        self.estop_known = self.estop_known or known
         if stopped and not self.estopped:
             self.estopped = True
             self.core.reset()
@@ -308,9 +486,8 @@ class ControllerSupervisor:
             self.rejects.note('error', 'emergency stop: not commanding; TDE reset')
         elif not stopped and self.estopped:
             self.estopped = False
-            self._fresh = True
             self.rejects.note('info', 'emergency stop over: the law restarts from the '
-                              'measured torque at the next sample')
+                              'measured torque at the next sample where torque acts')
 
     def stop(self) -> None:
         """No further commands, whatever arrives (the node is exiting)."""
@@ -328,6 +505,8 @@ class ControllerSupervisor:
             return 'error', 'no joint_states: not commanding'
         if self.feedback.last is None:
             return 'warn', 'waiting for joint_states'
+        if self._torque_off and self._why_off:
+            return 'warn', f'not commanding: {self._why_off}'
         if self.reference.timed_out:
             return 'warn', 'reference timed out: holding the last point'
         return 'ok', 'running'

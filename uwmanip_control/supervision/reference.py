@@ -13,9 +13,14 @@ Between points the reference moves on from the last one, and can never run away 
   reference travels at most 2 |v_H| tau + |a_H| tau^2 further;
 * when no point has arrived for ``timeout`` [s] of the caller's steady clock, that is
   reported (a WARN, counted) and the reference goes on resting where it stands;
-* a point that arrives after a timeout (a restarted trajectory node) is blended in: the
-  difference between the held reference and the new one, in position and velocity, decays
-  with ``blend_time`` [s], so the new stream is joined without a step.
+* a stream is joined, never snapped to (``Join``): the difference between where the
+  reference starts from and the stream, in position and velocity, goes to zero along a
+  quintic in at least ``blend_time`` [s], slowly enough that the difference moves at most
+  ``join_speed`` [rad/s] (or as fast as it started) and accelerates at most
+  ``join_acceleration`` [rad/s^2].  It starts from the held reference for a point that
+  arrives after a timeout (a restarted trajectory node) and for the first point ever (the
+  reference held at the arm until then), and from the measured position and velocity when
+  torque begins to act (``join_from``: enable, a hold, a fault, an e-stop ended).
 
 Before the first point the reference is wherever the arm is.
 """
@@ -54,16 +59,94 @@ def evaluate(point: ReferencePoint, t: float, horizon: float) -> Triple:
             [(a[i] - c[i] * s / tau) * k for i in range(n)])
 
 
+JOIN_SAMPLES = 64  # points per join at which its speed and acceleration are checked
+JOIN_GROWTH = 1.25  # the join's duration grows by this factor until within its bounds
+
+
+class Join:
+    """A decaying offset added to the stream: (dp, dv) at ``t0`` to zero at ``t0 + T``.
+
+    Per joint a quintic x(s) with x(0) = dp, x'(0) = dv, x''(0) = 0 and x, x', x'' zero at
+    s = T [s]; one T for every joint (they arrive together), the least of the growing
+    sequence from max(``min_time``, the rest-to-rest bounds) for which |x'| stays within
+    max(``speed``, |dv|) and |x''| within ``accel`` [rad/s^2].
+    """
+
+    def __init__(self, dp: Sequence[float], dv: Sequence[float], t0: float,
+                 min_time: float, speed: float, accel: float) -> None:
+        self.t0 = t0
+        self.T = join_duration(dp, dv, min_time, speed, accel)
+        self._coef = [_quintic(x, v, self.T) for x, v in zip(dp, dv)]
+
+    @property
+    def end(self) -> float:
+        """Time [s] when the offset is zero."""
+        return self.t0 + self.T
+
+    def at(self, t: float) -> Tuple[List[float], List[float], List[float]]:
+        """Return the offset's (position [rad], velocity [rad/s], acceleration) at t [s]."""
+        s = min(max(t - self.t0, 0.0), self.T)
+        out = [], [], []
+        for c0, c1, c3, c4, c5 in self._coef:
+            out[0].append(c0 + s * (c1 + s * s * (c3 + s * (c4 + s * c5))))
+            out[1].append(c1 + s * s * (3.0 * c3 + s * (4.0 * c4 + s * 5.0 * c5)))
+            out[2].append(s * (6.0 * c3 + s * (12.0 * c4 + s * 20.0 * c5)))
+        return out
+
+
+def _quintic(dp: float, dv: float, T: float) -> Tuple[float, float, float, float, float]:
+    """Coefficients (c0, c1, c3, c4, c5) of x(s) from (dp, dv, 0) to rest at 0 over T [s]."""
+    if T <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0
+    return (dp, dv, (-20.0 * dp - 12.0 * dv * T) / (2.0 * T ** 3),
+            (30.0 * dp + 16.0 * dv * T) / (2.0 * T ** 4),
+            (-12.0 * dp - 6.0 * dv * T) / (2.0 * T ** 5))
+
+
+def join_duration(dp: Sequence[float], dv: Sequence[float], min_time: float, speed: float,
+                  accel: float) -> float:
+    """Return the join's duration T [s] (see ``Join``); 0 when there is nothing to join."""
+    if not any(dp) and not any(dv):
+        return 0.0
+    # A rest-to-rest quintic peaks at 1.875 D / T in speed and 5.77 D / T^2 in acceleration.
+    T = max([min_time, 1e-3] + [1.875 * abs(x) / speed for x in dp] +
+            [math.sqrt(5.78 * abs(x) / accel) for x in dp] + [2.0 * abs(v) / accel for v in dv])
+    while True:
+        if _within(dp, dv, T, speed, accel):
+            return T
+        T *= JOIN_GROWTH
+
+
+def _within(dp: Sequence[float], dv: Sequence[float], T: float, speed: float,
+            accel: float) -> bool:
+    for x, v in zip(dp, dv):
+        _, c1, c3, c4, c5 = _quintic(x, v, T)
+        vmax = max(speed, abs(v)) * (1.0 + 1e-9)
+        for k in range(1, JOIN_SAMPLES + 1):
+            s = T * k / JOIN_SAMPLES
+            vel = c1 + s * s * (3.0 * c3 + s * (4.0 * c4 + s * 5.0 * c5))
+            acc = s * (6.0 * c3 + s * (12.0 * c4 + s * 20.0 * c5))
+            if abs(vel) > vmax or abs(acc) > accel * (1.0 + 1e-9):
+                return False
+    return True
+
+
 class ReferenceTracker:
     """Holds the latest reference point and evaluates it at sample times."""
 
-    def __init__(self, timeout: float, horizon: float = 0.1, blend_time: float = 0.2) -> None:
+    def __init__(self, timeout: float, horizon: float = 0.1, blend_time: float = 0.2,
+                 join_speed: float = 0.3, join_acceleration: float = 1.0,
+                 join_first: bool = True) -> None:
         self.timeout = timeout  # [s] silence reported as a timeout
         self.horizon = horizon  # [s] extrapolation, then the decay time constant
-        self.blend_time = blend_time  # [s] joining a new stream after a timeout
+        self.blend_time = blend_time  # [s] a join's shortest duration
+        self.join_speed = join_speed  # [rad/s] a join's offset moves at most this fast
+        self.join_acceleration = join_acceleration  # [rad/s^2] and accelerates at most this
+        self.join_first = join_first  # join the first point from the hold at the arm
         self._point: Optional[ReferencePoint] = None
+        self._at_arm = False  # the point is the hold at the arm made before any arrived
         self._received = 0.0  # steady time [s] the point arrived
-        self._offset: Optional[Tuple[List[float], List[float], float]] = None
+        self._join: Optional[Join] = None
         self.timed_out = False
         self.timeouts = 0
 
@@ -75,40 +158,58 @@ class ReferenceTracker:
     def clear(self) -> None:
         """Forget the point: the next sample holds where the arm is."""
         self._point = None
-        self._offset = None
+        self._at_arm = False
+        self._join = None
         self.timed_out = False
+
+    def _join_to(self, start: Tuple[Sequence[float], Sequence[float]], point: ReferencePoint,
+                 t: float) -> None:
+        new = evaluate(point, t, self.horizon)
+        n = len(new[0])
+        self._join = Join([start[0][i] - new[0][i] for i in range(n)],
+                          [start[1][i] - new[1][i] for i in range(n)], t, self.blend_time,
+                          self.join_speed, self.join_acceleration)
 
     def offer(self, point: ReferencePoint, now: float) -> bool:
         """Take a new point at steady time ``now`` [s]; True when it ends a timeout.
 
-        After a timeout the new stream is blended in from where the held reference stands.
+        After a timeout, and for the first point after the hold at the arm, the new stream
+        is joined from where the held reference stands.
         """
         back = self.timed_out
-        if back and self._point is not None and self.blend_time > 0.0:
-            t = point.stamp
-            held = self._at(t)
-            new = evaluate(point, t, self.horizon)
-            self._offset = ([held[0][i] - new[0][i] for i in range(len(new[0]))],
-                            [held[1][i] - new[1][i] for i in range(len(new[1]))], t)
+        if (back or (self._at_arm and self.join_first)) and self._point is not None:
+            held = self._at(point.stamp)
+            self._join_to((held[0], held[1]), point, point.stamp)
         self._point = point
+        self._at_arm = False
         self._received = now
         self.timed_out = False
         return back
 
+    def join_from(self, q: Sequence[float], qd: Sequence[float], t: float) -> None:
+        """Join the reference from the measured q [rad], qd [rad/s] at sample time t [s].
+
+        Torque begins to act (enable, a hold, a fault or an e-stop ended): the reference
+        starts where the arm is and moves onto the stream within the join's bounds.
+        """
+        if self._point is None:
+            return  # ``at`` holds at the arm
+        self._join = None
+        self._join_to((q, qd), self._point, t)
+
+    @property
+    def joining(self) -> bool:
+        """A join is under way."""
+        return self._join is not None
+
     def _at(self, t: float, horizon: Optional[float] = None) -> Triple:
         p, v, a = evaluate(self._point, t, self.horizon if horizon is None else horizon)
-        if self._offset is not None:
-            dp, dv, t0 = self._offset
-            s = max(t - t0, 0.0)
-            k = math.exp(-s / self.blend_time)
-            if k < 1e-9:
-                self._offset = None
-            else:
-                # offset(s) = (dp + (dp / T + dv) s) exp(-s / T): starts at dp with rate dv
-                # and dies out; its derivative is added to the velocity.
-                T = self.blend_time
-                p = [p[i] + (dp[i] + (dp[i] / T + dv[i]) * s) * k for i in range(len(p))]
-                v = [v[i] + (dv[i] - (dp[i] / T + dv[i]) * s / T) * k for i in range(len(v))]
+        join = self._join
+        if join is not None and t < join.end:  # ``at`` drops it once its sample passed
+            dp, dv, da = join.at(t)
+            p = [p[i] + dp[i] for i in range(len(p))]
+            v = [v[i] + dv[i] for i in range(len(v))]
+            a = [a[i] + da[i] for i in range(len(a))]
         return p, v, a
 
     def ahead(self, t: float, lead: float = 0.0) -> Triple:
@@ -130,8 +231,11 @@ class ReferenceTracker:
         if self._point is None:  # nothing received yet: hold where the arm is
             n = len(q)
             self._point = ReferencePoint(t, list(q), [0.0] * n, [0.0] * n)
+            self._at_arm = True
             self._received = now
             return (list(q), [0.0] * n, [0.0] * n), False
+        if self._join is not None and t >= self._join.end:
+            self._join = None
         found = False
         if now - self._received > self.timeout and not self.timed_out:
             self.timed_out = True

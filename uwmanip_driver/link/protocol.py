@@ -16,7 +16,7 @@ import binascii
 from dataclasses import dataclass
 import enum
 import struct
-from typing import Dict, List, Optional, Tuple, Union
+from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 from uwmanip_control.core import hardware
 
@@ -24,7 +24,7 @@ SYNC = 0xA5
 HEADER = 3  # SYNC, TYPE, SEQ
 BITS_PER_BYTE = 10  # 8N1 on the wire: start bit, 8 data bits, stop bit
 CRC_BYTES = 2
-PROTOCOL_VERSION = (2, 0)  # a host refuses a servo of another major version
+PROTOCOL_VERSION = (2, 1)  # a host refuses a servo of another major version
 
 # Fixed-point scaling (positions in output encoder counts, hardware.COUNTS_PER_REV).
 RAD_PER_COUNT = hardware.RAD_PER_COUNT  # 7.854e-6 rad
@@ -46,12 +46,13 @@ class FrameType(enum.IntEnum):
     TYPE fixes the frame's length, so a TYPE turned into another valid TYPE would make the
     CRC cover a different span; with 4 bits between any two codes no error of up to 3 bits
     can do that, and within the span CRC-16/CCITT detects every error of up to 3 bits.
-    0x00 and 0xFF (a stuck line) are not used; 0xD2 and 0xE1 are spare.
+    0x00 and 0xFF (a stuck line) are not used; 0xE1 is spare.
     """
 
     STATE = 0x1E
     STATUS = 0x2D
     VERSION = 0x33
+    HOLD_TORQUE = 0xD2  # protocol 2.1
     COMMAND = 0x4B
     ENABLE = 0x55
     HOLD = 0x66
@@ -88,7 +89,7 @@ FLAG_ESTOP = 0x40  # an emergency stop is latched (until RELEASE)
 FLAG_FAULT = 0x80  # a fault bit is set on some channel (the bits are in STATUS)
 
 PAYLOAD_BYTES = {
-    FrameType.STATE: 13, FrameType.STATUS: 10, FrameType.VERSION: 4,
+    FrameType.STATE: 13, FrameType.STATUS: 10, FrameType.VERSION: 4, FrameType.HOLD_TORQUE: 4,
     FrameType.COMMAND: 4, FrameType.ENABLE: 1, FrameType.HOLD: 0, FrameType.GRIPPER: 2,
     FrameType.HEARTBEAT: 0, FrameType.VERSION_REQUEST: 0, FrameType.CLEAR_FAULTS: 0,
     FrameType.ESTOP: 1, FrameType.RELEASE: 0,
@@ -161,6 +162,16 @@ class Version:
 
 
 @dataclass(frozen=True)
+class HoldTorque:
+    """Servo to host (2.1): the torque [N m] each joint channel applies by its own loop.
+
+    At the sample of the STATE just before, while the channel holds (0 when disabled).
+    """
+
+    torques: Tuple[float, float]
+
+
+@dataclass(frozen=True)
 class Command:
     """Host to servo: joint torques [N m], applied on receipt until the next one."""
 
@@ -193,7 +204,7 @@ class Empty:
     """HOLD, HEARTBEAT, VERSION_REQUEST, CLEAR_FAULTS and RELEASE carry no payload."""
 
 
-Payload = Union[State, Status, Version, Command, Enable, Gripper, Estop, Empty]
+Payload = Union[State, Status, Version, HoldTorque, Command, Enable, Gripper, Estop, Empty]
 
 
 def state_flags(st: State) -> int:
@@ -238,7 +249,7 @@ def encode(kind: FrameType, seq: int, payload: Payload = Empty()) -> bytes:
             '<hH', _q(p.gripper_position, GRIPPER_LSB, -32768, 32767), p.rx_errors & 0xFFFF)
     elif kind is FrameType.VERSION:
         body = bytes(list(payload.protocol) + list(payload.firmware))
-    elif kind is FrameType.COMMAND:
+    elif kind in (FrameType.COMMAND, FrameType.HOLD_TORQUE):
         body = struct.pack('<hh', *(_q(t, TORQUE_LSB, -32768, 32767) for t in payload.torques))
     elif kind is FrameType.ENABLE:
         body = bytes([payload.mask & 0x07])
@@ -288,12 +299,12 @@ def decode_payload(kind: FrameType, body: bytes) -> Payload:
         return Status(modes, faults, grip * GRIPPER_LSB, errors)
     if kind is FrameType.VERSION:
         return Version((body[0], body[1]), (body[2], body[3]))
-    if kind is FrameType.COMMAND:
+    if kind in (FrameType.COMMAND, FrameType.HOLD_TORQUE):
         tau = struct.unpack('<hh', body)
         torques = (tau[0] * TORQUE_LSB, tau[1] * TORQUE_LSB)
         if any(abs(t) > MAX_TORQUE for t in torques):
             raise Invalid(f'torque {torques} beyond +-{MAX_TORQUE} N m')
-        return Command(torques)
+        return Command(torques) if kind is FrameType.COMMAND else HoldTorque(torques)
     if kind is FrameType.ENABLE:
         if body[0] > 0x07:
             raise Invalid(f'enable mask {body[0]:#x} names no actuator')
@@ -409,33 +420,52 @@ class StreamDecoder:
         return sum(v for k, v in self.errors.items() if k != ErrorKind.GARBAGE_BYTES.value)
 
 
-def applied_torque(state: State, commands: dict,
-                   previous: Optional[State] = None) -> Optional[List[float]]:
-    """Host side: the mean torque [N m] over the interval a STATE reports.
+def applied_torque(state: State, commands: dict, previous: Optional[State] = None,
+                   hold: Optional[Sequence[float]] = None) -> Optional[List[float]]:
+    """Host side: the mean torque [N m] per channel over the interval a STATE reports.
 
-    From the commands this host sent (seq -> torques): f tau(ack) + (1 - f) tau(older), the
-    older command being the one the previous STATE acknowledged (``ack - 1`` when that
-    STATE was lost).  None when a channel is not in torque mode, no command was applied
-    yet, the interval began outside torque mode, or a command is not known.
+    A channel in torque mode: from the commands this host sent (seq -> torques),
+    f tau(ack) + (1 - f) tau(older), the older being the command the previous STATE
+    acknowledged (``ack - 1`` when that STATE was lost), or ``hold`` when the interval began
+    under the drive's own loop.  A channel that holds (or is faulted, which holds): ``hold``,
+    the torques the latest HOLD_TORQUE reported.  A disabled channel: 0.  None when a
+    needed value is unknown: no command applied yet, a command not remembered, no
+    HOLD_TORQUE since the hold began (``hold`` None).
     """
-    f = state.applied_fraction
-    if f is None or not state.in_torque:
-        return None
-    newest = commands.get(state.ack)
-    if newest is None:
-        return None
-    if f >= 1.0:
-        return list(newest)
-    if previous is not None and (previous.applied_fraction is None or not previous.in_torque):
-        return None  # the rest of the interval ran under the drive's own hold loop
-    older_seq = previous.ack if previous is not None else (state.ack - 1) & 0xFF
-    older = commands.get(older_seq)
-    if older is None:
-        return None
-    return [f * newest[i] + (1.0 - f) * older[i] for i in range(len(newest))]
+    out = []
+    for i in range(N_JOINTS):
+        mode = state.modes[i]
+        if mode == hardware.ServoMode.DISABLED:
+            out.append(0.0)
+            continue
+        if mode != hardware.ServoMode.TORQUE:
+            if hold is None:
+                return None
+            out.append(float(hold[i]))
+            continue
+        f = state.applied_fraction
+        newest = commands.get(state.ack) if f is not None else None
+        if newest is None:
+            return None
+        if f >= 1.0:
+            out.append(newest[i])
+            continue
+        if previous is not None and (previous.applied_fraction is None or
+                                     previous.modes[i] != hardware.ServoMode.TORQUE):
+            # the rest of the interval ran under the drive's own loop (or disabled)
+            older = 0.0 if previous.modes[i] == hardware.ServoMode.DISABLED else \
+                (None if hold is None else float(hold[i]))
+        else:
+            older_cmd = commands.get(previous.ack if previous is not None
+                                     else (state.ack - 1) & 0xFF)
+            older = None if older_cmd is None else older_cmd[i]
+        if older is None:
+            return None
+        out.append(f * newest[i] + (1.0 - f) * older)
+    return out
 
 
-SERVO_TO_HOST = {FrameType.STATE, FrameType.STATUS, FrameType.VERSION}
+SERVO_TO_HOST = {FrameType.STATE, FrameType.STATUS, FrameType.VERSION, FrameType.HOLD_TORQUE}
 HOST_TO_SERVO = {FrameType.COMMAND, FrameType.ENABLE, FrameType.HOLD, FrameType.GRIPPER,
                  FrameType.HEARTBEAT, FrameType.VERSION_REQUEST, FrameType.CLEAR_FAULTS,
                  FrameType.ESTOP, FrameType.RELEASE}

@@ -6,9 +6,12 @@ to the channels that are enabled, obeys ENABLE per channel, HOLD, GRIPPER, CLEAR
 VERSION_REQUEST, and ESTOP (latched: COMMAND and ENABLE are ignored until RELEASE), sends
 STATUS at 1 Hz and on change, holds on its own command timeout and on host silence, and
 refuses torque that pushes a joint further past its position limit (that channel holds and
-reports LIMIT).  Time t [s] is always passed in.
+reports LIMIT), and reports its hold loops' torque (HOLD_TORQUE, protocol 2.1) after every
+``HOLD_TORQUE_EVERY``-th STATE in which a joint channel holds.  Time t [s] is always passed
+in.
 """
 
+from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
 from uwmanip_control.core.hardware import ServoMode
@@ -16,9 +19,24 @@ from uwmanip_control.core.joint_limits import pushes_outward
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.mock.mock_arm import MockArm
 
-FIRMWARE_VERSION = (2, 0)
+FIRMWARE_VERSION = (2, 1)
+HOLD_TORQUE_EVERY = 5  # STATE frames per HOLD_TORQUE while a channel holds (PROTOCOL.md)
 GRIPPER_SPEED = 1.0  # [rad/s] worm-gear gripper travel speed
 NO_LIMITS = ((-p.MAX_POSITION, p.MAX_POSITION),) * p.N_JOINTS
+
+
+@dataclass
+class BoardFaults:
+    """A board that misbehaves as real ones do (set by tests and drills; none by default).
+
+    ignore_enable: ENABLE has no effect; version: the protocol (major, minor) it answers
+    VERSION_REQUEST with, None = it never answers; version_delay: STATE frames it sends
+    before the answer.
+    """
+
+    ignore_enable: bool = False
+    version: Optional[Tuple[int, int]] = p.PROTOCOL_VERSION
+    version_delay: int = 0
 
 
 class ServoFirmware:
@@ -30,12 +48,16 @@ class ServoFirmware:
     """
 
     def __init__(self, arm: MockArm, host_timeout: float = 0.5, status_period: float = 1.0,
-                 position_limits: Sequence[Tuple[float, float]] = NO_LIMITS) -> None:
+                 position_limits: Sequence[Tuple[float, float]] = NO_LIMITS,
+                 host_grace: float = 0.05) -> None:
         self.arm = arm
+        self.host_grace = host_grace  # [s] two STATE frames and a COMMAND on the wire
         self.host_timeout = host_timeout
         self.status_period = status_period
         self.position_limits = [tuple(x) for x in position_limits]
         self.decoder = p.StreamDecoder(accept=p.HOST_TO_SERVO)
+        self.board_faults = BoardFaults()
+        self._version_due: Optional[Tuple[int, bytes]] = None  # (STATEs to wait, frame)
         self.gripper_position = 0.0
         self.gripper_target = 0.0
         self.gripper_enabled = False
@@ -49,6 +71,15 @@ class ServoFirmware:
         self._cmd_seq: Optional[int] = None  # None: no COMMAND applied since power-up
         self._cmd_time = -1e9
         self._prev_sample = None
+        self._holding_states = 0  # STATE frames sent while a joint channel holds
+        # COMMAND frames that arrived where nothing applies them, later than a host that
+        # reads STATE could have known (``host_grace`` after the change): a host that sends
+        # these believes itself, not the board (the procedures' safety envelope counts
+        # them).  Those within the grace were on their way: ``in_flight_commands``.
+        self.ignored_commands = {'estop': 0, 'disabled': 0}
+        self.in_flight_commands = 0
+        self._applies_since: Optional[float] = None  # None: commands apply now
+        self._refusing_since = 0.0  # [s] when commands stopped applying (power-up: 0)
         arm.mode = ServoMode.DISABLED  # power-up: every channel disabled, no torque
 
     def _send(self, kind: p.FrameType, payload) -> bytes:
@@ -64,7 +95,7 @@ class ServoFirmware:
             if kind is p.FrameType.COMMAND:
                 self._command(frame.payload.torques, frame.seq, t)
             elif kind is p.FrameType.ENABLE:
-                if self.estop is None:
+                if self.estop is None and not self.board_faults.ignore_enable:
                     mask = frame.payload.mask
                     self.arm.set_channels([bool(mask & (1 << i)) for i in range(p.N_JOINTS)])
                     self.gripper_enabled = bool(mask & 0b100)
@@ -85,17 +116,74 @@ class ServoFirmware:
                 self.arm.modes = [ServoMode.HOLD if m is ServoMode.FAULT else m
                                   for m in self.arm.modes]
             elif kind is p.FrameType.VERSION_REQUEST:
-                self._queue.append(self._send(p.FrameType.VERSION, p.Version(
-                    p.PROTOCOL_VERSION, FIRMWARE_VERSION)))
+                bf = self.board_faults
+                if bf.version is not None:
+                    frame = self._send(p.FrameType.VERSION, p.Version(bf.version,
+                                                                      FIRMWARE_VERSION))
+                    if bf.version_delay > 0:
+                        self._version_due = (bf.version_delay, frame)
+                    else:
+                        self._queue.append(frame)
+
+    def press_estop(self) -> None:
+        """Press the board's own stop button: latch an E-STOP (hold) until RELEASE."""
+        self.estop = p.EstopAction.HOLD
+        self.arm.enter_hold()
+
+    def servo_alarm(self, channel: int = 0) -> None:
+        """Raise a drive alarm on ``channel``: the bit latched, the channel holds (FAULT).
+
+        Until CLEAR_FAULTS.
+        """
+        self.arm.enter_hold(channels=[channel])
+        self.arm.faults[channel] |= int(p.Fault.SERVO_ALARM)
+        self.arm.modes[channel] = ServoMode.FAULT
+
+    def power_cycle(self) -> None:
+        """Power off and on: every channel disabled, no stop, no command, counters anew."""
+        self.estop = None
+        self.arm.set_enabled(False)
+        self.gripper_enabled = False
+        self._tx_seq = dict.fromkeys(p.SERVO_TO_HOST, 0)
+        self._queue.clear()
+        self._version_due = None
+        self._last_host = None
+        self._cmd_seq = None
+        self._cmd_time = -1e9
+        self._prev_sample = None
+        self._holding_states = 0
+        self.decoder = p.StreamDecoder(accept=p.HOST_TO_SERVO)
 
     def _outward(self, i: int, tau: float) -> bool:
         return pushes_outward(self.arm.state[i], tau, *self.position_limits[i])
 
+    def _applies(self) -> bool:
+        return self.estop is None and all(m in (ServoMode.TORQUE, ServoMode.HOLD)
+                                          for m in self.arm.modes)
+
+    def _track(self, t: float) -> None:
+        """Note when commands stop applying (an e-stop, a disabled or faulted channel)."""
+        if self._applies():
+            self._applies_since = t if self._applies_since is None else self._applies_since
+        elif self._applies_since is not None:
+            self._applies_since = None
+            self._refusing_since = t
+
+    def _count_ignored(self, why: str, t: float) -> None:
+        self._track(t)
+        if t - self._refusing_since > self.host_grace:
+            self.ignored_commands[why] += 1
+        else:
+            self.in_flight_commands += 1
+
     def _command(self, torques: Sequence[float], seq: int, t: float) -> None:
         if self.estop is not None:
+            self._count_ignored('estop', t)
             return  # latched: only RELEASE ends it
-        if not any(m in (ServoMode.TORQUE, ServoMode.HOLD) for m in self.arm.modes):
-            return
+        if not all(m in (ServoMode.TORQUE, ServoMode.HOLD) for m in self.arm.modes):
+            self._count_ignored('disabled', t)
+            if not any(m in (ServoMode.TORQUE, ServoMode.HOLD) for m in self.arm.modes):
+                return
         # A channel past its limit that would be pushed further out keeps holding where it
         # was latched (releasing it for each command would let the arm creep outward).
         out = [i for i in range(p.N_JOINTS) if self._outward(i, torques[i])]
@@ -116,6 +204,7 @@ class ServoFirmware:
 
     def step(self, t: float) -> None:
         """One plant step of the arm's dt from t [s]."""
+        self._track(t)
         if self._last_host is not None and t - self._last_host > self.host_timeout:
             self.arm.enter_hold(reason_timeout=self.arm.mode is ServoMode.TORQUE)
         self._check_limits()
@@ -135,6 +224,11 @@ class ServoFirmware:
 
     def next_frame(self, t: float) -> bytes:
         """Return the next frame to put on the wire when the line goes idle at t [s]."""
+        if self._version_due is not None:
+            left, frame = self._version_due
+            self._version_due = (left - 1, frame) if left > 1 else None
+            if left <= 1:
+                self._queue.append(frame)
         if self._queue:
             return self._queue.pop(0)
         status = self._status()
@@ -143,7 +237,15 @@ class ServoFirmware:
             self._last_status = t
             self._last_status_key = key
             return self._send(p.FrameType.STATUS, status)
-        return self._send(p.FrameType.STATE, self.sample(t))
+        state = self.sample(t)
+        if any(m in (ServoMode.HOLD, ServoMode.FAULT) for m in self.arm.modes):
+            self._holding_states += 1
+            if (self._holding_states - 1) % HOLD_TORQUE_EVERY == 0:  # the first, then every n-th
+                self._queue.append(self._send(p.FrameType.HOLD_TORQUE, p.HoldTorque(
+                    (self.arm.applied[0], self.arm.applied[1]))))
+        else:
+            self._holding_states = 0
+        return self._send(p.FrameType.STATE, state)
 
     def sample(self, t: float) -> p.State:
         """STATE at t: measured joints, modes, and which command ran over the last interval.

@@ -2,7 +2,8 @@
 
 Topic mode (``serial_port`` empty, the default):
   publishes ``joint_states`` (sensor_msgs/JointState: position [rad], velocity [rad/s], effort
-  = applied torque [N m], stamped), subscribes ``effort_controller/commands``
+  = applied torque [N m], stamped) and ``servo_modes`` (``uwmanip_control/ros/servo_modes.py``:
+  the simulated servos' modes), subscribes ``effort_controller/commands``
   (std_msgs/Float64MultiArray in ``joints`` order).  ``mode``:
   * ``realtime``: the plant steps at ``rate_hz`` on a steady clock, stamps in ROS time;
   * ``lockstep``: simulated time; publishes ``/clock`` and advances one step per command
@@ -38,6 +39,7 @@ from uwmanip_control.ros import diagnostics, hot_path, parameters, process, real
 from uwmanip_control.ros.commanders import CommanderWatch
 from uwmanip_control.ros.estop import ArmEstop
 from uwmanip_control.ros.qos import QOS
+from uwmanip_control.ros.servo_modes import ServoModesPublisher
 from uwmanip_driver.mock.mock_arm import MockArm
 from uwmanip_driver.mock.mock_params import NAMES, Settings, SPECS
 from uwmanip_driver.mock.periodic import RESYNC_S, run_periodic
@@ -47,6 +49,7 @@ from uwmanip_driver.mock.runtime import MockRuntime
 __all__ = ['MockHardwareNode', 'main', 'NAMES', 'SPECS', 'Settings']
 
 RESYNC_NS = int(RESYNC_S * 1e9)  # real time: a stamp this far from the clock re-anchors
+MODES_PERIOD_S = 0.02  # [s] topic mode: servo_modes is checked for a change this often
 
 
 class MockHardwareNode(Node):
@@ -79,19 +82,24 @@ class MockHardwareNode(Node):
         self._commander_watch: Optional[CommanderWatch] = None
         self.commanders: Optional[CommanderGuard] = None
         self.estop: Optional[ArmEstop] = None  # serial mode: the driver owns the stop
+        self._modes_pub: Optional[ServoModesPublisher] = None
         if not self.settings.serial_port:
             self.estop = ArmEstop(self, self._estop_engage, lambda: None)
             self._commander_watch = CommanderWatch(self, self._hold, 'holding position')
             self.commanders = self._commander_watch.guard
+            self._modes_pub = ServoModesPublisher(self, 'uwmanip-mock')
+            self._publish_modes()
+            self.create_timer(MODES_PERIOD_S, self._publish_modes, clock=steady)
         if self.settings.serial_port:
             self.link = PtyLink(self.runtime, self.settings.serial_port, self.settings.baud,
                                 on_failure=self._worker_failed)
             self.link.faults = self.settings.faults
             self.create_service(Trigger, '~/disconnect', self._on_disconnect)
+            self.create_service(Trigger, '~/servo_alarm', self._on_servo_alarm)
         else:
             self.js_pub = self.create_publisher(JointState, 'joint_states', QOS)
             topic = [(Float64MultiArray, 'effort_controller/commands', self._on_command, QOS,
-                      False)]
+                      False, True)]
             if self.settings.mode == 'lockstep':
                 self.clock_pub = self.create_publisher(ClockMsg, '/clock', QOS)
                 self._hot = hot_path.HotPath(self, topic)
@@ -156,6 +164,14 @@ class MockHardwareNode(Node):
         response.message = f'device unplugged for {self.settings.disconnect_s} s'
         return response
 
+    def _on_servo_alarm(self, request, response):
+        """Raise a drive alarm on the shoulder (serial mode, for drills): FAULT, holding."""
+        with self.lock:
+            self.link.firmware.servo_alarm(0)
+        response.success = True
+        response.message = 'servo alarm on the shoulder: it holds until ~/clear_faults'
+        return response
+
     def _on_reset(self, request, response):
         self.runtime.reset()
         response.success = True
@@ -167,6 +183,14 @@ class MockHardwareNode(Node):
         with self.lock:
             self.arm.enter_hold()
 
+    def _publish_modes(self) -> None:
+        """Topic mode: the simulated servos' modes on ``servo_modes`` (when they change)."""
+        with self.lock:
+            modes = [m.name for m in self.arm.modes]
+        stopped = self.estop.active
+        self._modes_pub.update(self.settings.joints, modes, not stopped,
+                               'an emergency stop is latched' if stopped else '')
+
     def _estop_engage(self) -> None:
         with self.lock:
             if self.settings.estop_action == 'disable':
@@ -174,8 +198,8 @@ class MockHardwareNode(Node):
             else:
                 self.arm.enter_hold()
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
-        if not self.commanders.on_command():
+    def _on_command(self, msg: Float64MultiArray, info: dict) -> None:
+        if not self.commanders.on_command(info.get('publication_sequence_number')):
             return  # a second commander: the servos hold
         if self.estop.active:
             if self.settings.mode == 'lockstep' and self._started:

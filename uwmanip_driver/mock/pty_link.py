@@ -60,7 +60,9 @@ class PtyLink:
         self.path = path
         self.byte_time = protocol.byte_time(baud)
         self.firmware = ServoFirmware(runtime.arm, position_limits=pairs(
-            description().position_limits))
+            description().position_limits), host_grace=(
+                2 * protocol.frame_time(protocol.FrameType.STATE, baud) +
+                protocol.frame_time(protocol.FrameType.COMMAND, baud)))
         self.faults = LinkFaults()
         self._rng = random.Random(0)
         self._stop = threading.Event()
@@ -223,4 +225,7 @@ class PtyLink:
         out['serial_rx_errors'] = fw.decoder.error_total
         out['serial_rx_frames'] = fw.decoder.frames
         out['gripper_position_rad'] = round(fw.gripper_position, 4)
+        for why, n in fw.ignored_commands.items():
+            out[f'firmware_ignored_commands_{why}'] = n
+        out['firmware_in_flight_commands'] = fw.in_flight_commands
         return out

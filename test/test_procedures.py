@@ -1,0 +1,409 @@
+"""The operator's procedures end to end, as the README writes them, with a safety envelope.
+
+The serial chain as on the vehicle: the mock plays the servo board's firmware on a pty at
+9600 bps, and serial_driver, controller and trajectory run as separate processes, started
+as ``ros2 run`` starts them.  An operator node calls the services and watches what the
+arm does.  The envelope, checked throughout: no COMMAND reaches servos that do not apply
+it (the firmware counts any), no torque step beyond the bound, no joint faster than the
+bound, never past the soft limits.
+"""
+
+import os
+import signal
+import time
+from typing import Dict, List, Optional, Tuple
+
+from diagnostic_msgs.msg import DiagnosticStatus
+import numpy as np
+import pytest
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64MultiArray
+from std_srvs.srv import SetBool, Trigger
+
+from ros_harness import DiagRecorder, Harness, Proc, ros2_run_env
+from uwmanip_control.ros import servo_modes
+from uwmanip_control.ros.estop import ACTIVE_TOPIC, ESTOP_QOS
+from uwmanip_control.ros.qos import QOS
+from uwmanip_control.supervision.controller_params import from_yaml
+from uwmanip_driver.supervision.servo_host import AT_REST_SPEED
+
+REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
+CONFIG = os.path.join(REPO, 'config')
+DEEP = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+# The issue's bounds for the second after enable (the README's quick start holds them).
+MAX_SPEED_AFTER_ENABLE = 1.0  # [rad/s]
+MAX_TORQUE_STEP = 5.0  # [N m] between two consecutive commands
+MAX_COMMAND_WHILE_DISABLED = 2.0  # [N m]
+# Elsewhere no joint faster than its reference (the law's, ~/reference_joint_states) plus:
+SPEED_MARGIN = 0.5  # [rad/s]
+# The e-stop at the sine's speed: the drives' hold loops stop the arm within this [rad]
+# (measured 0.040-0.052 rad before HOLD_TORQUE and the join; doc'd in the README).
+MAX_STOP_TRAVEL = 0.06
+
+
+class Operator:
+    """The operator's node: what they see (topics, diagnostics) and call (services)."""
+
+    def __init__(self, h: Harness) -> None:
+        self.h = h
+        node = h.node('operator')
+        self.node = node
+        self.js: List[Tuple[float, List[float], List[float]]] = []  # (t, q, qd)
+        self.cmds: List[Tuple[float, List[float]]] = []  # (t, torques)
+        self.modes: List[Tuple[float, Dict[str, str], bool]] = []
+        self.estop_active: List[Tuple[float, bool]] = []
+        self.errors: List[Tuple[float, List[float]]] = []
+        self.ref_v: List[Tuple[float, List[float]]] = []  # the law's reference velocity
+        node.create_subscription(JointState, 'joint_states', self._on_js, DEEP)
+        node.create_subscription(Float64MultiArray, 'effort_controller/commands',
+                                 lambda m: self.cmds.append((time.monotonic(), list(m.data))),
+                                 DEEP)
+        node.create_subscription(DiagnosticStatus, servo_modes.TOPIC, self._on_modes,
+                                 servo_modes.QOS)
+        node.create_subscription(Bool, ACTIVE_TOPIC, lambda m: self.estop_active.append(
+            (time.monotonic(), bool(m.data))), ESTOP_QOS)
+        node.create_subscription(JointState, '/controller/error', lambda m: self.errors.append(
+            (time.monotonic(), list(m.position))), QOS)
+        node.create_subscription(JointState, '/controller/reference_joint_states',
+                                 lambda m: self.ref_v.append((time.monotonic(),
+                                                              list(m.velocity))), QOS)
+        self.diag = DiagRecorder(node)
+        self.demand = node.create_publisher(Bool, 'emergency_stop', QOS)  # as typed by hand
+        self.enable_client = node.create_client(SetBool, '/serial_driver/enable')
+        self.release_client = node.create_client(Trigger, '/serial_driver/release')
+
+    def _on_js(self, m: JointState) -> None:
+        self.js.append((time.monotonic(), list(m.position), list(m.velocity)))
+
+    def _on_modes(self, m: DiagnosticStatus) -> None:
+        modes, accepting, _, _ = servo_modes.parse(m)
+        self.modes.append((time.monotonic(), modes, accepting))
+
+    def enable(self, on: bool = True):
+        assert self.enable_client.wait_for_service(timeout_sec=10.0)
+        return self.h.call(self.enable_client, SetBool.Request(data=on), timeout=10.0)
+
+    def release(self):
+        assert self.release_client.wait_for_service(timeout_sec=10.0)
+        return self.h.call(self.release_client, Trigger.Request(), timeout=10.0)
+
+    def mode_now(self) -> Optional[Tuple[Dict[str, str], bool]]:
+        return self.modes[-1][1:] if self.modes else None
+
+    def firmware_ignored(self) -> int:
+        """COMMAND frames the board got while it could not apply them (estop or disabled)."""
+        _, values = self.diag.values('mock arm')
+        return sum(int(values[k]) for k in values if k.startswith('firmware_ignored_commands'))
+
+    def since(self, t0: float, t1: float = float('inf')):
+        """Samples and commands received in [t0, t1) of the monotonic clock."""
+        js = [x for x in self.js if t0 <= x[0] < t1]
+        cmds = [x for x in self.cmds if t0 <= x[0] < t1]
+        return js, cmds
+
+
+class Chain:
+    """The processes of the serial chain, started and stopped as an operator would."""
+
+    def __init__(self, install, domain_id: int, tmp_path) -> None:
+        self.lib = install / 'uwmanip' / 'lib' / 'uwmanip'
+        self.env = ros2_run_env(install, domain_id)
+        self.port = str(tmp_path / 'uwarm')
+        self.procs: Dict[str, Proc] = {}
+        self.h = Harness(domain_id)
+        self.op = Operator(self.h)
+
+    def start(self, name: str, *args: str) -> Proc:
+        proc = Proc([str(self.lib / name), *args], self.env, '\0never')
+        self.procs[name] = proc
+        return proc
+
+    def board(self) -> Proc:
+        """The servo board powered (the mock's firmware on the pty)."""
+        return self.start('mock_hardware', '--ros-args', '-p', f'serial_port:={self.port}',
+                          '-p', 'baud:=9600')
+
+    def driver(self) -> Proc:
+        """As the README starts it: serial_driver.yaml, the port set on the command line."""
+        return self.start('serial_driver', '--ros-args', '--params-file',
+                          os.path.join(CONFIG, 'serial_driver.yaml'), '-p',
+                          f'port:={self.port}')
+
+    def controller(self) -> Proc:
+        return self.start('controller', '--ros-args', '--params-file',
+                          os.path.join(CONFIG, 'serial_link.yaml'))
+
+    def stop(self, name: str, sig=signal.SIGINT) -> int:
+        return self.procs.pop(name).stop(sig)
+
+    def close(self) -> None:
+        for name in list(self.procs)[::-1]:
+            if self.procs[name].p.poll() is None:
+                self.stop(name)
+        self.h.close()
+
+    def output(self) -> str:
+        return '\n'.join(f'--- {n}\n{p.output[-3000:]}' for n, p in self.procs.items())
+
+
+@pytest.fixture
+def chain(install, domain_id, tmp_path):
+    c = Chain(install, domain_id, tmp_path)
+    yield c
+    c.close()
+
+
+def _torque_steps(cmds) -> float:
+    taus = np.array([c[1] for c in cmds])
+    return float(np.max(np.abs(np.diff(taus, axis=0)))) if len(taus) > 1 else 0.0
+
+
+def _within_soft_limits(js, limits) -> bool:
+    q = np.array([x[1] for x in js])
+    return all(np.all((q[:, i] >= lo) & (q[:, i] <= hi)) for i, (lo, hi) in enumerate(limits))
+
+
+def quick_start(chain: Chain, profile: str = 'sine') -> float:
+    """README, "The real arm", step by step; returns when the board shows the servos
+    disabled and every node reports: the monotonic time then."""
+    op = chain.op
+    chain.board()
+    chain.driver()
+    chain.controller()
+    chain.start('trajectory', *(['--ros-args', '-p', 'profile:=hold'] if profile == 'hold'
+                                else []))
+    assert chain.h.spin_until(
+        lambda: op.mode_now() is not None and len(op.js) > 50 and
+        op.diag.find('controller') is not None and op.diag.find('trajectory') is not None,
+        30.0), chain.output()
+    return time.monotonic()
+
+
+def enable(chain: Chain) -> float:
+    """``ros2 service call /serial_driver/enable ...``: the board's word decides the answer."""
+    resp = chain.op.enable()
+    assert resp.success and resp.message.startswith('enabled'), resp.message
+    return time.monotonic()
+
+
+def at_speed(chain: Chain, speed: float = 0.35, timeout: float = 15.0) -> float:
+    """Wait until a joint moves at least ``speed`` [rad/s]; the monotonic time then."""
+    op = chain.op
+    assert chain.h.spin_until(lambda: op.js and max(abs(v) for v in op.js[-1][2]) >= speed,
+                              timeout), 'the arm never reached the speed'
+    return time.monotonic()
+
+
+def envelope(chain: Chain, t0: float, t1: float = float('inf')) -> Dict[str, float]:
+    """The safety envelope over [t0, t1): the largest joint speed and reference speed
+    [rad/s] and torque step [N m], whether every sample was inside the soft limits, and the
+    COMMANDs the board got later than it could have told the host it would not apply them
+    (all of them, ever)."""
+    js, cmds = chain.op.since(t0, t1)
+    soft = from_yaml(os.path.join(CONFIG, 'serial_link.yaml')).soft_limits.limits
+    assert chain.h.spin_until(lambda: chain.op.diag.find('mock arm') is not None, 5.0)
+    ref = [v for t, vs in chain.op.ref_v if t0 <= t < t1 for v in vs]
+    return {'speed': max((abs(v) for _, _, qd in js for v in qd), default=0.0),
+            'ref_speed': max((abs(v) for v in ref), default=0.0),
+            'torque_step': _torque_steps(cmds), 'inside': _within_soft_limits(js, soft),
+            'ignored': chain.op.firmware_ignored(), 'commands': len(cmds)}
+
+
+@pytest.mark.parametrize('profile', ['sine', 'hold'])
+def test_the_quick_start_joins_the_arm_to_its_reference_without_a_kick(chain, profile):
+    """README, "The real arm": serial_driver (servos disabled, as shipped), controller with
+    serial_link.yaml, trajectory, then ``~/enable``.  While disabled nothing is commanded
+    (the torque would not act: no wind-up); after enable the law starts from the torque the
+    board holds the arm with and joins the reference from where the arm is."""
+    op = chain.op
+    t_start = quick_start(chain, profile)
+    modes, accepting = op.mode_now()
+    assert set(modes.values()) == {'DISABLED'} and not accepting
+    chain.h.spin_for(3.0)  # the issue's measurement: wind-up reached the limits within 3 s
+    _, cmds = op.since(0.0)
+    assert all(abs(x) <= MAX_COMMAND_WHILE_DISABLED for c in cmds for x in c[1]), cmds[-3:]
+    assert cmds == [], 'commands while the servos were disabled'
+    status, values = op.diag.values('controller')
+    assert status is not None and 'not commanding' in status.message
+    assert 'not enabled on this link (~/enable)' in status.message
+    assert int(values['torque_off_samples']) > 100
+    t_enable = enable(chain)
+    chain.h.spin_for(8.0)
+    # The driver hands the hold over once it has settled (a few tenths of a second): the
+    # first second of torque control, and the hold before it.
+    t_first = next(c[0] for c in op.cmds if c[0] > t_enable)
+    assert t_first - t_enable < 2.5  # HOLD_SETTLE_MAX_S and the wire
+    first = envelope(chain, t_enable, t_first + 1.0)
+    assert first['commands'] > 30, chain.output()  # the loop runs (53 Hz at 9600 bps)
+    assert first['speed'] <= MAX_SPEED_AFTER_ENABLE, first
+    assert first['torque_step'] <= MAX_TORQUE_STEP, first
+    whole = envelope(chain, t_start)
+    assert whole['inside'] and whole['torque_step'] <= MAX_TORQUE_STEP and \
+        whole['ignored'] == 0, whole
+    # Joined: the tracking error of the last two seconds is the tuned set's (0.03 rad RMS).
+    tail = np.array([e for t, e in op.errors if t > t_enable + 6.0])
+    assert len(tail) > 50 and np.max(np.abs(tail)) < 0.15, np.max(np.abs(tail), axis=0)
+
+
+def test_the_estop_drill_at_the_papers_speed_and_the_release(chain):
+    """The e-stop drill: ``ros2 topic pub --once /emergency_stop std_msgs/msg/Bool
+    "{data: true}"`` (volatile, as typed) while the arm moves at the sine's speed: the arm
+    stops within the bound; ``~/release`` is refused while the demand is true, then ends
+    the stop, and the law joins the reference again from where the arm stands."""
+    op = chain.op
+    t_start = quick_start(chain)
+    enable(chain)
+    t_stop = at_speed(chain)
+    q_stop = op.js[-1][1]
+    op.demand.publish(Bool(data=True))
+    assert chain.h.spin_until(lambda: op.estop_active and op.estop_active[-1][1], 3.0)
+    chain.h.spin_for(1.5)
+    js, cmds = op.since(t_stop, t_stop + 1.0)
+    travel = max(abs(q[i] - q_stop[i]) for _, q, _ in js for i in range(2))
+    assert travel <= MAX_STOP_TRAVEL, travel
+    js, _ = op.since(t_stop + 1.0)
+    assert max(abs(v) for _, _, qd in js for v in qd) < AT_REST_SPEED  # standing in waves
+    # Commands stop within one controller round trip of the stop becoming active.
+    t_active = next(t for t, on in op.estop_active if on)
+    assert not [c for c in op.cmds if c[0] > t_active + 0.1]
+    assert not op.release().success  # the demand is still true
+    op.demand.publish(Bool(data=False))
+    chain.h.spin_for(0.3)
+    assert op.release().success
+    t_release = time.monotonic()
+    chain.h.spin_for(4.0)
+    after = envelope(chain, t_release, t_release + 2.0)
+    assert after['commands'] > 60 and after['torque_step'] <= MAX_TORQUE_STEP, after
+    assert after['speed'] <= after['ref_speed'] + SPEED_MARGIN, after
+    whole = envelope(chain, t_start)
+    assert whole['inside'] and whole['ignored'] == 0, whole
+
+
+def test_a_controller_killed_mid_motion_and_started_again_joins_without_a_kick(chain):
+    op = chain.op
+    quick_start(chain)
+    enable(chain)
+    at_speed(chain)
+    chain.stop('controller', signal.SIGKILL)  # the process dies: no goodbye
+    t_kill = time.monotonic()
+    chain.h.spin_for(1.5)  # the driver's command watchdog holds the arm
+    assert op.mode_now()[0] == {'joint1': 'HOLD', 'joint2': 'HOLD'}
+    js, _ = op.since(t_kill + 1.0, t_kill + 1.5)
+    assert max(abs(v) for _, _, qd in js for v in qd) < 2 * AT_REST_SPEED  # held, in waves
+    chain.controller()
+    t_back = time.monotonic()
+    assert chain.h.spin_until(lambda: op.cmds and op.cmds[-1][0] > t_back, 20.0)
+    t_first = next(c[0] for c in op.cmds if c[0] > t_back)
+    chain.h.spin_for(2.0)
+    after = envelope(chain, t_first, t_first + 2.0)
+    assert after['speed'] <= after['ref_speed'] + SPEED_MARGIN and \
+        after['torque_step'] <= MAX_TORQUE_STEP, after
+    assert envelope(chain, 0.0)['ignored'] == 0
+
+
+def test_an_unplugged_link_is_not_enabled_again_until_the_operator_says_so(chain):
+    op = chain.op
+    quick_start(chain)
+    enable(chain)
+    at_speed(chain)
+    unplug = op.node.create_client(Trigger, '/mock_hardware/disconnect')
+    assert chain.h.call(unplug, Trigger.Request(), timeout=10.0).success  # 1 s unplugged
+    t_unplug = time.monotonic()
+    assert chain.h.spin_until(lambda: op.js and op.js[-1][0] > t_unplug + 1.0, 10.0)
+    chain.h.spin_for(2.0)  # the link is back
+    t_back = time.monotonic()
+    chain.h.spin_for(1.0)
+    modes, accepting = op.mode_now()
+    assert not accepting and set(modes.values()) <= {'HOLD'}, (modes, accepting)
+    assert not [c for c in op.cmds if c[0] > t_back]  # nothing commanded on its own
+    enable(chain)
+    t_enable = time.monotonic()
+    chain.h.spin_for(2.0)
+    after = envelope(chain, t_enable, t_enable + 2.0)
+    assert after['commands'] > 60 and after['torque_step'] <= MAX_TORQUE_STEP, after
+    assert after['speed'] <= after['ref_speed'] + SPEED_MARGIN, after
+    assert envelope(chain, 0.0)['ignored'] == 0
+
+
+def test_a_servo_fault_holds_the_arm_and_clear_faults_resumes_without_a_kick(chain):
+    op = chain.op
+    quick_start(chain)
+    enable(chain)
+    at_speed(chain, 0.2)
+    alarm = op.node.create_client(Trigger, '/mock_hardware/servo_alarm')
+    assert chain.h.call(alarm, Trigger.Request(), timeout=10.0).success
+    assert chain.h.spin_until(lambda: op.mode_now()[0].get('joint1') == 'FAULT', 5.0)
+    t_fault = time.monotonic()
+    chain.h.spin_for(1.0)
+    assert not [c for c in op.cmds if c[0] > t_fault + 0.1]  # torque would not act
+    status, _ = op.diag.values('servo link')
+    assert status.level == DiagnosticStatus.ERROR and 'fault' in status.message
+    clear = op.node.create_client(Trigger, '/serial_driver/clear_faults')
+    assert chain.h.call(clear, Trigger.Request(), timeout=10.0).success
+    assert chain.h.spin_until(lambda: op.cmds and op.cmds[-1][0] > t_fault + 1.0, 10.0)
+    t_first = next(c[0] for c in op.cmds if c[0] > t_fault + 1.0)
+    chain.h.spin_for(2.0)
+    after = envelope(chain, t_first, t_first + 2.0)
+    assert after['speed'] <= after['ref_speed'] + SPEED_MARGIN and \
+        after['torque_step'] <= MAX_TORQUE_STEP, after
+    assert envelope(chain, 0.0)['ignored'] == 0
+
+
+def test_a_driver_killed_mid_motion_and_started_again_waits_for_the_operator(chain):
+    """The driver process dies mid-motion: the board holds on host silence, the controller
+    stops on the lost feedback; the new driver reads the board back, commands nothing until
+    ``~/enable``, and then the law joins from where the arm stands."""
+    op = chain.op
+    quick_start(chain)
+    enable(chain)
+    at_speed(chain)
+    chain.stop('serial_driver', signal.SIGKILL)
+    t_kill = time.monotonic()
+    chain.h.spin_for(1.5)
+    chain.driver()
+    assert chain.h.spin_until(lambda: op.modes and op.modes[-1][0] > t_kill + 1.5 and
+                              op.js and op.js[-1][0] > t_kill + 1.5, 20.0), chain.output()
+    chain.h.spin_for(1.0)
+    modes, accepting = op.mode_now()
+    assert not accepting and set(modes.values()) == {'HOLD'}, (modes, accepting)
+    t_back = time.monotonic()
+    chain.h.spin_for(0.5)
+    assert not [c for c in op.cmds if c[0] > t_back]  # nothing on its own
+    t_enable = enable(chain)
+    chain.h.spin_for(2.0)
+    after = envelope(chain, t_enable, t_enable + 2.0)
+    assert after['commands'] > 60 and after['torque_step'] <= MAX_TORQUE_STEP, after
+    assert after['speed'] <= after['ref_speed'] + SPEED_MARGIN, after
+    assert envelope(chain, 0.0)['ignored'] == 0
+
+
+def test_a_law_switch_and_a_gain_change_mid_motion_keep_the_envelope(chain):
+    """``ros2 param set /controller law nrlsmc``, back to ``tde_nrlsmc``, then a gain, at
+    the sine's speed: bumpless (the core's blend): no torque step in the change beyond the
+    bound or the law's own, no joint faster than its reference plus the margin, the soft
+    limits kept.  (TDE-SMC with these gains has no linear term: the check calls its TDE
+    loop marginal over the link, and it chatters by its epsilon Mbar.)"""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    op = chain.op
+    t_start = quick_start(chain)
+    enable(chain)
+    at_speed(chain)
+    client = AsyncParameterClient(op.node, 'controller')
+    assert client.wait_for_services(timeout_sec=10.0)
+    for params in ([Parameter('law', value='nrlsmc')], [Parameter('law', value='tde_nrlsmc')],
+                   [Parameter('k2', value=[6.0, 20.0])]):
+        t0 = time.monotonic()
+        future = client.set_parameters(params)
+        assert chain.h.spin_until(future.done, 10.0)
+        assert all(r.successful for r in future.result().results), future.result()
+        chain.h.spin_for(3.0)
+        change = envelope(chain, t0, t0 + 1.0)
+        own = envelope(chain, t0 + 1.0, t0 + 3.0)  # the new law's own steps, in motion
+        assert change['commands'] > 30 and own['commands'] > 60, (change, own)
+        assert change['torque_step'] <= max(MAX_TORQUE_STEP, 1.1 * own['torque_step']), \
+            (change, own)
+        assert change['speed'] <= change['ref_speed'] + SPEED_MARGIN, change
+    whole = envelope(chain, t_start)
+    assert whole['inside'] and whole['ignored'] == 0, whole
