@@ -546,8 +546,9 @@ def test_actuator_peaks_bind_to_joint_names_not_positions():
 
 def test_gains_the_check_calls_unstable_are_refused_unless_allowed():
     """mbar [6.0, 0.5] on the 9600 bps link, a set the discrete-time check calls UNSTABLE
-    (it made the arm oscillate 56 N m peak to peak): refused from the second sample, when
-    the period is known, and as a runtime change; allow_unstable_gains runs it."""
+    (it made the arm oscillate 56 N m peak to peak): refused once the period is known
+    (nine periods, 0.17 s), and as a runtime change; allow_unstable_gains runs it.  Judged
+    once per gain set: the jitter of a loaded host does not stop a running loop."""
     from uwmanip_control.supervision.controller_params import from_yaml
     import os
     link = from_yaml(os.path.join(os.path.dirname(__file__), '..', 'config',
@@ -557,15 +558,19 @@ def test_gains_the_check_calls_unstable_are_refused_unless_allowed():
         reference(sup, clock, (0.3, 0.2))
         steps = [sample(sup, clock, q=(0.3, 0.2), effort=(5.0, 1.0), dt=0.01875)
                  for _ in range(5)]
+        steps += [sample(sup, clock, q=(0.3, 0.2), effort=(5.0, 1.0), dt=0.01875)
+                  for _ in range(10)]
         if allow:
             assert all(s is not None for s in steps)
-        else:
-            assert steps[0] is not None and steps[1:] == [None] * 4
+        else:  # judged once nine periods are known
+            assert all(s is not None for s in steps[:9]) and steps[10:] == [None] * 5
             assert 'UNSTABLE' in sup.state()[1] and 'allow_unstable_gains' in sup.state()[1]
     sup, clock = make(**link), Clock()
     reference(sup, clock, (0.3, 0.2))
-    for _ in range(5):
+    for _ in range(15):
         assert sample(sup, clock, q=(0.3, 0.2), effort=(5.0, 1.0), dt=0.01875) is not None
+    for _ in range(20):  # a stall: 30 ms periods, where the check would call it unstable
+        assert sample(sup, clock, q=(0.3, 0.2), effort=(5.0, 1.0), dt=0.030) is not None
     assert sup.gain_refusal(Settings(dict(link, mbar=[6.0, 0.5]))).startswith(
         'the discrete-time check calls the gains UNSTABLE')
     assert sup.gain_refusal(Settings(dict(link))) == ''

@@ -155,9 +155,9 @@ def test_ctrl_c_leaves_the_bag_readable_the_reference_holding_and_the_law_restor
         serial_stack, tmp_path):
     lib, env, domain = serial_stack
     out = tmp_path / 'exp'
-    gains = tmp_path / 'tde_smc_gains.yaml'
+    gains = tmp_path / 'gains.yaml'
     gains.write_text('/**/controller:\n  ros__parameters:\n    k2: 4.5\n')
-    exp = _experiment(lib, env, '--law', 'tde_smc', '--gains', f'tde_smc={gains}',
+    exp = _experiment(lib, env, '--law', 'tde_nrlsmc', '--gains', f'tde_nrlsmc={gains}',
                       '--duration', '30', '--rest', '1', '--out', str(out), '--progress', '1')
     h = Harness(domain)
     try:

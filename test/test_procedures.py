@@ -210,6 +210,22 @@ def envelope(chain: Chain, t0: float, t1: float = float('inf')) -> Dict[str, flo
             'ignored': chain.op.firmware_ignored(), 'commands': len(cmds)}
 
 
+def assert_rejoins(chain: Chain, since: float) -> Dict[str, float]:
+    """From the first command after ``since`` (monotonic [s]), two seconds keep the
+    envelope: the loop runs, torque steps within the bound, no joint faster than its
+    reference plus the margin; and nothing ever reached servos that could not apply it."""
+    op = chain.op
+    assert chain.h.spin_until(lambda: op.cmds and op.cmds[-1][0] > since, 20.0), \
+        chain.output()
+    t_first = next(c[0] for c in op.cmds if c[0] > since)
+    chain.h.spin_for(max(0.0, t_first + 2.0 - time.monotonic()))
+    after = envelope(chain, t_first, t_first + 2.0)
+    assert after['commands'] > 60 and after['torque_step'] <= MAX_TORQUE_STEP, after
+    assert after['speed'] <= after['ref_speed'] + SPEED_MARGIN, after
+    assert envelope(chain, 0.0)['ignored'] == 0
+    return after
+
+
 @pytest.mark.parametrize('profile', ['sine', 'hold'])
 def test_the_quick_start_joins_the_arm_to_its_reference_without_a_kick(chain, profile):
     """README, "The real arm": serial_driver (servos disabled, as shipped), controller with
@@ -271,11 +287,7 @@ def test_the_estop_drill_at_the_papers_speed_and_the_release(chain):
     op.demand.publish(Bool(data=False))
     chain.h.spin_for(0.3)
     assert op.release().success
-    t_release = time.monotonic()
-    chain.h.spin_for(4.0)
-    after = envelope(chain, t_release, t_release + 2.0)
-    assert after['commands'] > 60 and after['torque_step'] <= MAX_TORQUE_STEP, after
-    assert after['speed'] <= after['ref_speed'] + SPEED_MARGIN, after
+    assert_rejoins(chain, time.monotonic())
     whole = envelope(chain, t_start)
     assert whole['inside'] and whole['ignored'] == 0, whole
 
@@ -292,14 +304,7 @@ def test_a_controller_killed_mid_motion_and_started_again_joins_without_a_kick(c
     js, _ = op.since(t_kill + 1.0, t_kill + 1.5)
     assert max(abs(v) for _, _, qd in js for v in qd) < 2 * AT_REST_SPEED  # held, in waves
     chain.controller()
-    t_back = time.monotonic()
-    assert chain.h.spin_until(lambda: op.cmds and op.cmds[-1][0] > t_back, 20.0)
-    t_first = next(c[0] for c in op.cmds if c[0] > t_back)
-    chain.h.spin_for(2.0)
-    after = envelope(chain, t_first, t_first + 2.0)
-    assert after['speed'] <= after['ref_speed'] + SPEED_MARGIN and \
-        after['torque_step'] <= MAX_TORQUE_STEP, after
-    assert envelope(chain, 0.0)['ignored'] == 0
+    assert_rejoins(chain, time.monotonic())
 
 
 def test_an_unplugged_link_is_not_enabled_again_until_the_operator_says_so(chain):
@@ -317,13 +322,7 @@ def test_an_unplugged_link_is_not_enabled_again_until_the_operator_says_so(chain
     modes, accepting = op.mode_now()
     assert not accepting and set(modes.values()) <= {'HOLD'}, (modes, accepting)
     assert not [c for c in op.cmds if c[0] > t_back]  # nothing commanded on its own
-    enable(chain)
-    t_enable = time.monotonic()
-    chain.h.spin_for(2.0)
-    after = envelope(chain, t_enable, t_enable + 2.0)
-    assert after['commands'] > 60 and after['torque_step'] <= MAX_TORQUE_STEP, after
-    assert after['speed'] <= after['ref_speed'] + SPEED_MARGIN, after
-    assert envelope(chain, 0.0)['ignored'] == 0
+    assert_rejoins(chain, enable(chain))
 
 
 def test_a_servo_fault_holds_the_arm_and_clear_faults_resumes_without_a_kick(chain):
@@ -341,13 +340,7 @@ def test_a_servo_fault_holds_the_arm_and_clear_faults_resumes_without_a_kick(cha
     assert status.level == DiagnosticStatus.ERROR and 'fault' in status.message
     clear = op.node.create_client(Trigger, '/serial_driver/clear_faults')
     assert chain.h.call(clear, Trigger.Request(), timeout=10.0).success
-    assert chain.h.spin_until(lambda: op.cmds and op.cmds[-1][0] > t_fault + 1.0, 10.0)
-    t_first = next(c[0] for c in op.cmds if c[0] > t_fault + 1.0)
-    chain.h.spin_for(2.0)
-    after = envelope(chain, t_first, t_first + 2.0)
-    assert after['speed'] <= after['ref_speed'] + SPEED_MARGIN and \
-        after['torque_step'] <= MAX_TORQUE_STEP, after
-    assert envelope(chain, 0.0)['ignored'] == 0
+    assert_rejoins(chain, t_fault + 1.0)
 
 
 def test_a_driver_killed_mid_motion_and_started_again_waits_for_the_operator(chain):
@@ -370,12 +363,7 @@ def test_a_driver_killed_mid_motion_and_started_again_waits_for_the_operator(cha
     t_back = time.monotonic()
     chain.h.spin_for(0.5)
     assert not [c for c in op.cmds if c[0] > t_back]  # nothing on its own
-    t_enable = enable(chain)
-    chain.h.spin_for(2.0)
-    after = envelope(chain, t_enable, t_enable + 2.0)
-    assert after['commands'] > 60 and after['torque_step'] <= MAX_TORQUE_STEP, after
-    assert after['speed'] <= after['ref_speed'] + SPEED_MARGIN, after
-    assert envelope(chain, 0.0)['ignored'] == 0
+    assert_rejoins(chain, enable(chain))
 
 
 def test_a_law_switch_and_a_gain_change_mid_motion_keep_the_envelope(chain):

@@ -83,9 +83,13 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway, lead):
     errors = []
     h.nodes[-1].create_subscription(JointState, '/controller/error',
                                     lambda m: errors.append(list(m.position)), QOS)
-    assert h.spin_until(lambda: len(errors) > 0, 10.0)
+    # Torque control takes over once the hold after enable has settled, and the reference
+    # joins from the arm (the simulation has neither): the 9 s compared begin after both.
+    assert h.spin_until(lambda: len(errors) > 0 and not ctrl.supervisor.reference.joining,
+                        20.0)
     joined = drv.decoder.error_total  # joining a stream mid-frame may cost one frame
     assert joined <= 2
+    errors.clear()
     h.spin_for(9.0)
     assert h.spin_until(lambda: rec.values('servo link')[0] is not None, 3.0)
     e = np.array(errors)
@@ -173,8 +177,8 @@ def test_command_safety_timeout_hold_and_shutdown(link):
     probe = h.node('probe')
     pub = probe.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
     assert h.spin_until(lambda: drv.counters['state_frames'] > 10 and
-                        drv.count_publishers('effort_controller/commands') >= 1,
-                        10.0)
+                        drv.count_publishers('effort_controller/commands') >= 1 and
+                        drv.host.accepts_commands(), 10.0)  # (the hold has settled)
     hold = list(mock.arm.arm.holding_torque(mock.arm.state[:2]))
     for _ in range(10):
         pub.publish(Float64MultiArray(data=[100.0, hold[1]]))  # clamped to 28 N m
@@ -303,7 +307,8 @@ def test_an_emergency_stop_goes_over_the_link_as_estop_and_release_frames(link):
     probe.create_subscription(Bool, 'emergency_stop/active', lambda m: active.append(m.data),
                               ESTOP_QOS)
     pub = probe.create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
-    assert h.spin_until(lambda: drv.counters['state_frames'] > 10, 10.0)
+    assert h.spin_until(lambda: drv.counters['state_frames'] > 10 and
+                        drv.host.accepts_commands(), 10.0)  # (the hold has settled)
     hold = list(mock.arm.arm.holding_torque(mock.arm.state[:2]))
     pub.publish(Float64MultiArray(data=hold))
     assert h.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 3.0)
@@ -334,7 +339,8 @@ def _streaming(link):
     h, mock, drv = link
     rec = Recorder(h.node('observer'))
     pub = h.nodes[-1].create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
-    assert h.spin_until(lambda: drv.counters['state_frames'] > 10 and drv.host.enabled, 10.0)
+    assert h.spin_until(lambda: drv.counters['state_frames'] > 10 and
+                        drv.host.accepts_commands(), 10.0)  # enabled, the hold settled
     return h, mock, drv, rec, pub, list(mock.arm.arm.holding_torque(mock.arm.state[:2]))
 
 
@@ -351,7 +357,9 @@ def test_past_its_limit_a_joint_holds_shows_limit_and_enable_is_refused(link):
     assert h.spin_until(lambda: drv.rejects.counts.get('beyond_limit', 0) > 0, 3.0)
     h.spin_for(1.0)
     # Held where it passed the limit (raw torque, no soft band: it may overshoot first).
-    assert 2.4 <= mock.arm.state[1] < 2.4 + 0.05 and abs(mock.arm.state[3]) < 0.05
+    # (held: each outward command is answered by HOLD, which settles before the next is
+    # taken; the waves move a held arm)
+    assert 2.4 <= mock.arm.state[1] < 2.4 + 0.05 and abs(mock.arm.state[3]) < 0.1
     assert h.spin_until(lambda: rec.values('servo link')[1].get('joint2_limit') == 'True',
                         3.0)
     client = h.nodes[-1].create_client(SetBool, '/serial_driver/enable')
@@ -536,6 +544,7 @@ def test_a_link_that_comes_back_never_reenables_the_arm_on_its_own(board):
     op = Operator(h)
     _up(h, drv)
     assert op.enable().success
+    assert h.spin_until(drv.host.accepts_commands, 5.0)  # the hold has settled
     op.command(list(mock.arm.arm.holding_torque(mock.arm.state[:2])))
     assert h.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 3.0)
     mock.link.disconnect(0.3)  # unplugged for 0.3 s
@@ -546,5 +555,6 @@ def test_a_link_that_comes_back_never_reenables_the_arm_on_its_own(board):
     op.command([1.0, 0.5])
     assert drv.counters['commands_sent'] == sent and mock.arm.mode is ServoMode.HOLD
     assert op.enable().success  # the operator decides
+    assert h.spin_until(drv.host.accepts_commands, 5.0)
     op.command(list(mock.arm.arm.holding_torque(mock.arm.state[:2])))
     assert drv.counters['commands_sent'] > sent

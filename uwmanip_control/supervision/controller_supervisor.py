@@ -111,6 +111,7 @@ class ControllerSupervisor:
         self._pending: Optional[Tuple[JointSample, float]] = None  # refused: torque off
         self._periods: Deque[float] = deque(maxlen=PERIOD_SAMPLES)  # recent stamp steps [s]
         self._checks: Dict[tuple, list] = {}  # the discrete-time check's findings by inputs
+        self._verdicts: Dict[tuple, str] = {}  # gain set -> its refusal, judged once
         self.counters: Dict[str, int] = {'saturated': 0, 'commands': 0, 'restarts': 0,
                                          'joints_changes': 0, 'estops': 0,
                                          'reference_clamped': 0, 'torque_off_samples': 0,
@@ -286,21 +287,30 @@ class ControllerSupervisor:
         """Why ``settings``' gains may not run ('' when they may).
 
         The discrete-time check finds a loop that grows (a pole radius above 1) at the
-        measured sample period, rounded to 1 ms so the jitter of a slow link does not
-        recompute it each sample; allow_unstable_gains runs it anyway.  A marginal loop
-        (radius 1: a law without a linear term) is the check's UNSTABLE in the diagnostics,
-        not refused.
+        measured sample period (the median of the first PERIOD_SAMPLES, to 1 ms), judged
+        once per gain set: the jitter of a loaded host never stops a running loop; a
+        runtime change is judged at the period then.  allow_unstable_gains runs it anyway.
+        A marginal loop (radius 1: a law without a linear term) is the check's UNSTABLE in
+        the diagnostics, not refused.
         """
-        dt = self.sample_period
-        if settings.allow_unstable or dt is None or dt <= 0.0:
+        if settings.allow_unstable:
             return ''
+        key = (settings.config, repr(settings.inertia_bounds), settings.check_latency)
+        if key in self._verdicts:
+            return self._verdicts[key]
+        dt = self.sample_period
+        if dt is None or dt <= 0.0 or len(self._periods) < PERIOD_SAMPLES:
+            return ''  # judged once PERIOD_SAMPLES periods are known
         bad = [str(f) for f in self.discrete_check(settings, round(dt, 3))
                if f.severity is stability.Severity.UNSTABLE and f.rule in GROWTH_RULES and
                f.value > 1.0 + MARGINAL]
-        if not bad:
-            return ''
-        return (f'the discrete-time check calls the gains UNSTABLE at the sample period '
-                f'{dt * 1e3:.1f} ms ({bad[0]}); set allow_unstable_gains to run them')
+        why = '' if not bad else (
+            f'the discrete-time check calls the gains UNSTABLE at the sample period '
+            f'{dt * 1e3:.1f} ms ({bad[0]}); set allow_unstable_gains to run them')
+        if len(self._verdicts) >= CHECK_CACHE:
+            self._verdicts.pop(next(iter(self._verdicts)))
+        self._verdicts[key] = why
+        return why
 
     def refuse_oversize(self, size: int, now: float) -> None:
         """Count a joint_states message of ``size`` bytes that is too long to decode."""
