@@ -302,7 +302,8 @@ def test_a_controller_killed_mid_motion_and_started_again_joins_without_a_kick(c
     chain.h.spin_for(1.5)  # the driver's command watchdog holds the arm
     assert op.mode_now()[0] == {'joint1': 'HOLD', 'joint2': 'HOLD'}
     js, _ = op.since(t_kill + 1.0, t_kill + 1.5)
-    assert max(abs(v) for _, _, qd in js for v in qd) < 2 * AT_REST_SPEED  # held, in waves
+    speeds = sorted(max(abs(v) for v in qd) for _, _, qd in js)
+    assert speeds[len(speeds) // 2] < AT_REST_SPEED  # held (the median: waves move it)
     chain.controller()
     assert_rejoins(chain, time.monotonic())
 

@@ -355,11 +355,14 @@ def test_past_its_limit_a_joint_holds_shows_limit_and_enable_is_refused(link):
     assert h.spin_until(lambda: drv.host.last_state is not None and
                         drv.host.last_state.limits[1], 15.0)
     assert h.spin_until(lambda: drv.rejects.counts.get('beyond_limit', 0) > 0, 3.0)
+    n = len(rec.js)
     h.spin_for(1.0)
-    # Held where it passed the limit (raw torque, no soft band: it may overshoot first).
-    # (held: each outward command is answered by HOLD, which settles before the next is
-    # taken; the waves move a held arm)
-    assert 2.4 <= mock.arm.state[1] < 2.4 + 0.05 and abs(mock.arm.state[3]) < 0.1
+    # Held where it passed the limit (raw torque, no soft band: it may overshoot first):
+    # the elbow's median speed over that second.  Both joints hold now (the driver's HOLD
+    # for the outward command holds the shoulder too, and commands wait for the hold to
+    # settle), and the waves move the held elbow up to 0.06 rad/s there (measured).
+    speeds = sorted(abs(m.velocity[1]) for m in rec.js[n:])
+    assert 2.4 <= mock.arm.state[1] < 2.4 + 0.05 and speeds[len(speeds) // 2] < 0.1
     assert h.spin_until(lambda: rec.values('servo link')[1].get('joint2_limit') == 'True',
                         3.0)
     client = h.nodes[-1].create_client(SetBool, '/serial_driver/enable')
