@@ -56,3 +56,8 @@ class ServoMode(enum.IntEnum):
     TORQUE = 1  # following torque commands
     HOLD = 2  # safe state: holding position locally
     FAULT = 3  # latched fault: holding position until cleared
+
+
+# The modes in which a COMMAND acts (PROTOCOL.md: it returns a holding servo to torque mode).
+COMMAND_ACTS = (ServoMode.TORQUE, ServoMode.HOLD)
+COMMAND_ACTS_NAMES = tuple(m.name for m in COMMAND_ACTS)

@@ -24,6 +24,7 @@ from typing import Callable, Dict, NamedTuple, Optional, Sequence, Tuple
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
+from uwmanip_control.core.hardware import COMMAND_ACTS_NAMES
 from uwmanip_control.ros.qos import REFERENCE_QOS
 
 TOPIC = 'servo_modes'
@@ -37,7 +38,7 @@ def message(joints: Sequence[str], modes: Sequence[str], accepting: bool, why: s
             hardware_id: str, limits: Optional[Sequence[Tuple[float, float]]] = None
             ) -> DiagnosticStatus:
     """Build the ``servo_modes`` message for ``modes`` (ServoMode names), ``joints`` order."""
-    ok = accepting and all(m in ('TORQUE', 'HOLD') for m in modes)
+    ok = accepting and all(m in COMMAND_ACTS_NAMES for m in modes)
     values = [KeyValue(key=j, value=m) for j, m in zip(joints, modes)]
     values.append(KeyValue(key=ACCEPTING, value='true' if accepting else 'false'))
     if limits is not None:

@@ -36,7 +36,6 @@ from uwmanip_control.supervision.joint_map import JointMap
 from uwmanip_control.supervision.reference import ReferenceTracker, Triple
 from uwmanip_control.supervision.samples import JointSample, ReferencePoint
 
-TORQUE_MODES = ('TORQUE', 'HOLD')  # servo modes in which a command acts (PROTOCOL.md)
 MAX_PERIODS = 100_000  # sample periods kept between two diagnostics reads
 PERIOD_SAMPLES = 9  # stamp differences whose median is the sample period the check takes
 CHECK_CACHE = 8  # discrete-time checks kept (by gains, period and bounds)
@@ -239,7 +238,7 @@ class ControllerSupervisor:
                 return ('the arm side does not take commands: '
                         f'{self._arm_why or "(servo_modes)"}')
             off = [f'{j} {self.servo_modes.get(j, "unknown")}' for j in self._settings.joints
-                   if self.servo_modes.get(j) not in TORQUE_MODES]
+                   if self.servo_modes.get(j) not in hardware.COMMAND_ACTS_NAMES]
             if off:
                 return 'servos not applying torque: ' + ', '.join(off)
         if no_effort and self._effort_seen and self._settings.use_effort:

@@ -14,7 +14,7 @@ in.
 from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
-from uwmanip_control.core.hardware import ServoMode
+from uwmanip_control.core.hardware import COMMAND_ACTS, ServoMode
 from uwmanip_control.core.joint_limits import pushes_outward
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.mock.mock_arm import MockArm
@@ -158,8 +158,7 @@ class ServoFirmware:
         return pushes_outward(self.arm.state[i], tau, *self.position_limits[i])
 
     def _applies(self) -> bool:
-        return self.estop is None and all(m in (ServoMode.TORQUE, ServoMode.HOLD)
-                                          for m in self.arm.modes)
+        return self.estop is None and all(m in COMMAND_ACTS for m in self.arm.modes)
 
     def _track(self, t: float) -> None:
         """Note when commands stop applying (an e-stop, a disabled or faulted channel)."""
@@ -180,9 +179,9 @@ class ServoFirmware:
         if self.estop is not None:
             self._count_ignored('estop', t)
             return  # latched: only RELEASE ends it
-        if not all(m in (ServoMode.TORQUE, ServoMode.HOLD) for m in self.arm.modes):
+        if not all(m in COMMAND_ACTS for m in self.arm.modes):
             self._count_ignored('disabled', t)
-            if not any(m in (ServoMode.TORQUE, ServoMode.HOLD) for m in self.arm.modes):
+            if not any(m in COMMAND_ACTS for m in self.arm.modes):
                 return
         # A channel past its limit that would be pushed further out keeps holding where it
         # was latched (releasing it for each command would let the arm creep outward).

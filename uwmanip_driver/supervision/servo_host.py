@@ -32,7 +32,7 @@ from uwmanip_driver.supervision.driver_params import Settings
 
 SENT_HISTORY = 64  # COMMANDs remembered for pairing acks (the 8-bit SEQ wraps at 256)
 ENABLE_ALL = 0b111  # shoulder, elbow, gripper
-ENABLED_MODES = (ServoMode.TORQUE, ServoMode.HOLD)  # a COMMAND acts on these (PROTOCOL.md)
+ENABLED_MODES = hardware.COMMAND_ACTS  # a COMMAND acts on these (PROTOCOL.md)
 VERSION_RETRY_S = 0.5  # [s] VERSION_REQUEST again while no VERSION has arrived
 MIN_MINOR = 1  # 2.1: HOLD_TORQUE, without which torque control cannot start from a hold
 # A STATE is implausible when a joint moved further since the last accepted one than the
