@@ -301,8 +301,9 @@ def test_a_publisher_discovered_during_a_run_gets_wait_seconds_then_stops_it():
     from uwmanip_control.study.experiment import Experiment
     exp = object.__new__(Experiment)  # no ROS: only the graph is faked
     exp.ns, exp.wait, exp._silent_since = '', 8.0, None
-    graph = {'silent': []}
+    graph = {'silent': [], 'errors': []}
     exp.unreported = lambda: graph['silent']
+    exp.arm_errors = lambda: graph['errors']
     exp.watch(100.0)
     graph['silent'] = ['/rogue_arm']
     exp.watch(101.0)
@@ -316,6 +317,15 @@ def test_a_publisher_discovered_during_a_run_gets_wait_seconds_then_stops_it():
         exp.watch(118.0)
     assert str(err.value).startswith('/rogue_arm publishes /joint_states but reported no arm '
                                      'status within 8 s')
+    # An arm-side ERROR delivered only during the run (a driver without its device) gets
+    # the same wait, then stops it.
+    graph['silent'] = []
+    exp._silent_since = None
+    graph['errors'] = ['/serial_driver: servo link reports ERROR: link down']
+    exp.watch(200.0)
+    exp.watch(207.9)
+    with pytest.raises(ExperimentError, match='servo link reports ERROR'):
+        exp.watch(208.0)
 
 
 def test_bad_options_are_refused(install, domain_id, tmp_path):

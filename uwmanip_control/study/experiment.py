@@ -88,6 +88,8 @@ class Experiment:
                 return st
         return None
 
+    _error_since: Optional[float] = None  # [s] an arm-side status at ERROR since
+
     def unreported(self) -> List[str]:
         """Names of the nodes publishing joint_states with no arm status seen (sorted).
 
@@ -121,6 +123,21 @@ class Experiment:
             self._silent_since = now
         elif now - self._silent_since >= self.wait:
             raise ExperimentError(self._silent_message(silent))
+        # An arm-side status at ERROR that DDS delivers only after the check (a driver
+        # without its device beside the mock) gets the same ``wait``, then stops the run.
+        erring = self.arm_errors()
+        if not erring:
+            self._error_since = None
+        elif self._error_since is None:
+            self._error_since = now
+        elif now - self._error_since >= self.wait:
+            raise ExperimentError(erring[0])
+
+    def arm_errors(self) -> List[str]:
+        """Return 'NAME reports ERROR: MESSAGE' for each arm-side status at ERROR now."""
+        from diagnostic_msgs.msg import DiagnosticStatus
+        return [f'{st.name} reports ERROR: {st.message}' for a in ARM_STATUS
+                if (st := self.status(a)) is not None and st.level == DiagnosticStatus.ERROR]
 
     def check(self) -> str:
         """Wait for a healthy stack; the arm's status name, or ExperimentError.
