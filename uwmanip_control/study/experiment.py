@@ -117,21 +117,22 @@ class Experiment:
         publisher); such a node gets the same ``wait`` to report an arm status.
         """
         silent = self.unreported()
-        if not silent:
-            self._silent_since = None
-        elif self._silent_since is None:
-            self._silent_since = now
-        elif now - self._silent_since >= self.wait:
+        if self._lasting('_silent_since', bool(silent), now):
             raise ExperimentError(self._silent_message(silent))
         # An arm-side status at ERROR that DDS delivers only after the check (a driver
         # without its device beside the mock) gets the same ``wait``, then stops the run.
         erring = self.arm_errors()
-        if not erring:
-            self._error_since = None
-        elif self._error_since is None:
-            self._error_since = now
-        elif now - self._error_since >= self.wait:
+        if self._lasting('_error_since', bool(erring), now):
             raise ExperimentError(erring[0])
+
+    def _lasting(self, since: str, present: bool, now: float) -> bool:
+        """Track when a condition began (attribute ``since``); True once it lasted ``wait``."""
+        if not present:
+            setattr(self, since, None)
+            return False
+        if getattr(self, since) is None:
+            setattr(self, since, now)
+        return now - getattr(self, since) >= self.wait
 
     def arm_errors(self) -> List[str]:
         """Return 'NAME reports ERROR: MESSAGE' for each arm-side status at ERROR now."""
