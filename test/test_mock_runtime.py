@@ -2,6 +2,7 @@
 the simulated time, and a serial_port path that is never destroyed."""
 
 import os
+import time
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.params import defaults
 from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.core.validation import ParameterError
+from uwmanip_driver.link import protocol as p
 from uwmanip_driver.mock.mock_arm import MockArm, MockSettings
 from uwmanip_driver.mock.pty_link import PtyLink, PtyPathError
 from uwmanip_driver.mock.runtime import MockRuntime
@@ -88,6 +90,41 @@ def test_the_pty_link_replaces_a_stale_pty_link_and_removes_only_its_own(tmp_pat
     os.symlink('/dev/pts/888888', path)
     link.stop()
     assert os.readlink(path) == '/dev/pts/888888'
+
+
+def test_a_late_link_thread_catches_up_with_frames_one_frame_time_of_plant_apart(tmp_path):
+    """Descheduled for 80 ms, the thread catches up back to back; the frames it sends then
+    are each sampled one frame time of plant after the last, as a real board's are (on the
+    wall clock one frame spanned the catch-up: the arm seemed to jump 0.5 rad, CI)."""
+    path = str(tmp_path / 'uwarm')
+    rt = runtime()
+    link = PtyLink(rt, path, 9600)
+    link._stop.set()
+    link._thread.join()  # the test drives the ticks
+    sampled = []
+    next_frame = link.firmware.next_frame
+    link.firmware.next_frame = lambda t: sampled.append(t) or next_frame(t)
+    slave = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    try:
+        wall, received = time.monotonic(), 0
+        for tick in range(600):
+            if 200 <= tick < 280:
+                late = True  # the 80 missed ticks run at once
+            else:
+                wall += rt.dt
+                late = False
+            link._tick(wall, late)
+            try:
+                received += len(os.read(slave, 4096))
+            except BlockingIOError:
+                pass
+    finally:
+        os.close(slave)
+        link.stop()
+    frame = p.frame_time(p.FrameType.STATE, 9600)
+    gaps = np.diff(sampled)
+    assert len(sampled) > 20 and received > 20 * p.frame_bytes(p.FrameType.STATE)
+    assert gaps.max() < frame + 2 * rt.dt and gaps[1:].min() > frame - 2 * rt.dt
 
 
 def test_commands_resume_torque_mode_after_a_hold():

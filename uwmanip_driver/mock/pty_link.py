@@ -1,16 +1,18 @@
 """Serial mode of ``mock_hardware``: the firmware on a pty, paced at the baud.
 
-Faults can be injected.
-
 A pty pair is created and its slave end linked at ``serial_port``.  The path must be free or
 hold a symlink to a pty (``/dev/pts/*``, a link an earlier mock left): anything else, a file
 or a device node, is refused and never touched.  The link is created atomically (a
-temporary link renamed over the path) and at exit only our own link is removed.  One
-thread runs at the plant rate: it lets received bytes through no faster
-than the wire would carry them, steps the plant, and writes the firmware's frames byte by
-byte at 10 bits per byte of the configured baud, so 9600 bps timing is real even though a
-pty itself has no baud rate.  Faults are injected on demand (``LinkFaults``): garbage
-bytes, bit flips, dropped frames, a stalled link, and disconnect / reconnect of the device.
+temporary link renamed over the path) and at exit only our own link is removed.
+
+One thread runs at the plant rate: it lets received bytes through no faster than the wire
+would carry them, steps the plant, and writes the firmware's frames byte by byte at 10 bits
+per byte of the configured baud, so 9600 bps timing is real even though a pty itself has no
+baud rate.  The wire runs on the plant's clock: when the thread is late and catches up,
+frames go out back to back, each still one frame time of plant apart.
+
+Faults are injected on demand (``LinkFaults``): garbage bytes, bit flips, dropped frames, a
+stalled link, and disconnect / reconnect of the device.
 """
 
 from collections import deque
@@ -104,7 +106,7 @@ class PtyLink:
         self._rx_free = 0.0
         self._tx = b''
         self._tx_sent = 0
-        self._tx_start = time.monotonic()
+        self._tx_start = self.runtime.sim_time
 
     def _close_pty(self) -> None:
         for fd in (self._master, self._slave):
@@ -134,20 +136,30 @@ class PtyLink:
                 self.on_failure(self.error)
 
     def _tick(self, now: float, late: bool) -> None:
+        """One plant step; the wire is paced on the plant's clock, not the wall's.
+
+        A tick that runs late (the process was descheduled) is caught up by run_periodic
+        back to back: the plant then advances faster than the wall clock for a while.  Paced on
+        the plant's clock, the frames of that stretch go out back to back too, each sampled one
+        frame time of plant after the last, as a real board samples them; the host sees them
+        arrive in a burst, which is what a late reader sees of a real link.  Paced on the wall
+        clock, one frame would span the whole catch-up and the arm seem to jump.
+        """
         rt = self.runtime
         with self._lock:
             if self._master < 0:
                 if self._reconnect_at and now >= self._reconnect_at:
                     self._reconnect_at = 0.0
                     self._open_pty()
-            else:
-                self._receive(now)
             rt.late += late
             with rt.lock:
                 t = rt.sim_time
+            if self._master >= 0:
+                self._receive(t)
+            with rt.lock:
                 rt.step(self.firmware.step)
             if self._master >= 0 and not self.faults.stall:
-                self._transmit(now, t)
+                self._transmit(t)
 
     def _receive(self, now: float) -> None:
         if self.faults.stall:
@@ -192,12 +204,13 @@ class PtyLink:
         self.counters['frames_sent'] += 1
         return frame
 
-    def _transmit(self, now: float, t: float) -> None:
+    def _transmit(self, now: float) -> None:
+        """Write the bytes of the current frame that are due by ``now`` [s, plant clock]."""
         if self._tx_sent >= len(self._tx):
             # Back to back: the next frame starts when the last one ended on the wire.
             end = self._tx_start + len(self._tx) * self.byte_time
             self._tx_start = end if now - end < 2 * self.byte_time else now
-            self._tx = self._next_frame(t)
+            self._tx = self._next_frame(now)
             self._tx_sent = 0
         due = min(len(self._tx), int((now - self._tx_start) / self.byte_time) + 1)
         if due > self._tx_sent:
