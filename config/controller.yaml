@@ -24,7 +24,9 @@
     feedback_timeout: 0.1      # [s]
     max_sample_age: 0.1        # [s] an older sample gets no command (0 = off)
     reference_timeout: 0.5     # [s] silence reported as a timeout
-    reference_horizon: 0.1     # [s] extrapolation past a point, then the rest time constant
+    reference_horizon: 0.1     # [s] extrapolation past a point that came at or after its time
+    reference_stall: 0.1       # [s] silence after which the reference slows to its last point
+    reference_stop_distance: 0.03  # [rad] furthest the reference goes past the last point
     blend_time: 0.2            # [s] bumpless transfer time constant, shortest reference join
     join_speed: 0.3            # [rad/s] a reference join's offset moves at most this fast
     join_acceleration: 1.0     # [rad/s^2] and accelerates at most this much

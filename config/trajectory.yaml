@@ -10,6 +10,7 @@
     target: [1.5707963267948966, 1.5707963267948966]  # [rad] setpoint (Section 4.2)
     move_duration: 2.0         # [s]
     rate_hz: 100.0             # [Hz]
+    lookahead: 0.5             # [s] points published this long before their time
     blend_time: 1.0            # [s]
     start_time: -1.0           # [s] < 0: t = 0 at the first tick
     start_from: profile        # profile | reference (join the controller's held reference)

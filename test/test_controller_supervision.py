@@ -86,34 +86,34 @@ def test_feedback_loss_stops_commanding_reports_error_and_resumes_from_the_measu
 
 def test_reference_loss_comes_to_rest_without_a_step_and_warns():
     sup, clock = make(reference_timeout=0.2, reference_horizon=0.05), Clock()
-    reference(sup, clock, (0.5, 0.1), v=(1.0, 0.0), a=(0.0, 0.0))
-    # The arm is where the stream is at the first sample: the join from it is nil.
-    trace = [sample(sup, clock, q=(0.51, 0.1), qd=(1.0, 0.0), dt=0.01)]
+    # The point is stamped at the first sample, where the arm is: the join from it is nil.
+    reference(sup, clock, (0.5, 0.1), v=(1.0, 0.0), a=(0.0, 0.0), stamp=clock.stamp + 0.01)
+    trace = [sample(sup, clock, q=(0.5, 0.1), qd=(1.0, 0.0), dt=0.01)]
     trace += [sample(sup, clock, q=(0.5, 0.1), dt=0.01) for _ in range(39)]
     p = np.array([s.p for s in trace])
     v = np.array([s.v for s in trace])
-    assert trace[0].v == [1.0, 0.0] and trace[0].p[0] == pytest.approx(0.51)  # extrapolated
-    # No runaway and no snap: it travels |v| horizon + 2 |v| tau = 0.15 rad and stops there.
-    assert p[-1, 0] == pytest.approx(0.65, abs=1e-3) and abs(v[-1, 0]) < 1e-2
+    assert trace[0].v == [1.0, 0.0] and trace[0].p[0] == pytest.approx(0.5)
+    # No runaway and no snap: at 1 rad/s the rest's time constant is shortened from the
+    # horizon to 0.015 s, so it travels 2 |v| tau = reference_stop_distance (0.03 rad).
+    assert p[-1, 0] == pytest.approx(0.53, abs=1e-6) and abs(v[-1, 0]) < 1e-6
     assert np.max(np.abs(np.diff(p[:, 0]))) <= 0.01 + 1e-12  # never more than v dt a step
     assert np.all(np.diff(p[:, 0]) >= 0.0) and np.all(np.diff(v[:, 0]) <= 1e-12)
     assert sup.state() == ('warn', 'reference timed out: holding the last point')
     assert sup.counts()['reference_timeouts'] == 1
 
 
-def test_a_long_reference_timeout_cannot_make_the_reference_run_away():
-    sup, clock = make(reference_timeout=3600.0, reference_horizon=0.05), Clock()
-    reference(sup, clock, (0.0, 0.0), v=(1.0, -1.0), a=(5.0, 5.0))
-    h = 0.01  # the first sample is at the stream: no join
-    sample(sup, clock, q=(h + 2.5 * h * h, -h + 2.5 * h * h), qd=(1.0 + 5 * h, -1.0 + 5 * h),
-           dt=h)
+@pytest.mark.parametrize('v0, a0', [(1.0, 5.0), (6.0, -100.0), (0.55, 0.6), (0.0, 100.0)])
+def test_a_stream_that_stops_stops_the_reference_within_the_stop_distance(v0, a0):
+    """Whatever the speed, the acceleration, the horizon and the preview (issue 21, item 5)."""
+    sup, clock = make(reference_timeout=3600.0, reference_horizon=1.0,
+                      reference_lead_time=[0.5, 0.5]), Clock()
+    reference(sup, clock, (0.0, 0.0), v=(v0, -v0), a=(a0, a0), stamp=clock.stamp + 0.01)
+    sample(sup, clock, qd=(v0, -v0), dt=0.01)  # at the point: no join
     for _ in range(299):
         step = sample(sup, clock, dt=0.01)  # 3 s of silence
-    tau = 0.05
-    reach = 1.0 * tau + 0.5 * 5.0 * tau ** 2  # the horizon's own travel
-    v_h, a_h = 1.0 + 5.0 * tau, 5.0
-    assert abs(step.p[0]) <= reach + 2 * v_h * tau + a_h * tau ** 2 + 1e-9
-    assert abs(step.v[0]) < 1e-9
+        assert max(abs(x) for x in step.p) <= 0.03 + 1e-9
+        assert max(abs(x) for x in step.out.e) <= 0.03 + 1e-9  # the preview's too
+    assert abs(step.v[0]) < 1e-6
 
 
 def test_a_stream_that_resumes_is_joined_without_a_step():
@@ -443,36 +443,42 @@ def test_feedback_that_only_arrives_late_is_reported_as_late_not_silent():
 @pytest.mark.parametrize('lead', [0.0, 0.0286])
 def test_the_reference_preview_gives_each_joint_its_reference_that_far_ahead(lead):
     """reference_lead_time [s] per joint, on top of lead_time: the law's error is against
-    the reference extrapolated to the sample + lead + preview; the published reference is
-    the one at the sample.  A preview past ``reference_horizon`` still extrapolates (the
-    horizon is extended by the lead), and with the horizon 0 nothing is extrapolated."""
-    p, v, a = (0.2, -0.1), (0.3, 0.5), (-0.4, 1.0)
+    the reference at the sample + lead + preview, the same function of time as at the sample
+    (the quintic between the points published ahead, exact for a cubic); the published
+    reference is the one at the sample.  Without points ahead the preview sees the last
+    point's rest, and with the horizon 0 the last point held."""
+    p, v, a, j = (0.2, -0.1), (0.3, 0.5), (-0.4, 1.0), (2.0, -3.0)
+
+    def x(i, h):
+        return (p[i] + v[i] * h + a[i] * h * h / 2 + j[i] * h ** 3 / 6,
+                v[i] + a[i] * h + j[i] * h * h / 2, a[i] + j[i] * h)
+
+    def plan(sup, clock, ahead=(0.0, 0.3), qd=v):
+        for h in ahead:  # stamped from the first sample's time on (trajectory lookahead)
+            reference(sup, clock, [x(i, h)[0] for i in range(2)],
+                      [x(i, h)[1] for i in range(2)], [x(i, h)[2] for i in range(2)],
+                      stamp=clock.stamp + 0.01 + h)
+        return sample(sup, clock, q=p, qd=qd, effort=(1.0, 0.0), dt=0.01)
+
     preview = (0.05, 0.2)
     sup, clock = make(reference_lead_time=list(preview), lead_time=lead), Clock()
-    reference(sup, clock, p, v, a)
-    h0 = 0.01  # the sample is 10 ms past the point's stamp; the arm is on the stream there
-    q = [p[i] + v[i] * h0 + 0.5 * a[i] * h0 ** 2 for i in range(2)]
-    qd = [v[i] + a[i] * h0 for i in range(2)]
-    step = sample(sup, clock, q=q, qd=qd, effort=(1.0, 0.0), dt=0.01)
-    assert step.p == pytest.approx(q, abs=1e-12) and step.v == pytest.approx(qd, abs=1e-12)
+    step = plan(sup, clock)
+    assert step.p == pytest.approx(p, abs=1e-12) and step.v == pytest.approx(v, abs=1e-12)
     assert step.e == pytest.approx([0.0, 0.0], abs=1e-12)  # published: at the sample
     for i in range(2):
-        h = h0 + lead + preview[i]
-        ahead = p[i] + v[i] * h + 0.5 * a[i] * h * h
+        h = lead + preview[i]
         # (the first sample: the lead's state prediction is q + qd lead, no acceleration)
-        assert step.out.e[i] == pytest.approx(ahead - q[i] - qd[i] * lead, abs=1e-12)
-        assert step.out.e_dot[i] == pytest.approx(v[i] + a[i] * h - qd[i], abs=1e-12)
-    off = make(lead_time=lead)
-    clock2 = Clock()
-    reference(off, clock2, p, v, a)
-    plain = sample(off, clock2, q=q, qd=qd, effort=(1.0, 0.0), dt=0.01)
+        assert step.out.e[i] == pytest.approx(x(i, h)[0] - p[i] - v[i] * lead, abs=1e-12)
+        assert step.out.e_dot[i] == pytest.approx(x(i, h)[1] - v[i], abs=1e-12)
+    plain = plan(make(lead_time=lead), Clock())
     assert plain.p == step.p
     assert all(abs(plain.out.e[i] - step.out.e[i]) > 0.005 for i in range(2))
-    still = make(reference_lead_time=list(preview), reference_horizon=0.0)
-    clock3 = Clock()
-    reference(still, clock3, p, v, a)
-    held = sample(still, clock3, q=p, effort=(1.0, 0.0), dt=0.01)
-    assert held.out.e == pytest.approx([0.0, 0.0], abs=1e-12)  # nothing extrapolated
+    alone = plan(make(reference_lead_time=list(preview), lead_time=lead), Clock(), ahead=(0,))
+    for i in range(2):  # no point ahead: the rest of the last, within the stop distance
+        assert abs(alone.out.e[i] + v[i] * lead) <= 0.03 + 1e-12
+    still = plan(make(reference_lead_time=list(preview), reference_horizon=0.0), Clock(),
+                 ahead=(0,), qd=(0.0, 0.0))
+    assert still.out.e == pytest.approx([0.0, 0.0], abs=1e-12)  # nothing extrapolated
 
 
 @pytest.mark.parametrize('value', [-0.01, 1.5, [0.1, 0.2, 0.3], 'x'])

@@ -58,17 +58,23 @@ def test_a_demo_bag_round_trips_through_uwmanip_analyze(tmp_path, capsys, domain
     loop = demo.DemoLoop(Law.TDE_NRLSMC, str(bag))
     loop.start()
     live = []
-    loop.node.create_subscription(JointState, '/controller/error',
-                                  lambda m: live.append(list(m.position)), QOS)
+    loop.node.create_subscription(JointState, '/controller/error', lambda m: live.append(
+        (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, list(m.position))), QOS)
     try:
         loop.spin_until(2.0, progress_every=10.0)
     finally:
         loop.stop()
-    assert analyze.main([str(bag), '--json']) == 0
+    # The observer may join a few samples late (discovery): both RMSEs from 0.5 s on.
+    assert analyze.main([str(bag), '--json', '--from', '0.5']) == 0
     (run,) = json.loads(capsys.readouterr().out)['runs']
     assert run['law'] == 'tde_nrlsmc' and run['parameters']['k1'] == 3.0  # Table 3
-    e = np.array(live)
-    assert abs(run['samples'] - len(e)) <= 5  # the observer joined within a few samples
+    assert len(live) >= 0.9 * run['samples']
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        conn = [c for c in reader.connections if c.topic == '/joint_states'][0]
+        _, _, raw = next(reader.messages(connections=[conn]))
+        st = reader.deserialize(raw, conn.msgtype).header.stamp
+    t0 = st.sec + st.nanosec * 1e-9
+    e = np.array([x for t, x in live if t >= t0 + 0.5 - 1e-9])
     for j, joint in enumerate(run['joints']):
         rmse_live = float(np.sqrt(np.mean(e[:, j] ** 2)))
         assert joint['rmse_rad'] == pytest.approx(rmse_live, rel=0.01), joint

@@ -23,8 +23,9 @@ from uwmanip_control.trajectory_node import TrajectoryNode
 from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
 
 DURATION = 6.0
-# The ROS loop differs from the study only by the 100 Hz reference (extrapolated by the
-# controller) and the first reference arriving 10 ms late; RMSE agrees within 5 %.
+# The ROS loop differs from the study only by the 100 Hz reference (published at its time,
+# so the controller takes each point's rest between them) and the first reference arriving
+# 10 ms late; RMSE agrees within 5 %.
 TOLERANCE = 0.05
 
 
@@ -41,7 +42,9 @@ def stack(h, law, namespace=None, extra=None):
                                        'epsilon': 5.0, 'k3': 3.0 if 'smc' == law[-3:] else 0.0,
                                        'join_from_arm': False},
                                       **(extra or {})), namespace=namespace, remap=remap)
-    traj = h.add(TrajectoryNode, {'use_sim_time': True, 'start_time': 0.0},
+    # lookahead 0: the profile from t = 0, as the study has it (0.3 s ahead, its first
+    # 0.3 s would never be published: the node starts at t = 0).
+    traj = h.add(TrajectoryNode, {'use_sim_time': True, 'start_time': 0.0, 'lookahead': 0.0},
                  namespace=namespace, remap=remap)
     return mock, ctrl, traj
 

@@ -62,7 +62,7 @@ def test_a_sample_older_than_max_sample_age_gets_no_command(harness):
 
 
 def test_reference_loss_comes_to_rest_smoothly_and_is_reported(harness):
-    # No join from the arm: the reference the law uses is the point's extrapolation.
+    # No join from the arm: the reference the law uses is the point's rest.
     ctrl = harness.add(ControllerNode, {'reference_timeout': 0.1, 'reference_horizon': 0.05,
                                         'join_from_arm': False})
     arm = FakeArm(harness)
@@ -80,9 +80,10 @@ def test_reference_loss_comes_to_rest_smoothly_and_is_reported(harness):
     arm.exchange(dt=0.5)  # half a second of silence in the samples' stamps too
     assert harness.spin_until(lambda: len(used) >= 2, 2.0)
     pt = used[-1]
-    # At rest, |v| horizon + 2 |v| tau = 0.5 * 0.15 rad from the point, no further.
+    # At rest 2 |v| tau = reference_stop_distance (0.03 rad) from the point, no further
+    # (tau = 0.03 s, the horizon's 0.05 s shortened).
     assert max(abs(x) for x in pt.velocities) < 2e-3
-    assert list(pt.positions) == pytest.approx([0.475, 0.225], abs=1e-3)
+    assert list(pt.positions) == pytest.approx([0.43, 0.27], abs=1e-3)
     assert ctrl.counters['reference_timeouts'] == 1
 
 

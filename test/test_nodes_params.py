@@ -138,6 +138,39 @@ def test_trajectory_start_time_is_fixed_at_start(harness):
     assert not r.successful and 'read-only' in r.reason
 
 
+def test_the_trajectory_publishes_only_inside_the_arm_sides_limits(harness):
+    """The driver publishes its limits (servo_modes, latched): a trajectory whose
+    position_limits are not inside them publishes nothing and says so; a change that would
+    leave them is refused with the reason; limits inside resume the stream."""
+    from trajectory_msgs.msg import JointTrajectory
+
+    from uwmanip_control.ros import servo_modes
+    from uwmanip_control.ros.qos import QOS
+    traj = harness.add(TrajectoryNode, {'amplitude': [0.3, 0.1], 'offset': [0.0, 0.0]})
+    probe = harness.node('probe')
+    got = []
+    probe.create_subscription(JointTrajectory, 'reference', got.append, QOS)
+    assert harness.spin_until(lambda: len(got) > 5, 5.0)
+    arm = servo_modes.ServoModesPublisher(probe, 'board')
+    arm.update(['joint1', 'joint2'], ['HOLD', 'HOLD'], False, 'not enabled',
+               [(-0.5, 1.6), (-2.4, 2.4)])  # (the setpoint target, 1.571 rad, inside)
+    assert harness.spin_until(lambda: traj.limits_refusal != '', 5.0)
+    assert "joint1 [-1.75, 1.75] are not inside the arm side's [-0.5, 1.6]" in \
+        traj.limits_refusal
+    harness.spin_for(0.1)
+    n = len(got)
+    harness.spin_for(0.3)
+    assert len(got) == n  # nothing published
+    client = AsyncParameterClient(probe, 'trajectory')
+    (r,) = set_params(harness, client, [Parameter('position_limits',
+                                                  value=[-0.6, 1.58, -2.0, 2.0])])
+    assert not r.successful and "not inside the arm side's [-0.5, 1.6]" in r.reason
+    (r,) = set_params(harness, client, [Parameter('position_limits',
+                                                  value=[-0.45, 1.58, -2.0, 2.0])])
+    assert r.successful and traj.limits_refusal == ''
+    assert harness.spin_until(lambda: len(got) > n + 5, 5.0)  # the stream goes on
+
+
 @pytest.mark.parametrize('node_cls,name,change', [
     (ControllerNode, 'controller', Parameter('law', value='tde_smc')),
     (TrajectoryNode, 'trajectory', Parameter('profile', value='hold')),

@@ -20,6 +20,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from ros_harness import DiagRecorder, Harness, Proc, ros2_run_env
 from uwmanip_control.ros import servo_modes
@@ -40,6 +41,9 @@ SPEED_MARGIN = 0.5  # [rad/s]
 # The e-stop at the sine's speed: the drives' hold loops stop the arm within this [rad]
 # (measured 0.040-0.052 rad before HOLD_TORQUE and the join; doc'd in the README).
 MAX_STOP_TRAVEL = 0.06
+# A dead reference stream: the arm comes to rest within this of the last point [rad].
+MAX_DEAD_STREAM_TRAVEL = 0.05
+WAVE_MOTION = 0.035  # [rad] how far the waves move an arm the law holds still (0.03 measured)
 
 
 class Operator:
@@ -55,6 +59,8 @@ class Operator:
         self.estop_active: List[Tuple[float, bool]] = []
         self.errors: List[Tuple[float, List[float]]] = []
         self.ref_v: List[Tuple[float, List[float]]] = []  # the law's reference velocity
+        self.plan: List[Tuple[float, List[float]]] = []  # (point time [s], positions)
+        self.ref_p: List[Tuple[float, List[float]]] = []  # the law's reference position
         node.create_subscription(JointState, 'joint_states', self._on_js, DEEP)
         node.create_subscription(Float64MultiArray, 'effort_controller/commands',
                                  lambda m: self.cmds.append((time.monotonic(), list(m.data))),
@@ -66,19 +72,29 @@ class Operator:
         node.create_subscription(JointState, '/controller/error', lambda m: self.errors.append(
             (time.monotonic(), list(m.position))), QOS)
         node.create_subscription(JointState, '/controller/reference_joint_states',
-                                 lambda m: self.ref_v.append((time.monotonic(),
-                                                              list(m.velocity))), QOS)
+                                 self._on_ref, QOS)
+        node.create_subscription(JointTrajectory, 'reference', self._on_plan, DEEP)
         self.diag = DiagRecorder(node)
         self.demand = node.create_publisher(Bool, 'emergency_stop', QOS)  # as typed by hand
         self.enable_client = node.create_client(SetBool, '/serial_driver/enable')
         self.release_client = node.create_client(Trigger, '/serial_driver/release')
 
+    def _on_ref(self, m: JointState) -> None:
+        self.ref_v.append((time.monotonic(), list(m.velocity)))
+        self.ref_p.append((time.monotonic(), list(m.position)))
+
+    def _on_plan(self, m: JointTrajectory) -> None:
+        st, ahead = m.header.stamp, m.points[0].time_from_start
+        self.plan.append((st.sec + st.nanosec * 1e-9 + ahead.sec + ahead.nanosec * 1e-9,
+                          list(m.points[0].positions)))
+
     def _on_js(self, m: JointState) -> None:
         self.js.append((time.monotonic(), list(m.position), list(m.velocity)))
 
     def _on_modes(self, m: DiagnosticStatus) -> None:
-        modes, accepting, _, _ = servo_modes.parse(m)
+        modes, accepting, _, limits = servo_modes.parse(m)
         self.modes.append((time.monotonic(), modes, accepting))
+        self.arm_limits = limits
 
     def enable(self, on: bool = True):
         assert self.enable_client.wait_for_service(timeout_sec=10.0)
@@ -130,9 +146,11 @@ class Chain:
                           os.path.join(CONFIG, 'serial_driver.yaml'), '-p',
                           f'port:={self.port}')
 
-    def controller(self) -> Proc:
+    def controller(self, *params: str) -> Proc:
+        """serial_link.yaml, then ``params`` ('name:=value') on the command line."""
+        extra = [x for p in params for x in ('-p', p)]
         return self.start('controller', '--ros-args', '--params-file',
-                          os.path.join(CONFIG, 'serial_link.yaml'))
+                          os.path.join(CONFIG, 'serial_link.yaml'), *extra)
 
     def stop(self, name: str, sig=signal.SIGINT) -> int:
         return self.procs.pop(name).stop(sig)
@@ -262,6 +280,119 @@ def test_the_quick_start_joins_the_arm_to_its_reference_without_a_kick(chain, pr
     assert len(tail) > 50 and np.max(np.abs(tail)) < 0.15, np.max(np.abs(tail), axis=0)
 
 
+def _set(chain: Chain, node: str, **values) -> None:
+    """``ros2 param set /<node> name value`` for each; every one must be accepted."""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    client = AsyncParameterClient(chain.op.node, node)
+    assert client.wait_for_services(timeout_sec=10.0)
+    future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+    assert chain.h.spin_until(future.done, 10.0)
+    assert all(r.successful for r in future.result().results), future.result()
+
+
+def _at_rest(chain: Chain, seconds: float = 0.5, timeout: float = 30.0) -> None:
+    """Wait until no joint moved faster than AT_REST_SPEED for ``seconds``."""
+    op = chain.op
+
+    def still() -> bool:
+        js, _ = op.since(time.monotonic() - seconds)
+        return len(js) > 10 and max(abs(v) for _, _, qd in js for v in qd) < AT_REST_SPEED
+    assert chain.h.spin_until(still, timeout), 'the arm never came to rest'
+
+
+def test_the_first_wet_run_as_the_readme_writes_it(chain):
+    """README, "The first wet run", step by step on the serial chain (what a mock cannot
+    do, moving a joint by hand, is left to the operator): the driver alone, the zero, the
+    limits, the e-stop drill, enable and a slow setpoint with low gains, then the paper's
+    trajectory with the full gains, the envelope kept throughout."""
+    op = chain.op
+    t_start = time.monotonic()
+    # 1. Wiring, driver alone: the servos stay disabled; the link is healthy.
+    chain.board()
+    chain.driver()
+    assert chain.h.spin_until(lambda: op.diag.value('servo link', 'state_rate_hz') is not None
+                              and len(op.js) > 100, 30.0), chain.output()
+    status, values = op.diag.values('servo link')
+    assert status.level == DiagnosticStatus.OK, status.message
+    assert float(values['state_rate_hz']) == pytest.approx(53.3, rel=0.1)
+    assert int(values['servo_rx_errors']) == 0 and values['enabled'] == 'False'
+    assert set(op.mode_now()[0].values()) == {'DISABLED'}
+    # 2. Zero: the links hang at rest; set_zero reports the offsets and applies them.  The
+    # waves swing the free links a little: refused while one moves, the operator tries
+    # again, as its message says.
+    zero = op.node.create_client(Trigger, '/serial_driver/set_zero')
+    for _ in range(20):
+        _at_rest(chain)
+        resp = chain.h.call(zero, Trigger.Request(), timeout=10.0)
+        if resp.success:
+            break
+        assert 'wait until the arm is still' in resp.message, resp.message
+    assert resp.success and 'position_offsets' in resp.message, resp.message
+    assert chain.h.spin_until(lambda: max(abs(q) for q in op.js[-1][1]) < 0.02, 5.0)
+    # 3. Limits: the driver's (published on servo_modes) hold the soft limits of the
+    # controller and the trajectory, which refuse limits outside them.
+    assert chain.h.spin_until(lambda: op.modes and not op.modes[-1][2], 5.0)
+    chain.controller('k1:=1.0', 'k2:=2.0')
+    chain.start('trajectory', '--ros-args', '-p', 'profile:=setpoint', '-p',
+                'target:=[0.3, 0.3]', '-p', 'move_duration:=10.0')
+    assert chain.h.spin_until(lambda: op.diag.find('controller') is not None and
+                              op.diag.find('trajectory') is not None and
+                              'not enabled' in op.diag.find('controller').message and
+                              op.diag.values('trajectory')[1].get('arm_limits_known') ==
+                              'True', 30.0), chain.output()
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    for node in ('controller', 'trajectory'):
+        client = AsyncParameterClient(op.node, node)
+        assert client.wait_for_services(timeout_sec=10.0)
+        future = client.set_parameters([Parameter('position_limits',
+                                                  value=[-3.0, 3.0, -2.0, 2.0])])
+        assert chain.h.spin_until(future.done, 10.0)
+        (r,) = future.result().results
+        assert not r.successful and "not inside the arm side's" in r.reason, (
+            node, r, op.arm_limits)
+    # 4. E-stop drill: latched, as the README types it; every node reports it; released.
+    latched = op.node.create_publisher(Bool, 'emergency_stop', ESTOP_QOS)
+    latched.publish(Bool(data=True))
+    assert chain.h.spin_until(lambda: op.estop_active and op.estop_active[-1][1], 5.0)
+    assert chain.h.spin_until(lambda: all(
+        'emergency stop' in (op.diag.find(n).message if op.diag.find(n) else '')
+        for n in ('servo link', 'controller', 'trajectory')), 5.0), [
+            op.diag.find(n).message for n in ('servo link', 'controller', 'trajectory')]
+    assert not op.enable().success  # ~/enable is refused while the stop is latched
+    latched.publish(Bool(data=False))
+    chain.h.spin_for(0.3)
+    assert op.release().success
+    assert chain.h.spin_until(lambda: op.estop_active and not op.estop_active[-1][1], 5.0)
+    # 5. Enable and the slow setpoint with low gains: the arm moves to [0.3, 0.3] rad.
+    t_enable = enable(chain)
+    chain.h.spin_for(13.0)
+    q = np.array(op.js[-1][1])
+    assert np.all(np.abs(q - 0.3) < 0.05), q
+    # (the handover from the board's hold is the quick start's test; here the links were
+    # swinging free in the waves when enabled, and the hold's torque the law starts from can
+    # be a HOLD_TORQUE report old: the envelope from the second command on)
+    t_second = [c[0] for c in op.cmds if c[0] > t_enable][1]
+    slow = envelope(chain, t_second)
+    assert slow['speed'] <= slow['ref_speed'] + SPEED_MARGIN, slow
+    assert slow['torque_step'] <= MAX_TORQUE_STEP and slow['inside'], slow
+    # 6. The paper's trajectory (Eq. 21), then the full gains.
+    gains = from_yaml(os.path.join(CONFIG, 'serial_link.yaml')).config
+    _set(chain, 'trajectory', profile='sine')
+    chain.h.spin_for(4.0)
+    t_full = time.monotonic()
+    _set(chain, 'controller', k1=list(gains.k1), k2=list(gains.k2))
+    chain.h.spin_for(4.0)
+    full = envelope(chain, t_full)
+    assert full['commands'] > 150 and full['torque_step'] <= MAX_TORQUE_STEP, full
+    assert full['speed'] <= full['ref_speed'] + SPEED_MARGIN, full
+    tail = np.array([e for t, e in op.errors if t > t_full + 2.0])
+    assert len(tail) > 50 and np.max(np.abs(tail)) < 0.15, np.max(np.abs(tail), axis=0)
+    whole = envelope(chain, t_start)
+    assert whole['inside'] and whole['ignored'] == 0, whole
+
+
 def test_the_estop_drill_at_the_papers_speed_and_the_release(chain):
     """The e-stop drill: ``ros2 topic pub --once /emergency_stop std_msgs/msg/Bool
     "{data: true}"`` (volatile, as typed) while the arm moves at the sine's speed: the arm
@@ -306,6 +437,39 @@ def test_a_controller_killed_mid_motion_and_started_again_joins_without_a_kick(c
     assert speeds[len(speeds) // 2] < AT_REST_SPEED  # held (the median: waves move it)
     chain.controller()
     assert_rejoins(chain, time.monotonic())
+
+
+def test_a_trajectory_killed_mid_motion_stops_the_arm_at_its_last_point_and_rejoins(chain):
+    """The reference stream dies at the sine's peak speed (the trajectory node killed): the
+    controller slows the reference along the points already sent (0.5 s ahead) to rest at
+    the last one, and the arm comes to rest within 0.05 rad of it, smoothly (the
+    envelope); the node started again is joined from where the arm stands."""
+    op = chain.op
+    t_start = quick_start(chain)
+    enable(chain)
+    at_speed(chain, 0.5)
+    chain.stop('trajectory', signal.SIGKILL)
+    t_kill = time.monotonic()
+    chain.h.spin_for(2.5)
+    _, last = op.plan[-1]
+    js, _ = op.since(t_kill + 1.0)
+    qs = np.array([q for _, q, _ in js]) - np.array(last)
+    rest, away = np.abs(np.median(qs, axis=0)), np.max(np.abs(qs), axis=0)
+    # Where it rests (the median): measured 0.001-0.007 rad from the last point in 4 runs;
+    # the waves move the arm about it by up to 0.064 rad (the law's own error in waves).
+    assert np.all(rest <= MAX_DEAD_STREAM_TRAVEL), (rest, away, last)
+    assert np.all(away <= MAX_DEAD_STREAM_TRAVEL + WAVE_MOTION), (rest, away, last)
+    assert max(abs(v) for t, vs in op.ref_v if t > t_kill + 1.5 for v in vs) < 1e-3
+    stop = envelope(chain, t_kill, t_kill + 2.5)
+    # (measured: torque steps 0.73-0.94 N m, no joint faster than its reference)
+    assert stop['torque_step'] <= MAX_TORQUE_STEP and stop['inside'], stop
+    assert stop['speed'] <= stop['ref_speed'] + SPEED_MARGIN, stop
+    status, _ = op.diag.values('controller')
+    assert 'reference' in status.message, status.message  # the timeout is reported
+    chain.start('trajectory')
+    assert_rejoins(chain, time.monotonic())
+    whole = envelope(chain, t_start)
+    assert whole['inside'] and whole['ignored'] == 0, whole
 
 
 def test_an_unplugged_link_is_not_enabled_again_until_the_operator_says_so(chain):

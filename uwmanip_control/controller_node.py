@@ -158,7 +158,8 @@ class ControllerNode(Node):
             self.supervisor.on_reference(
                 msg.joint_names, pt.positions, pt.velocities, pt.accelerations,
                 st.sec + st.nanosec * 1e-9, time.monotonic(),
-                self.get_clock().now().nanoseconds * 1e-9, has_point=bool(msg.points))
+                self.get_clock().now().nanoseconds * 1e-9, has_point=bool(msg.points),
+                time_from_start=pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9)
             self._flush_log()
 
     def _clock_now(self) -> float:

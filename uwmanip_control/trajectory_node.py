@@ -1,7 +1,12 @@
 """The ``trajectory`` node: publishes the reference on ``reference``.
 
 trajectory_msgs/JointTrajectory, stamped, with ``joint_names`` and one point holding
-positions [rad], velocities [rad/s] and accelerations [rad/s^2] at the stamp time.
+positions [rad], velocities [rad/s] and accelerations [rad/s^2] at its time: the stamp
+plus the point's ``time_from_start``, which is ``lookahead``.  The node works at that
+frontier: profile time t is the point being published, valid at clock time t0 + t (t0 =
+``start_time``, or ``lookahead`` after the first tick, so the first point is the profile's
+t = 0), and a profile change, a restart or a pause takes effect there, after the points
+already sent.
 Profiles: ``sine`` (Eq. 21 by default), ``setpoint`` (a quintic rest-to-rest move to
 ``target`` in ``move_duration``, from wherever the reference is) and ``hold``.  Changing the
 profile or any of its values at runtime blends the reference over ``blend_time`` with no jump
@@ -12,17 +17,20 @@ reference with no step.
 """
 
 import time
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.time import Time
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from uwmanip_control.core.joint_limits import not_inside
 from uwmanip_control.core.trajectory import (HoldProfile, Point, point_in_order, ProfileKind,
                                              ReferenceGenerator, setpoint_from, StartFrom)
-from uwmanip_control.ros import diagnostics, parameters, process
+from uwmanip_control.ros import diagnostics, parameters, process, servo_modes
 from uwmanip_control.ros.estop import EstopFollower
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 from uwmanip_control.supervision.trajectory_params import NAMES, Settings, SPECS
@@ -37,6 +45,7 @@ class TrajectoryNode(Node):
         super().__init__(node_name, **kwargs)
         parameters.declare(self, SPECS)
         self.settings = Settings(parameters.current_values(self, NAMES))
+        self._ahead = Duration(seconds=self.settings.lookahead).to_msg()
         self._t0: Optional[float] = None if self.settings.start_time < 0.0 \
             else self.settings.start_time
         self.generator: Optional[ReferenceGenerator] = None
@@ -47,7 +56,10 @@ class TrajectoryNode(Node):
         self._last_count = 0
         self.create_timer(1.0, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
-        parameters.install_parameter_handlers(self, NAMES, Settings, self._apply)
+        self.arm_limits: Optional[Dict[str, Tuple[float, float]]] = None  # servo_modes'
+        self.limits_refusal = ''  # why position_limits may not run against the arm side's
+        servo_modes.subscribe(self, self._on_arm_state)
+        parameters.install_parameter_handlers(self, NAMES, self._check, self._apply)
         self.create_service(Trigger, '~/restart', self._srv_restart)
         self.restarts = 0
         self.paused = False  # an emergency stop holds the reference
@@ -87,12 +99,17 @@ class TrajectoryNode(Node):
             self.destroy_subscription(self._source)
             self._source = None
 
-    def profile_time(self) -> float:
-        """Profile time t [s] of now."""
-        now = self.get_clock().now().nanoseconds * 1e-9
+    def _frontier(self, now: Optional[Time] = None) -> float:
+        """Clock time [s] of the point published at ``now`` (the clock's): + ``lookahead``."""
+        now = self.get_clock().now() if now is None else now
+        return now.nanoseconds * 1e-9 + self.settings.lookahead
+
+    def profile_time(self, now: Optional[Time] = None) -> float:
+        """Profile time t [s] of the point published at ``now`` (``lookahead`` past it)."""
+        frontier = self._frontier(now)
         if self._t0 is None:
-            self._t0 = now
-        return now - self._t0
+            self._t0 = frontier
+        return frontier - self._t0
 
     def _profile(self, s: Settings, t: float, current: Optional[List[float]]):
         if s.kind is ProfileKind.SINE:
@@ -102,10 +119,32 @@ class TrajectoryNode(Node):
             return setpoint_from(start, list(s.setpoint.target), s.setpoint.duration, t)
         return HoldProfile(tuple(start))
 
+    def _check(self, values: Dict[str, Any]) -> Settings:
+        """Validate a change: the specs' rules, and position_limits inside the arm side's."""
+        new = Settings(values)
+        why = not_inside(new.joints, new.position_limits, self.arm_limits)
+        if why:
+            raise ValueError(why)
+        return new
+
+    def _on_arm_state(self, state: servo_modes.ArmState) -> None:
+        """Take the arm side's limits: a reference outside them is not published."""
+        self.arm_limits = state.limits
+        self._judge_limits()
+
+    def _judge_limits(self) -> None:
+        why = not_inside(self.settings.joints, self.settings.position_limits, self.arm_limits)
+        if why and not self.limits_refusal:
+            self.get_logger().error(f'not publishing: {why}')
+        elif self.limits_refusal and not why:
+            self.get_logger().info("position_limits inside the arm side's: publishing")
+        self.limits_refusal = why
+
     def _apply(self, values: Dict[str, Any]) -> None:
         new = Settings(values)
         old = self.settings
         self.settings = new
+        self._judge_limits()
         if new.rate_hz != old.rate_hz:
             self._timer.cancel()
             self.destroy_timer(self._timer)
@@ -132,7 +171,7 @@ class TrajectoryNode(Node):
             return  # not started yet: the first tick begins at t = 0 anyway
         t = self.profile_time()
         current = self.generator.sample(t)
-        self._t0 = self.get_clock().now().nanoseconds * 1e-9
+        self._t0 = self._frontier()
         self._join(0.0, current)
         self.restarts += 1
         self.get_logger().info(f'profile {self.settings.kind.value} restarted at t = 0')
@@ -191,7 +230,10 @@ class TrajectoryNode(Node):
             self.get_logger().warning(f'no {REFERENCE_SOURCE} within start_wait '
                                       f'({self.settings.start_wait:g} s): starting from the '
                                       'profile')
-        t = self.profile_time()
+        if self.limits_refusal:
+            return  # (said once, and in the diagnostics)
+        now = self.get_clock().now()
+        t = self.profile_time(now)
         if self.generator is None:
             self.generator = ReferenceGenerator(self._profile(self.settings, t, None),
                                                 self.settings.blend_time)
@@ -203,8 +245,9 @@ class TrajectoryNode(Node):
         p, v, a = self.generator.sample(t)
         msg = JointTrajectory(joint_names=self.settings.joints,
                               points=[JointTrajectoryPoint(positions=p, velocities=v,
-                                                           accelerations=a)])
-        msg.header.stamp = self.get_clock().now().to_msg()
+                                                           accelerations=a,
+                                                           time_from_start=self._ahead)])
+        msg.header.stamp = now.to_msg()
         self.pub.publish(msg)
         self._published += 1
 
@@ -215,11 +258,15 @@ class TrajectoryNode(Node):
             else f'profile {self.settings.kind.value}'
         if self.paused:
             message = 'paused: emergency stop'
+        level = 'ok'
+        if self.limits_refusal:
+            level, message = 'error', f'not publishing: {self.limits_refusal}'
         started = self.started_from.value if self.started_from is not None else ''
-        diagnostics.publish_status(self, self.diag_pub, 'trajectory', 'uwmanip', 'ok', message,
+        diagnostics.publish_status(self, self.diag_pub, 'trajectory', 'uwmanip', level, message,
                                    {'profile': self.settings.kind.value, 'publish_rate_hz': rate,
                                     'published': self._published, 'started_from': started,
-                                    'emergency_stop': self.paused})
+                                    'emergency_stop': self.paused,
+                                    'arm_limits_known': self.arm_limits is not None})
 
 
 def main(args: Optional[List[str]] = None) -> int:

@@ -16,7 +16,7 @@ in.  Against a load (gravity) the joint settles inside u by load / (k_p k_v).
 """
 
 from dataclasses import dataclass
-from typing import List, Sequence, Tuple
+from typing import List, Mapping, Optional, Sequence, Tuple
 
 Point = Tuple[List[float], List[float], List[float]]
 
@@ -24,6 +24,22 @@ Point = Tuple[List[float], List[float], List[float]]
 def pairs(flat: Sequence[float]) -> List[Tuple[float, float]]:
     """[(lower, upper), ...] [rad] from a flat [lower1, upper1, lower2, upper2, ...]."""
     return [(float(flat[2 * i]), float(flat[2 * i + 1])) for i in range(len(flat) // 2)]
+
+
+def not_inside(joints: Sequence[str], limits: Sequence[Tuple[float, float]],
+               arm: Optional[Mapping[str, Tuple[float, float]]]) -> str:
+    """Say why ``limits`` [rad] of ``joints`` are not inside the arm side's ``arm``.
+
+    '' when they are, or while the arm side's are unknown.  A node's position limits must
+    lie inside the limits the arm side enforces (the driver's, from ``servo_modes``).
+    """
+    if not arm:
+        return ''
+    for joint, (lo, hi) in zip(joints, limits):
+        if joint in arm and not (arm[joint][0] <= lo and hi <= arm[joint][1]):
+            return (f'position_limits of {joint} [{lo:g}, {hi:g}] are not inside the arm '
+                    f"side's [{arm[joint][0]:g}, {arm[joint][1]:g}] rad")
+    return ''
 
 
 def pushes_outward(q: float, tau: float, lower: float, upper: float) -> bool:

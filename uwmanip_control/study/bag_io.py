@@ -207,7 +207,8 @@ def _reference(msgs: List, joints: List[str], full: bool) -> Optional[Series]:
             continue
         v = _ordered(m.joint_names, pt.velocities, joints) or [0.0] * len(joints)
         a = _ordered(m.joint_names, pt.accelerations, joints) or [0.0] * len(joints)
-        rows.append((_stamp(item), p, v, a))
+        ahead = pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9 if full else 0.0
+        rows.append((_stamp(item) + ahead, p, v, a, _stamp(item) + ahead > item[0]))
     if not rows:
         return None
     rows.sort(key=lambda r: r[0])
@@ -217,4 +218,5 @@ def _reference(msgs: List, joints: List[str], full: bool) -> Optional[Series]:
     if full:
         values['velocity'] = np.array([r[2] for r in rows]).reshape(len(rows), n)
         values['acceleration'] = np.array([r[3] for r in rows]).reshape(len(rows), n)
+        values['ahead'] = np.array([r[4] for r in rows], dtype=bool).reshape(len(rows), 1)
     return Series(t, values)

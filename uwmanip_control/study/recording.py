@@ -4,11 +4,13 @@ The input is what any recorder of the standard topics holds (``bag_io`` reads it
 rosbag2); nothing here knows the plant.  Definitions (README, "Analysing bags"):
 
 * **Samples** are the JointState stamps [s].  The **error** at a sample is e = q_r - q, the
-  reference q_r evaluated at that stamp from the reference messages: the latest point
-  stamped at or before it, extrapolated to second order (p + v dt + a dt^2 / 2) for at most
-  ``REFERENCE_HORIZON_S``, held beyond.  Samples before the first reference point are left
-  out.  ``reference='controller'`` takes the law's own reference (``controller/reference``,
-  stamped with the sample it was used for) instead.
+  reference q_r evaluated at that stamp from the reference messages by the controller's own
+  rule (``supervision.reference.PointStream``: a point's time is its stamp plus its
+  ``time_from_start``, ahead when that is after its log time; the quintic between two
+  points, the stop after the last, with the recorded ``reference_horizon`` and
+  ``reference_stop_distance``).  Samples before the first
+  reference point are left out.  ``reference='controller'`` takes the law's own reference
+  (``controller/reference``, stamped with the sample it was used for) instead.
 * **Torque**: the controller's applied torque (``controller/torque_applied``, by stamp) where
   recorded, else the JointState effort (the arm's applied torque).
 * **Segments**: a new segment starts where the controller's parameter set
@@ -31,8 +33,12 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from uwmanip_control.core import hardware, metrics
+from uwmanip_control.core.params import defaults
+from uwmanip_control.supervision.controller_params import SPECS as CONTROLLER_SPECS
+from uwmanip_control.supervision.reference import PointStream
+from uwmanip_control.supervision.samples import ReferencePoint
 
-REFERENCE_HORIZON_S = 0.1  # [s] a reference point is extrapolated for at most this long
+CONTROLLER_DEFAULTS = defaults(CONTROLLER_SPECS)
 IGNORED_PARAMETERS = frozenset({'publish_study_topics', 'check_latency', 'inertia_bounds',
                                 'use_sim_time', 'start_type_description_service'})
 DEFAULT_FEEDBACK_TIMEOUT_S = 0.1
@@ -111,19 +117,28 @@ def segments(rec: Recording) -> List[Segment]:
     return out
 
 
-def reference_at(ref: Series, t: np.ndarray,
-                 horizon: float = REFERENCE_HORIZON_S) -> Tuple[np.ndarray, np.ndarray]:
-    """Return the reference position at stamps ``t`` [s] and a mask of the stamps it covers."""
-    idx = np.searchsorted(ref.t, t, side='right') - 1
-    covered = idx >= 0
-    idx = np.clip(idx, 0, None)
-    dt = np.clip(t - ref.t[idx], 0.0, horizon)[:, None]
-    p = ref.values['position'][idx]
-    v = ref.values.get('velocity')
-    a = ref.values.get('acceleration')
-    out = p + (v[idx] * dt if v is not None else 0.0) + \
-        (0.5 * a[idx] * dt * dt if a is not None else 0.0)
-    return out, covered
+def reference_at(ref: Series, t: np.ndarray, params: Optional[Dict[str, Any]] = None
+                 ) -> Tuple[np.ndarray, np.ndarray]:
+    """Return the reference position at stamps ``t`` [s] and a mask of the stamps it covers.
+
+    The controller's rule (``PointStream``) with its ``reference_horizon`` and
+    ``reference_stop_distance`` from ``params`` (the spec's defaults where absent).
+    """
+    values = {**CONTROLLER_DEFAULTS, **(params or {})}
+    n = ref.values['position'].shape[1]
+    zeros = np.zeros_like(ref.values['position'])
+    v = ref.values.get('velocity', zeros)
+    a = ref.values.get('acceleration', zeros)
+    ahead = ref.values.get('ahead', np.zeros((len(ref), 1), bool))
+    stream = PointStream(float(values['reference_horizon']),
+                         float(values['reference_stop_distance']),
+                         [ReferencePoint(float(ref.t[k]), ref.values['position'][k].tolist(),
+                                         v[k].tolist(), a[k].tolist(), bool(ahead[k, 0]))
+                          for k in range(len(ref))])
+    out = np.empty((len(t), n))
+    for k, tk in enumerate(t):
+        out[k] = stream.at(float(tk))[0]
+    return out, t >= ref.t[0]
 
 
 def _match(series: Series, key: str, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
@@ -179,7 +194,8 @@ def align(rec: Recording, reference: str = 'trajectory') -> Aligned:
     else:
         if rec.reference is None:
             raise RecordingError('no reference messages')
-        q_ref_all, covered = reference_at(rec.reference, t_all)
+        first = rec.parameters[0][1] if rec.parameters else None
+        q_ref_all, covered = reference_at(rec.reference, t_all, first)
     if rec.torque is not None:
         tau_all, has_tau = _match(rec.torque, 'effort', t_all)
     elif 'effort' in rec.states.values:

@@ -92,9 +92,17 @@ SPECS = [
               0.0, 10.0),
     ParamSpec('reference_timeout', 0.5, 'reference silence reported as a timeout (WARN); the '
               'reference has come to rest by then', 's', 0.001, 3600.0),
-    ParamSpec('reference_horizon', 0.1, 'how far past its stamp a reference point is '
-              'extrapolated; then it comes to rest with this time constant (for the preview '
-              'of the law, lead_time + reference_lead_time longer)', 's', 0.0, 1.0),
+    ParamSpec('reference_horizon', 0.1, 'a reference point that arrived at or after its time '
+              '(a stream stamped as published) is extrapolated at most this long past it, '
+              'second order, before the reference stops; before the first point, at most this '
+              'far back; 0 = no extrapolation, the last point held', 's', 0.0, 1.0),
+    ParamSpec('reference_stall', 0.1, 'no reference point for this long (steady clock): the '
+              'reference slows along the points it has (the plan published ahead) to rest at '
+              'the last one; a stream that comes back is joined', 's', 0.0, 10.0,
+              low_open=True),
+    ParamSpec('reference_stop_distance', 0.03, 'a stream that stops: the reference stops '
+              'smoothly (jerk continuous) at most this far past its last point, in at most 1 s '
+              '(the preview and the law see the same stop)', 'rad', 0.0, 1.0),
     ParamSpec('blend_time', 0.2, 'time constant of the bumpless transfer on law/gain changes, '
               'and the shortest join of the reference onto a stream', 's', 0.0, 10.0),
     ParamSpec('join_speed', 0.3, 'joining the reference onto a stream (the first point, one '
@@ -150,6 +158,8 @@ class Settings:
         self.max_sample_age: float = v['max_sample_age']
         self.reference_timeout: float = v['reference_timeout']
         self.reference_horizon: float = v['reference_horizon']
+        self.reference_stop_distance: float = v['reference_stop_distance']
+        self.reference_stall: float = v['reference_stall']
         self.blend_time: float = v['blend_time']
         self.join_speed: float = v['join_speed']
         self.join_acceleration: float = v['join_acceleration']

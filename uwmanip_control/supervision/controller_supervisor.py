@@ -26,7 +26,7 @@ import statistics
 from typing import Deque, Dict, List, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 from uwmanip_control.core import hardware, stability
-from uwmanip_control.core.joint_limits import clamp_reference
+from uwmanip_control.core.joint_limits import clamp_reference, not_inside
 from uwmanip_control.core.rejects import Rejected, RejectLog
 from uwmanip_control.core.sliding_mode import ControlOutput, SampleRejected, SlidingModeController
 from uwmanip_control.core.trajectory import per_joint_point
@@ -95,7 +95,9 @@ class ControllerSupervisor:
         self.reference = ReferenceTracker(settings.reference_timeout,
                                           settings.reference_horizon, settings.blend_time,
                                           settings.join_speed, settings.join_acceleration,
-                                          settings.join_from_arm)
+                                          settings.join_from_arm,
+                                          settings.reference_stop_distance,
+                                          settings.reference_stall)
         self.feedback = FeedbackMonitor(settings.feedback_timeout)
         self._recent_refs: Deque[tuple] = deque(maxlen=RECENT_REFERENCES)
         self._last_stamp: Optional[float] = None
@@ -163,6 +165,8 @@ class ControllerSupervisor:
             self.core.set_config(settings.config)
         self.reference.timeout = settings.reference_timeout
         self.reference.horizon = settings.reference_horizon
+        self.reference.stop_distance = settings.reference_stop_distance
+        self.reference.stall = settings.reference_stall
         self.reference.blend_time = settings.blend_time
         self.reference.join_speed = settings.join_speed
         self.reference.join_acceleration = settings.join_acceleration
@@ -174,13 +178,15 @@ class ControllerSupervisor:
     # ------------------------------------------------------------------ inputs
     def on_reference(self, names: Sequence[str], positions: Sequence[float],
                      velocities: Sequence[float], accelerations: Sequence[float],
-                     stamp: float, now: float, clock_now: float, has_point: bool = True
-                     ) -> bool:
-        """Take a JointTrajectory's first point; ``stamp`` 0 means ``clock_now`` [s].
+                     stamp: float, now: float, clock_now: float, has_point: bool = True,
+                     time_from_start: float = 0.0) -> bool:
+        """Take a JointTrajectory's first point, for ``stamp`` + ``time_from_start`` [s].
 
-        Returns True when the point was accepted.
+        ``stamp`` 0 means ``clock_now`` [s] (as ros2_control's trajectory controller reads
+        it).  Returns True when the point was accepted.
         """
-        key = (stamp, tuple(names), tuple(positions), tuple(velocities), tuple(accelerations))
+        key = (stamp, time_from_start, tuple(names), tuple(positions), tuple(velocities),
+               tuple(accelerations))
         if stamp and key in self._recent_refs:
             return False  # the same point through the other subscription
         self._recent_refs.append(key)
@@ -188,8 +194,12 @@ class ControllerSupervisor:
             idx = self._ref_joints.index(names)
             if not has_point:
                 raise Rejected('reference_empty', 'JointTrajectory without points')
+            if not (math.isfinite(time_from_start) and time_from_start >= 0.0):
+                raise Rejected('reference_time', f'time_from_start {time_from_start} s: a '
+                               'point lies at or after its message stamp')
+            t_point = (stamp if stamp else clock_now) + time_from_start
             point = ReferencePoint.parse(idx, len(names), positions, velocities,
-                                         accelerations, stamp if stamp else clock_now)
+                                         accelerations, t_point, ahead=t_point > clock_now)
             age = clock_now - point.stamp
             if age > self._settings.reference_timeout:
                 raise Rejected('reference_stale', f'stamp {point.stamp:.3f} s is {age:.3f} s '
@@ -250,14 +260,7 @@ class ControllerSupervisor:
 
         They must lie inside the arm side's (its ``servo_modes``), once those are known.
         """
-        arm = self.arm_limits
-        if not arm:
-            return ''
-        for joint, (lo, hi) in zip(settings.joints, settings.soft_limits.limits):
-            if joint in arm and not (arm[joint][0] <= lo and hi <= arm[joint][1]):
-                return (f'position_limits of {joint} [{lo:g}, {hi:g}] are not inside the arm '
-                        f"side's [{arm[joint][0]:g}, {arm[joint][1]:g}] rad")
-        return ''
+        return not_inside(settings.joints, settings.soft_limits.limits, self.arm_limits)
 
     @property
     def sample_period(self) -> Optional[float]:
@@ -416,14 +419,18 @@ class ControllerSupervisor:
                 len(self.sample_periods) < MAX_PERIODS:
             self.sample_periods.append(stamp - self._last_stamp)
         self._last_stamp = stamp
+        stops = self.reference.stops
         (p, v, a), timed_out = self.reference.at(stamp, sample.q, now)
+        if self.reference.stops > stops:
+            self.rejects.note('warn', f'reference silent for > {self.reference.stall} s: '
+                              'slowing along the points received to rest at the last')
         limits = self._settings.soft_limits
         (p, v, a), clamped = clamp_reference((p, v, a), limits.limits)
         if clamped:
             self.counters['reference_clamped'] += 1
         if timed_out:
             self.rejects.note('warn', f'reference silent for > {self.reference.timeout} s: '
-                              'holding the last point with zero velocity and acceleration')
+                              'the reference rests at the last point')
         pc, vc, ac = self._law_reference(stamp, (p, v, a), limits.limits)
         try:
             out = self.core.step(stamp, sample.q, sample.qd, pc, vc, ac,
@@ -456,7 +463,7 @@ class ControllerSupervisor:
         if not any(leads):
             return at_sample
         return per_joint_point(
-            lambda lead: clamp_reference(self.reference.ahead(stamp + lead, lead), limits)[0],
+            lambda lead: clamp_reference(self.reference.ahead(stamp + lead), limits)[0],
             leads)
 
     # ------------------------------------------------------------------ safety
@@ -523,7 +530,8 @@ class ControllerSupervisor:
     def counts(self) -> Dict[str, int]:
         """Every counter for the diagnostics."""
         out = {'feedback_timeouts': self.feedback.timeouts,
-               'reference_timeouts': self.reference.timeouts}
+               'reference_timeouts': self.reference.timeouts,
+               'reference_stops': self.reference.stops}
         out.update(self.counters)
         if self._command_stamp is not None:  # a recorder counts commands exactly by it
             out['commands_last_stamp_ns'] = round(self._command_stamp * 1e9)

@@ -1,30 +1,43 @@
-"""The reference the law follows between reference messages.  Pure.
+"""The reference the law follows: the stream of reference points as one function of time.
 
-Between points the reference moves on from the last one, and can never run away or snap:
+Pure.  The rule is one, used by the controller and by the bag analysis (``recording``):
 
-* for ``horizon`` [s] past the point's stamp it is extrapolated second order:
-  p + v h + a h^2 / 2, v + a h, a (h may be negative, down to -horizon, for a point
-  stamped after the sample: a sample is stamped at its instant, which for the serial link
-  is a frame time before it is received);
-* after that it comes to rest smoothly: from the state (p_H, v_H, a_H) reached at the
-  horizon, with s = h - H, tau = ``horizon`` and c = a_H + v_H / tau,
-  v = (v_H + c s) exp(-s / tau), a = (a_H - c s / tau) exp(-s / tau) and p its integral,
-  so position, velocity and acceleration (hence the law's torque) are continuous and the
-  reference travels at most 2 |v_H| tau + |a_H| tau^2 further;
+* points are kept in time order (a point at or before the last one replaces the points from
+  its time on: a new plan overwrites the old one's future); a point may lie in the future,
+  as the trajectory node's do (``lookahead``), which is what lets a preview see the real
+  plan instead of an extrapolation;
+* between two points the reference is the quintic through both, matching position, velocity
+  and acceleration at each end (so p, v and a are continuous);
+* before the first point it is extrapolated back from it, second order, by at most
+  ``horizon`` (a sample stamped a frame time before a point stamped at its receipt);
+* after the last point the reference stops smoothly.  A point that arrived at or after its
+  time (a stream stamped as it is published) is first extrapolated second order for up to
+  ``horizon`` [s], the gap to the next point; a point that arrived ahead of its time (the
+  trajectory node's lookahead) needs none.  From the state (p_H, v_H, a_0) reached, over
+  T [s] with x = r / T, r the time since: v = v_H (1 - S(x)) + a_0 T x (1 - x)^3, S the
+  quintic smoothstep, so position, velocity, acceleration and jerk are continuous (the
+  law's torque has no step), it travels v_H T / 2 + a_0 T^2 / 20 and is at rest at r = T.
+  Per joint the extrapolation may use at most half of ``stop_distance`` [rad] and T is the
+  longest (up to STOP_TIME_MAX) for which the whole stays within it: the reference never
+  goes further than ``stop_distance`` past the last point.  A stream that stops stops the
+  reference near its last point, whatever the preview (which evaluates the same function,
+  later);
 * when no point has arrived for ``timeout`` [s] of the caller's steady clock, that is
   reported (a WARN, counted) and the reference goes on resting where it stands;
 * a stream is joined, never snapped to (``Join``): the difference between where the
   reference starts from and the stream, in position and velocity, goes to zero along a
   quintic in at least ``blend_time`` [s], slowly enough that the difference moves at most
   ``join_speed`` [rad/s] (or as fast as it started) and accelerates at most
-  ``join_acceleration`` [rad/s^2].  It starts from the held reference for a point that
-  arrives after a timeout (a restarted trajectory node) and for the first point ever (the
-  reference held at the arm until then), and from the measured position and velocity when
-  torque begins to act (``join_from``: enable, a hold, a fault, an e-stop ended).
+  ``join_acceleration`` [rad/s^2].  A stream that begins after a timeout (a restarted
+  trajectory node), or the first stream ever (the reference held at the arm until then), is
+  joined from the held reference at its first point's time; until then the held reference
+  stands.  When torque begins to act (``join_from``: enable, a hold, a fault, an e-stop
+  ended) the reference starts from the measured position and velocity.
 
 Before the first point the reference is wherever the arm is.
 """
 
+from bisect import bisect_right
 import math
 from typing import List, Optional, Sequence, Tuple
 
@@ -32,31 +45,150 @@ from uwmanip_control.supervision.samples import ReferencePoint
 
 Triple = Tuple[List[float], List[float], List[float]]
 
+MAX_POINTS = 20000  # points kept ahead: 1 s of a 10 kHz stream, more is refused
+STOP_TIME_MIN = 1e-3  # [s] the shortest stop (a joint at full speed with no room)
+STOP_TIME_MAX = 1.0  # [s] the longest (a slow joint has more room than it needs)
 
-def evaluate(point: ReferencePoint, t: float, horizon: float) -> Triple:
-    """Return the reference (p, v, a) of ``point`` at time ``t`` [s] (see module docstring)."""
-    n = len(point.p)
-    if horizon <= 0.0:
-        return list(point.p), [0.0] * n, [0.0] * n
-    # A point stamped after t (the serial driver stamps a sample a frame time before its
-    # receipt) is taken back to t, by at most the horizon.
-    h = max(t - point.stamp, -horizon)
-    e = min(h, horizon)
-    p = [point.p[i] + e * (point.v[i] + 0.5 * e * point.a[i]) for i in range(n)]
-    v = [point.v[i] + e * point.a[i] for i in range(n)]
-    a = list(point.a)
-    if h <= horizon:
-        return p, v, a
-    # Come to rest with position, velocity and acceleration continuous at the horizon:
-    # v(s) = (v_H + c s) exp(-s / tau), c = a_H + v_H / tau.
-    tau = horizon
-    s = h - horizon
-    k = math.exp(-s / tau)
-    c = [a[i] + v[i] / tau for i in range(n)]
-    return ([p[i] + v[i] * tau * (1.0 - k) + c[i] * tau * tau * (1.0 - k * (1.0 + s / tau))
-             for i in range(n)],
-            [(v[i] + c[i] * s) * k for i in range(n)],
-            [(a[i] - c[i] * s / tau) * k for i in range(n)])
+
+def reach_time(v: float, a: float, horizon: float, budget: float) -> float:
+    """Return how long [s] a point is extrapolated.
+
+    ``horizon``, shortened so the extrapolation travels at most ``budget`` [rad]:
+    |v| h + |a| h^2 / 2 <= budget.
+    """
+    v, a = abs(v), abs(a)
+    if v == 0.0 and a == 0.0:
+        return horizon  # standing still: it goes nowhere
+    if budget <= 0.0:
+        return 0.0
+    root = v + math.sqrt(v * v + 2.0 * a * budget)  # h = 2 budget / root, the stable form
+    return min(horizon, 2.0 * budget / root)
+
+
+def stop_time(v: float, a: float, budget: float) -> float:
+    """Return the stop's duration T [s] from (v, a): the longest within ``budget`` [rad].
+
+    The stop travels |v| T / 2 + |a| T^2 / 20 at most (``rest``); T is at most
+    STOP_TIME_MAX and at least STOP_TIME_MIN.
+    """
+    v, a = abs(v), abs(a)
+    if budget <= 0.0:
+        return STOP_TIME_MIN
+    root = 0.5 * v + math.sqrt(0.25 * v * v + 0.2 * a * budget)
+    if root == 0.0:
+        return STOP_TIME_MAX
+    return max(STOP_TIME_MIN, min(STOP_TIME_MAX, 2.0 * budget / root))
+
+
+def rest(point: ReferencePoint, s: float, horizon: float, stop_distance: float) -> Triple:
+    """Return the reference (p, v, a) ``s`` >= 0 [s] past ``point`` (module docstring)."""
+    p, v, a = [], [], []
+    for p0, v0, a0 in zip(point.p, point.v, point.a):
+        h = 0.0 if point.ahead else reach_time(v0, a0, horizon, 0.5 * stop_distance)
+        e = min(s, h)
+        ph, vh = p0 + e * (v0 + 0.5 * e * a0), v0 + e * a0
+        if s <= h:
+            p.append(ph)
+            v.append(vh)
+            a.append(a0)
+            continue
+        T = stop_time(vh, a0, stop_distance - abs(v0) * h - 0.5 * abs(a0) * h * h)
+        x = min((s - h) / T, 1.0)
+        w = 1.0 - x
+        smooth = x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)  # S(x), the quintic smoothstep
+        area_s = x ** 4 * (2.5 - 3.0 * x + x * x)  # its integral from 0
+        bump = x * w ** 3  # g(x): carries a0 away, g'(0) = 1
+        area_g = x * x * (0.5 - x + 0.75 * x * x - 0.2 * x ** 3)
+        p.append(ph + vh * T * (x - area_s) + a0 * T * T * area_g)
+        v.append(vh * (1.0 - smooth) + a0 * T * bump)
+        a.append(-vh * 30.0 * x * x * w * w / T + a0 * w * w * (1.0 - 4.0 * x))
+    return p, v, a
+
+
+def before(point: ReferencePoint, s: float, horizon: float) -> Triple:
+    """Return the reference ``s`` <= 0 [s] from ``point``: second order, at most horizon."""
+    e = max(s, -horizon)
+    return ([p0 + e * (v0 + 0.5 * e * a0) for p0, v0, a0 in zip(point.p, point.v, point.a)],
+            [v0 + e * a0 for v0, a0 in zip(point.v, point.a)], list(point.a))
+
+
+def between(p0: ReferencePoint, p1: ReferencePoint, t: float) -> Triple:
+    """Return the quintic through ``p0`` and ``p1`` (p, v, a at both) at t [s] between."""
+    T = p1.stamp - p0.stamp
+    s = t - p0.stamp
+    out: Triple = ([], [], [])
+    for x0, v0, a0, x1, v1, a1 in zip(p0.p, p0.v, p0.a, p1.p, p1.v, p1.a):
+        d = x1 - x0 - v0 * T - 0.5 * a0 * T * T
+        dv = v1 - v0 - a0 * T
+        da = a1 - a0
+        c3 = (10.0 * d - 4.0 * dv * T + 0.5 * da * T * T) / T ** 3
+        c4 = (-15.0 * d + 7.0 * dv * T - da * T * T) / T ** 4
+        c5 = (6.0 * d - 3.0 * dv * T + 0.5 * da * T * T) / T ** 5
+        out[0].append(x0 + s * (v0 + s * (0.5 * a0 + s * (c3 + s * (c4 + s * c5)))))
+        out[1].append(v0 + s * (a0 + s * (3.0 * c3 + s * (4.0 * c4 + s * 5.0 * c5))))
+        out[2].append(a0 + s * (6.0 * c3 + s * (12.0 * c4 + s * 20.0 * c5)))
+    return out
+
+
+class PointStream:
+    """Reference points in time order, evaluated as one function of time (module docstring).
+
+    ``horizon`` [s] and ``stop_distance`` [rad] are the rest's bounds.
+    """
+
+    def __init__(self, horizon: float, stop_distance: float,
+                 points: Sequence[ReferencePoint] = ()) -> None:
+        self.horizon = horizon
+        self.stop_distance = stop_distance
+        self._points: List[ReferencePoint] = []
+        self._times: List[float] = []
+        for point in points:
+            self.add(point)
+
+    def __len__(self) -> int:
+        return len(self._points)
+
+    @property
+    def first(self) -> ReferencePoint:
+        return self._points[0]
+
+    @property
+    def last(self) -> ReferencePoint:
+        return self._points[-1]
+
+    def add(self, point: ReferencePoint) -> bool:
+        """Append ``point``; one at or before the last replaces those from its time on.
+
+        False (nothing kept) when MAX_POINTS are already held.
+        """
+        if self._times and point.stamp <= self._times[-1]:
+            cut = bisect_right(self._times, point.stamp - 1e-12)
+            del self._points[cut:], self._times[cut:]
+        if len(self._points) >= MAX_POINTS:
+            return False
+        self._points.append(point)
+        self._times.append(point.stamp)
+        return True
+
+    def forget_before(self, t: float) -> None:
+        """Drop the points not needed from ``t`` [s] on (one at or before it stays)."""
+        i = bisect_right(self._times, t) - 1
+        if i > 0:
+            del self._points[:i], self._times[:i]
+
+    def at(self, t: float) -> Triple:
+        """Return the reference (p [rad], v [rad/s], a [rad/s^2]) at time t [s]."""
+        pts = self._points
+        i = bisect_right(self._times, t) - 1
+        if i < 0:
+            return before(pts[0], t - pts[0].stamp, self.horizon)
+        if i == len(pts) - 1:
+            if self.horizon <= 0.0:
+                last = pts[-1]
+                n = len(last.p)
+                return list(last.p), [0.0] * n, [0.0] * n
+            return rest(pts[-1], t - pts[-1].stamp, self.horizon, self.stop_distance)
+        return between(pts[i], pts[i + 1], t)
 
 
 JOIN_SAMPLES = 64  # points per join at which its speed and acceleration are checked
@@ -131,40 +263,119 @@ def _within(dp: Sequence[float], dv: Sequence[float], T: float, speed: float,
     return True
 
 
+WARP_MIN_ROOM = 0.05  # [s] of plan left after a stall below which the stop is after it
+
+
+class Warped:
+    """A stream slowed to rest along its own path: ``stream`` at sigma(t) from ``t0`` [s].
+
+    sigma' goes from 1 to 0 along 1 - S(x), x = (t - t0) / T, S the quintic smoothstep, so
+    sigma reaches ``t0 + T / 2`` (the stream's last point, T = 2 (t_last - t0)) at rest.
+    The chain rule gives v = V sigma', a = A sigma'^2 + V sigma'': position, velocity and
+    acceleration continuous, the deceleration about 1.875 |v| / T.
+    """
+
+    def __init__(self, stream: PointStream, t0: float, T: float) -> None:
+        self.stream = stream
+        self.t0 = t0
+        self.T = T
+
+    def sigma(self, t: float) -> Tuple[float, float, float]:
+        """Return (sigma, sigma', sigma'') at t [s]."""
+        if t <= self.t0:
+            return t, 1.0, 0.0
+        x = min((t - self.t0) / self.T, 1.0)
+        w = 1.0 - x
+        area_s = x ** 4 * (2.5 - 3.0 * x + x * x)
+        smooth = x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+        return (self.t0 + self.T * (x - area_s), 1.0 - smooth,
+                -30.0 * x * x * w * w / self.T)
+
+    def at(self, t: float) -> Triple:
+        """Return the slowed reference (p, v, a) at t [s]."""
+        s, ds, dds = self.sigma(t)
+        p, v, a = self.stream.at(s)
+        return (p, [x * ds for x in v],
+                [a[i] * ds * ds + v[i] * dds for i in range(len(v))])
+
+
 class ReferenceTracker:
-    """Holds the latest reference point and evaluates it at sample times."""
+    """Holds the reference points and evaluates the reference at sample times."""
 
     def __init__(self, timeout: float, horizon: float = 0.1, blend_time: float = 0.2,
                  join_speed: float = 0.3, join_acceleration: float = 1.0,
-                 join_first: bool = True) -> None:
+                 join_first: bool = True, stop_distance: float = 0.03,
+                 stall: float = 0.1) -> None:
         self.timeout = timeout  # [s] silence reported as a timeout
-        self.horizon = horizon  # [s] extrapolation, then the decay time constant
         self.blend_time = blend_time  # [s] a join's shortest duration
         self.join_speed = join_speed  # [rad/s] a join's offset moves at most this fast
         self.join_acceleration = join_acceleration  # [rad/s^2] and accelerates at most this
         self.join_first = join_first  # join the first point from the hold at the arm
-        self._point: Optional[ReferencePoint] = None
-        self._at_arm = False  # the point is the hold at the arm made before any arrived
-        self._received = 0.0  # steady time [s] the point arrived
+        self._horizon = horizon  # [s] the rest's longest time constant
+        self._stop_distance = stop_distance  # [rad] the rest's travel past the last point
+        self._stream: Optional[PointStream] = None
+        self._held: Optional[PointStream] = None  # in force before the stream's first point
+        self._at_arm = False  # the stream is the hold at the arm made before any arrived
+        self._received = 0.0  # steady time [s] the last point arrived
+        self.stall = stall  # [s] of silence after which the reference slows to a stop
+        self._stalled = False  # that silence was found (until the next point)
+        self._warp: Optional[Warped] = None  # the stream slowing to its last point
+        self._t_sample = -math.inf  # the last sample time [s] evaluated
+        self._latest = -math.inf  # the latest time [s] evaluated (a preview's)
+        self.stops = 0  # stalls met by slowing along the plan to its last point
         self._join: Optional[Join] = None
         self.timed_out = False
         self.timeouts = 0
+        self.refused = 0  # points refused: MAX_POINTS already held
+
+    @property
+    def horizon(self) -> float:
+        return self._horizon
+
+    @horizon.setter
+    def horizon(self, value: float) -> None:
+        self._horizon = value
+        for stream in (self._stream, self._held):
+            if stream is not None:
+                stream.horizon = value
+
+    @property
+    def stop_distance(self) -> float:
+        return self._stop_distance
+
+    @stop_distance.setter
+    def stop_distance(self, value: float) -> None:
+        self._stop_distance = value
+        for stream in (self._stream, self._held):
+            if stream is not None:
+                stream.stop_distance = value
 
     @property
     def point(self) -> Optional[ReferencePoint]:
-        """The point in force (None before the first)."""
-        return self._point
+        """The newest reference point in force; None before the first."""
+        return None if self._stream is None else self._stream.last
+
+    def _new_stream(self, points: Sequence[ReferencePoint]) -> PointStream:
+        return PointStream(self._horizon, self._stop_distance, points)
 
     def clear(self) -> None:
-        """Forget the point: the next sample holds where the arm is."""
-        self._point = None
+        """Forget the points: the next sample holds where the arm is."""
+        self._stream = self._held = None
         self._at_arm = False
         self._join = None
+        self._warp = None
+        self._stalled = False
         self.timed_out = False
 
-    def _join_to(self, start: Tuple[Sequence[float], Sequence[float]], point: ReferencePoint,
-                 t: float) -> None:
-        new = evaluate(point, t, self.horizon)
+    def _stream_at(self, t: float) -> Triple:
+        """Evaluate the stream (before its first point the held reference) at t [s], no join."""
+        if self._held is not None and t < self._stream.first.stamp:
+            return self._held.at(t)
+        return (self._warp or self._stream).at(t)
+
+    def _join_at(self, start: Triple, t: float) -> None:
+        """Join from ``start`` (p, v) at t [s] onto the stream there."""
+        new = self._stream.at(t)
         n = len(new[0])
         self._join = Join([start[0][i] - new[0][i] for i in range(n)],
                           [start[1][i] - new[1][i] for i in range(n)], t, self.blend_time,
@@ -174,15 +385,37 @@ class ReferenceTracker:
         """Take a new point at steady time ``now`` [s]; True when it ends a timeout.
 
         After a timeout, and for the first point after the hold at the arm, the new stream
-        is joined from where the held reference stands.
+        is joined, at its first point's time, from where the held reference stands then.
         """
         back = self.timed_out
-        if (back or (self._at_arm and self.join_first)) and self._point is not None:
-            held = self._at(point.stamp)
-            self._join_to((held[0], held[1]), point, point.stamp)
-        self._point = point
+        if self._stalled and self._stream is not None and not back:
+            # The stream comes back after a stall: join it from where the slowed reference
+            # is now (the stall may have been a late point, the slowing barely begun).
+            start = self._at(self._t_sample)
+            self._warp = None
+            self._stalled = False
+            if not self._stream.add(point):
+                self.refused += 1
+                return False
+            self._join = None
+            self._join_at(start, self._t_sample)
+        elif (back or (self._at_arm and self.join_first)) and self._stream is not None:
+            old = self._warp or self._stream
+            self._stream = self._new_stream([point])
+            self._held = old
+            self._warp = None
+            self._join_at(old.at(point.stamp), point.stamp)
+        elif self._stream is None or self._at_arm:
+            self._stream = self._new_stream([point])  # (the hold at the arm is dropped)
+        elif self._held is not None and point.stamp <= self._stream.first.stamp:
+            self._stream = self._new_stream([point])  # replaces the joined stream's start
+            self._join_at(self._held.at(point.stamp), point.stamp)
+        elif not self._stream.add(point):
+            self.refused += 1
+            return False
         self._at_arm = False
         self._received = now
+        self._stalled = False
         self.timed_out = False
         return back
 
@@ -190,37 +423,62 @@ class ReferenceTracker:
         """Join the reference from the measured q [rad], qd [rad/s] at sample time t [s].
 
         Torque begins to act (enable, a hold, a fault or an e-stop ended): the reference
-        starts where the arm is and moves onto the stream within the join's bounds.
+        starts where the arm is and moves onto the stream within the join's bounds (before
+        the stream's first point, the arm's own state coming to rest is held until then).
         """
-        if self._point is None:
+        if self._stream is None:
             return  # ``at`` holds at the arm
+        n = len(q)
+        self._warp = None
+        if self._held is not None and t < self._stream.first.stamp:
+            self._held = self._new_stream([ReferencePoint(t, list(q), list(qd), [0.0] * n)])
+            self._join_at(self._held.at(self._stream.first.stamp), self._stream.first.stamp)
+            return
+        self._held = None
         self._join = None
-        self._join_to((q, qd), self._point, t)
+        self._join_at((list(q), list(qd), [0.0] * n), t)
 
     @property
     def joining(self) -> bool:
         """A join is under way."""
         return self._join is not None
 
-    def _at(self, t: float, horizon: Optional[float] = None) -> Triple:
-        p, v, a = evaluate(self._point, t, self.horizon if horizon is None else horizon)
+    def _at(self, t: float) -> Triple:
+        p, v, a = self._stream_at(t)
         join = self._join
-        if join is not None and t < join.end:  # ``at`` drops it once its sample passed
+        if join is not None and join.t0 <= t < join.end:  # ``at`` drops it once passed
             dp, dv, da = join.at(t)
             p = [p[i] + dp[i] for i in range(len(p))]
             v = [v[i] + dv[i] for i in range(len(v))]
             a = [a[i] + da[i] for i in range(len(a))]
         return p, v, a
 
-    def ahead(self, t: float, lead: float = 0.0) -> Triple:
-        """Evaluate the reference at time t [s] with no side effect (latency compensation).
+    def ahead(self, t: float) -> Triple:
+        """Evaluate the reference at time t [s] with no side effect (the preview).
 
-        ``lead`` [s]: how far t is past the sample; the extrapolation's horizon is extended
-        by it, so a preview comes to rest that much later, never sooner (a horizon of 0, no
-        extrapolation, stays 0).  Call after ``at`` for the same sample, which holds the arm
-        when nothing came yet.
+        The same function as ``at``, later: a preview sees the points ahead when the
+        stream has them (the trajectory node's ``lookahead``) and the stream's rest when
+        not.  Call after ``at`` for the same sample, which holds the arm when nothing came
+        yet.
         """
-        return self._at(t, self.horizon + lead if self.horizon > 0.0 else 0.0)
+        self._latest = max(self._latest, t)
+        return self._at(t)
+
+    def _slow_down(self, t: float, now: float) -> None:
+        """After ``stall`` [s] of silence, slow the stream to rest at its last point.
+
+        Along the points it has (the plan published ahead), from the latest time anything
+        was evaluated (so no preview ever sees a value change), when at least
+        WARP_MIN_ROOM of plan is left; else its stop after the last point stands.
+        """
+        if self._stalled or self._at_arm or now - self._received <= self.stall:
+            return
+        self._stalled = True
+        t0 = max(t, self._latest)
+        room = self._stream.last.stamp - t0
+        if room >= WARP_MIN_ROOM and (self._held is None or t0 >= self._stream.first.stamp):
+            self._warp = Warped(self._stream, t0, 2.0 * room)
+            self.stops += 1
 
     def at(self, t: float, q: Sequence[float], now: float) -> Tuple[Triple, bool]:
         """Evaluate the reference (p, v, a) for sample time ``t`` [s].
@@ -228,14 +486,21 @@ class ReferenceTracker:
         ``q`` [rad] is where the arm is, ``now`` [s] the steady time; the flag is True when
         this call found the timeout.
         """
-        if self._point is None:  # nothing received yet: hold where the arm is
+        if self._stream is None:  # nothing received yet: hold where the arm is
             n = len(q)
-            self._point = ReferencePoint(t, list(q), [0.0] * n, [0.0] * n)
+            self._stream = self._new_stream([ReferencePoint(t, list(q), [0.0] * n,
+                                                            [0.0] * n)])
             self._at_arm = True
             self._received = now
             return (list(q), [0.0] * n, [0.0] * n), False
         if self._join is not None and t >= self._join.end:
             self._join = None
+        if self._held is not None and t >= self._stream.first.stamp:
+            self._held = None
+        self._slow_down(t, now)
+        self._stream.forget_before(self._warp.sigma(t)[0] if self._warp else t)
+        self._t_sample = t
+        self._latest = max(self._latest, t)
         found = False
         if now - self._received > self.timeout and not self.timed_out:
             self.timed_out = True

@@ -61,18 +61,20 @@ class JointSample:
 class ReferencePoint:
     """A reference point in the node's joint order.
 
-    p [rad], v [rad/s], a [rad/s^2] at ``stamp`` [s].
+    p [rad], v [rad/s], a [rad/s^2] at ``stamp`` [s]; ``ahead``: it arrived before its time
+    (a stream published ahead needs no extrapolation past its last point).
     """
 
     stamp: float
     p: List[float]
     v: List[float]
     a: List[float]
+    ahead: bool = False
 
     @classmethod
     def parse(cls, idx: Sequence[int], n_names: int, positions: Sequence[float],
-              velocities: Sequence[float], accelerations: Sequence[float], stamp: float
-              ) -> 'ReferencePoint':
+              velocities: Sequence[float], accelerations: Sequence[float], stamp: float,
+              ahead: bool = False) -> 'ReferencePoint':
         """From a JointTrajectoryPoint's arrays; missing velocities or accelerations = 0."""
         if len(positions) != n_names or len(velocities) not in (0, n_names) or \
                 len(accelerations) not in (0, n_names):
@@ -84,4 +86,4 @@ class ReferencePoint:
         a = [accelerations[i] for i in idx] if len(accelerations) else [0.0] * len(idx)
         if not (_finite(p) and _finite(v) and _finite(a)):
             raise Rejected('reference_non_finite', 'NaN or Inf in the reference')
-        return cls(stamp, p, v, a)
+        return cls(stamp, p, v, a, ahead)

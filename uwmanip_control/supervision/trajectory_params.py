@@ -28,6 +28,12 @@ SPECS = [
               per_joint=True),
     ParamSpec('move_duration', 2.0, 'duration of the quintic setpoint move', 's', 0.0, 3600.0),
     ParamSpec('rate_hz', 100.0, 'publication rate', 'Hz', 0.1, 10000.0),
+    ParamSpec('lookahead', 0.5, "each point is published this long before its time (the "
+              "message's stamp plus the point's time_from_start): the controller's preview "
+              '(reference_lead_time) then sees the plan instead of an extrapolation, and a '
+              'stream that stops ends at a point of the plan; keep it at or above the longest '
+              "preview plus the controller's reference_stall and a few sample periods", 's',
+              0.0, 0.8, read_only=True),
     ParamSpec('blend_time', 1.0, 'blend time of profile changes', 's', 0.0, 3600.0),
     ParamSpec('start_time', -1.0, 'clock time of t = 0 of the profile; < 0: the first tick '
               '(fixed at start: a new t = 0 would jump the reference)', 's', -1.0, 1e12,
@@ -60,6 +66,7 @@ class Settings:
         self.sine = sine_from(n, v['amplitude'], v['frequency'], v['phase'], v['offset'])
         self.setpoint = setpoint_from([0.0] * n, v['target'], v['move_duration'], 0.0)
         self.rate_hz: float = v['rate_hz']
+        self.lookahead: float = v['lookahead']
         self.blend_time: float = v['blend_time']
         self.start_time: float = v['start_time']
         self.start_from = StartFrom(v['start_from'])
