@@ -12,10 +12,13 @@ ROS_FROM_PYPI = [
     'ros-rmw-fastrtps-cpp==8.4.3',
     'ros-jazzy-common-interfaces==5.3.6',
 ]
-DEMO = ['rosbags']  # uwmanip-demo, -analyze, -experiment: rosbag2 without the ros2 CLI
-TEST = DEMO + ['mcap', 'pytest', 'hypothesis', 'wheel', 'flake8', 'flake8-quotes',
-               'flake8-import-order', 'flake8-builtins', 'flake8-comprehensions',
-               'flake8-blind-except', 'pydocstyle']
+# The study tools' extras (uwmanip_control/study/extras.py): numba makes the study fast,
+# rosbags reads and writes rosbag2 without the ros2 CLI, matplotlib draws the figures.  The
+# nodes need none of them.
+STUDY = ['numba', 'matplotlib', 'rosbags']
+TEST = STUDY + ['mcap', 'pytest', 'hypothesis', 'wheel', 'flake8', 'flake8-quotes',
+                'flake8-import-order', 'flake8-builtins', 'flake8-comprehensions',
+                'flake8-blind-except', 'pydocstyle']
 
 NODES = {
     'mock_hardware': 'uwmanip_driver.mock.mock_hardware_node',
@@ -33,8 +36,9 @@ setup(
         ('share/' + PACKAGE, ['package.xml', 'README.md']),
         ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml') + glob('config/*.urdf'))),
     ],
-    install_requires=['setuptools', 'numpy', 'numba', 'pyserial', 'matplotlib', 'PyYAML'],
-    extras_require={'ros': ROS_FROM_PYPI, 'demo': DEMO, 'test': TEST},
+    # What the nodes import (package.xml's exec_depend for rosdep says the same).
+    install_requires=['setuptools', 'numpy', 'pyserial', 'PyYAML'],
+    extras_require={'ros': ROS_FROM_PYPI, 'study': STUDY, 'test': TEST},
     zip_safe=True,
     maintainer='uwmanip maintainers',
     maintainer_email='uwmanip-maintainers@example.com',

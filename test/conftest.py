@@ -30,6 +30,17 @@ def pytest_configure(config):
             '(use .ci/test, which picks one)')
 
 
+# Fixtures that bring DDS up (a domain of their own) or the installed executables: a test
+# using one is marked ``ros``; ``pytest -m "not ros"`` is the fast tier without them.
+ROS_FIXTURES = {'domain_id', 'install'}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if ROS_FIXTURES & set(getattr(item, 'fixturenames', ())):
+            item.add_marker(pytest.mark.ros)
+
+
 _BASE = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
 _IDS = itertools.count(1)
 

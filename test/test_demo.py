@@ -13,7 +13,7 @@ from sensor_msgs.msg import JointState
 
 from uwmanip_control.core.sliding_mode import Law
 from uwmanip_control.ros.qos import QOS
-from uwmanip_control.study import analyze, demo, experiment
+from uwmanip_control.study import analyze, bag_io, demo, experiment, recording
 
 
 def test_demo_runs_records_a_bag_and_reports(tmp_path, capsys, domain_id, monkeypatch):
@@ -64,20 +64,18 @@ def test_a_demo_bag_round_trips_through_uwmanip_analyze(tmp_path, capsys, domain
         loop.spin_until(2.0, progress_every=10.0)
     finally:
         loop.stop()
-    # The observer may join a few samples late (discovery): both RMSEs from 0.5 s on.
-    assert analyze.main([str(bag), '--json', '--from', '0.5']) == 0
+    assert analyze.main([str(bag), '--json']) == 0
     (run,) = json.loads(capsys.readouterr().out)['runs']
     assert run['law'] == 'tde_nrlsmc' and run['parameters']['k1'] == 3.0  # Table 3
-    assert len(live) >= 0.9 * run['samples']
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        conn = [c for c in reader.connections if c.topic == '/joint_states'][0]
-        _, _, raw = next(reader.messages(connections=[conn]))
-        st = reader.deserialize(raw, conn.msgtype).header.stamp
-    t0 = st.sec + st.nanosec * 1e-9
-    e = np.array([x for t, x in live if t >= t0 + 0.5 - 1e-9])
-    for j, joint in enumerate(run['joints']):
-        rmse_live = float(np.sqrt(np.mean(e[:, j] ** 2)))
-        assert joint['rmse_rad'] == pytest.approx(rmse_live, rel=0.01), joint
+    # Each live error against the bag's at the same stamp (the observer may join late or,
+    # on a loaded host, miss some: it is judged on what it got).
+    al = recording.align(bag_io.read_bag(str(bag)))
+    bag_e = {round(t * 1e6): al.q_ref[k] - al.q[k] for k, t in enumerate(al.t) if al.covered[k]}
+    pairs = [(np.array(e), bag_e[round(t * 1e6)]) for t, e in live if round(t * 1e6) in bag_e]
+    assert len(pairs) > 500, (len(pairs), len(live))
+    worst = max(float(np.max(np.abs(a - b))) for a, b in pairs)
+    scale = max(float(np.max(np.abs(b))) for _, b in pairs)
+    assert worst <= 0.01 * scale, (worst, scale)
     assert run['sample_rate_hz'] == pytest.approx(1000.0, rel=0.01)  # simulated time
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         # Log times are simulated: 2 s of simulated run is a 2 s bag, whatever the wall time.

@@ -1,9 +1,10 @@
-"""package.xml declares every dependency by a rosdep key that exists, and nothing else.
+"""package.xml declares, by rosdep keys that exist, exactly what the nodes import.
 
 ``rosdep install --from-paths src --ignore-src`` fails on a key rosdep does not know, so
 every ``<*depend>`` must be in KNOWN_KEYS: keys checked against the rosdep database
 (ROS packages of Jazzy, and rosdistro's python.yaml / base.yaml entries).  Every module the
-package imports from outside the standard library must map to a declared key.
+four nodes can load imports from outside the standard library maps to a declared
+exec_depend, and every exec_depend is such an import; the study's extras are not there.
 """
 
 import ast
@@ -16,15 +17,13 @@ ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
 KNOWN_KEYS = {
     'rclpy', 'sensor_msgs', 'std_msgs', 'trajectory_msgs', 'diagnostic_msgs', 'std_srvs',
     'rosgraph_msgs', 'rcl_interfaces', 'builtin_interfaces', 'ament_index_python',
-    'ament_flake8', 'ament_pep257', 'python3-numpy', 'python3-numba', 'python3-serial',
-    'python3-matplotlib', 'python3-yaml', 'python3-pytest', 'python3-hypothesis',
-    'python3-rosbags-pip',
+    'ament_flake8', 'ament_pep257', 'python3-numpy', 'python3-serial', 'python3-yaml',
+    'python3-pytest', 'python3-hypothesis',
 }
 # Top-level import name -> the key that provides it.
 IMPORT_KEYS = {
-    'rclpy': 'rclpy', 'numpy': 'python3-numpy', 'numba': 'python3-numba',
-    'serial': 'python3-serial',
-    'matplotlib': 'python3-matplotlib', 'yaml': 'python3-yaml', 'rosbags': 'python3-rosbags-pip',
+    'rclpy': 'rclpy', 'numpy': 'python3-numpy', 'serial': 'python3-serial',
+    'yaml': 'python3-yaml',
     'ament_index_python': 'ament_index_python', 'sensor_msgs': 'sensor_msgs',
     'std_msgs': 'std_msgs', 'trajectory_msgs': 'trajectory_msgs',
     'diagnostic_msgs': 'diagnostic_msgs', 'std_srvs': 'std_srvs', 'rosgraph_msgs': 'rosgraph_msgs',
@@ -39,32 +38,101 @@ def _declared():
     return [(el.tag, el.text.strip()) for el in tree.getroot() if el.tag.endswith('depend')]
 
 
+ROSDEP = os.path.join(ROOT, 'test', 'data', 'rosdep_keys.yaml')
+
+
+def test_every_known_key_resolves_in_rosdistro_and_none_is_pip_only():
+    """KNOWN_KEYS against rosdistro's own entries (test/data/rosdep_keys.yaml, with its
+    source and date): a python3-* key resolves to apt packages on Ubuntu, a ROS key is a
+    package of a Jazzy release repository."""
+    import yaml
+    data = yaml.safe_load(open(ROSDEP))
+    for key in sorted(KNOWN_KEYS):
+        if key.startswith('python3-'):
+            ubuntu = data['python'][key]['ubuntu']
+            assert isinstance(ubuntu, list) and ubuntu, (key, ubuntu)  # apt, not pip
+        else:
+            assert data['jazzy'].get(key), f'{key}: not a Jazzy package'
+    assert 'pip' in data['python']['python3-rosbags-pip']['ubuntu']
+    assert 'python3-rosbags-pip' not in KNOWN_KEYS
+
+
 def test_every_dependency_is_a_known_rosdep_key():
     unknown = sorted(key for _, key in _declared() if key not in KNOWN_KEYS)
     assert not unknown, f'not rosdep keys (rosdep install would fail): {unknown}'
 
 
-def test_every_third_party_import_is_declared():
-    declared = {key for _, key in _declared()}
-    missing = set()
-    for pkg in OWN:
-        for dirpath, _, files in os.walk(os.path.join(ROOT, pkg)):
-            for f in files:
-                if not f.endswith('.py'):
-                    continue
-                tree = ast.parse(open(os.path.join(dirpath, f)).read())
-                for node in ast.walk(tree):
-                    mods = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                        [node.module] if isinstance(node, ast.ImportFrom) and node.module \
-                        else []
-                    for m in mods:
-                        top = m.split('.')[0]
-                        if top in OWN or top in sys.stdlib_module_names:
-                            continue
-                        key = IMPORT_KEYS.get(top)
-                        if key is None or key not in declared:
-                            missing.add(f'{top} ({os.path.join(dirpath, f)})')
-    assert not missing, f'imports without a package.xml dependency: {sorted(missing)}'
+NODE_MODULES = ('uwmanip_control.controller_node', 'uwmanip_control.trajectory_node',
+                'uwmanip_driver.serial_driver_node', 'uwmanip_driver.mock.mock_hardware_node')
+STUDY_EXTRAS = {'numba', 'matplotlib', 'rosbags'}  # setup.py's 'study' extra
+
+
+def _path(module: str) -> str:
+    base = os.path.join(ROOT, *module.split('.'))
+    return base + '.py' if os.path.exists(base + '.py') else os.path.join(base, '__init__.py')
+
+
+def _imports(module: str):
+    """Every module an import statement of ``module`` names (anywhere in the file)."""
+    tree = ast.parse(open(_path(module)).read())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            yield from (a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            yield node.module
+            for a in node.names:
+                name = f'{node.module}.{a.name}'
+                if os.path.exists(os.path.join(ROOT, *name.split('.')) + '.py'):
+                    yield name
+
+
+def node_third_party():
+    """Top-level third-party imports of everything the four nodes can load: {top: file}."""
+    seen, todo, found = set(), list(NODE_MODULES), {}
+    while todo:
+        module = todo.pop()
+        if module in seen:
+            continue
+        seen.add(module)
+        for name in _imports(module):
+            top = name.split('.')[0]
+            if top in OWN:
+                parts = name.split('.')
+                for k in range(2, len(parts) + 1):  # the package __init__s on the way too
+                    prefix = '.'.join(parts[:k])
+                    if os.path.exists(_path(prefix)):
+                        todo.append(prefix)
+            elif top not in sys.stdlib_module_names:
+                found.setdefault(top, _path(module))
+    return found
+
+
+def test_package_xml_declares_exactly_what_the_nodes_import():
+    """The vehicle installs what the nodes import: no more (the study's extras are not
+    exec_depends: numba and matplotlib pull 69 packages on Debian, a pip key blocks the
+    build farm), no less."""
+    declared = {key for tag, key in _declared() if tag == 'exec_depend'}
+    imported = node_third_party()
+    missing = sorted(f'{top} ({where})' for top, where in imported.items()
+                     if IMPORT_KEYS.get(top) not in declared)
+    assert not missing, f'node imports without an exec_depend: {missing}'
+    needed = {IMPORT_KEYS[top] for top in imported}
+    assert declared == needed, f'exec_depends no node imports: {sorted(declared - needed)}'
+    assert not STUDY_EXTRAS & set(imported), 'a node imports a study extra'
+
+
+def test_the_study_imports_only_the_runtime_and_its_extras():
+    """A study module may import the study extras, which setup.py offers as 'study'."""
+    setup = open(os.path.join(ROOT, 'setup.py')).read()
+    assert "STUDY = ['numba', 'matplotlib', 'rosbags']" in setup
+    runtime = set(node_third_party())
+    study = os.path.join(ROOT, 'uwmanip_control', 'study')
+    for f in sorted(os.listdir(study)):
+        if f.endswith('.py'):
+            for name in _imports(f'uwmanip_control.study.{f[:-3]}'):
+                top = name.split('.')[0]
+                if top not in OWN and top not in sys.stdlib_module_names:
+                    assert top in runtime | STUDY_EXTRAS, (f, top)
 
 
 def test_the_license_file_matches_the_declared_license():

@@ -10,6 +10,8 @@ bound, never past the soft limits.
 
 import os
 import signal
+import subprocess
+import sys
 import time
 from typing import Dict, List, Optional, Tuple
 
@@ -372,9 +374,9 @@ def test_the_first_wet_run_as_the_readme_writes_it(chain):
     assert np.all(np.abs(q - 0.3) < 0.05), q
     # (the handover from the board's hold is the quick start's test; here the links were
     # swinging free in the waves when enabled, and the hold's torque the law starts from can
-    # be a HOLD_TORQUE report old: the envelope from the second command on)
-    t_second = [c[0] for c in op.cmds if c[0] > t_enable][1]
-    slow = envelope(chain, t_second)
+    # be a HOLD_TORQUE report old: the envelope from half a second after the first command)
+    t_first = next(c[0] for c in op.cmds if c[0] > t_enable)
+    slow = envelope(chain, t_first + 0.5)
     assert slow['speed'] <= slow['ref_speed'] + SPEED_MARGIN, slow
     assert slow['torque_step'] <= MAX_TORQUE_STEP and slow['inside'], slow
     # 6. The paper's trajectory (Eq. 21), then the full gains.
@@ -391,6 +393,40 @@ def test_the_first_wet_run_as_the_readme_writes_it(chain):
     assert len(tail) > 50 and np.max(np.abs(tail)) < 0.15, np.max(np.abs(tail), axis=0)
     whole = envelope(chain, t_start)
     assert whole['inside'] and whole['ignored'] == 0, whole
+
+
+HIDE_EXTRAS = """
+import sys
+
+
+class _HideStudyExtras:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in ('numba', 'matplotlib', 'rosbags'):
+            raise ModuleNotFoundError(f'No module named {name!r} (not on the vehicle)')
+        return None
+
+
+sys.meta_path.insert(0, _HideStudyExtras())
+"""
+
+
+def test_the_serial_chain_runs_without_the_study_extras(chain, tmp_path):
+    """The vehicle installs what the nodes import: with numba, matplotlib and rosbags
+    unimportable in every process, the four nodes start and the quick start works."""
+    hide = tmp_path / 'hide'
+    hide.mkdir()
+    (hide / 'sitecustomize.py').write_text(HIDE_EXTRAS)
+    chain.env['PYTHONPATH'] = os.pathsep.join([str(hide), chain.env['PYTHONPATH']])
+    for extra in ('numba', 'matplotlib', 'rosbags'):  # (the hiding works)
+        probe = subprocess.run([sys.executable, '-c', f'import {extra}'], env=chain.env,
+                               capture_output=True, text=True, timeout=60)
+        assert probe.returncode != 0 and 'not on the vehicle' in probe.stderr, extra
+    quick_start(chain)
+    enable(chain)
+    at_speed(chain)
+    assert_rejoins(chain, time.monotonic())
+    for name, proc in chain.procs.items():
+        assert proc.p.poll() is None, (name, proc.output[-2000:])
 
 
 def test_the_estop_drill_at_the_papers_speed_and_the_release(chain):

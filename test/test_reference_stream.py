@@ -187,3 +187,12 @@ def test_a_stream_stamped_as_published_stops_after_its_last_point_within_the_dis
         (p, v, _), _ = tr.at(0.5 + k * 0.01, [0.0], 100.5 + k * 0.01)
     assert tr.stops == 0
     assert abs(p[0] - 0.6 * math.sin(0.49)) <= 0.03 + 1e-12 and abs(v[0]) < 1e-9
+
+
+def test_a_change_of_the_stop_distance_applies_to_the_points_held():
+    tr = ReferenceTracker(timeout=0.5, stall=0.05, join_first=False)
+    tr.offer(ReferencePoint(0.0, [0.0], [0.6], [0.0]), 100.0)
+    tr.at(0.0, [0.0], 100.0)
+    tr.configure(0.1, 0.01)  # ros2 param set /controller reference_stop_distance 0.01
+    (p, v, _), _ = tr.at(2.0, [0.0], 100.01)
+    assert tr.stop_distance == 0.01 and abs(p[0]) <= 0.01 + 1e-12 and abs(v[0]) < 1e-12

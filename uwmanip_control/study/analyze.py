@@ -22,6 +22,7 @@ import os
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
+from uwmanip_control.study import extras
 from uwmanip_control.study.recording import RecordingError
 
 GAIN_KEYS = ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'delay_samples')
@@ -190,12 +191,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             p.error(f'--{name[2:]} must be a finite number >= 0')
     if args.t_from is not None and args.t_to is not None and args.t_to <= args.t_from:
         p.error('--to must be after --from')
-    try:
-        import rosbags  # noqa: F401
-    except ImportError:
-        print('uwmanip-analyze: needs the rosbags package (pip install rosbags)',
-              file=sys.stderr)
-        return 2
+    extras.require('uwmanip-analyze', ['rosbags'] + (['matplotlib'] if args.plot else []))
     from uwmanip_control.study.bag_io import BagError
     try:
         recordings = read_bags(args.bags, args.namespace, args.controller)

@@ -17,6 +17,7 @@ from typing import Any, Dict, List, Optional, Tuple
 import numpy as np
 
 from uwmanip_control.study.recording import Recording, Series
+from uwmanip_control.supervision.reference import arrived_ahead
 
 # rcl_interfaces/msg/ParameterType -> the ParameterValue field holding it
 _VALUE_FIELDS = {1: 'bool_value', 2: 'integer_value', 3: 'double_value', 4: 'string_value',
@@ -208,7 +209,8 @@ def _reference(msgs: List, joints: List[str], full: bool) -> Optional[Series]:
         v = _ordered(m.joint_names, pt.velocities, joints) or [0.0] * len(joints)
         a = _ordered(m.joint_names, pt.accelerations, joints) or [0.0] * len(joints)
         ahead = pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9 if full else 0.0
-        rows.append((_stamp(item) + ahead, p, v, a, _stamp(item) + ahead > item[0]))
+        t = _stamp(item) + ahead
+        rows.append((t, p, v, a, arrived_ahead(t, item[0]), item[0]))
     if not rows:
         return None
     rows.sort(key=lambda r: r[0])
@@ -219,4 +221,5 @@ def _reference(msgs: List, joints: List[str], full: bool) -> Optional[Series]:
         values['velocity'] = np.array([r[2] for r in rows]).reshape(len(rows), n)
         values['acceleration'] = np.array([r[3] for r in rows]).reshape(len(rows), n)
         values['ahead'] = np.array([r[4] for r in rows], dtype=bool).reshape(len(rows), 1)
+        values['received'] = np.array([r[5] for r in rows]).reshape(len(rows), 1)
     return Series(t, values)

@@ -22,7 +22,7 @@ from typing import Dict, List, Optional, Sequence
 
 from uwmanip_control.core import metrics
 from uwmanip_control.core.sliding_mode import Law
-from uwmanip_control.study import sim
+from uwmanip_control.study import extras, sim
 
 TOPICS = {
     '/joint_states': 'sensor_msgs/msg/JointState',
@@ -233,14 +233,6 @@ def plot(results: Dict[Law, Dict], outdir: str) -> List[str]:
     return paths
 
 
-def check_rosbags() -> None:
-    try:
-        import rosbags  # noqa: F401
-    except ImportError:
-        raise SystemExit('uwmanip-demo: needs the rosbags package to write its bags '
-                         '(pip install "uwmanip[demo]" or pip install rosbags)') from None
-
-
 def main(argv: Optional[Sequence[str]] = None) -> int:
     p = argparse.ArgumentParser(prog='uwmanip-demo', description=__doc__.split('\n')[0])
     p.add_argument('--law', action='append', choices=[x.value for x in Law],
@@ -249,7 +241,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('--out', default='results', help='results folder')
     args = p.parse_args(argv)
     check_environment()
-    check_rosbags()
+    extras.require('uwmanip-demo', ['rosbags', 'matplotlib'])
     if not args.duration > 0.0:
         p.error('--duration must be > 0')
     laws = [Law(x) for x in args.law] if args.law else [Law.TDE_NRLSMC, Law.TDE_SMC]

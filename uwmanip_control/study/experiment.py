@@ -37,6 +37,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from uwmanip_control.core import hardware
 from uwmanip_control.core.sliding_mode import Law
+from uwmanip_control.study import extras
 
 COMPLETE_SHARE = 0.99  # a run is complete when this share of each stamped stream is recorded
 STAMPED = ('joint_states', 'controller/torque_applied')
@@ -456,12 +457,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if not (math.isfinite(v) and v > 0.0):
             p.error(f'--{name} must be a finite number > 0')
     args.law = args.law or [x.value for x in Law]
-    try:
-        import rosbags  # noqa: F401
-    except ImportError:
-        print('uwmanip-experiment: needs the rosbags package (pip install rosbags)',
-              file=sys.stderr)
-        return 2
+    extras.require('uwmanip-experiment', ['rosbags'])
     os.makedirs(args.out, exist_ok=True)
     # SIGTERM stops like Ctrl-C: the bag is closed and the arm left holding.  Both set a
     # flag as well as raising, so a KeyboardInterrupt some library call swallows still stops

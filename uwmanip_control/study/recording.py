@@ -8,7 +8,8 @@ rosbag2); nothing here knows the plant.  Definitions (README, "Analysing bags"):
   rule (``supervision.reference.PointStream``: a point's time is its stamp plus its
   ``time_from_start``, ahead when that is after its log time; the quintic between two
   points, the stop after the last, with the recorded ``reference_horizon`` and
-  ``reference_stop_distance``).  Samples before the first
+  ``reference_stop_distance``), from the points logged by the sample's stamp, as the
+  controller knew them.  Samples before the first
   reference point are left out.  ``reference='controller'`` takes the law's own reference
   (``controller/reference``, stamped with the sample it was used for) instead.
 * **Torque**: the controller's applied torque (``controller/torque_applied``, by stamp) where
@@ -39,6 +40,7 @@ from uwmanip_control.supervision.reference import PointStream
 from uwmanip_control.supervision.samples import ReferencePoint
 
 CONTROLLER_DEFAULTS = defaults(CONTROLLER_SPECS)
+LOGGED_BY_S = 1e-6  # [s] a point logged this close after a sample's stamp was known to it
 IGNORED_PARAMETERS = frozenset({'publish_study_topics', 'check_latency', 'inertia_bounds',
                                 'use_sim_time', 'start_type_description_service'})
 DEFAULT_FEEDBACK_TIMEOUT_S = 0.1
@@ -122,7 +124,9 @@ def reference_at(ref: Series, t: np.ndarray, params: Optional[Dict[str, Any]] = 
     """Return the reference position at stamps ``t`` [s] and a mask of the stamps it covers.
 
     The controller's rule (``PointStream``) with its ``reference_horizon`` and
-    ``reference_stop_distance`` from ``params`` (the spec's defaults where absent).
+    ``reference_stop_distance`` from ``params`` (the spec's defaults where absent), and
+    what it knew: at each sample the points logged by then (``received``, where recorded),
+    in the order they came.
     """
     values = {**CONTROLLER_DEFAULTS, **(params or {})}
     n = ref.values['position'].shape[1]
@@ -130,14 +134,21 @@ def reference_at(ref: Series, t: np.ndarray, params: Optional[Dict[str, Any]] = 
     v = ref.values.get('velocity', zeros)
     a = ref.values.get('acceleration', zeros)
     ahead = ref.values.get('ahead', np.zeros((len(ref), 1), bool))
+    received = ref.values.get('received', ref.t.reshape(-1, 1))[:, 0]
+    order = np.argsort(received, kind='stable')
     stream = PointStream(float(values['reference_horizon']),
-                         float(values['reference_stop_distance']),
-                         [ReferencePoint(float(ref.t[k]), ref.values['position'][k].tolist(),
-                                         v[k].tolist(), a[k].tolist(), bool(ahead[k, 0]))
-                          for k in range(len(ref))])
+                         float(values['reference_stop_distance']))
     out = np.empty((len(t), n))
-    for k, tk in enumerate(t):
-        out[k] = stream.at(float(tk))[0]
+    k = 0
+    for i in np.argsort(t, kind='stable'):
+        tk = float(t[i])
+        while k < len(order) and (received[order[k]] <= tk + LOGGED_BY_S or
+                                  len(stream) == 0):
+            j = order[k]
+            stream.add(ReferencePoint(float(ref.t[j]), ref.values['position'][j].tolist(),
+                                      v[j].tolist(), a[j].tolist(), bool(ahead[j, 0])))
+            k += 1
+        out[i] = stream.at(tk)[0]
     return out, t >= ref.t[0]
 
 

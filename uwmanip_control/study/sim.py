@@ -19,7 +19,7 @@ from typing import Optional, Sequence
 from uwmanip_control.core import stability
 from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
-from uwmanip_control.study import cli, sweep, tune
+from uwmanip_control.study import cli, extras, sweep, tune
 from uwmanip_control.study.loop import (COMMAND_FRAME_BYTES, compare, HOST_COMPUTE_S, link_timing,
                                         result_metrics, RunResult, simulate, STATE_FRAME_BYTES)
 from uwmanip_control.study.report import format_table, plot
@@ -75,6 +75,8 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
+    if getattr(args, 'plot', None):
+        extras.require(PROG, ['matplotlib'])
     if args.command == 'tune':
         return tune.run_cli(args, argv)
     if args.command == 'sweep':

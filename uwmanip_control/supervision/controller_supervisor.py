@@ -33,7 +33,7 @@ from uwmanip_control.core.trajectory import per_joint_point
 from uwmanip_control.supervision.controller_params import Settings
 from uwmanip_control.supervision.feedback import FeedbackMonitor
 from uwmanip_control.supervision.joint_map import JointMap
-from uwmanip_control.supervision.reference import ReferenceTracker, Triple
+from uwmanip_control.supervision.reference import arrived_ahead, ReferenceTracker, Triple
 from uwmanip_control.supervision.samples import JointSample, ReferencePoint
 
 MAX_PERIODS = 100_000  # sample periods kept between two diagnostics reads
@@ -164,8 +164,7 @@ class ControllerSupervisor:
         else:
             self.core.set_config(settings.config)
         self.reference.timeout = settings.reference_timeout
-        self.reference.horizon = settings.reference_horizon
-        self.reference.stop_distance = settings.reference_stop_distance
+        self.reference.configure(settings.reference_horizon, settings.reference_stop_distance)
         self.reference.stall = settings.reference_stall
         self.reference.blend_time = settings.blend_time
         self.reference.join_speed = settings.join_speed
@@ -199,7 +198,8 @@ class ControllerSupervisor:
                                'point lies at or after its message stamp')
             t_point = (stamp if stamp else clock_now) + time_from_start
             point = ReferencePoint.parse(idx, len(names), positions, velocities,
-                                         accelerations, t_point, ahead=t_point > clock_now)
+                                         accelerations, t_point,
+                                         ahead=arrived_ahead(t_point, clock_now))
             age = clock_now - point.stamp
             if age > self._settings.reference_timeout:
                 raise Rejected('reference_stale', f'stamp {point.stamp:.3f} s is {age:.3f} s '

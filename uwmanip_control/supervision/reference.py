@@ -46,6 +46,19 @@ from uwmanip_control.supervision.samples import ReferencePoint
 Triple = Tuple[List[float], List[float], List[float]]
 
 MAX_POINTS = 20000  # points kept ahead: 1 s of a 10 kHz stream, more is refused
+AHEAD_MIN_S = 0.02  # [s] a point that arrives this long before its time was published ahead
+
+
+def arrived_ahead(point_time: float, received: float) -> bool:
+    """Return whether a point for ``point_time`` [s] came ahead of its time.
+
+    It arrived at ``received`` [s] (the same clock) more than AHEAD_MIN_S before its time,
+    two periods of the 100 Hz stream (the clocks of two nodes, or simulated time, may differ
+    by a few ms).
+    """
+    return point_time - received > AHEAD_MIN_S
+
+
 STOP_TIME_MIN = 1e-3  # [s] the shortest stop (a joint at full speed with no room)
 STOP_TIME_MAX = 1.0  # [s] the longest (a slow joint has more room than it needs)
 
@@ -74,9 +87,11 @@ def stop_time(v: float, a: float, budget: float) -> float:
     v, a = abs(v), abs(a)
     if budget <= 0.0:
         return STOP_TIME_MIN
+    if v == 0.0 and a == 0.0:
+        return STOP_TIME_MAX  # standing still: it goes nowhere
     root = 0.5 * v + math.sqrt(0.25 * v * v + 0.2 * a * budget)
-    if root == 0.0:
-        return STOP_TIME_MAX
+    if root == 0.0:  # (a budget so small it underflows)
+        return STOP_TIME_MIN
     return max(STOP_TIME_MIN, min(STOP_TIME_MAX, 2.0 * budget / root))
 
 
@@ -330,25 +345,21 @@ class ReferenceTracker:
 
     @property
     def horizon(self) -> float:
+        """[s] how far a point that came late is extrapolated (``PointStream``)."""
         return self._horizon
-
-    @horizon.setter
-    def horizon(self, value: float) -> None:
-        self._horizon = value
-        for stream in (self._stream, self._held):
-            if stream is not None:
-                stream.horizon = value
 
     @property
     def stop_distance(self) -> float:
+        """[rad] how far past its last point a stream without a plan ahead stops."""
         return self._stop_distance
 
-    @stop_distance.setter
-    def stop_distance(self, value: float) -> None:
-        self._stop_distance = value
-        for stream in (self._stream, self._held):
+    def configure(self, horizon: float, stop_distance: float) -> None:
+        """Set the stop's bounds, for the points held too (a change of parameters)."""
+        self._horizon, self._stop_distance = horizon, stop_distance
+        for held in (self._stream, self._held):
+            stream = getattr(held, 'stream', held)  # (a Warped holds its stream)
             if stream is not None:
-                stream.stop_distance = value
+                stream.horizon, stream.stop_distance = horizon, stop_distance
 
     @property
     def point(self) -> Optional[ReferencePoint]:
