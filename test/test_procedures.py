@@ -466,9 +466,13 @@ def test_a_controller_killed_mid_motion_and_started_again_joins_without_a_kick(c
     at_speed(chain)
     chain.stop('controller', signal.SIGKILL)  # the process dies: no goodbye
     t_kill = time.monotonic()
-    chain.h.spin_for(1.5)  # the driver's command watchdog holds the arm
-    assert op.mode_now()[0] == {'joint1': 'HOLD', 'joint2': 'HOLD'}
-    js, _ = op.since(t_kill + 1.0, t_kill + 1.5)
+    # The driver's command watchdog holds the arm (0.1 s; seen late once on a loaded host:
+    # a deadline, then the arm held still for half a second).
+    assert chain.h.spin_until(
+        lambda: op.mode_now()[0] == {'joint1': 'HOLD', 'joint2': 'HOLD'}, 3.0), op.mode_now()
+    t_held = max(time.monotonic(), t_kill + 1.0)
+    chain.h.spin_for(t_held + 0.5 - time.monotonic())
+    js, _ = op.since(t_held, t_held + 0.5)
     speeds = sorted(max(abs(v) for v in qd) for _, _, qd in js)
     assert speeds[len(speeds) // 2] < AT_REST_SPEED  # held (the median: waves move it)
     chain.controller()
