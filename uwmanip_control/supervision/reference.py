@@ -95,6 +95,11 @@ def stop_time(v: float, a: float, budget: float) -> float:
     return max(STOP_TIME_MIN, min(STOP_TIME_MAX, 2.0 * budget / root))
 
 
+def smoothstep(x: float) -> Tuple[float, float]:
+    """Return the quintic smoothstep S(x) = 10x^3 - 15x^4 + 6x^5 and its integral from 0."""
+    return x * x * x * (10.0 - 15.0 * x + 6.0 * x * x), x ** 4 * (2.5 - 3.0 * x + x * x)
+
+
 def rest(point: ReferencePoint, s: float, horizon: float, stop_distance: float) -> Triple:
     """Return the reference (p, v, a) ``s`` >= 0 [s] past ``point`` (module docstring)."""
     p, v, a = [], [], []
@@ -110,8 +115,7 @@ def rest(point: ReferencePoint, s: float, horizon: float, stop_distance: float) 
         T = stop_time(vh, a0, stop_distance - abs(v0) * h - 0.5 * abs(a0) * h * h)
         x = min((s - h) / T, 1.0)
         w = 1.0 - x
-        smooth = x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)  # S(x), the quintic smoothstep
-        area_s = x ** 4 * (2.5 - 3.0 * x + x * x)  # its integral from 0
+        smooth, area_s = smoothstep(x)
         bump = x * w ** 3  # g(x): carries a0 away, g'(0) = 1
         area_g = x * x * (0.5 - x + 0.75 * x * x - 0.2 * x ** 3)
         p.append(ph + vh * T * (x - area_s) + a0 * T * T * area_g)
@@ -301,8 +305,7 @@ class Warped:
             return t, 1.0, 0.0
         x = min((t - self.t0) / self.T, 1.0)
         w = 1.0 - x
-        area_s = x ** 4 * (2.5 - 3.0 * x + x * x)
-        smooth = x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+        smooth, area_s = smoothstep(x)
         return (self.t0 + self.T * (x - area_s), 1.0 - smooth,
                 -30.0 * x * x * w * w / self.T)
 
