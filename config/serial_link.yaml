@@ -2,7 +2,7 @@
 # Found by: uwmanip-sim tune --baud 9600 --output config/serial_link.yaml
 # (13697 candidates in 359 s, batched engine).
 # Figures in the link simulation (uwmanip-sim, waves and model uncertainty):
-#   tracking RMSE [0.03164, 0.02248] rad (search seed), on seeds [101, 102, 103, 104]: mean [0.03152, 0.02271], worst [0.03186, 0.02311] rad
+#   tracking RMSE [0.03163, 0.02247] rad (search seed), on seeds [101, 102, 103, 104]: mean [0.03151, 0.02271], worst [0.03186, 0.02311] rad
 #   Section 4.2 step: overshoot [0.0009055, 0.02481] rad, torque pk-pk after settling [0.008808, 0.003996] N m
 #   held still in still water, torque pk-pk after settling: [1.451e-08, 3.667e-09] N m at q = (0, 0) rad; [0.0003418, 9.235e-05] N m at q = (1.571, 0) rad; [6.793e-12, 3.132e-12] N m at q = (1.571, 1.571) rad; [7.773e-11, 1.963e-11] N m at q = (0, 0) rad on the arm 10 % lighter
 #   saturated share (tracking) [0, 0]; discrete-time check: warn (coupled pole radius 0.9953)

@@ -114,9 +114,10 @@ def test_the_tde_extrapolation_is_the_same_in_every_engine(lead, delay):
 
 @pytest.mark.parametrize('lead', [0.0, 1.0])
 def test_the_reference_preview_is_the_same_in_every_engine(lead):
-    """reference_lead_time per joint (whole plant steps, as the engines take it), alone and
-    on top of the latency compensation: the reference loop, the fast engine and the batch
-    agree; a preview between plant steps is taken to the nearest one in all of them."""
+    """reference_lead_time per joint, alone and on top of the latency compensation: the
+    reference loop, the fast engine and the batch agree; a preview between plant steps is
+    taken at its own time (core.sliding_mode.law_leads), as the controller takes it on the
+    vehicle, not rounded to a plant step."""
     link = link_timing(9600)
     cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, mbar=(0.3, 0.04), c=(1.5, 2.0),
                                   lead_time=lead * link['latency'],
@@ -127,9 +128,12 @@ def test_the_reference_preview_is_the_same_in_every_engine(lead):
     off = engine.run(tracking_scenario(), cfg.law, duration=3.0,
                      config=cfg.updated(reference_lead_time=(0.0, 0.0)), **link)
     assert _worst(off, new) > 1e-4  # the preview changed the run
-    between = engine.run(tracking_scenario(), cfg.law, duration=3.0,
-                         config=cfg.updated(reference_lead_time=(0.0702, 0.1998)), **link)
-    assert _worst(between, new) == 0.0
+    between_cfg = cfg.updated(reference_lead_time=(0.0702, 0.1998))
+    between = engine.run(tracking_scenario(), cfg.law, duration=3.0, config=between_cfg,
+                         **link)
+    assert _worst(simulate(tracking_scenario(), cfg.law, duration=3.0, config=between_cfg,
+                           **link), between) < 1e-12
+    assert _worst(between, new) > 1e-6  # not the nearest plant step's
     (res, other) = run_batch(tracking_scenario(), [
         RunSpec(config=cfg, baud=9600), RunSpec(config=cfg.updated(
             reference_lead_time=(0.0, 0.3)), baud=9600)], duration=3.0, record=True)

@@ -177,8 +177,8 @@ def test_a_swaying_base_acts_on_the_wet_mass_and_moves_the_flow():
     ab = 1.3  # [m/s^2]
     still = arm.derivative((*q, *qd), tau)
     moved = arm.derivative((*q, *qd), tau, base_accel=ab)
-    k = arm.coefficients()
-    l1, lc1, lc2 = k['l1'], k['lc1'], k['lc2']
+    k = arm.constants
+    l1, lc1, lc2 = k.l1, k.lc1, k.lc2
 
     def centres(q1, q2):
         return (lc1 * math.sin(q1), l1 * math.sin(q1) + lc2 * math.sin(q1 + q2))
@@ -190,12 +190,12 @@ def test_a_swaying_base_acts_on_the_wet_mass_and_moves_the_flow():
         plus = centres(q[0] + dq[0], q[1] + dq[1])
         minus = centres(q[0] - dq[0], q[1] - dq[1])
         gen.append(sum(-m * ab * (p - n) / (2 * eps)
-                       for m, p, n in zip((k['mw1'], k['mw2']), plus, minus)))
+                       for m, p, n in zip((k.mw1, k.mw2), plus, minus)))
     m = np.array(arm.mass_matrix(q))
     expected = np.linalg.solve(m, gen)
     assert np.allclose(np.array(moved[2:]) - np.array(still[2:]), expected, rtol=1e-6)
     # The wet masses: the links less the water they displace.
-    assert 0.0 < k['mw1'] < 10.0 and 0.0 < k['mw2'] < 7.0
+    assert 0.0 < k.mw1 < 10.0 and 0.0 < k.mw2 < 7.0
     # The flow the plant sees is the water's less the base's (here: still water).
     sway = SwayField(SwayParameters(amplitude=0.02, period=0.5), grid_step=0.0005)
     swaying = UnderwaterArm(ArmParameters(), None, sway)

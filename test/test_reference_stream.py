@@ -196,3 +196,8 @@ def test_a_change_of_the_stop_distance_applies_to_the_points_held():
     tr.configure(0.1, 0.01)  # ros2 param set /controller reference_stop_distance 0.01
     (p, v, _), _ = tr.at(2.0, [0.0], 100.01)
     assert tr.stop_distance == 0.01 and abs(p[0]) <= 0.01 + 1e-12 and abs(v[0]) < 1e-12
+
+
+def test_a_motion_too_small_for_floats_is_extrapolated_over_the_whole_horizon():
+    """v = 0 and a subnormal: v^2 + 2 a budget underflows to 0 (hypothesis found it)."""
+    assert reach_time(0.0, 1.1125369292536007e-308, 1.0, 5e-309) == 1.0

@@ -6,9 +6,9 @@ from hypothesis import given, settings, strategies as st
 import pytest
 
 from uwmanip_control.core import reaching_law as rl
+from uwmanip_control.core import tde
 from uwmanip_control.core.sliding_mode import (ControllerConfig, Law, SampleRejected,
                                                SlidingModeController)
-from uwmanip_control.core.tde import TimeDelayEstimator
 from uwmanip_control.core.validation import ParameterError
 
 
@@ -49,19 +49,42 @@ def test_tde_is_exact_after_lambda_samples_when_mbar_equals_m(delay):
 
 
 def test_tde_estimator_pairs_torque_with_the_following_acceleration():
-    tde = TimeDelayEstimator(1, delay_samples=1)
-    tde.update(0.0, [0.0])
-    tde.record_applied([2.0])
-    tde.update(0.01, [0.5])  # a = 50 rad/s^2 under tau = 2
-    assert tde.estimate([0.02]) == pytest.approx([2.0 - 0.02 * 50.0])
+    m = tde.new_memory(1, 1, [0.0])
+    assert tde.take_sample(m, 0.0, [0.0], [0.0], False, 0.1, 0.0) == tde.FIRST
+    m.tau_prev[0] = 2.0  # applied from t = 0 on
+    assert tde.take_sample(m, 0.01, [0.5], [0.0], False, 0.1, 0.0) == tde.CONTINUED
+    h = [0.0]
+    assert tde.estimate(m, [0.02], 0.0, h)  # a = 50 rad/s^2 under tau = 2
+    assert h == pytest.approx([2.0 - 0.02 * 50.0])
+    # The torque the arm reports instead of the one recorded, when asked to.
+    tde.take_sample(m, 0.02, [1.0], [3.0], True, 0.1, 0.0)
+    tde.estimate(m, [0.02], 0.0, h)
+    assert h == pytest.approx([3.0 - 0.02 * 50.0])
+    # A gap longer than max_gap restarts from the applied torque at rest.
+    assert tde.take_sample(m, 0.5, [1.0], [3.0], True, 0.1, 0.0) == tde.GAP
+    assert not tde.estimate(m, [0.02], 0.0, h) and h == [2.0]
+
+
+def test_a_new_delay_keeps_the_most_recent_pairs():
+    m = tde.new_memory(1, 3, [0.0])
+    for k in range(5):  # the pair taken at sample k >= 1 has the torque 10 k
+        m.tau_prev[0] = 10.0 * k
+        tde.take_sample(m, 0.1 * k, [0.0], [0.0], False, 1.0, 0.0)
+
+    def oldest_first(mem):
+        lam, head = len(mem.buf_tau), int(mem.scalars[tde.HEAD])
+        return [mem.buf_tau[(head + j) % lam] for j in range(lam)]
+    assert oldest_first(m) == [20.0, 30.0, 40.0]
+    assert oldest_first(tde.resized(m, 2)) == [30.0, 40.0]
+    assert oldest_first(tde.resized(m, 5)) == [20.0, 20.0, 20.0, 30.0, 40.0]
 
 
 def test_acceleration_filter_smooths_with_the_documented_pole():
-    tde = TimeDelayEstimator(1, delay_samples=1, accel_cutoff_hz=10.0)
-    tde.update(0.0, [0.0])
-    tde.update(0.001, [0.001])  # raw step to 1 rad/s^2
+    m = tde.new_memory(1, 1, [0.0])
+    tde.take_sample(m, 0.0, [0.0], [0.0], False, 0.1, 10.0)
+    tde.take_sample(m, 0.001, [0.001], [0.0], False, 0.1, 10.0)  # raw step to 1 rad/s^2
     g = 1.0 - math.exp(-2.0 * math.pi * 10.0 * 0.001)
-    assert tde.acceleration == pytest.approx([g])
+    assert m.acc == pytest.approx([g])
 
 
 @pytest.mark.parametrize('form', list(rl.FinForm))
@@ -255,10 +278,10 @@ def test_tde_extrapolation_does_not_kick_at_a_restart_or_a_gain_change():
     assert [o.h_hat[0] for o in outs] == pytest.approx([0.0, 16.0, 16.0], abs=1e-9)
     ctrl.set_config(cfg.updated(mbar=(0.25, 0.05)))  # H_hat now differs: no slope across it
     out = ctrl.step(0.06, plant.q, plant.qd, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
-    raw = ctrl.tde.estimate((0.25, 0.05))
+    raw = ctrl.raw_estimate()
     assert out.h_hat == pytest.approx(raw, abs=1e-12)
     gap = ctrl.step(0.06 + 2 * cfg.max_gap, plant.q, plant.qd, (0.0, 0.0), (0.0, 0.0),
                     (0.0, 0.0))
     assert gap.restarted  # a gap restarts TDE from the applied torque: raw, not carried
-    assert gap.h_hat == pytest.approx(ctrl.tde.estimate((0.25, 0.05)), abs=1e-12)
+    assert gap.h_hat == pytest.approx(ctrl.raw_estimate(), abs=1e-12)
     assert gap.h_hat == pytest.approx(out.tau, abs=1e-12)

@@ -31,6 +31,16 @@ def sign(s: float) -> float:
     return 0.0
 
 
+def fin_value(s: float, alpha: float, delta: float, paper: bool) -> float:
+    """``fin`` with its form as a flag (paper: s / delta inside the layer), for compiled loops."""
+    a = abs(s)
+    if a > delta:
+        return math.copysign(a ** alpha, s)
+    if paper:
+        return s / delta
+    return s * delta ** (alpha - 1.0)
+
+
 def fin(s: float, alpha: float, delta: float, form: FinForm = FinForm.CONTINUOUS) -> float:
     """Evaluate the power function of Eq. 10 in either form of its inner segment.
 
@@ -41,12 +51,7 @@ def fin(s: float, alpha: float, delta: float, form: FinForm = FinForm.CONTINUOUS
     (the 'fal' function of active disturbance rejection control).  The inner slope is the
     linear gain of the law near s = 0: ``fin_slope``.
     """
-    a = s if s >= 0.0 else -s
-    if a > delta:
-        return math.copysign(a ** alpha, s)
-    if form is FinForm.PAPER:
-        return s / delta
-    return s * delta ** (alpha - 1.0)
+    return fin_value(s, alpha, delta, form is FinForm.PAPER)
 
 
 def fin_slope(alpha: float, delta: float, form: FinForm = FinForm.CONTINUOUS) -> float:
@@ -61,10 +66,16 @@ def sign_reaching(s: float, epsilon: float, k: float) -> float:
     return epsilon * sign(s) + k * s
 
 
+def nrl_term(s: float, k1: float, k2: float, k3: float, alpha: float, delta: float,
+             paper: bool) -> float:
+    """``nrl_reaching`` with fin's form as a flag, for compiled loops."""
+    return k1 * fin_value(s, alpha, delta, paper) + k2 * math.tanh(s) + k3 * s
+
+
 def nrl_reaching(s: float, k1: float, k2: float, k3: float, alpha: float, delta: float,
                  form: FinForm = FinForm.CONTINUOUS) -> float:
     """Reaching term of Eq. 9 and 11: k1 fin(s) + k2 tanh(s) + k3 s [rad/s^2]."""
-    return k1 * fin(s, alpha, delta, form) + k2 * math.tanh(s) + k3 * s
+    return nrl_term(s, k1, k2, k3, alpha, delta, form is FinForm.PAPER)
 
 
 def linear_gain_nrl(k1: float, k2: float, k3: float, alpha: float, delta: float,

@@ -14,8 +14,10 @@ estimation (Eq. 7, ``tde.py``) for the TDE laws, and reaching(s) from ``reaching
 with fin's inner segment in the form ``fin_form`` chooses (``reaching_law.FinForm``).
 
 The command is saturated per joint to ``torque_limits`` and the *applied* torque is what the
-TDE buffers remember.  The sample period comes from the time stamps, so the same code runs at
-1 kHz and at the ~60 Hz of a 9600 bps link.
+TDE buffers remember.  The arithmetic of a step is written once, as plain functions
+(``tde``'s, ``law_command``, ``apply_torque``): the controller node runs them as they are and
+the study's engine compiles the same source with numba.  The sample period comes from the
+time stamps, so the same code runs at 1 kHz and at the ~60 Hz of a 9600 bps link.
 
 Bumpless changes: when the law or any gain changes, the first new command is offset to equal
 the last applied torque, and the offset decays as exp(-(t - t_switch) / blend_time).  The
@@ -27,11 +29,10 @@ estimate.
 from dataclasses import dataclass, field, replace
 import enum
 import math
-from typing import List, Optional, Sequence, Tuple
+from typing import List, NamedTuple, Optional, Sequence, Tuple
 
-from uwmanip_control.core import hardware, reaching_law
+from uwmanip_control.core import hardware, reaching_law, tde
 from uwmanip_control.core.reaching_law import FinForm
-from uwmanip_control.core.tde import TimeDelayEstimator
 from uwmanip_control.core.validation import in_range, ParameterError, per_joint
 
 
@@ -211,21 +212,126 @@ class ControlOutput:
     restarted: bool
 
 
+class LawConstants(NamedTuple):
+    """A ``ControllerConfig`` as the control step reads it: floats and per-joint tuples.
+
+    use_tde, nrl, paper: 1.0 or 0.0 (the law uses TDE; the NRL reaching law, else the sign
+    law; fin's paper form); the rest are the config's fields of the same names.  The study
+    keeps the same fields in a record array (``as_record``).
+    """
+
+    use_tde: float
+    nrl: float
+    paper: float
+    c: Tuple[float, ...]
+    k1: Tuple[float, ...]
+    k2: Tuple[float, ...]
+    k3: Tuple[float, ...]
+    alpha: Tuple[float, ...]
+    delta: Tuple[float, ...]
+    epsilon: Tuple[float, ...]
+    mbar: Tuple[float, ...]
+    torque_limits: Tuple[float, ...]
+    delay_samples: float
+    accel_cutoff_hz: float
+    max_gap: float
+    lead_time: float
+    tde_lead_time: float
+
+
+LAW_PER_JOINT = ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'torque_limits')
+
+
+def law_constants(cfg: ControllerConfig) -> LawConstants:
+    """Return the constants of a validated config."""
+    return LawConstants(
+        use_tde=1.0 if cfg.law.uses_tde else 0.0, nrl=1.0 if cfg.law.uses_nrl else 0.0,
+        paper=1.0 if cfg.fin_form is FinForm.PAPER else 0.0,
+        **{name: tuple(float(x) for x in getattr(cfg, name)) for name in LAW_PER_JOINT},
+        delay_samples=float(cfg.delay_samples), accel_cutoff_hz=cfg.accel_cutoff_hz,
+        max_gap=cfg.max_gap, lead_time=cfg.lead_time, tde_lead_time=cfg.tde_lead_time)
+
+
+def law_leads(cfg: ControllerConfig) -> Tuple[float, ...]:
+    """How far past the sample [s] joint i's reference is taken: lead_time + its preview.
+
+    The one rule of the latency compensation and the reference preview, for the controller
+    on the vehicle and every study engine alike.
+    """
+    return tuple(cfg.lead_time + r for r in cfg.reference_lead_time)
+
+
+def law_command(g: LawConstants, m: tde.TdeMemory, q, qd, q_r, qd_r, qdd_r, h_hat, cmd, e,
+                e_dot, s) -> None:
+    """Write the law's unsaturated torque [N m] per joint into ``cmd`` (and e, e_dot, s).
+
+    q [rad], qd [rad/s]: the measured state; q_r, qd_r, qdd_r: the reference the law gets;
+    h_hat [N m]: ``tde.estimate``'s.  With ``lead_time`` L > 0 the law acts on the state
+    predicted to t + L with TDE's acceleration (q + qd L + qdd L^2 / 2, qd + qdd L).
+    Plain Python over sequences, so the study compiles the same source.
+    """
+    lead = g.lead_time
+    use_tde = g.use_tde != 0.0
+    nrl = g.nrl != 0.0
+    paper = g.paper != 0.0
+    for i in range(len(cmd)):
+        qi = q[i]
+        wi = qd[i]
+        if lead > 0.0:
+            a = m.acc[i]
+            qi = qi + wi * lead + 0.5 * a * lead * lead
+            wi = wi + a * lead
+        ei = q_r[i] - qi
+        edi = qd_r[i] - wi
+        ci = g.c[i]
+        si = ci * ei + edi
+        if nrl:
+            r = reaching_law.nrl_term(si, g.k1[i], g.k2[i], g.k3[i], g.alpha[i], g.delta[i],
+                                      paper)
+        else:
+            r = reaching_law.sign_reaching(si, g.epsilon[i], g.k3[i])
+        u = qdd_r[i] + ci * edi + r
+        cmd[i] = g.mbar[i] * u + h_hat[i] if use_tde else g.mbar[i] * u
+        e[i] = ei
+        e_dot[i] = edi
+        s[i] = si
+
+
+def apply_torque(g: LawConstants, m: tde.TdeMemory, cmd, low, high, tau) -> int:
+    """Saturate ``cmd`` to the torque limits, then into [low, high] [N m]; record it applied.
+
+    Writes the torque into ``tau`` and TDE's memory (the torque the next pair takes);
+    returns a bit mask of the joints whose torque differs from ``cmd`` (bit i: joint i).
+    """
+    clipped = 0
+    for i in range(len(cmd)):
+        lim = g.torque_limits[i]
+        x = min(max(cmd[i], -lim), lim)
+        x = min(max(x, low[i]), high[i])
+        tau[i] = x
+        m.tau_prev[i] = x
+        if x != cmd[i]:
+            clipped |= 1 << i
+    return clipped
+
+
 class SlidingModeController:
-    """Event-driven controller: call ``step`` once per feedback sample."""
+    """Event-driven controller: call ``step`` once per feedback sample.
+
+    The arithmetic is ``tde``'s functions, ``law_command`` and ``apply_torque``; this class
+    adds the checks of its inputs and the bumpless transfer across config changes.
+    """
 
     def __init__(self, config: ControllerConfig = ControllerConfig()) -> None:
         self.config = config.validated()
         self.n = self.config.n_joints
-        self.tde = TimeDelayEstimator(self.n, self.config.delay_samples,
-                                      self.config.accel_cutoff_hz)
-        self._t_prev: Optional[float] = None
-        self._tau_applied: List[float] = [0.0] * self.n
+        self.constants = law_constants(self.config)
+        self.memory = tde.new_memory(self.n, self.config.delay_samples, [0.0] * self.n)
         self._blend_pending = False
         self._offset: List[float] = [0.0] * self.n
         self._t_switch = 0.0
         self._switched = False
-        self._h_prev: Optional[List[float]] = None  # the last raw H_hat, for tde_lead_time
+        self._no_bounds = ([-math.inf] * self.n, [math.inf] * self.n)
         self.restarts = 0
 
     @property
@@ -233,17 +339,31 @@ class SlidingModeController:
         """Sample time [s] at which the last law or gain change took effect (None: none)."""
         return self._t_switch if self._switched else None
 
+    @property
+    def tau_applied(self) -> List[float]:
+        """The torque [N m] applied from the last sample on (TDE pairs it next)."""
+        return list(self.memory.tau_prev)
+
+    @property
+    def acceleration(self) -> List[float]:
+        """Return the latest acceleration estimate of TDE [rad/s^2]."""
+        return list(self.memory.acc)
+
+    def raw_estimate(self) -> List[float]:
+        """H_hat [N m] of the oldest buffered pair under the config's Mbar, not carried ahead."""
+        m, n = self.memory, self.n
+        head = int(m.scalars[tde.HEAD])
+        return [m.buf_tau[head * n + i] - self.config.mbar[i] * m.buf_acc[head * n + i]
+                for i in range(n)]
+
     def reset(self, tau0: Optional[Sequence[float]] = None) -> None:
         """Forget the past; the next sample restarts TDE from tau0 [N m] (default: last)."""
-        tau = self._tau_applied if tau0 is None else [float(x) for x in tau0]
+        tau = self.tau_applied if tau0 is None else [float(x) for x in tau0]
         if len(tau) != self.n:
             raise SampleRejected(f'tau0 has {len(tau)} values, expected {self.n}')
-        self._tau_applied = list(tau)
-        self.tde.reset(tau)
-        self._t_prev = None
+        self.memory = tde.new_memory(self.n, self.config.delay_samples, tau)
         self._offset = [0.0] * self.n
         self._blend_pending = False
-        self._h_prev = None
 
     def set_config(self, config: ControllerConfig) -> None:
         """Apply a validated config at the next sample, bumplessly."""
@@ -251,12 +371,12 @@ class SlidingModeController:
         if config.n_joints != self.n:
             raise ParameterError('n_joints', config.n_joints, f'{self.n} (fixed at start)')
         if config.delay_samples != self.config.delay_samples:
-            self.tde.set_delay(config.delay_samples)
-        self.tde.accel_cutoff_hz = config.accel_cutoff_hz
+            self.memory = tde.resized(self.memory, config.delay_samples)
         if config != self.config:
-            self._blend_pending = self._t_prev is not None
-            self._h_prev = None  # H_hat's slope across a change of Mbar means nothing
+            self._blend_pending = self.memory.scalars[tde.STARTED] != 0.0
+            self.memory.scalars[tde.HAVE_H] = 0.0  # H_hat's slope across a change means nothing
         self.config = config
+        self.constants = law_constants(config)
 
     def step(self, t: float, q: Sequence[float], qd: Sequence[float],
              q_r: Sequence[float], qd_r: Sequence[float], qdd_r: Sequence[float],
@@ -272,85 +392,36 @@ class SlidingModeController:
         n = self.n
         if len(q) != n or len(qd) != n or len(q_r) != n or len(qd_r) != n or len(qdd_r) != n:
             raise SampleRejected(f'expected {n} values in q, qd, q_r, qd_r, qdd_r')
-        cfg = self.config
-        restarted = False
-        if self._t_prev is None:
-            dt = 0.0
-            restarted = True
-            self.tde.reset(self._tau_applied)
-        else:
-            dt = t - self._t_prev
-            if not dt > 0.0:
-                raise SampleRejected(f'sample time {t!r} does not follow {self._t_prev!r}')
-            if dt > cfg.max_gap:
-                restarted = True
-                self.restarts += 1
-                self.tde.reset(self._tau_applied)
-                self._offset = [0.0] * n
         if tau_measured is not None and len(tau_measured) != n:
             raise SampleRejected(f'expected {n} values in tau_measured')
-        if restarted:
-            self.tde.update(0.0, qd)
-        else:
-            self.tde.update(dt, qd, tau_measured)
-        self._t_prev = t
-        mbar = cfg.mbar
-        h_hat = self.tde.estimate(mbar)
-        # tde_lead_time: H_hat carried ahead along the slope of its last two measured values
-        # (not from the restart's tau0, which is no measurement).
-        measured = self.tde.measured
-        h_prev, self._h_prev = self._h_prev, (h_hat if measured else None)
-        hl = cfg.tde_lead_time
-        if hl > 0.0 and h_prev is not None and measured:
-            h_hat = [h_hat[i] + hl * (h_hat[i] - h_prev[i]) / dt for i in range(n)]
-        law = cfg.law
-        use_tde = law.uses_tde
-        nrl = law.uses_nrl
-        c, k1, k2, k3 = cfg.c, cfg.k1, cfg.k2, cfg.k3
-        alpha, delta, eps = cfg.alpha, cfg.delta, cfg.epsilon
-        form = cfg.fin_form
-        lead = cfg.lead_time
-        if lead > 0.0:  # latency compensation: the state predicted to t + lead
-            acc = self.tde.acceleration
-            q = [q[i] + qd[i] * lead + 0.5 * acc[i] * lead * lead for i in range(n)]
-            qd = [qd[i] + acc[i] * lead for i in range(n)]
-        e = [0.0] * n
-        ed = [0.0] * n
-        s = [0.0] * n
-        cmd = [0.0] * n
-        nrl_reaching = reaching_law.nrl_reaching
-        sign_reaching = reaching_law.sign_reaching
-        for i in range(n):
-            ei = q_r[i] - q[i]
-            edi = qd_r[i] - qd[i]
-            ci = c[i]
-            si = ci * ei + edi
-            e[i] = ei
-            ed[i] = edi
-            s[i] = si
-            if nrl:
-                r = nrl_reaching(si, k1[i], k2[i], k3[i], alpha[i], delta[i], form)
-            else:
-                r = sign_reaching(si, eps[i], k3[i])
-            u = qdd_r[i] + ci * edi + r
-            cmd[i] = mbar[i] * u + h_hat[i] if use_tde else mbar[i] * u
+        m, g, cfg = self.memory, self.constants, self.config
+        if m.scalars[tde.STARTED] != 0.0 and not t - m.scalars[tde.T_PREV] > 0.0:
+            raise SampleRejected(f'sample time {t!r} does not follow {m.scalars[tde.T_PREV]!r}')
+        kind = tde.take_sample(m, t, qd, m.tau_prev if tau_measured is None else tau_measured,
+                               tau_measured is not None, g.max_gap, g.accel_cutoff_hz)
+        if kind == tde.GAP:
+            self.restarts += 1
+            self._offset = [0.0] * n
+        h_hat = [0.0] * n
+        tde.estimate(m, g.mbar, g.tde_lead_time, h_hat)
+        cmd, e, ed, s = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
+        law_command(g, m, q, qd, q_r, qd_r, qdd_r, h_hat, cmd, e, ed, s)
         if self._blend_pending:
             self._blend_pending = False
             self._t_switch = t
             self._switched = True
-            self._offset = [self._tau_applied[i] - cmd[i] for i in range(n)]
+            self._offset = [m.tau_prev[i] - cmd[i] for i in range(n)]
         if cfg.blend_time > 0.0 and any(self._offset):
             decay = math.exp(-(t - self._t_switch) / cfg.blend_time)
             if decay < 1e-6:
                 self._offset = [0.0] * n
             else:
                 cmd = [cmd[i] + self._offset[i] * decay for i in range(n)]
-        lim = cfg.torque_limits
-        tau = [min(max(cmd[i], -lim[i]), lim[i]) for i in range(n)]
-        if effort_bounds is not None:  # the soft-limit band (core.joint_limits)
-            tau = [min(max(tau[i], effort_bounds[i][0]), effort_bounds[i][1])
-                   for i in range(n)]
-        sat = [tau[i] != cmd[i] for i in range(n)]
-        self._tau_applied = tau
-        self.tde.record_applied(tau)
-        return ControlOutput(t, cmd, tau, e, ed, s, h_hat, sat, restarted)
+        if effort_bounds is None:
+            low, high = self._no_bounds
+        else:  # the soft-limit band (core.joint_limits)
+            low, high = [b[0] for b in effort_bounds], [b[1] for b in effort_bounds]
+        tau = [0.0] * n
+        clipped = apply_torque(g, m, cmd, low, high, tau)
+        sat = [bool(clipped >> i & 1) for i in range(n)]
+        return ControlOutput(t, cmd, tau, e, ed, s, h_hat, sat, kind != tde.CONTINUED)

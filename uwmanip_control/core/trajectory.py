@@ -65,12 +65,24 @@ class SineProfile:
     def sample(self, t: float) -> Point:
         p, v, a = [], [], []
         for amp, w, ph, off in zip(self.amplitude, self.frequency, self.phase, self.offset):
-            x = w * t + ph
-            sx, cx = math.sin(x), math.cos(x)
-            p.append(off + amp * sx)
-            v.append(amp * w * cx)
-            a.append(-amp * w * w * sx)
+            pi, vi, ai = sine_joint(amp, w, ph, off, t)
+            p.append(pi)
+            v.append(vi)
+            a.append(ai)
         return p, v, a
+
+
+def sine_joint(amplitude: float, frequency: float, phase: float, offset: float,
+               t: float) -> Tuple[float, float, float]:
+    """One joint of ``SineProfile`` at t [s]: position [rad], velocity, acceleration.
+
+    Plain Python on floats, so the study's engine compiles the same source.
+    """
+    x = frequency * t + phase
+    sx = math.sin(x)
+    cx = math.cos(x)
+    return (offset + amplitude * sx, amplitude * frequency * cx,
+            -amplitude * frequency * frequency * sx)
 
 
 @dataclass(frozen=True)

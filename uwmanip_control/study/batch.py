@@ -16,11 +16,10 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-from uwmanip_control.core.sliding_mode import ControllerConfig, Law
+from uwmanip_control.core.sliding_mode import ControllerConfig, Law, law_leads
 from uwmanip_control.study import engine
 from uwmanip_control.study.engine import JIT, N_STATS, run_many, Stats
-from uwmanip_control.study.loop import (default_config, link_timing, preview_steps, RunResult,
-                                        timing_steps)
+from uwmanip_control.study.loop import default_config, link_timing, RunResult, timing_steps
 from uwmanip_control.study.scenarios import Scenario
 from uwmanip_driver.mock.plant import ArmParameters, Uncertainty, UnderwaterArm
 from uwmanip_driver.mock.waves import SwayField, WaveField, WaveParameters
@@ -101,8 +100,8 @@ def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.
     sway = SwayField(scenario.sway, grid_step=plant_dt / 2.0) if scenario.sway else None
     fields: Dict[Optional[WaveParameters], int] = {}  # each sea state's table, built once
     tables: List = []
-    plants: Dict[Uncertainty, List[float]] = {}  # each model error's plant vector, once
-    pcs, lcs, field, everys, lags, measured, configs = [], [], [], [], [], [], []
+    plants: Dict[Uncertainty, object] = {}  # each model error's plant constants, once
+    pks, gs, field, everys, lags, measured, configs = [], [], [], [], [], [], []
     for spec in specs:
         wp = spec.waves if spec.waves is not None else scenario.waves
         if wp is not None and spec.seed is not None:
@@ -114,11 +113,11 @@ def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.
         field.append(fields[wp])
         unc = spec.uncertainty if spec.uncertainty is not None else scenario.uncertainty
         if unc not in plants:
-            plants[unc] = engine.plant_vector(UnderwaterArm(ArmParameters(uncertainty=unc)))
-        pcs.append(plants[unc])
+            plants[unc] = UnderwaterArm(ArmParameters(uncertainty=unc)).constants
+        pks.append(plants[unc])
         cfg = (spec.config or default_config(scenario, spec.law)).validated()
         configs.append(cfg)
-        lcs.append(engine.law_vector(cfg))
+        gs.append(engine.law_record(cfg))
         timing = spec.timing()
         every, lag, _ = timing_steps(plant_dt, timing['control_period'], timing['latency'],
                                      duration)
@@ -126,19 +125,16 @@ def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.
         lags.append(lag)
         measured.append(bool(timing['measured_torque']))
     ref = engine.reference_table(scenario.reference, n, plant_dt)
-    leads: Dict[float, int] = {}
+    tables_by_leads: Dict[tuple, int] = {}
     refcs: List = []
     lead_idx = []
-    # The reference each law reads: ahead by its lead time, every table as long as the
-    # longest preview needs (one shape for the compiled batch).
-    preview = max(max(preview_steps(cfg, plant_dt)) for cfg in configs) \
-        if configs else 0
-    for cfg in configs:
-        if cfg.lead_time not in leads:
-            leads[cfg.lead_time] = len(refcs)
-            refcs.append(engine.law_reference_table(scenario.reference, n, plant_dt,
-                                                    cfg.lead_time, preview, ref))
-        lead_idx.append(leads[cfg.lead_time])
+    for cfg in configs:  # the reference each law reads (law_leads), each table once
+        leads = law_leads(cfg)
+        if leads not in tables_by_leads:
+            tables_by_leads[leads] = len(refcs)
+            refcs.append(engine.reference_table(scenario.reference, n, plant_dt, leads)
+                         if any(leads) else ref)
+        lead_idx.append(tables_by_leads[leads])
     from_k = max(0, min(n - 1, int(round(from_time / plant_dt))))
     steady_k = max(0, min(n - 1, int(round(n * (1.0 - steady_fraction)))))
     count = len(specs)
@@ -147,7 +143,7 @@ def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.
     if JIT:
         rows = np.zeros((count if record else 1, n if record else 1, 9))
         stats = np.zeros((count, N_STATS))
-        run_many(np.asarray(pcs), np.asarray(lcs), ref, np.asarray(refcs),
+        run_many(engine.records(pks), engine.records(gs), ref, np.asarray(refcs),
                  np.asarray(lead_idx, dtype=np.int64), np.asarray(tables),
                  np.asarray(field, dtype=np.int64), q01, q02, n, plant_dt,
                  np.asarray(everys, dtype=np.int64), np.asarray(lags, dtype=np.int64), counts,
@@ -156,7 +152,7 @@ def run_batch(scenario: Scenario, specs: Sequence[RunSpec], plant_dt: float = 0.
         rows = [[[0.0] * 9 for _ in range(n if record else 1)]
                 for _ in range(count if record else 1)]
         stats = [[0.0] * N_STATS for _ in range(count)]
-        run_many(pcs, lcs, ref, refcs, lead_idx, tables, field, q01, q02, n, plant_dt, everys,
+        run_many(pks, gs, ref, refcs, lead_idx, tables, field, q01, q02, n, plant_dt, everys,
                  lags, counts, measured, rows, record, from_k, steady_k, stats)
     out = []
     for r, spec in enumerate(specs):

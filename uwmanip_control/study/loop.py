@@ -16,7 +16,8 @@ import numpy as np
 
 from uwmanip_control.core import metrics
 from uwmanip_control.core.reaching_law import FinForm
-from uwmanip_control.core.sliding_mode import ControllerConfig, Law, SlidingModeController
+from uwmanip_control.core.sliding_mode import (ControllerConfig, Law, law_leads,
+                                               SlidingModeController)
 from uwmanip_control.core.trajectory import per_joint_point
 from uwmanip_control.study.scenarios import JOINT_NAMES, rmse_floor, Scenario
 from uwmanip_driver.link import protocol
@@ -81,14 +82,6 @@ def prepare(scenario: Scenario, law: Law, plant_dt: float, duration: Optional[fl
     return int(round(duration / plant_dt)), arm, config.validated(), waves
 
 
-def preview_steps(cfg: ControllerConfig, dt: float) -> Tuple[int, ...]:
-    """Return each joint's reference preview in whole plant steps of ``dt`` [s] (rounded).
-
-    Every study engine takes the preview so (``engine._loop`` rounds alike).
-    """
-    return tuple(int(round(r / dt)) for r in cfg.reference_lead_time)
-
-
 def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
              control_period: Optional[float] = None, latency: float = 0.0,
              duration: Optional[float] = None, seed: Optional[int] = None,
@@ -117,9 +110,8 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
     saturate = arm.saturate
     control = ctrl.step
     sample = ref.sample
-    lead = config.lead_time
-    ahead = preview_steps(config, plant_dt)
-    preview = lead > 0.0 or any(ahead)
+    leads = law_leads(config)
+    preview = any(leads)
     finite = math.isfinite
     for k in range(n):
         t = k * plant_dt
@@ -132,11 +124,9 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
             if measured_torque and k:
                 measured = [x / every for x in interval_sum]
             interval_sum = [0.0, 0.0]
-            if preview:  # latency compensation and preview: joint i's ahead[i] steps on,
-                # at (k + d) dt + lead, the time the fast engines' table holds, to the bit
-                pc, vc, ac = per_joint_point(
-                    lambda d: sample((k + d) * plant_dt + lead if lead else (k + d) * plant_dt),
-                    ahead)
+            if preview:  # latency compensation and preview: joint i's at t + leads[i]
+                pc, vc, ac = per_joint_point(lambda lead: sample(t + lead if lead else t),
+                                             leads)
                 out = control(t, q, (state[2], state[3]), pc, vc, ac, measured)
             else:
                 out = control(t, q, (state[2], state[3]), p, v, a, measured)

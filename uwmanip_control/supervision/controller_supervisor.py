@@ -28,7 +28,8 @@ from typing import Deque, Dict, List, Mapping, NamedTuple, Optional, Sequence, T
 from uwmanip_control.core import hardware, stability
 from uwmanip_control.core.joint_limits import clamp_reference, not_inside
 from uwmanip_control.core.rejects import Rejected, RejectLog
-from uwmanip_control.core.sliding_mode import ControlOutput, SampleRejected, SlidingModeController
+from uwmanip_control.core.sliding_mode import (ControlOutput, law_leads, SampleRejected,
+                                               SlidingModeController)
 from uwmanip_control.core.trajectory import per_joint_point
 from uwmanip_control.supervision.controller_params import Settings
 from uwmanip_control.supervision.feedback import FeedbackMonitor
@@ -458,8 +459,7 @@ class ControllerSupervisor:
         Joint i's is taken ``lead_time`` + ``reference_lead_time[i]`` [s] past the sample,
         each clamped into the soft limits; ``at_sample`` when both are 0.
         """
-        cfg = self.core.config
-        leads = [cfg.lead_time + r for r in cfg.reference_lead_time]
+        leads = law_leads(self.core.config)
         if not any(leads):
             return at_sample
         return per_joint_point(

@@ -75,6 +75,8 @@ def reach_time(v: float, a: float, horizon: float, budget: float) -> float:
     if budget <= 0.0:
         return 0.0
     root = v + math.sqrt(v * v + 2.0 * a * budget)  # h = 2 budget / root, the stable form
+    if root == 0.0:  # v and a so small that the travel underflows: it goes nowhere
+        return horizon
     return min(horizon, 2.0 * budget / root)
 
 

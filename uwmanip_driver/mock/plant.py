@@ -36,7 +36,7 @@ Derivation of what the paper leaves out
 
 from dataclasses import dataclass, field
 import math
-from typing import Optional, Sequence, Tuple
+from typing import NamedTuple, Optional, Sequence, Tuple
 
 from uwmanip_control.core import hardware
 from uwmanip_control.core.arm_description import description, inertia_terms, LinkDescription
@@ -164,21 +164,18 @@ class UnderwaterArm:
         self._kq2m = _GL_W[1] * l2 * self._kd2
         self._fi1 = self._ki1 * l1 * l1 * 0.5
         self._hl2 = 0.5 * l2 * l2
+        self.constants = self._make_constants()
 
-    def coefficients(self) -> dict:
-        """Return the inlined derivative's constants by name, for the study's fast engines.
-
-        ``derivative`` is written with exactly these: M11 = a1 + (a2 + a3 c2) c2,
-        M12 = b1 + b2 c2, M22 = g22; kc scales C; g1c s1 + w2lc2 s12 and w2lc2 s12 are G;
-        the drag and fluid-inertia factors of the two links follow (wet = False: none).
-        """
-        return {'a1': self._a1, 'a2': self._a2, 'a3': self._a3, 'b1': self._b1,
-                'b2': self._b2, 'g22': self._g22, 'kc': self._kc, 'g1c': self._g1c,
-                'w2lc2': self._w2 * self._lc2, 'wet': self._wet, 'x1': self._x1,
-                'x2': self._x2, 'kq1': self._kq1, 'kq1m': self._kq1m, 'kq2': self._kq2,
-                'kq2m': self._kq2m, 'fi1': self._fi1, 'ki2': self._ki2, 'l1': self._l1,
-                'l2': self._l2, 'hl2': self._hl2, 'torque_limits': tuple(self._lim),
-                'mw1': self._mw1, 'mw2': self._mw2, 'lc1': self._lc1, 'lc2': self._lc2}
+    def _make_constants(self) -> 'PlantConstants':
+        """Return the constants ``joint_acceleration`` reads (M, C, G, drag, fluid, sway)."""
+        return PlantConstants(
+            a1=self._a1, a2=self._a2, a3=self._a3, b1=self._b1, b2=self._b2, g22=self._g22,
+            kc=self._kc, g1c=self._g1c, w2lc2=self._w2 * self._lc2,
+            wet=1.0 if self._wet else 0.0, x0=self._x1[0], x1=self._x1[1], x2=self._x1[2],
+            y0=self._x2[0], y1=self._x2[1], y2=self._x2[2], kq1=self._kq1, kq1m=self._kq1m,
+            kq2=self._kq2, kq2m=self._kq2m, fi1=self._fi1, ki2=self._ki2, l1=self._l1,
+            l2=self._l2, hl2=self._hl2, lim1=float(self._lim[0]), lim2=float(self._lim[1]),
+            mw1=self._mw1, mw2=self._mw2, lc1=self._lc1, lc2=self._lc2)
 
     # ----------------------------------------------------------------- model terms
     def mass_matrix(self, q: Sequence[float]) -> Tuple[Tuple[float, float], Tuple[float, float]]:
@@ -261,59 +258,14 @@ class UnderwaterArm:
         ``wave`` is the flow relative to the arm's base; ``base_accel`` [m/s^2] the base's
         horizontal acceleration, whose pseudo-force acts on each link's wet mass.
 
-        The hot path of every simulation: hydro_forces is inlined and its 3-point
-        Gauss-Legendre sums unrolled (tests check both give the same torques).
+        The hot path of every simulation: ``joint_acceleration``, with hydro_forces inlined
+        and its 3-point Gauss-Legendre sums unrolled (tests check both give the same torques).
         """
         q1, q2, qd1, qd2 = state
-        c2 = math.cos(q2)
-        s2 = math.sin(q2)
-        c1 = math.cos(q1)
-        s1 = math.sin(q1)
-        c12 = c1 * c2 - s1 * s2
-        s12 = s1 * c2 + c1 * s2
-        m11 = self._a1 + (self._a2 + self._a3 * c2) * c2
-        m12 = self._b1 + self._b2 * c2
-        m22 = self._g22
-        dm11 = -s2 * (self._a2 + 2.0 * self._a3 * c2) * self._kc
-        dm12 = -self._b2 * s2 * self._kc
-        g2 = self._w2 * self._lc2 * s12
-        b1 = tau[0] - (dm11 * qd1 + dm12 * qd2) * qd2 - self._g1c * s1 - g2
-        b2 = tau[1] + 0.5 * dm11 * qd1 * qd1 - g2
-        if self._wet:
-            ux, uy, ax, ay = wave
-            l1 = self._l1
-            x0, x1, x2 = self._x1
-            un1 = ux * c1 + uy * s1
-            r0 = x0 * qd1 - un1
-            r1 = x1 * qd1 - un1
-            r2 = x2 * qd1 - un1
-            b1 += (self._fi1 * (ax * c1 + ay * s1)
-                   - self._kq1 * (r0 * abs(r0) * x0 + r2 * abs(r2) * x2)
-                   - self._kq1m * r1 * abs(r1) * x1)
-            un2 = ux * c12 + uy * s12
-            fi2 = self._ki2 * (ax * c12 + ay * s12)
-            a = l1 * c2
-            w = qd1 + qd2
-            y0, y1, y2 = self._x2
-            aq = a * qd1 - un2
-            r0 = aq + y0 * w
-            r1 = aq + y1 * w
-            r2 = aq + y2 * w
-            f0 = self._kq2 * r0 * abs(r0)
-            f1 = self._kq2m * r1 * abs(r1)
-            f2 = self._kq2 * r2 * abs(r2)
-            fsum = f0 + f1 + f2
-            fx = f0 * y0 + f1 * y1 + f2 * y2
-            hl = self._hl2
-            b1 += fi2 * (a * self._l2 + hl) - fsum * a - fx
-            b2 += fi2 * hl - fx
-        if base_accel != 0.0:  # the moving base: -m_wet a_b at each link's centre
-            fa2 = base_accel * self._mw2
-            lever = self._l1 * c1 + self._lc2 * c12
-            b1 -= base_accel * self._mw1 * self._lc1 * c1 + fa2 * lever
-            b2 -= fa2 * self._lc2 * c12
-        det = m11 * m22 - m12 * m12
-        return (qd1, qd2, (m22 * b1 - m12 * b2) / det, (m11 * b2 - m12 * b1) / det)
+        ux, uy, ax, ay = wave
+        a1, a2 = joint_acceleration(self.constants, q1, q2, qd1, qd2, tau[0], tau[1],
+                                    ux, uy, ax, ay, base_accel)
+        return (qd1, qd2, a1, a2)
 
     def step(self, t: float, state: State, tau: Sequence[float], dt: float) -> State:
         """Advance one fixed RK4 step of dt [s] from time t [s], torque held (ZOH, saturated)."""
@@ -324,21 +276,9 @@ class UnderwaterArm:
         w0, e0 = self.flow(t)
         wm, em = self.flow(t + 0.5 * dt)
         w1, e1 = self.flow(t + dt)
-        f = self.derivative
-        h = 0.5 * dt
         q1, q2, v1, v2 = state
-        _, _, a1, b1 = f(state, tau, w0, e0)
-        k2v1, k2v2 = v1 + h * a1, v2 + h * b1
-        _, _, a2, b2 = f((q1 + h * v1, q2 + h * v2, k2v1, k2v2), tau, wm, em)
-        k3v1, k3v2 = v1 + h * a2, v2 + h * b2
-        _, _, a3, b3 = f((q1 + h * k2v1, q2 + h * k2v2, k3v1, k3v2), tau, wm, em)
-        k4v1, k4v2 = v1 + dt * a3, v2 + dt * b3
-        _, _, a4, b4 = f((q1 + dt * k3v1, q2 + dt * k3v2, k4v1, k4v2), tau, w1, e1)
-        d6 = dt / 6.0
-        return (q1 + d6 * (v1 + 2.0 * k2v1 + 2.0 * k3v1 + k4v1),
-                q2 + d6 * (v2 + 2.0 * k2v2 + 2.0 * k3v2 + k4v2),
-                v1 + d6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
-                v2 + d6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4))
+        return rk4_step(self.constants, q1, q2, v1, v2, tau[0], tau[1], (*w0, e0), (*wm, em),
+                        (*w1, e1), dt)
 
     def flow(self, t: float) -> Tuple[Tuple[float, float, float, float], float]:
         """((ux, uy, ax, ay) of the water relative to the base, base acceleration) at t [s].
@@ -355,6 +295,140 @@ class UnderwaterArm:
     def holding_torque(self, q: Sequence[float]) -> Tuple[float, float]:
         """Return the static torque [N m] that holds the arm still at q in still water."""
         return self.gravity_vector(q)
+
+
+class PlantConstants(NamedTuple):
+    """The plant's constants by name, as ``joint_acceleration`` reads them.
+
+    M11 = a1 + (a2 + a3 c2) c2, M12 = b1 + b2 c2, M22 = g22 [kg m^2]; kc scales C; G is
+    g1c s1 + w2lc2 s12 and w2lc2 s12 [N m]; wet (1.0 or 0.0) switches the hydrodynamics:
+    x0..x2 and y0..y2 [m] the Gauss-Legendre stations along links 1 and 2, kq1, kq1m, kq2,
+    kq2m their drag factors, fi1, ki2 the fluid-inertia factors, l1, l2, lc1, lc2 [m] the
+    lengths and centres, hl2 = l2^2 / 2; lim1, lim2 [N m] the actuators' limits; mw1, mw2
+    [kg] the wet masses the base's sway acts on.  ``UnderwaterArm.constants`` builds it; the
+    study's engines read the same fields from a record array of them.
+    """
+
+    a1: float
+    a2: float
+    a3: float
+    b1: float
+    b2: float
+    g22: float
+    kc: float
+    g1c: float
+    w2lc2: float
+    wet: float
+    x0: float
+    x1: float
+    x2: float
+    y0: float
+    y1: float
+    y2: float
+    kq1: float
+    kq1m: float
+    kq2: float
+    kq2m: float
+    fi1: float
+    ki2: float
+    l1: float
+    l2: float
+    hl2: float
+    lim1: float
+    lim2: float
+    mw1: float
+    mw2: float
+    lc1: float
+    lc2: float
+
+
+def joint_acceleration(k: PlantConstants, q1: float, q2: float, qd1: float, qd2: float,
+                       t1: float, t2: float, ux: float, uy: float, ax: float, ay: float,
+                       ab: float) -> Tuple[float, float]:
+    """Return qdd [rad/s^2] of Eq. 1 for applied torques (t1, t2) [N m].
+
+    (ux, uy) [m/s] and (ax, ay) [m/s^2]: the water's velocity and acceleration relative to
+    the base; ab [m/s^2]: the base's horizontal acceleration.  Plain Python on floats, so
+    the mock runs it as it is and the study compiles the same source with numba.
+    """
+    c2 = math.cos(q2)
+    s2 = math.sin(q2)
+    c1 = math.cos(q1)
+    s1 = math.sin(q1)
+    c12 = c1 * c2 - s1 * s2
+    s12 = s1 * c2 + c1 * s2
+    m11 = k.a1 + (k.a2 + k.a3 * c2) * c2
+    m12 = k.b1 + k.b2 * c2
+    m22 = k.g22
+    dm11 = -s2 * (k.a2 + 2.0 * k.a3 * c2) * k.kc
+    dm12 = -k.b2 * s2 * k.kc
+    g2 = k.w2lc2 * s12
+    b1 = t1 - (dm11 * qd1 + dm12 * qd2) * qd2 - k.g1c * s1 - g2
+    b2 = t2 + 0.5 * dm11 * qd1 * qd1 - g2
+    if k.wet != 0.0:
+        x0, x1, x2 = k.x0, k.x1, k.x2
+        un1 = ux * c1 + uy * s1
+        r0 = x0 * qd1 - un1
+        r1 = x1 * qd1 - un1
+        r2 = x2 * qd1 - un1
+        b1 += (k.fi1 * (ax * c1 + ay * s1)
+               - k.kq1 * (r0 * abs(r0) * x0 + r2 * abs(r2) * x2)
+               - k.kq1m * r1 * abs(r1) * x1)
+        un2 = ux * c12 + uy * s12
+        fi2 = k.ki2 * (ax * c12 + ay * s12)
+        a = k.l1 * c2
+        w = qd1 + qd2
+        y0, y1, y2 = k.y0, k.y1, k.y2
+        aq = a * qd1 - un2
+        r0 = aq + y0 * w
+        r1 = aq + y1 * w
+        r2 = aq + y2 * w
+        f0 = k.kq2 * r0 * abs(r0)
+        f1 = k.kq2m * r1 * abs(r1)
+        f2 = k.kq2 * r2 * abs(r2)
+        fsum = f0 + f1 + f2
+        fx = f0 * y0 + f1 * y1 + f2 * y2
+        hl = k.hl2
+        b1 += fi2 * (a * k.l2 + hl) - fsum * a - fx
+        b2 += fi2 * hl - fx
+    if ab != 0.0:  # the moving base: -m_wet a_b at each link's centre
+        fa2 = ab * k.mw2
+        lever = k.l1 * c1 + k.lc2 * c12
+        b1 -= ab * k.mw1 * k.lc1 * c1 + fa2 * lever
+        b2 -= fa2 * k.lc2 * c12
+    det = m11 * m22 - m12 * m12
+    return (m22 * b1 - m12 * b2) / det, (m11 * b2 - m12 * b1) / det
+
+
+def rk4_step(k: PlantConstants, q1: float, q2: float, v1: float, v2: float, u1: float,
+             u2: float, f0: Tuple[float, float, float, float, float],
+             fm: Tuple[float, float, float, float, float],
+             f1: Tuple[float, float, float, float, float],
+             dt: float) -> Tuple[float, float, float, float]:
+    """Advance (q1, q2, v1, v2) one RK4 step of dt [s] under the torques (u1, u2) [N m].
+
+    f0, fm, f1: the flow (ux, uy, ax, ay, ab) at the step's start, middle and end
+    (``UnderwaterArm.flow``).  Torques held over the step (zero-order hold).
+    """
+    h = 0.5 * dt
+    a1, b1 = joint_acceleration(k, q1, q2, v1, v2, u1, u2, f0[0], f0[1], f0[2], f0[3], f0[4])
+    k2v1 = v1 + h * a1
+    k2v2 = v2 + h * b1
+    a2, b2 = joint_acceleration(k, q1 + h * v1, q2 + h * v2, k2v1, k2v2, u1, u2,
+                                fm[0], fm[1], fm[2], fm[3], fm[4])
+    k3v1 = v1 + h * a2
+    k3v2 = v2 + h * b2
+    a3, b3 = joint_acceleration(k, q1 + h * k2v1, q2 + h * k2v2, k3v1, k3v2, u1, u2,
+                                fm[0], fm[1], fm[2], fm[3], fm[4])
+    k4v1 = v1 + dt * a3
+    k4v2 = v2 + dt * b3
+    a4, b4 = joint_acceleration(k, q1 + dt * k3v1, q2 + dt * k3v2, k4v1, k4v2, u1, u2,
+                                f1[0], f1[1], f1[2], f1[3], f1[4])
+    d6 = dt / 6.0
+    return (q1 + d6 * (v1 + 2.0 * k2v1 + 2.0 * k3v1 + k4v1),
+            q2 + d6 * (v2 + 2.0 * k2v2 + 2.0 * k3v2 + k4v2),
+            v1 + d6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+            v2 + d6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4))
 
 
 def quantise(angle: float, counts_per_rev: int) -> float:
