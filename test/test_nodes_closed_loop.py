@@ -136,7 +136,7 @@ def test_an_emergency_stop_mid_motion_holds_and_release_resumes_without_a_torque
         assert h.spin_until(lambda: mock.sim_time >= 2.0, 60.0)
         stop.publish(Bool(data=True))
         assert h.spin_until(lambda: mock.estop.active and ctrl.supervisor.estopped and
-                            traj.paused, 5.0)
+                            traj.supervisor.paused, 5.0)
         assert mock.arm.mode is ServoMode.HOLD
         t_stop = mock.sim_time
         q_stop = np.array(mock.arm.state[:2])
@@ -151,7 +151,8 @@ def test_an_emergency_stop_mid_motion_holds_and_release_resumes_without_a_torque
         assert mock.estop.active and ctrl.supervisor.estopped  # latched until released
         t_release = mock.sim_time
         assert h.call(release, Trigger.Request()).success
-        assert h.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE and not traj.paused, 5.0)
+        assert h.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE
+                            and not traj.supervisor.paused, 5.0)
         assert h.spin_until(lambda: mock.sim_time >= t_release + 1.0, 60.0)
         tau = np.array([e for t, _, e in states if t_release - 0.2 <= t <= t_release + 0.5])
         steps = np.max(np.abs(np.diff(tau, axis=0)), axis=0)

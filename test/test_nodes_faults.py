@@ -295,24 +295,24 @@ def test_a_trajectory_started_from_the_reference_joins_the_held_point(harness):
     got = _reference_recorder(probe)
     traj = harness.add(TrajectoryNode, {'start_from': 'reference', 'blend_time': 1.0})
     assert harness.spin_until(lambda: len(got) > 150, 10.0)
-    assert traj.started_from.value == 'reference' and not traj.waiting
+    assert traj.supervisor.started_from.value == 'reference' and not traj.supervisor.waiting
     p0, v0, _ = got[0]
     assert p0 == pytest.approx([1.0, -0.5], abs=0.01) and v0 == pytest.approx([0.3, 0.0],
                                                                               abs=0.01)
     assert _largest_jump(got) < 0.01  # no step (Eq. 21 at t = 0 is 0.33 rad from here)
     # After the blend it is the profile (Eq. 21).
     t = traj.profile_time()
-    assert traj.generator.sample(t)[0] == pytest.approx(SineProfile().sample(t)[0])
+    assert traj.supervisor.generator.sample(t)[0] == pytest.approx(SineProfile().sample(t)[0])
 
 
 def test_a_trajectory_with_no_reference_to_join_starts_from_the_profile(harness):
     got = _reference_recorder(harness.node('observer'))
     traj = harness.add(TrajectoryNode, {'start_from': 'reference', 'start_wait': 0.5})
     harness.spin_for(0.3)
-    assert got == [] and traj.waiting
+    assert got == [] and traj.supervisor.waiting
     assert harness.spin_until(lambda: len(got) > 0, 5.0)
     assert got[0][0] == pytest.approx(SineProfile().sample(0.0)[0], abs=0.01)
-    assert traj.started_from.value == 'profile'
+    assert traj.supervisor.started_from.value == 'profile'
 
 
 def test_restart_begins_the_profile_again_with_no_step(harness):
@@ -323,8 +323,9 @@ def test_restart_begins_the_profile_again_with_no_step(harness):
     client = harness.nodes[0].create_client(Trigger, '/trajectory/restart')
     n_before = len(got)
     assert harness.call(client, Trigger.Request()).success
-    assert traj.restarts == 1 and traj.profile_time() < 0.1
+    assert traj.supervisor.restarts == 1 and traj.profile_time() < 0.1
     assert harness.spin_until(lambda: len(got) > n_before + 80, 5.0)
     assert _largest_jump(got) < 0.01  # no step at the restart
     t = traj.profile_time()
-    assert t < 1.5 and traj.generator.sample(t)[0] == pytest.approx(SineProfile().sample(t)[0])
+    assert t < 1.5
+    assert traj.supervisor.generator.sample(t)[0] == pytest.approx(SineProfile().sample(t)[0])

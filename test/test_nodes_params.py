@@ -154,9 +154,9 @@ def test_the_trajectory_publishes_only_inside_the_arm_sides_limits(harness):
     arm = servo_modes.ServoModesPublisher(probe, 'board')
     arm.update(['joint1', 'joint2'], ['HOLD', 'HOLD'], False, 'not enabled',
                [(-0.5, 1.6), (-2.4, 2.4)])  # (the setpoint target, 1.571 rad, inside)
-    assert harness.spin_until(lambda: traj.limits_refusal != '', 5.0)
+    assert harness.spin_until(lambda: traj.supervisor.limits_refusal != '', 5.0)
     assert "joint1 [-1.75, 1.75] are not inside the arm side's [-0.5, 1.6]" in \
-        traj.limits_refusal
+        traj.supervisor.limits_refusal
     harness.spin_for(0.1)
     n = len(got)
     harness.spin_for(0.3)
@@ -167,7 +167,7 @@ def test_the_trajectory_publishes_only_inside_the_arm_sides_limits(harness):
     assert not r.successful and "not inside the arm side's [-0.5, 1.6]" in r.reason
     (r,) = set_params(harness, client, [Parameter('position_limits',
                                                   value=[-0.45, 1.58, -2.0, 2.0])])
-    assert r.successful and traj.limits_refusal == ''
+    assert r.successful and traj.supervisor.limits_refusal == ''
     assert harness.spin_until(lambda: len(got) > n + 5, 5.0)  # the stream goes on
 
 

@@ -8,7 +8,7 @@ import pytest
 
 from uwmanip_control.core import metrics, stability
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
-from uwmanip_control.core.trajectory import (HoldProfile, point_in_order, QuinticMove,
+from uwmanip_control.core.trajectory import (HoldProfile, QuinticMove,
                                              ReferenceGenerator, setpoint_from, sine_from,
                                              SineProfile)
 from uwmanip_control.core.validation import ParameterError
@@ -85,16 +85,6 @@ def test_beginning_from_a_held_point_joins_it_and_then_the_profile(held, t0):
     assert gen.sample(t0 + 1.2)[0] == pytest.approx(SineProfile().sample(t0 + 1.2)[0])
     with pytest.raises(ParameterError):
         gen.begin_from(t0, ([0.0], [0.0], [0.0]))
-
-
-def test_a_held_point_is_taken_by_name_or_not_at_all():
-    joints = ['joint1', 'joint2']
-    assert point_in_order(['joint2', 'joint1'], [2.0, 1.0], [0.2, 0.1], [], joints) == \
-        ([1.0, 2.0], [0.1, 0.2], [0.0, 0.0])
-    assert point_in_order(['joint1'], [1.0], [], [], joints) is None  # a joint missing
-    assert point_in_order(joints, [1.0], [], [], joints) is None  # lengths differ
-    assert point_in_order(joints, [1.0, 2.0], [0.0], [], joints) is None
-    assert point_in_order(joints, [1.0, math.nan], [], [], joints) is None
 
 
 def test_bad_profile_values_are_refused():

@@ -18,7 +18,7 @@ in.  Against a load (gravity) the joint settles inside u by load / (k_p k_v).
 from dataclasses import dataclass
 from typing import List, Mapping, Optional, Sequence, Tuple
 
-Point = Tuple[List[float], List[float], List[float]]
+from uwmanip_control.core.trajectory import Point
 
 
 def pairs(flat: Sequence[float]) -> List[Tuple[float, float]]:

@@ -10,11 +10,25 @@ and acceleration) is carried as a quadratic and faded out by a quintic smoothste
 from dataclasses import dataclass
 import enum
 import math
-from typing import Callable, Hashable, List, Optional, Sequence, Tuple
+from typing import Callable, Hashable, List, Sequence, Tuple
 
 from uwmanip_control.core.validation import in_range, ParameterError, per_joint
 
 Point = Tuple[List[float], List[float], List[float]]  # positions, velocities, accelerations
+
+
+def smoothstep(x: float) -> Tuple[float, float, float]:
+    """Return the quintic S(x) = 10x^3 - 15x^4 + 6x^5, rest to rest on [0, 1], with S', S''.
+
+    Every smooth blend, move and stop of a reference is built on it.
+    """
+    return (x * x * x * (10.0 - 15.0 * x + 6.0 * x * x), 30.0 * x * x * (1.0 - x) ** 2,
+            60.0 * x * (1.0 - x) * (1.0 - 2.0 * x))
+
+
+def smoothstep_integral(x: float) -> float:
+    """Return the integral of ``smoothstep`` from 0 to x: x^4 (5/2 - 3x + x^2)."""
+    return x ** 4 * (2.5 - 3.0 * x + x * x)
 
 
 def per_joint_point(at: Callable[[Hashable], Point], keys: Sequence[Hashable]) -> Point:
@@ -98,9 +112,9 @@ class QuinticMove:
         T = self.duration
         x = min(max((t - self.t0) / T, 0.0), 1.0) if T > 0.0 else 1.0
         inside = 0.0 < x < 1.0
-        sh = x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
-        dsh = (30.0 * x * x * (1.0 - x) ** 2 / T) if inside else 0.0
-        ddsh = (60.0 * x * (1.0 - x) * (1.0 - 2.0 * x) / (T * T)) if inside else 0.0
+        sh, dsh, ddsh = smoothstep(x)
+        dsh = dsh / T if inside else 0.0
+        ddsh = ddsh / (T * T) if inside else 0.0
         p, v, a = [], [], []
         for q0, q1 in zip(self.start, self.target):
             d = q1 - q0
@@ -122,11 +136,9 @@ class HoldProfile:
 
 
 def _smooth_fade(x: float) -> Tuple[float, float, float]:
-    """Return w = 1 - smoothstep5(x) and its first two derivatives in x, for x in [0, 1]."""
-    w = 1.0 - x ** 3 * (10.0 - 15.0 * x + 6.0 * x * x)
-    dw = -30.0 * x * x * (1.0 - x) ** 2
-    ddw = -60.0 * x * (1.0 - x) * (1.0 - 2.0 * x)
-    return w, dw, ddw
+    """Return w = 1 - smoothstep(x) and its first two derivatives in x, for x in [0, 1]."""
+    s, ds, dds = smoothstep(x)
+    return 1.0 - s, -ds, -dds
 
 
 class ReferenceGenerator:
@@ -179,29 +191,6 @@ class ReferenceGenerator:
             raise ParameterError('joints', len(new[0]), f'{len(old[0])} joints in every profile')
         self._t_switch = t
         self._delta = tuple([o - n for o, n in zip(old[k], new[k])] for k in range(3))
-
-
-def point_in_order(names: Sequence[str], positions: Sequence[float],
-                   velocities: Sequence[float], accelerations: Sequence[float],
-                   joints: Sequence[str]) -> Optional[Point]:
-    """Return the point (p, v, a) of a first trajectory point, in the order of ``joints``.
-
-    None unless every joint is named, positions match the names and velocities and
-    accelerations are empty (taken as 0) or match too, all finite.
-    """
-    n = len(names)
-    if len(positions) != n or len(velocities) not in (0, n) or len(accelerations) not in (0, n):
-        return None
-    index = {n: i for i, n in enumerate(names)}
-    if any(j not in index for j in joints):
-        return None
-    out = []
-    for values in (positions, velocities, accelerations):
-        col = [float(values[index[j]]) if len(values) else 0.0 for j in joints]
-        if not all(math.isfinite(x) for x in col):
-            return None
-        out.append(col)
-    return out[0], out[1], out[2]
 
 
 def sine_from(n: int, amplitude, frequency, phase, offset) -> SineProfile:

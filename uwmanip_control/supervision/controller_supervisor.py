@@ -30,11 +30,11 @@ from uwmanip_control.core.joint_limits import clamp_reference, not_inside
 from uwmanip_control.core.rejects import Rejected, RejectLog
 from uwmanip_control.core.sliding_mode import (ControlOutput, law_leads, SampleRejected,
                                                SlidingModeController)
-from uwmanip_control.core.trajectory import per_joint_point
+from uwmanip_control.core.trajectory import per_joint_point, Point
 from uwmanip_control.supervision.controller_params import Settings
 from uwmanip_control.supervision.feedback import FeedbackMonitor
 from uwmanip_control.supervision.joint_map import JointMap
-from uwmanip_control.supervision.reference import arrived_ahead, ReferenceTracker, Triple
+from uwmanip_control.supervision.reference import arrived_ahead, ReferenceTracker
 from uwmanip_control.supervision.samples import JointSample, ReferencePoint
 
 MAX_PERIODS = 100_000  # sample periods kept between two diagnostics reads
@@ -453,7 +453,7 @@ class ControllerSupervisor:
         self.counters['saturated'] += sum(out.saturated)
         return Step(out, p, v, a, sample.q, sample.qd, stamp)
 
-    def _law_reference(self, stamp: float, at_sample: Triple, limits) -> Triple:
+    def _law_reference(self, stamp: float, at_sample: Point, limits) -> Point:
         """Return the reference the law gets (the latency compensation and the preview).
 
         Joint i's is taken ``lead_time`` + ``reference_lead_time[i]`` [s] past the sample,

@@ -41,9 +41,8 @@ from bisect import bisect_right
 import math
 from typing import List, Optional, Sequence, Tuple
 
+from uwmanip_control.core.trajectory import Point, smoothstep, smoothstep_integral
 from uwmanip_control.supervision.samples import ReferencePoint
-
-Triple = Tuple[List[float], List[float], List[float]]
 
 MAX_POINTS = 20000  # points kept ahead: 1 s of a 10 kHz stream, more is refused
 AHEAD_MIN_S = 0.02  # [s] a point that arrives this long before its time was published ahead
@@ -97,12 +96,7 @@ def stop_time(v: float, a: float, budget: float) -> float:
     return max(STOP_TIME_MIN, min(STOP_TIME_MAX, 2.0 * budget / root))
 
 
-def smoothstep(x: float) -> Tuple[float, float]:
-    """Return the quintic smoothstep S(x) = 10x^3 - 15x^4 + 6x^5 and its integral from 0."""
-    return x * x * x * (10.0 - 15.0 * x + 6.0 * x * x), x ** 4 * (2.5 - 3.0 * x + x * x)
-
-
-def rest(point: ReferencePoint, s: float, horizon: float, stop_distance: float) -> Triple:
+def rest(point: ReferencePoint, s: float, horizon: float, stop_distance: float) -> Point:
     """Return the reference (p, v, a) ``s`` >= 0 [s] past ``point`` (module docstring)."""
     p, v, a = [], [], []
     for p0, v0, a0 in zip(point.p, point.v, point.a):
@@ -117,27 +111,28 @@ def rest(point: ReferencePoint, s: float, horizon: float, stop_distance: float) 
         T = stop_time(vh, a0, stop_distance - abs(v0) * h - 0.5 * abs(a0) * h * h)
         x = min((s - h) / T, 1.0)
         w = 1.0 - x
-        smooth, area_s = smoothstep(x)
+        smooth, slope, _ = smoothstep(x)
+        area_s = smoothstep_integral(x)
         bump = x * w ** 3  # g(x): carries a0 away, g'(0) = 1
         area_g = x * x * (0.5 - x + 0.75 * x * x - 0.2 * x ** 3)
         p.append(ph + vh * T * (x - area_s) + a0 * T * T * area_g)
         v.append(vh * (1.0 - smooth) + a0 * T * bump)
-        a.append(-vh * 30.0 * x * x * w * w / T + a0 * w * w * (1.0 - 4.0 * x))
+        a.append(-vh * slope / T + a0 * w * w * (1.0 - 4.0 * x))
     return p, v, a
 
 
-def before(point: ReferencePoint, s: float, horizon: float) -> Triple:
+def before(point: ReferencePoint, s: float, horizon: float) -> Point:
     """Return the reference ``s`` <= 0 [s] from ``point``: second order, at most horizon."""
     e = max(s, -horizon)
     return ([p0 + e * (v0 + 0.5 * e * a0) for p0, v0, a0 in zip(point.p, point.v, point.a)],
             [v0 + e * a0 for v0, a0 in zip(point.v, point.a)], list(point.a))
 
 
-def between(p0: ReferencePoint, p1: ReferencePoint, t: float) -> Triple:
+def between(p0: ReferencePoint, p1: ReferencePoint, t: float) -> Point:
     """Return the quintic through ``p0`` and ``p1`` (p, v, a at both) at t [s] between."""
     T = p1.stamp - p0.stamp
     s = t - p0.stamp
-    out: Triple = ([], [], [])
+    out: Point = ([], [], [])
     for x0, v0, a0, x1, v1, a1 in zip(p0.p, p0.v, p0.a, p1.p, p1.v, p1.a):
         d = x1 - x0 - v0 * T - 0.5 * a0 * T * T
         dv = v1 - v0 - a0 * T
@@ -197,7 +192,7 @@ class PointStream:
         if i > 0:
             del self._points[:i], self._times[:i]
 
-    def at(self, t: float) -> Triple:
+    def at(self, t: float) -> Point:
         """Return the reference (p [rad], v [rad/s], a [rad/s^2]) at time t [s]."""
         pts = self._points
         i = bisect_right(self._times, t) - 1
@@ -236,7 +231,7 @@ class Join:
         """Time [s] when the offset is zero."""
         return self.t0 + self.T
 
-    def at(self, t: float) -> Tuple[List[float], List[float], List[float]]:
+    def at(self, t: float) -> Point:
         """Return the offset's (position [rad], velocity [rad/s], acceleration) at t [s]."""
         s = min(max(t - self.t0, 0.0), self.T)
         out = [], [], []
@@ -306,12 +301,11 @@ class Warped:
         if t <= self.t0:
             return t, 1.0, 0.0
         x = min((t - self.t0) / self.T, 1.0)
-        w = 1.0 - x
-        smooth, area_s = smoothstep(x)
-        return (self.t0 + self.T * (x - area_s), 1.0 - smooth,
-                -30.0 * x * x * w * w / self.T)
+        smooth, slope, _ = smoothstep(x)
+        return (self.t0 + self.T * (x - smoothstep_integral(x)), 1.0 - smooth,
+                -slope / self.T)
 
-    def at(self, t: float) -> Triple:
+    def at(self, t: float) -> Point:
         """Return the slowed reference (p, v, a) at t [s]."""
         s, ds, dds = self.sigma(t)
         p, v, a = self.stream.at(s)
@@ -383,13 +377,13 @@ class ReferenceTracker:
         self._stalled = False
         self.timed_out = False
 
-    def _stream_at(self, t: float) -> Triple:
+    def _stream_at(self, t: float) -> Point:
         """Evaluate the stream (before its first point the held reference) at t [s], no join."""
         if self._held is not None and t < self._stream.first.stamp:
             return self._held.at(t)
         return (self._warp or self._stream).at(t)
 
-    def _join_at(self, start: Triple, t: float) -> None:
+    def _join_at(self, start: Point, t: float) -> None:
         """Join from ``start`` (p, v) at t [s] onto the stream there."""
         new = self._stream.at(t)
         n = len(new[0])
@@ -459,7 +453,7 @@ class ReferenceTracker:
         """A join is under way."""
         return self._join is not None
 
-    def _at(self, t: float) -> Triple:
+    def _at(self, t: float) -> Point:
         p, v, a = self._stream_at(t)
         join = self._join
         if join is not None and join.t0 <= t < join.end:  # ``at`` drops it once passed
@@ -469,7 +463,7 @@ class ReferenceTracker:
             a = [a[i] + da[i] for i in range(len(a))]
         return p, v, a
 
-    def ahead(self, t: float) -> Triple:
+    def ahead(self, t: float) -> Point:
         """Evaluate the reference at time t [s] with no side effect (the preview).
 
         The same function as ``at``, later: a preview sees the points ahead when the
@@ -496,7 +490,7 @@ class ReferenceTracker:
             self._warp = Warped(self._stream, t0, 2.0 * room)
             self.stops += 1
 
-    def at(self, t: float, q: Sequence[float], now: float) -> Tuple[Triple, bool]:
+    def at(self, t: float, q: Sequence[float], now: float) -> Tuple[Point, bool]:
         """Evaluate the reference (p, v, a) for sample time ``t`` [s].
 
         ``q`` [rad] is where the arm is, ``now`` [s] the steady time; the flag is True when

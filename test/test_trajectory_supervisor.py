@@ -1,0 +1,148 @@
+"""The trajectory node's decisions, on a fake clock: no rclpy, no sleeps."""
+
+import math
+
+import pytest
+
+from uwmanip_control.core.trajectory import SineProfile, StartFrom
+from uwmanip_control.supervision.trajectory_params import NAMES, Settings, SPECS
+from uwmanip_control.supervision.trajectory_supervisor import TrajectorySupervisor
+
+DEFAULTS = {spec.name: spec.default for spec in SPECS}
+JOINTS = ['joint1', 'joint2']
+ARM = {'joint1': (-3.0, 3.0), 'joint2': (-3.0, 3.0)}
+
+
+def settings(**values) -> Settings:
+    return Settings({**DEFAULTS, **values})
+
+
+def supervisor(wall: float = 0.0, **values) -> TrajectorySupervisor:
+    sup = TrajectorySupervisor(settings(**values), wall, 'controller/reference')
+    sup.on_arm_limits(ARM)
+    return sup
+
+
+def ticks(sup, t0, t1, dt=0.01, wall=100.0):
+    """The points of a run of ticks from clock time t0 to t1 [s]."""
+    out = []
+    for k in range(int(round((t1 - t0) / dt)) + 1):
+        now = t0 + k * dt
+        out.append((now, sup.tick(now, wall)))
+    return out
+
+
+def test_the_first_point_is_the_profile_at_zero_lookahead_ahead():
+    sup = supervisor(lookahead=0.5)
+    point = sup.tick(10.0, 0.0)
+    assert point == SineProfile().sample(0.0)
+    assert sup.profile_time(10.2) == pytest.approx(0.2)  # valid at 10.5 + t
+    assert sup.started_from is StartFrom.PROFILE and sup.published == 1
+
+
+def test_an_emergency_stop_holds_the_reference_and_profile_time_stands_still():
+    sup = supervisor(lookahead=0.0, blend_time=0.5)
+    ticks(sup, 0.0, 2.0)
+    sup.on_estop(True, 2.0)
+    held = [p for _, p in ticks(sup, 2.0, 6.0)]
+    assert held[-1][1] == pytest.approx([0.0, 0.0], abs=1e-9)  # at rest
+    positions = [p[0] for p in held]
+    spread = max(abs(a - b) for p, q in zip(positions, positions[1:]) for a, b in zip(p, q))
+    assert spread < 0.01  # it comes to rest smoothly, no jump
+    assert sup.status()[1] == 'paused: emergency stop'
+    sup.on_estop(False, 6.0)
+    # Four seconds paused do not count: the profile goes on from t = 2, blended.
+    assert sup.profile_time(6.0) == pytest.approx(2.0)
+    late = ticks(sup, 6.0, 9.0)
+    assert late[-1][1][0] == pytest.approx(SineProfile().sample(5.0)[0], abs=1e-6)
+    assert sup.drain_log() == [('warning', 'emergency stop: the reference holds'),
+                               ('info', 'emergency stop over: the profile resumes')]
+
+
+def test_restart_joins_the_current_reference_and_begins_at_zero():
+    sup = supervisor(lookahead=0.0, blend_time=0.5)
+    run = ticks(sup, 0.0, 3.0)
+    before = run[-1][1]
+    ok, message = sup.restart(3.0)
+    assert ok and message == 'profile sine restarted at t = 0' and sup.restarts == 1
+    assert sup.profile_time(3.0) == pytest.approx(0.0)
+    after = sup.tick(3.0, 100.0)
+    for part in range(3):  # position, velocity and acceleration continuous
+        assert after[part] == pytest.approx(before[part], abs=1e-9)
+    late = sup.tick(4.0, 100.0)
+    assert late[0] == pytest.approx(SineProfile().sample(1.0)[0], abs=1e-9)
+
+
+def test_restart_is_refused_while_paused_or_waiting():
+    sup = supervisor()
+    sup.tick(0.0, 0.0)
+    sup.on_estop(True, 0.1)
+    assert sup.restart(0.2) == (False, 'paused by the emergency stop')
+    waiting = supervisor(start_from='reference')
+    assert waiting.restart(0.0) == (False, 'waiting for controller/reference')
+
+
+def test_a_profile_change_blends_with_no_step():
+    sup = supervisor(lookahead=0.0, blend_time=1.0)
+    ticks(sup, 0.0, 1.0)
+    before = sup.tick(1.0, 100.0)
+    sup.apply(settings(profile='setpoint', target=[0.3, 0.3], move_duration=2.0,
+                       blend_time=1.0, lookahead=0.0), 1.0)
+    after = sup.tick(1.0, 100.0)
+    for part in range(3):
+        assert after[part] == pytest.approx(before[part], abs=1e-9)
+    end = sup.tick(5.0, 100.0)
+    assert end[0] == pytest.approx([0.3, 0.3], abs=1e-9)
+    assert ('info', 'profile setpoint from t = 1.000 s') in sup.drain_log()
+
+
+def test_it_waits_for_the_held_reference_then_starts_from_it():
+    sup = supervisor(wall=50.0, start_from='reference', start_wait=2.0, lookahead=0.0,
+                     blend_time=1.0)
+    assert sup.tick(0.0, 50.5) is None and sup.waiting
+    # Named in another order, velocities given, accelerations left out: taken by name.
+    assert sup.on_held_reference(['joint2', 'joint1'], [0.2, 0.1], [0.02, 0.01], [])
+    first = sup.tick(0.1, 50.6)
+    assert first[0] == pytest.approx([0.1, 0.2]) and first[1] == pytest.approx([0.01, 0.02])
+    assert sup.started_from is StartFrom.REFERENCE and not sup.waiting
+    assert not sup.on_held_reference(['joint1', 'joint2'], [1.0, 1.0], [], [])  # too late
+
+
+@pytest.mark.parametrize('names, positions, velocities', [
+    (['joint1'], [1.0], []),  # a joint missing
+    (['joint1', 'joint2'], [1.0], []),  # lengths differ
+    (['joint1', 'joint2'], [1.0, 2.0], [0.0]),
+    (['joint1', 'joint2'], [1.0, math.nan], []),
+    (['joint1', 'joint1'], [1.0, 2.0], []),  # a name repeats
+])
+def test_a_held_reference_that_is_not_ours_leaves_it_waiting(names, positions, velocities):
+    sup = supervisor(start_from='reference')
+    assert not sup.on_held_reference(names, positions, velocities, [])
+    assert sup.waiting
+
+
+def test_without_the_held_reference_it_starts_from_the_profile_after_start_wait():
+    sup = supervisor(wall=10.0, start_from='reference', start_wait=2.0)
+    assert sup.tick(0.0, 11.9) is None
+    assert sup.tick(0.1, 12.0) == SineProfile().sample(0.0)
+    assert sup.started_from is StartFrom.PROFILE
+    assert sup.drain_log()[-1] == ('warning', 'no controller/reference within start_wait '
+                                              '(2 s): starting from the profile')
+
+
+def test_nothing_is_published_until_its_limits_are_inside_the_arm_sides():
+    sup = TrajectorySupervisor(settings(), 0.0, 'controller/reference')
+    sup.on_arm_limits({'joint1': (-0.1, 0.1), 'joint2': (-3.0, 3.0)})
+    assert sup.tick(0.0, 0.0) is None
+    level, message, values = sup.status()
+    assert level == 'error' and message.startswith('not publishing: ')
+    assert values['arm_limits_known']
+    with pytest.raises(ValueError):
+        sup.check({**DEFAULTS, 'amplitude': [0.05, 0.2]})  # still outside the arm's
+    sup.on_arm_limits(ARM)
+    assert sup.tick(0.0, 0.0) is not None and sup.status()[0] == 'ok'
+    assert [level for level, _ in sup.drain_log()] == ['error', 'info']
+
+
+def test_names_cover_every_spec():
+    assert set(NAMES) == set(DEFAULTS) and JOINTS == DEFAULTS['joints']
