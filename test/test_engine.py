@@ -17,7 +17,7 @@ from uwmanip_control.core import metrics
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.study import engine
 from uwmanip_control.study.batch import run_batch, RunSpec
-from uwmanip_control.study.loop import link_timing, simulate
+from uwmanip_control.study.loop import Link, simulate
 from uwmanip_control.study.scenarios import (experiment_scenario, setpoint_scenario,
                                              tracking_scenario)
 from uwmanip_driver.mock.plant import ArmParameters, Uncertainty
@@ -25,7 +25,7 @@ from uwmanip_driver.mock.waves import WaveParameters
 
 VARIANTS = {
     '1khz': {},
-    'link9600': link_timing(9600),
+    'link9600': Link.from_baud(9600).timing(),
     'quantised_latency': {'quantise_counts': 800_000, 'latency': 0.003},
     'slow_period': {'control_period': 0.005, 'measured_torque': True},
 }
@@ -57,7 +57,7 @@ def test_the_whole_tracking_run_and_the_setpoint_are_equal():
 def test_the_section_5_scenario_with_the_vehicles_sway_is_equal_in_every_engine(law):
     sc = experiment_scenario()
     assert sc.sway is not None and sc.baud == 9600
-    link = link_timing(sc.baud)
+    link = Link.from_baud(sc.baud).timing()
     old = simulate(sc, law, duration=2.0, **link)
     new = engine.run(sc, law, duration=2.0, **link)
     assert _worst(old, new) < 1e-12
@@ -81,7 +81,7 @@ def test_gains_delay_and_filter_of_a_given_config_are_honoured():
 
 @pytest.mark.parametrize('law', [Law.TDE_NRLSMC, Law.TDE_SMC])
 def test_latency_compensation_is_the_same_in_both_engines(law):
-    link = link_timing(9600)
+    link = Link.from_baud(9600).timing()
     cfg = ControllerConfig.create(2, law=law, mbar=(0.3, 0.04), c=(1.5, 1.5),
                                   lead_time=link['latency'])
     old = simulate(tracking_scenario(), law, duration=3.0, config=cfg, **link)
@@ -97,7 +97,7 @@ def test_latency_compensation_is_the_same_in_both_engines(law):
 
 @pytest.mark.parametrize('lead,delay', [(0.0, 1), (1.0, 1), (1.0, 3)])
 def test_the_tde_extrapolation_is_the_same_in_every_engine(lead, delay):
-    link = link_timing(9600)
+    link = Link.from_baud(9600).timing()
     cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, mbar=(0.3, 0.02), c=(3.0, 3.0),
                                   lead_time=lead * link['latency'], tde_lead_time=0.02,
                                   delay_samples=delay)
@@ -118,7 +118,7 @@ def test_the_reference_preview_is_the_same_in_every_engine(lead):
     reference loop, the fast engine and the batch agree; a preview between plant steps is
     taken at its own time (core.sliding_mode.law_leads), as the controller takes it on the
     vehicle, not rounded to a plant step."""
-    link = link_timing(9600)
+    link = Link.from_baud(9600).timing()
     cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, mbar=(0.3, 0.04), c=(1.5, 2.0),
                                   lead_time=lead * link['latency'],
                                   reference_lead_time=(0.07, 0.2))
@@ -152,8 +152,8 @@ def test_the_same_source_as_plain_python_is_bitwise_the_reference_loop():
         'out = {}\n'
         'for law in Law:\n'
         '    sc = scenarios.tracking_scenario()\n'
-        '    a = loop.simulate(sc, law, duration=0.5, **loop.link_timing(9600))\n'
-        '    b = engine.run(sc, law, duration=0.5, **loop.link_timing(9600))\n'
+        '    a = loop.simulate(sc, law, duration=0.5, **loop.Link.from_baud(9600).timing())\n'
+        '    b = engine.run(sc, law, duration=0.5, **loop.Link.from_baud(9600).timing())\n'
         '    out[law.value] = [bool(np.array_equal(a.q, b.q)), bool(np.array_equal(a.tau, '
         'b.tau))]\n'
         'from uwmanip_control.study.batch import run_batch, RunSpec\n'

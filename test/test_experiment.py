@@ -228,7 +228,14 @@ def test_an_error_of_a_stack_just_started_is_waited_out_and_a_lasting_one_refuse
         assert procs[2].stop(signal.SIGINT) == 0
         exp = _experiment(lib, env, '--law', 'tde_nrlsmc', '--duration', '1', '--rest',
                           '0.5', '--wait', '30', '--out', str(tmp_path / 'run'))
-        time.sleep(3.0)  # the experiment is waiting, the controller at ERROR
+        # The experiment is up and checking (its node in the graph), the controller at ERROR.
+        probe = Harness(domain_id)
+        try:
+            watcher = probe.node('probe')
+            assert probe.spin_until(lambda: 'uwmanip_experiment' in watcher.get_node_names(),
+                                    30.0), 'the experiment did not start'
+        finally:
+            probe.close()
         assert exp.poll() is None, exp.communicate()
         procs.append(Proc([str(lib / 'mock_hardware')], env, 'mock arm:'))
         stdout, stderr = exp.communicate(timeout=90)
@@ -295,37 +302,59 @@ def test_a_ctrl_c_whose_exception_is_lost_still_stops_the_experiment():
 
 
 def test_a_publisher_discovered_during_a_run_gets_wait_seconds_then_stops_it():
-    """``Experiment.watch`` with a fake clock and a fake graph: a joint_states publisher
+    """``StackHealth.watch`` on a fake clock and a made-up graph: a joint_states publisher
     with no arm status is refused ``wait`` after it is first seen, not before; one that
     reports (or goes) in time resets the count."""
-    from uwmanip_control.study.experiment import Experiment
-    exp = object.__new__(Experiment)  # no ROS: only the graph is faked
-    exp.ns, exp.wait, exp._silent_since = '', 8.0, None
-    graph = {'silent': [], 'errors': []}
-    exp.unreported = lambda: graph['silent']
-    exp.arm_errors = lambda: graph['errors']
-    exp.watch(100.0)
-    graph['silent'] = ['/rogue_arm']
-    exp.watch(101.0)
-    exp.watch(108.9)  # 7.9 s: still waiting for its status
-    graph['silent'] = []
-    exp.watch(109.0)  # it reported: forgotten
-    graph['silent'] = ['/rogue_arm']
-    exp.watch(110.0)
-    exp.watch(117.9)
-    with pytest.raises(ExperimentError) as err:
-        exp.watch(118.0)
-    assert str(err.value).startswith('/rogue_arm publishes /joint_states but reported no arm '
-                                     'status within 8 s')
+    from uwmanip_control.study.experiment_health import StackHealth, Status
+    health = StackHealth('', 8.0)
+    arm = {'/mock_hardware: mock arm': Status('/mock_hardware: mock arm', False, 'ok')}
+    mine = ['/mock_hardware']
+    assert health.watch(100.0, arm, mine) == ''
+    rogue = mine + ['/rogue_arm']
+    assert health.watch(101.0, arm, rogue) == ''
+    assert health.watch(108.9, arm, rogue) == ''  # 7.9 s: still waiting for its status
+    assert health.watch(109.0, arm, mine) == ''  # it went: forgotten
+    assert health.watch(110.0, arm, rogue) == ''
+    assert health.watch(117.9, arm, rogue) == ''
+    assert health.watch(118.0, arm, rogue).startswith(
+        '/rogue_arm publishes /joint_states but reported no arm status within 8 s')
+    reported = {**arm, '/rogue_arm: mock arm': Status('/rogue_arm: mock arm', False, 'ok')}
+    assert health.watch(118.1, reported, rogue) == ''  # it reported: no longer silent
     # An arm-side ERROR delivered only during the run (a driver without its device) gets
     # the same wait, then stops it.
-    graph['silent'] = []
-    exp._silent_since = None
-    graph['errors'] = ['/serial_driver: servo link reports ERROR: link down']
-    exp.watch(200.0)
-    exp.watch(207.9)
-    with pytest.raises(ExperimentError, match='servo link reports ERROR'):
-        exp.watch(208.0)
+    down = {**arm, '/serial_driver: servo link': Status('/serial_driver: servo link', True,
+                                                        'link down')}
+    assert health.watch(200.0, down, mine) == ''
+    assert health.watch(207.9, down, mine) == ''
+    assert health.watch(208.0, down, mine) == \
+        '/serial_driver: servo link reports ERROR: link down'
+
+
+def test_the_stack_is_refused_with_the_first_reason_that_applies():
+    from uwmanip_control.study.experiment_health import StackHealth, Status
+
+    def st(name, error=False, message='ok'):
+        return {name: Status(name, error, message)}
+    health = StackHealth('/uvms', 5.0)
+    ctrl = st('/uvms/controller: controller')
+    mock = st('/uvms/mock_hardware: mock arm')
+    driver = st('/uvms/serial_driver: servo link')
+    pubs = ['/uvms/mock_hardware']
+    assert health.refusal({}, pubs).startswith('no diagnostics from /uvms/controller')
+    assert health.refusal(ctrl, pubs).startswith('no diagnostics from the arm')
+    assert health.refusal({**st('/other/controller: controller'), **mock}, pubs).startswith(
+        'no diagnostics from /uvms/controller')  # another namespace's is not ours
+    sick = st('/uvms/controller: controller', True, 'no joint_states')
+    assert health.refusal({**sick, **mock}, pubs) == \
+        '/uvms/controller: controller reports ERROR: no joint_states'
+    assert not health.healthy({**sick, **mock}, pubs)
+    assert health.refusal({**ctrl, **mock}, pubs + ['/uvms/extra']).startswith(
+        '/uvms/extra publishes /uvms/joint_states but reported no arm status within 5 s')
+    assert health.healthy({**ctrl, **mock}, pubs) and health.refusal({**ctrl, **mock}, pubs) == ''
+    # With the driver and the mock firmware both up, the driver is the arm.
+    both = {**ctrl, **mock, **driver}
+    assert list(health.arms(both)) == ['servo link', 'mock arm']
+    assert health.refusal(both, pubs + ['/uvms/serial_driver']) == ''
 
 
 def test_bad_options_are_refused(install, domain_id, tmp_path):

@@ -13,13 +13,13 @@ LINK_YAML = os.path.join(os.path.dirname(__file__), '..', 'config', 'serial_link
 
 
 def test_link_timing_of_9600_bps():
-    t = sim.link_timing(9600)
+    t = sim.Link.from_baud(9600).timing()
     assert t['control_period'] == pytest.approx(0.01875)
     assert t['latency'] == pytest.approx(0.01875 + 0.0005 + 9 * 10 / 9600)
 
 
 def test_the_check_flags_table3_at_the_link_rate_and_not_at_1khz():
-    t = sim.link_timing(9600)
+    t = sim.Link.from_baud(9600).timing()
     b = stability.ARM_INERTIA_BOUNDS
     assert stability.worst(stability.check(ControllerConfig(), 0.001, b)) is \
         stability.Severity.OK
@@ -31,7 +31,7 @@ def test_the_check_flags_table3_at_the_link_rate_and_not_at_1khz():
 
 
 def test_serial_gains_restore_smooth_torque_at_9600_bps():
-    timing = sim.link_timing(9600)
+    timing = sim.Link.from_baud(9600).timing()
     scn = sim.setpoint_scenario()
     default = sim.result_metrics(sim.simulate(scn, Law.TDE_NRLSMC, **timing))
     link = sim.result_metrics(sim.simulate(
@@ -50,7 +50,8 @@ def test_the_shipped_sway_set_is_what_tune_reports_and_beats_the_link_set_with_s
 
     from uwmanip_control.study.batch import run_batch, RunSpec
     from uwmanip_control.study.scenarios import experiment_scenario
-    from uwmanip_control.study.tune import Constraints, Link
+    from uwmanip_control.study.loop import Link
+    from uwmanip_control.study.tune_scoring import Constraints
     path = os.path.join(os.path.dirname(LINK_YAML), 'serial_link_sway.yaml')
     header = open(path).read()
     stated = [float(x) for x in re.search(r'tracking RMSE \[([\d.]+), ([\d.]+)\]',
@@ -77,7 +78,8 @@ def test_the_shipped_link_sets_hold_still_on_an_arm_10_percent_lighter_or_heavie
 
     from uwmanip_control.study.batch import run_batch, RunSpec
     from uwmanip_control.study.scenarios import hold_scenario
-    from uwmanip_control.study.tune import HOLD_POSES, Link, STEP_SETTLED_FRACTION
+    from uwmanip_control.study.loop import Link
+    from uwmanip_control.study.tune_scoring import HOLD_POSES, STEP_SETTLED_FRACTION
     from uwmanip_driver.mock.plant import Uncertainty
     link = Link.from_baud(9600)
     paths = (LINK_YAML, os.path.join(os.path.dirname(LINK_YAML), 'serial_link_sway.yaml'))
@@ -100,7 +102,8 @@ def test_the_shipped_link_set_meets_the_bar_with_every_margin():
 
     from uwmanip_control.study.batch import run_batch, RunSpec
     from uwmanip_control.study.scenarios import tracking_scenario
-    from uwmanip_control.study.tune import Constraints, Link, score
+    from uwmanip_control.study.loop import Link
+    from uwmanip_control.study.tune_scoring import Constraints, score
     link = Link.from_baud(9600)
     shipped = from_yaml(LINK_YAML).config
     assert all(r > 0.0 for r in shipped.reference_lead_time)

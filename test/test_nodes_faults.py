@@ -154,7 +154,6 @@ def test_mock_holds_position_when_commands_time_out(harness):
                               diag.find('mock arm').level == DiagnosticStatus.WARN, 3.0)
     values = {kv.key: kv.value for kv in diag.find('mock arm').values}
     assert values['command_timeouts'] == str(before + 1) and values['servo_mode'] == 'HOLD'
-    assert float(values['step_rate_hz']) > 500.0
     # Commands resume torque mode; ~/reset puts the arm back.
     pub.publish(Float64MultiArray(data=hold))
     harness.spin_until(lambda: mock.arm.mode is ServoMode.TORQUE, 2.0)

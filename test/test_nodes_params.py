@@ -69,6 +69,26 @@ def test_invalid_values_are_rejected_with_their_rule(harness, name, value, reaso
     assert ctrl.core.config == before  # the running law never saw it
 
 
+def test_a_change_of_k1_is_validated_once(harness, monkeypatch):
+    """``ros2 param set /controller k1 ...``: the rule of k1 runs once, in the check; the
+    settings it made are what the controller applies (not validated again on the way)."""
+    from uwmanip_control.core import params, sliding_mode
+    ctrl = harness.add(ControllerNode)
+    client = AsyncParameterClient(harness.node('probe'), 'controller')
+    calls = []
+    real = params.validate
+
+    def counting(spec, value, n_joints):
+        if spec.name == 'k1':
+            calls.append(value)
+        return real(spec, value, n_joints)
+    monkeypatch.setattr(params, 'validate', counting)
+    monkeypatch.setattr(sliding_mode, 'validate', counting)
+    (r,) = set_params(harness, client, [Parameter('k1', value=[2.5, 1.5])])
+    assert r.successful and ctrl.core.config.k1 == (2.5, 1.5)
+    assert calls == [[2.5, 1.5]]
+
+
 def test_law_is_switched_at_runtime(harness):
     ctrl = harness.add(ControllerNode)
     client = AsyncParameterClient(harness.node('probe'), 'controller')

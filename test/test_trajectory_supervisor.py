@@ -55,7 +55,7 @@ def test_an_emergency_stop_holds_the_reference_and_profile_time_stands_still():
     assert sup.profile_time(6.0) == pytest.approx(2.0)
     late = ticks(sup, 6.0, 9.0)
     assert late[-1][1][0] == pytest.approx(SineProfile().sample(5.0)[0], abs=1e-6)
-    assert sup.drain_log() == [('warning', 'emergency stop: the reference holds'),
+    assert sup.drain_log() == [('warn', 'emergency stop: the reference holds'),
                                ('info', 'emergency stop over: the profile resumes')]
 
 
@@ -126,7 +126,7 @@ def test_without_the_held_reference_it_starts_from_the_profile_after_start_wait(
     assert sup.tick(0.0, 11.9) is None
     assert sup.tick(0.1, 12.0) == SineProfile().sample(0.0)
     assert sup.started_from is StartFrom.PROFILE
-    assert sup.drain_log()[-1] == ('warning', 'no controller/reference within start_wait '
+    assert sup.drain_log()[-1] == ('warn', 'no controller/reference within start_wait '
                                               '(2 s): starting from the profile')
 
 

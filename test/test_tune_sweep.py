@@ -11,13 +11,13 @@ from uwmanip_control.core import stability
 from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.core.trajectory import HoldProfile
-from uwmanip_control.study import sim, sweep, tune
+from uwmanip_control.study import loop, sim, sweep, tune_output, tune_scoring, tune_search
 from uwmanip_control.study.batch import run_batch, RunSpec
 from uwmanip_control.study.scenarios import Scenario
 from uwmanip_control.supervision.controller_params import from_yaml
 from uwmanip_driver.mock.plant import ArmParameters, Uncertainty, UnderwaterArm
 
-LINK = tune.Link.from_baud(9600)
+LINK = loop.Link.from_baud(9600)
 
 
 def _hold_straight_elbow() -> Scenario:
@@ -87,12 +87,12 @@ def test_the_arms_inertia_matrices_come_from_the_urdf():
 
 
 def test_tune_finds_a_feasible_set_that_meets_its_constraints(tmp_path):
-    cons = tune.Constraints()
+    cons = tune_scoring.Constraints()
     shipped = from_yaml('config/serial_link.yaml').config  # a feasible start, as --start
     # keep=1: a grid this small holds no feasible set of its own (half its sets carry the
     # TDE extrapolation at random), so the strategy starts from the shipped set.
-    result = tune.tune(LINK, samples=256, keep=1, refine=16, seed=3, generations=3,
-                       start=shipped)
+    result = tune_search.tune(LINK, samples=256, keep=1, refine=16, seed=3, generations=3,
+                              start=shipped)
     assert result.best is not None and result.best.feasible
     assert result.evaluated == 256 + 2 + 16 * 3  # grid, default, start; 3 generations
     best = result.best
@@ -109,14 +109,14 @@ def test_tune_finds_a_feasible_set_that_meets_its_constraints(tmp_path):
     assert result.validation['seeds'] == [101, 102, 103, 104]
     # The params file it writes loads as the node would load it, with the same gains.
     path = tmp_path / 'link.yaml'
-    path.write_text(tune.params_yaml(result, 'uwmanip-sim tune --samples 256'))
+    path.write_text(tune_output.params_yaml(result, 'uwmanip-sim tune --samples 256'))
     loaded = from_yaml(str(path)).config
     for name in ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'mbar', 'fin_form', 'lead_time',
                  'tde_lead_time'):
         # exactly as scored: the search draws the gains it writes
         assert getattr(loaded, name) == getattr(best.config, name), name
-    again = tune.tune(LINK, samples=256, keep=1, refine=16, seed=3, generations=3,
-                      start=shipped)
+    again = tune_search.tune(LINK, samples=256, keep=1, refine=16, seed=3, generations=3,
+                             start=shipped)
     assert again.best.config == best.config  # seeded: the same search finds the same set
 
 
@@ -138,7 +138,7 @@ def test_the_check_sees_the_tde_extrapolation_and_agrees_with_the_simulation():
     radii = [stability.coupled(cfg, LINK.control_period, [mat], LINK.latency)[1].value
              for cfg in cfgs]
     runs = run_batch(sc, [RunSpec(config=cfg, **LINK.timing()) for cfg in cfgs],
-                     steady_fraction=tune.STEP_SETTLED_FRACTION)
+                     steady_fraction=tune_scoring.STEP_SETTLED_FRACTION)
     assert [r >= 1.0 for r in radii] == [False, False, True, True], radii
     for radius, run in zip(radii, runs):
         if radius < 1.0:
@@ -163,17 +163,18 @@ def test_the_evolution_strategy_finds_the_minimum_of_a_known_bowl():
     centred mid-box, up to 6x from the start) the strategy ends within 1 % of it, never
     leaves the box, and is seeded."""
     start = ControllerConfig.create(2, law=Law.TDE_NRLSMC)
-    es = tune.EvolutionStrategy(start, 24)
-    target = tune.LOG_BOX.mean(axis=1)
+    es = tune_search.EvolutionStrategy(start, 24)
+    target = tune_search.LOG_BOX.mean(axis=1)
     assert np.max(np.abs(target - es.mean)) > np.log(5.0)
     weights = np.linspace(1.0, 4.0, 10)  # badly scaled: the covariance has to adapt
 
     def run(seed):
-        es = tune.EvolutionStrategy(start, 24)
+        es = tune_search.EvolutionStrategy(start, 24)
         rng = np.random.default_rng(seed)
         for _ in range(150):
             xs = es.ask(rng)
-            assert np.all(xs >= tune.LOG_BOX[:, 0]) and np.all(xs <= tune.LOG_BOX[:, 1])
+            box = tune_search.LOG_BOX
+            assert np.all(xs >= box[:, 0]) and np.all(xs <= box[:, 1])
             es.tell(xs, [_Scored(float(np.sum(weights * (x - target) ** 2))) for x in xs])
         return es.mean
 
@@ -188,13 +189,13 @@ def test_the_evolution_strategy_finds_the_minimum_of_a_known_bowl():
 def test_the_grid_draws_the_tde_extrapolation_in_half_its_sets():
     """With ``tde_lead`` half the sets have tde_lead_time 0 (off), the others a value in
     ``TDE_LEAD_BOX`` spread over it; without, every set has it off."""
-    on = tune.grid(Law.TDE_NRLSMC, 64, 7, tde_lead=True)
+    on = tune_search.grid(Law.TDE_NRLSMC, 64, 7, tde_lead=True)
     leads = np.array([cfg.tde_lead_time for cfg in on])
     assert np.sum(leads == 0.0) == 32
-    lo, hi = tune.TDE_LEAD_BOX
+    lo, hi = tune_search.TDE_LEAD_BOX
     drawn = np.sort(leads[leads > 0.0])
     assert drawn[0] >= lo and drawn[-1] <= hi and drawn[-1] / drawn[0] > 10.0
-    off = tune.grid(Law.TDE_NRLSMC, 64, 7)
+    off = tune_search.grid(Law.TDE_NRLSMC, 64, 7)
     assert all(cfg.tde_lead_time == 0.0 for cfg in off)
     assert off[0].c != on[0].c or off[0].k1 != on[0].k1  # another hypercube: one more axis
 
@@ -203,23 +204,23 @@ def test_the_grid_draws_a_reference_preview_in_every_set_and_the_strategy_moves_
     """With ``preview`` each set's reference_lead_time is drawn per joint over
     ``PREVIEW_BOX``; a strategy started from a set with it moves both joints' values (a
     joint at 0 starts at the box's low end), and from a set without it keeps it 0."""
-    on = tune.grid(Law.TDE_NRLSMC, 64, 7, tde_lead=True, preview=True)
-    lo, hi = tune.PREVIEW_BOX
+    on = tune_search.grid(Law.TDE_NRLSMC, 64, 7, tde_lead=True, preview=True)
+    lo, hi = tune_search.PREVIEW_BOX
     for j in range(2):
         drawn = np.sort([cfg.reference_lead_time[j] for cfg in on])
         assert drawn[0] >= lo and drawn[-1] <= hi and drawn[-1] / drawn[0] > 30.0
     assert all(cfg.reference_lead_time == (0.0, 0.0)
-               for cfg in tune.grid(Law.TDE_NRLSMC, 64, 7, tde_lead=True))
+               for cfg in tune_search.grid(Law.TDE_NRLSMC, 64, 7, tde_lead=True))
     start = ControllerConfig.create(2, law=Law.TDE_NRLSMC, reference_lead_time=(0.0, 0.1))
-    es = tune.EvolutionStrategy(start, 16)
+    es = tune_search.EvolutionStrategy(start, 16)
     assert len(es.mean) == 12
     assert es.mean[-2:] == pytest.approx([math.log(lo), math.log(0.1)])
     drawn = es.configs(es.ask(np.random.default_rng(3)))
     values = [x for cfg in drawn for x in cfg.reference_lead_time]
     assert all(lo <= x <= hi for x in values)  # joint 1's clipped at the low end, some
     assert len({cfg.reference_lead_time[1] for cfg in drawn}) == 16
-    assert all(x == tune.written(x) for x in values)  # scored as written
-    plain = tune.EvolutionStrategy(ControllerConfig.create(2, law=Law.TDE_NRLSMC), 16)
+    assert all(x == tune_search.written(x) for x in values)  # scored as written
+    plain = tune_search.EvolutionStrategy(ControllerConfig.create(2, law=Law.TDE_NRLSMC), 16)
     assert len(plain.mean) == 10 and all(
         cfg.reference_lead_time == (0.0, 0.0)
         for cfg in plain.configs(plain.ask(np.random.default_rng(3))))
@@ -229,17 +230,17 @@ def test_the_grid_draws_a_reference_preview_in_every_set_and_the_strategy_moves_
 def test_the_evolution_strategy_moves_the_tde_extrapolation_only_where_it_is_on(on):
     rng = np.random.default_rng(2)
     start = ControllerConfig.create(2, law=Law.TDE_NRLSMC, **dict.fromkeys(on, 0.01))
-    es = tune.EvolutionStrategy(start, 16)
+    es = tune_search.EvolutionStrategy(start, 16)
     moved = 'tde_lead_time' in on
     assert len(es.mean) == 10 + moved
     drawn = es.configs(es.ask(rng))
     assert all(cfg.lead_time == start.lead_time for cfg in drawn)  # the start's, as fin_form
     values = [cfg.tde_lead_time for cfg in drawn]
     if moved:
-        lo, hi = tune.LEAD_BOXES['tde_lead_time']
+        lo, hi = tune_search.LEAD_BOXES['tde_lead_time']
         assert es.mean[10] == pytest.approx(math.log(0.01))
         assert len(set(values)) == 16 and all(lo <= x <= hi for x in values)
-        assert all(x == tune.written(x) for x in values)  # scored as written
+        assert all(x == tune_search.written(x) for x in values)  # scored as written
     else:
         assert values == [0.0] * 16
 
@@ -248,7 +249,7 @@ def test_the_evolution_strategy_steers_away_from_broken_bounds():
     """Infeasible draws rank after feasible ones, by how many bounds they break, and a
     generation with few feasible draws shrinks the step faster."""
     start = ControllerConfig.create(2, law=Law.TDE_NRLSMC)
-    es = tune.EvolutionStrategy(start, 8)
+    es = tune_search.EvolutionStrategy(start, 8)
     xs = es.mean + np.outer(np.arange(8) - 3.5, np.ones(10)) * 0.1
     # Only the two lowest draws are feasible; the next break one bound; the rest two.
     cands = [_Scored(1.0 + i) if i < 2 else _Scored(math.inf, False, ['a'] * (1 + (i > 3)))
@@ -256,9 +257,9 @@ def test_the_evolution_strategy_steers_away_from_broken_bounds():
     before = es.mean.copy()
     es.tell(xs, cands)
     assert np.all(es.mean < before)  # towards the feasible end
-    assert es.sigma == pytest.approx(tune.ES_SIGMA0 * tune.ES_SHRINK[1])
+    assert es.sigma == pytest.approx(tune_search.ES_SIGMA0 * tune_search.ES_SHRINK[1])
     with pytest.raises(ValueError):
-        tune.EvolutionStrategy(start, 1)
+        tune_search.EvolutionStrategy(start, 1)
 
 
 # The best set of ``uwmanip-sim tune --baud 9600 --no-check`` before the holds were required
@@ -282,15 +283,17 @@ def test_a_set_that_swings_at_rest_is_refused_even_without_the_check():
     assert stability.worst(findings) is stability.Severity.UNSTABLE
     shipped = [from_yaml(f'config/{name}.yaml').config
                for name in ('serial_link', 'serial_link_sway')]
-    swinging, *held = tune.score([LIMIT_CYCLING, *shipped], LINK, tune.Constraints(check=False))
+    swinging, *held = tune_scoring.score([LIMIT_CYCLING, *shipped], LINK,
+                                         tune_scoring.Constraints(check=False))
     assert max(swinging.tracking.rmse[j] / (0.035, 0.025)[j] for j in range(2)) < 1.1
     assert not swinging.feasible
     assert swinging.holds[0].torque_pkpk[0] > 5.0  # N m, hanging down
     expected = [0, 1, 3]  # not at the step's end (HOLDS[2]); hanging down on both arms
     assert [w for w in swinging.why if w.startswith('hold chatter')] == [
         f'hold chatter {max(swinging.holds[i].torque_pkpk):.3f} N m at '
-        f'{tune.hold_label(tune.HOLDS[i])}' for i in expected]
-    assert tune.hold_label(tune.HOLDS[3]) == 'q = (0, 0) rad on the arm 10 % lighter'
+        f'{tune_scoring.hold_label(tune_scoring.HOLDS[i])}' for i in expected]
+    assert tune_scoring.hold_label(tune_scoring.HOLDS[3]) == \
+        'q = (0, 0) rad on the arm 10 % lighter'
     assert max(swinging.step.torque_pkpk) < 0.1  # the step alone would have let it pass
     for cand in held:
         assert cand.feasible, cand.why
@@ -313,16 +316,18 @@ def test_the_set_that_meets_the_bar_swings_where_the_step_ends():
                                stability.ARM_INERTIA_BOUNDS, LINK.latency,
                                stability.arm_inertia_matrices())
     assert stability.worst(findings) is stability.Severity.UNSTABLE
-    (cand,) = tune.score([MEETS_THE_BAR], LINK, tune.Constraints(check=False))
+    (cand,) = tune_scoring.score([MEETS_THE_BAR], LINK, tune_scoring.Constraints(check=False))
     assert all(cand.tracking.rmse[j] <= (0.035, 0.025)[j] for j in range(2))
     assert max(cand.step.overshoot) < 0.05 and max(cand.step.torque_pkpk) < 0.1
     first, second, step_end, lighter = cand.holds
-    assert tune.HOLD_POSES[2] == (math.pi / 2, math.pi / 2)
+    assert tune_scoring.HOLD_POSES[2] == (math.pi / 2, math.pi / 2)
     assert max(first.torque_pkpk) < 0.1 and max(second.torque_pkpk) < 0.1
     assert step_end.torque_pkpk[0] > 5.0  # N m
     # (hanging down on the lighter arm it swings too)
-    assert cand.why == [f'hold chatter {max(h.torque_pkpk):.3f} N m at {tune.hold_label(w)}'
-                        for w, h in ((tune.HOLDS[2], step_end), (tune.HOLDS[3], lighter))]
+    holds = tune_scoring.HOLDS
+    assert cand.why == [f'hold chatter {max(h.torque_pkpk):.3f} N m at '
+                        f'{tune_scoring.hold_label(w)}'
+                        for w, h in ((holds[2], step_end), (holds[3], lighter))]
 
 
 # The optimum of the evolution strategy with ``min_decay`` 0 (any set the check passes):
@@ -339,9 +344,10 @@ def test_a_set_on_the_edge_of_the_check_is_refused_by_the_margin_and_swings_when
     end of the range the check covers, it swings at (pi/2, 0), and 10 % lighter hanging
     down: the margin (``min_decay``) refuses it before it is simulated."""
     from uwmanip_control.study.scenarios import hold_scenario
-    loose, strict = (tune.score([ON_THE_EDGE], LINK, tune.Constraints(min_decay=d,
-                                                                      latency_margin=0.0))[0]
-                     for d in (0.0, tune.Constraints().min_decay))
+    constraints = tune_scoring.Constraints
+    loose, strict = (tune_scoring.score([ON_THE_EDGE], LINK,
+                                        constraints(min_decay=d, latency_margin=0.0))[0]
+                     for d in (0.0, constraints().min_decay))
     # Held hanging down on the arm 10 % lighter it swings as well (the fourth hold, which
     # came after the margin): that alone refuses it too.
     assert [w for w in loose.why if 'lighter' not in w] == [], loose.why
@@ -356,7 +362,7 @@ def test_a_set_on_the_edge_of_the_check_is_refused_by_the_margin_and_swings_when
     heavier = replace(hold_scenario((math.pi / 2, 0.0)), uncertainty=Uncertainty(d_m=0.1))
     edge, kept = run_batch(heavier, [RunSpec(config=cfg, **LINK.timing())
                                      for cfg in (ON_THE_EDGE, shipped)],
-                           steady_fraction=tune.STEP_SETTLED_FRACTION)
+                           steady_fraction=tune_scoring.STEP_SETTLED_FRACTION)
     assert edge.torque_pkpk[0] > 1.0  # N m, still swinging after 28 s
     assert max(kept.torque_pkpk) < 0.05
 
@@ -372,8 +378,8 @@ LATE_SENSITIVE = ControllerConfig.create(
 def test_a_set_that_the_check_fails_a_little_late_is_refused_by_the_latency_margin():
     """It passes the check at the link's latency with the decay margin, and fails it 2 ms
     later (the driver's latency p99 WARN bound): refused before it is simulated."""
-    cons = replace(tune.Constraints(), latency_margin=0.002)
-    loose, strict = (tune.score([LATE_SENSITIVE], LINK, replace(cons, latency_margin=m))[0]
+    cons = replace(tune_scoring.Constraints(), latency_margin=0.002)
+    loose, strict = (tune_scoring.score([LATE_SENSITIVE], LINK, replace(cons, latency_margin=m))[0]
                      for m in (0.0, cons.latency_margin))
     # Held hanging down on the arm 10 % lighter it swings as well (the fourth hold, which
     # came after the margin): that alone refuses it too.
@@ -402,9 +408,9 @@ def test_the_default_latency_margin_refuses_the_extrapolated_set_that_failed_und
     """With 2 ms it is feasible; the default 6 ms (the chain's jitter under three busy
     processes) refuses it.  The check's radius rises about 40x faster with 6 ms more latency
     for it than for the shipped set, which carries TDE 5.5 ms ahead, not 15 ms."""
-    assert tune.Constraints().latency_margin == pytest.approx(0.006)
-    two_ms, default = (tune.score([EXTRAPOLATED_2MS], LINK, cons)[0] for cons in (
-        replace(tune.Constraints(), latency_margin=0.002), tune.Constraints()))
+    assert tune_scoring.Constraints().latency_margin == pytest.approx(0.006)
+    two_ms, default = (tune_scoring.score([EXTRAPOLATED_2MS], LINK, cons)[0] for cons in (
+        replace(tune_scoring.Constraints(), latency_margin=0.002), tune_scoring.Constraints()))
     assert two_ms.feasible, two_ms.why
     assert not default.feasible and default.tracking is None
     assert default.why[0].startswith('unstable 6 ms late')
@@ -436,9 +442,9 @@ def test_the_set_that_meets_the_bar_by_the_check_alone_is_fragile():
     margins refuse it; the shipped link set meets the bar with them by the reference
     preview, which the check cannot see."""
     from uwmanip_control.study.scenarios import hold_scenario
-    loose = tune.Constraints(min_decay=0.0, latency_margin=0.0)
-    found, refused = (tune.score([BAR_BY_THE_CHECK_ALONE], LINK, cons)[0]
-                      for cons in (replace(loose, check=True), tune.Constraints()))
+    loose = tune_scoring.Constraints(min_decay=0.0, latency_margin=0.0)
+    found, refused = (tune_scoring.score([BAR_BY_THE_CHECK_ALONE], LINK, cons)[0]
+                      for cons in (replace(loose, check=True), tune_scoring.Constraints()))
     assert all(found.tracking.rmse[j] <= (0.035, 0.025)[j] for j in range(2))
     assert found.check == 'warn' and found.check_radius < 1.0
     # On the nominal arm every bound holds; the lighter arm's hold, which came after this
@@ -452,7 +458,7 @@ def test_the_set_that_meets_the_bar_by_the_check_alone_is_fragile():
     heavier = replace(hold_scenario((math.pi / 2, 0.0)), uncertainty=Uncertainty(d_m=0.1))
     for scn in (lighter, heavier):
         (run,) = run_batch(scn, [RunSpec(config=BAR_BY_THE_CHECK_ALONE, **LINK.timing())],
-                           steady_fraction=tune.STEP_SETTLED_FRACTION)
+                           steady_fraction=tune_scoring.STEP_SETTLED_FRACTION)
         assert run.torque_pkpk[0] > 1.0  # N m, swinging after 28 s
 
 
@@ -500,7 +506,7 @@ def test_tune_scores_the_scenario_it_is_given(capsys):
     (run,) = run_batch(scenario, [RunSpec(config=cfg, **LINK.timing())])
     assert run.rmse == pytest.approx(best['tracking_rmse_rad'], abs=1e-12)
     # ... which is not what the Section 4.3 scenario gives the same set
-    (other,) = run_batch(tune.TRACKING_SCENARIOS['tracking'](),
+    (other,) = run_batch(tune_scoring.TRACKING_SCENARIOS['tracking'](),
                          [RunSpec(config=cfg, **LINK.timing())])
     assert max(abs(a - b) for a, b in zip(other.rmse, run.rmse)) > 1e-3
     with pytest.raises(SystemExit) as refused:  # argparse's one line and exit code 2

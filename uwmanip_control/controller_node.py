@@ -44,6 +44,7 @@ from uwmanip_control.ros.estop import EstopFollower
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 from uwmanip_control.supervision.controller_params import NAMES, Settings, SPECS
 from uwmanip_control.supervision.controller_supervisor import ControllerSupervisor, Step
+from uwmanip_control.supervision.samples import ahead_of_clock
 
 __all__ = ['ControllerNode', 'main', 'NAMES', 'SPECS', 'Settings']
 
@@ -138,8 +139,7 @@ class ControllerNode(Node):
             raise ValueError(why)
         return new
 
-    def _apply(self, values: Dict[str, Any]) -> None:
-        new = Settings(values)
+    def _apply(self, new: Settings) -> None:
         with self._lock:
             old = self.settings
             self.supervisor.apply(new)
@@ -190,7 +190,7 @@ class ControllerNode(Node):
         # The future-stamp check needs the clock only for a stamp ahead of the cached reading
         # (refreshed by the watchdog): a clock read costs 5 us, a tenth of the law's step.
         clock_now = self._clock_cache
-        if stamp > clock_now + hardware.MAX_CLOCK_SKEW_S:
+        if ahead_of_clock(stamp, clock_now):
             clock_now = self._clock_now()
         # The sample's age: ROS time is the wall clock unless simulated time is in force
         # (then not checked: simulated time may run ahead of the /clock messages).

@@ -78,9 +78,8 @@ class TrajectoryNode(Node):
         return self.supervisor.profile_time(self._now())
 
     def _say(self) -> None:
-        logger = self.get_logger()
         for level, message in self.supervisor.drain_log():
-            getattr(logger, level)(message)
+            diagnostics.log(self.get_logger(), level, message)
 
     def _on_source(self, msg: JointTrajectory) -> None:
         if not msg.points:
@@ -104,8 +103,7 @@ class TrajectoryNode(Node):
         self.supervisor.on_arm_limits(state.limits)
         self._say()
 
-    def _apply(self, values: Dict[str, Any]) -> None:
-        new = Settings(values)
+    def _apply(self, new: Settings) -> None:
         old_rate = self.settings.rate_hz
         self.supervisor.apply(new, self._now())
         if new.rate_hz != old_rate:

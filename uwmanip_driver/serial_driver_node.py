@@ -308,8 +308,7 @@ class SerialDriverNode(Node):
             raise ValueError(why)
         return new
 
-    def _apply(self, values: Dict[str, Any]) -> None:
-        new = Settings(values)
+    def _apply(self, new: Settings) -> None:
         with self._lock:
             self.host.settings = new
 

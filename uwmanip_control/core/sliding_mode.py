@@ -29,11 +29,12 @@ estimate.
 from dataclasses import dataclass, field, replace
 import enum
 import math
-from typing import List, NamedTuple, Optional, Sequence, Tuple
+from typing import Any, List, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 from uwmanip_control.core import hardware, reaching_law, tde
+from uwmanip_control.core.params import ParamSpec, validate
 from uwmanip_control.core.reaching_law import FinForm
-from uwmanip_control.core.validation import in_range, ParameterError, per_joint
+from uwmanip_control.core.validation import ParameterError
 
 
 class Law(str, enum.Enum):
@@ -67,33 +68,76 @@ class Law(str, enum.Enum):
                 from None
 
 
+PEAKS = hardware.PEAK_TORQUE_NM
+
+
+def _gain(name, default, description, units, low=0.0, high=math.inf, low_open=True,
+          high_open=False) -> ParamSpec:
+    return ParamSpec(name, default, description, units, low, high, per_joint=True,
+                     low_open=low_open, high_open=high_open)
+
+
+# The law's parameters: the one place of each one's default, units, range and meaning.
+# ``ControllerConfig`` is validated by them; the controller node declares them (with its own,
+# ``supervision.controller_params``); the README's tables are made from them.
+LAW_SPECS = [
+    ParamSpec('law', Law.TDE_NRLSMC.value, 'control law', choices=tuple(x.value for x in Law)),
+    _gain('c', 5.0, 'sliding-surface slope c', '1/s'),
+    _gain('k1', 3.0, 'NRL power-term gain k1', 'rad/s^2'),
+    _gain('k2', 6.0, 'NRL tanh-term gain k2', 'rad/s^2'),
+    _gain('k3', 0.0, 'linear reaching gain k3 (k in the paper)', '1/s^2', low_open=False),
+    _gain('alpha', 0.5, 'exponent of fin', '-'),
+    _gain('delta', 0.01, 'boundary layer of fin', 'rad/s', high=1.0, high_open=True),
+    ParamSpec('lead_time', 0.0, 'latency compensation, 0 = off: the law acts on q, qd '
+              'predicted this far past the sample with the TDE acceleration estimate, and on '
+              'the reference this far ahead', 's', 0.0, 1.0),
+    ParamSpec('tde_lead_time', 0.0, 'TDE extrapolation, 0 = off: the law adds the TDE '
+              'estimate carried this far ahead along its slope over the last sample (about '
+              'latency + one sample on a slow link)', 's', 0.0, 1.0),
+    _gain('reference_lead_time', 0.0, 'reference preview, 0 = off: the law follows the '
+          'reference taken lead_time plus this far past the sample (feedforward: it makes '
+          'up for the lag of the loop behind a slow reference; the check cannot see it)', 's',
+          high=1.0, low_open=False),
+    ParamSpec('fin_form', FinForm.PAPER.value, 'inner segment of fin, |s| <= delta: paper '
+              '(s / delta, Eq. 10 as printed; slope 1/delta near s = 0) or continuous '
+              '(s delta^(alpha-1), no jump at delta)', choices=tuple(x.value for x in FinForm)),
+    _gain('epsilon', 5.0, 'sign-law gain (smc, tde_smc)', 'rad/s^2', low_open=False),
+    _gain('mbar', [0.1, 0.05], 'TDE inertia Mbar (diagonal); the elbow below the 0.1 of '
+          'Table 3, which the coupled loop cannot take with the elbow straight', 'kg m^2'),
+    _gain('torque_limits', list(PEAKS), 'saturation per joint, at most the peak of its '
+          'actuator, found by the joint name in the URDF (joint1 FHA-14C 28, joint2 FHA-11C '
+          '11), else by position (joints beyond two take the smaller)', 'N m',
+          high=max(PEAKS)),
+    ParamSpec('delay_samples', 1, 'TDE delay lambda', 'samples', 1, 1000),
+    ParamSpec('accel_cutoff_hz', 0.0, 'low-pass cutoff of the TDE acceleration, 0 = off', 'Hz',
+              0.0, 10000.0),
+    ParamSpec('max_gap', 0.1, 'a sample interval longer than this restarts TDE', 's', 0.001,
+              10.0),
+    ParamSpec('blend_time', 0.2, 'time constant of the bumpless transfer on law/gain changes, '
+              'and the shortest join of the reference onto a stream', 's', 0.0, 10.0),
+]
+LAW_SPEC = {spec.name: spec for spec in LAW_SPECS}
+PER_JOINT = tuple(spec.name for spec in LAW_SPECS if spec.per_joint)  # the per-joint gains
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     """Gains and limits, per joint.  Defaults: the paper's Table 3 (epsilon = 5), but one.
 
     The elbow's Mbar is 0.05, not 0.1: with the elbow straight the coupled TDE loop needs it
-    (``core.stability`` rule 5).
+    (``core.stability`` rule 5).  Each field's units and range are its spec's (``LAW_SPECS``,
+    the README's controller table); ``validated`` checks them there, once per config.
 
-    c: sliding-surface slope [1/s], > 0.
-    k1, k2: NRL gains [rad/s^2], > 0.  k3: linear gain [1/s^2], >= 0 (the paper's k).
-    alpha: exponent of fin [-], > 0.  delta: boundary layer of fin [rad/s], in (0, 1).
-    epsilon: sign-law gain [rad/s^2], >= 0.
-    mbar: TDE inertia Mbar [kg m^2], > 0.
-    torque_limits: saturation [N m], > 0 (datasheet peaks 28 / 11 N m).
-    delay_samples: TDE delay lambda [samples], integer >= 1.
-    accel_cutoff_hz: low-pass cutoff of the acceleration estimate [Hz], >= 0, 0 = off.
-    max_gap: a sample interval longer than this [s] restarts the TDE, > 0.
-    blend_time: time constant of the bumpless transfer [s], >= 0 (0 = no blending).
     fin_form: the inner segment of fin, ``reaching_law.FinForm`` (paper: s / delta;
     continuous: s delta^(alpha - 1)).
-    lead_time: latency compensation [s], in [0, 1], 0 = off: the law acts on q and qd
+    lead_time: latency compensation [s], 0 = off: the law acts on q and qd
     predicted this far past the sample with TDE's own acceleration estimate
     (q + qd L + qdd L^2 / 2, qd + qdd L), and the caller gives it the reference at t + L.
-    tde_lead_time: TDE extrapolation [s], in [0, 1], 0 = off: the law adds
+    tde_lead_time: TDE extrapolation [s], 0 = off: the law adds
     H_hat + T (H_hat_k - H_hat_{k-1}) / dt_k, the estimate carried linearly from its last
     two measured samples to when the torque acts (about latency + one sample on a slow
     link).  Not from the restart's H_hat = tau0, nor across a config change.
-    reference_lead_time: reference preview [s] per joint, in [0, 1], 0 = off: the caller
+    reference_lead_time: reference preview [s] per joint, 0 = off: the caller
     gives joint i the reference taken lead_time + reference_lead_time_i past the sample.
     The law itself does not use it: it is feedforward, outside the feedback loop (the
     discrete-time check, linearised at rest, cannot see it), and it makes up for the
@@ -119,6 +163,7 @@ class ControllerConfig:
     tde_lead_time: float = 0.0
     reference_lead_time: Tuple[float, ...] = (0.0, 0.0)
     n_joints: int = field(default=2)
+    checked: bool = field(default=False, compare=False, repr=False)  # validated already
 
     @staticmethod
     def create(n_joints: int = 2, **values) -> 'ControllerConfig':
@@ -132,59 +177,31 @@ class ControllerConfig:
 
     def updated(self, **values) -> 'ControllerConfig':
         """Return a validated copy with some fields changed."""
-        clean = {}
         for name, value in values.items():
-            if name not in _FIELDS:
+            if name not in LAW_SPEC:
                 raise ParameterError(name, value, 'a known controller parameter: '
-                                                  + ', '.join(sorted(_FIELDS)))
-            clean[name] = value
-        cfg = replace(self, **clean)
-        return cfg.validated()
+                                                  + ', '.join(sorted(LAW_SPEC)))
+        return replace(self, checked=False, **values).validated()
 
     def validated(self) -> 'ControllerConfig':
-        """Check every field; return a copy with canonical types."""
+        """Check every field against its spec, once; return a copy with canonical types."""
+        if self.checked:
+            return self
         n = self.n_joints
-        if not (isinstance(n, int) and n >= 1):
+        if isinstance(n, bool) or not (isinstance(n, int) and n >= 1):
             raise ParameterError('n_joints', n, 'an integer >= 1')
-        law = self.law if isinstance(self.law, Law) else Law.parse(self.law)
-        vals = {
-            'c': per_joint('c', self.c, n, 0.0, low_open=True),
-            'k1': per_joint('k1', self.k1, n, 0.0, low_open=True),
-            'k2': per_joint('k2', self.k2, n, 0.0, low_open=True),
-            'k3': per_joint('k3', self.k3, n, 0.0),
-            'alpha': per_joint('alpha', self.alpha, n, 0.0, low_open=True),
-            'delta': per_joint('delta', self.delta, n, 0.0, 1.0, low_open=True,
-                               high_open=True),
-            'epsilon': per_joint('epsilon', self.epsilon, n, 0.0),
-            'mbar': per_joint('mbar', self.mbar, n, 0.0, low_open=True),
-            'torque_limits': per_joint('torque_limits', self.torque_limits, n, 0.0,
-                                       low_open=True),
-            'reference_lead_time': per_joint('reference_lead_time', self.reference_lead_time,
-                                             n, 0.0, 1.0),
-        }
-        if isinstance(self.delay_samples, bool) or not isinstance(self.delay_samples, int) \
-                or not 1 <= self.delay_samples <= 1000:
-            raise ParameterError('delay_samples', self.delay_samples, 'an integer in [1, 1000]')
-        in_range('accel_cutoff_hz', self.accel_cutoff_hz, 0.0, math.inf)
-        in_range('max_gap', self.max_gap, 0.0, math.inf, low_open=True)
-        in_range('blend_time', self.blend_time, 0.0, math.inf)
-        in_range('lead_time', self.lead_time, 0.0, 1.0)
-        in_range('tde_lead_time', self.tde_lead_time, 0.0, 1.0)
-        try:
-            form = FinForm(self.fin_form)
-        except ValueError:
-            raise ParameterError('fin_form', self.fin_form,
-                                 'one of ' + ', '.join(x.value for x in FinForm)) from None
-        return replace(self, law=law, fin_form=form, accel_cutoff_hz=float(self.accel_cutoff_hz),
-                       max_gap=float(self.max_gap), blend_time=float(self.blend_time),
-                       lead_time=float(self.lead_time),
-                       tde_lead_time=float(self.tde_lead_time), **vals)
+        vals = {spec.name: validate(spec, getattr(self, spec.name), n) for spec in LAW_SPECS}
+        vals['law'] = Law(vals['law'])
+        vals['fin_form'] = FinForm(vals['fin_form'])
+        return replace(self, checked=True, **vals)
 
-
-PER_JOINT = ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'torque_limits',
-             'reference_lead_time')
-_FIELDS = set(PER_JOINT) | {'law', 'delay_samples', 'accel_cutoff_hz', 'max_gap',
-                            'blend_time', 'fin_form', 'lead_time', 'tde_lead_time'}
+    @staticmethod
+    def from_valid(n_joints: int, values: Mapping[str, Any]) -> 'ControllerConfig':
+        """Build from values ``LAW_SPECS`` have already validated (canonical), not again."""
+        out = {name: values[name] for name in LAW_SPEC}
+        out['law'] = Law(out['law'])
+        out['fin_form'] = FinForm(out['fin_form'])
+        return ControllerConfig(n_joints=n_joints, checked=True, **out)
 
 
 class SampleRejected(ValueError):
@@ -239,7 +256,7 @@ class LawConstants(NamedTuple):
     tde_lead_time: float
 
 
-LAW_PER_JOINT = ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'torque_limits')
+LAW_PER_JOINT = tuple(name for name in PER_JOINT if name != 'reference_lead_time')
 
 
 def law_constants(cfg: ControllerConfig) -> LawConstants:

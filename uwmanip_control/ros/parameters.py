@@ -84,8 +84,11 @@ def current_values(node: Node, names: Iterable[str]) -> Dict[str, Any]:
 
 def install_parameter_handlers(node: Node, names: Sequence[str],
                                check: Callable[[Dict[str, Any]], Any],
-                               apply: Callable[[Dict[str, Any]], None]) -> None:
+                               apply: Callable[[Any], None]) -> None:
     """Validate every change as a whole (``check`` raises ValueError), then ``apply`` it.
+
+    A change is validated once: ``apply`` gets what ``check`` returned for it (the node's
+    settings), not the values to validate again.
 
     Every accepted change, and the start, publish the node's complete parameter set on
     ``~/parameters`` (latched), so a bag of the run holds the values of every moment.
@@ -96,6 +99,7 @@ def install_parameter_handlers(node: Node, names: Sequence[str],
     names the parameter, the value and the rule; the running core never sees it.
     """
     watched = set(names)
+    checked: Dict[str, Any] = {}  # the values last accepted, and what check made of them
 
     def on_set(params: List[Parameter]) -> SetParametersResult:
         mine = [p for p in params if p.name in watched]
@@ -105,16 +109,23 @@ def install_parameter_handlers(node: Node, names: Sequence[str],
         for p in mine:
             merged[p.name] = value(p)
         try:
-            check(merged)
+            result = check(merged)
         except ValueError as err:
             return SetParametersResult(successful=False, reason=str(err))
+        checked['values'], checked['result'] = merged, result
         return SetParametersResult(successful=True)
 
     publisher = node.create_publisher(ParameterEvent, '~/parameters', PARAMETERS_QOS)
 
     def post_set(params: List[Parameter]) -> None:
         if any(p.name in watched for p in params):
-            apply(current_values(node, names))
+            current = current_values(node, names)
+            if checked.get('values') == current:
+                result = checked['result']
+            else:  # another callback refused part of the change: the node's values decide
+                result = check(current)
+            checked.clear()
+            apply(result)
         publish_parameters(node, publisher)
 
     node.add_on_set_parameters_callback(on_set)

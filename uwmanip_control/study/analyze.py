@@ -22,10 +22,11 @@ import os
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
+from uwmanip_control.core.sliding_mode import PER_JOINT
 from uwmanip_control.study import extras
 from uwmanip_control.study.recording import RecordingError
 
-GAIN_KEYS = ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'epsilon', 'mbar', 'delay_samples')
+GAIN_KEYS = PER_JOINT + ('delay_samples',)  # the law's gains, from its specs
 
 
 def _fmt(x: Any, digits: int = 4) -> str:

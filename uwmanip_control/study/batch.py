@@ -19,7 +19,7 @@ import numpy as np
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law, law_leads
 from uwmanip_control.study import engine
 from uwmanip_control.study.engine import JIT, N_STATS, run_many, Stats
-from uwmanip_control.study.loop import default_config, link_timing, RunResult, timing_steps
+from uwmanip_control.study.loop import default_config, Link, RunResult, timing_steps
 from uwmanip_control.study.scenarios import Scenario
 from uwmanip_driver.mock.plant import ArmParameters, Uncertainty, UnderwaterArm
 from uwmanip_driver.mock.waves import SwayField, WaveField, WaveParameters
@@ -48,7 +48,7 @@ class RunSpec:
 
     def timing(self) -> Dict:
         """control_period [s], latency [s] and measured_torque of this run."""
-        out = dict(link_timing(self.baud)) if self.baud else {
+        out = Link.from_baud(self.baud).timing() if self.baud else {
             'control_period': None, 'latency': 0.0, 'measured_torque': False}
         if self.control_period is not None:
             out['control_period'] = self.control_period

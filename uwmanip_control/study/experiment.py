@@ -38,10 +38,10 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 from uwmanip_control.core import hardware
 from uwmanip_control.core.sliding_mode import Law
 from uwmanip_control.study import extras
+from uwmanip_control.study.experiment_health import ARM_STATUS, StackHealth, Status
 
 COMPLETE_SHARE = 0.99  # a run is complete when this share of each stamped stream is recorded
 STAMPED = ('joint_states', 'controller/torque_applied')
-ARM_STATUS = ('servo link', 'mock arm')  # the driver is the arm's side when both run
 MOVE_S = 3.0  # [s] at most, the quintic move to the start point within the rest
 
 
@@ -80,66 +80,25 @@ class Experiment:
         self.restart_client = self.node.create_client(Trigger, f'{self.ns}/trajectory/restart')
         self._trigger = Trigger
         self.wait = wait
-        self._silent_since: Optional[float] = None  # when watch first saw a silent publisher
+        self.health = StackHealth(self.ns, wait)
 
     # ------------------------------------------------------------------ health
-    def status(self, what: str):
-        for name, st in self.diag.last.items():
-            if name.startswith(f'{self.ns}/') and name.endswith(f': {what}'):
-                return st
-        return None
+    def statuses(self) -> Dict[str, Status]:
+        """Return the last diagnostics status of every name seen, as the health rules read it."""
+        from diagnostic_msgs.msg import DiagnosticStatus
+        return {name: Status(st.name, st.level == DiagnosticStatus.ERROR, st.message)
+                for name, st in self.diag.last.items()}
 
-    _error_since: Optional[float] = None  # [s] an arm-side status at ERROR since
-
-    def unreported(self) -> List[str]:
-        """Names of the nodes publishing joint_states with no arm status seen (sorted).
-
-        A driver just started has its publisher before its first diagnostics; until it
-        reports, the stack cannot be judged (a driver without its device reports ERROR).
-        """
-        suffixes = tuple(f': {a}' for a in ARM_STATUS)
-        seen = {name.rsplit(': ', 1)[0] for name in self.diag.last if name.endswith(suffixes)}
-        pubs = set()
-        for info in self.node.get_publishers_info_by_topic(f'{self.ns}/joint_states'):
-            ns = info.node_namespace.rstrip('/')
-            pubs.add(f'{ns}/{info.node_name}')
-        return sorted(pubs - seen)
-
-    def _silent_message(self, silent: Sequence[str]) -> str:
-        return (f'{", ".join(silent)} publish{"es" if len(silent) == 1 else ""} '
-                f'{self.ns}/joint_states but reported no arm status within {self.wait:g} s: '
-                'a second arm or driver on the topic?')
+    def publishers(self) -> List[str]:
+        """Return the nodes publishing joint_states ('/ns/name')."""
+        return [f'{info.node_namespace.rstrip("/")}/{info.node_name}' for info in
+                self.node.get_publishers_info_by_topic(f'{self.ns}/joint_states')]
 
     def watch(self, now: float) -> None:
-        """Refuse, during a run, a joint_states publisher silent for ``wait`` [s].
-
-        ``now``: a steady time [s].  DDS can discover a node after ``check`` passed (it
-        happened on a loaded host: the experiment then recorded the mock beside a second
-        publisher); such a node gets the same ``wait`` to report an arm status.
-        """
-        silent = self.unreported()
-        if self._lasting('_silent_since', bool(silent), now):
-            raise ExperimentError(self._silent_message(silent))
-        # An arm-side status at ERROR that DDS delivers only after the check (a driver
-        # without its device beside the mock) gets the same ``wait``, then stops the run.
-        erring = self.arm_errors()
-        if self._lasting('_error_since', bool(erring), now):
-            raise ExperimentError(erring[0])
-
-    def _lasting(self, since: str, present: bool, now: float) -> bool:
-        """Track when a condition began (attribute ``since``); True once it lasted ``wait``."""
-        if not present:
-            setattr(self, since, None)
-            return False
-        if getattr(self, since) is None:
-            setattr(self, since, now)
-        return now - getattr(self, since) >= self.wait
-
-    def arm_errors(self) -> List[str]:
-        """Return 'NAME reports ERROR: MESSAGE' for each arm-side status at ERROR now."""
-        from diagnostic_msgs.msg import DiagnosticStatus
-        return [f'{st.name} reports ERROR: {st.message}' for a in ARM_STATUS
-                if (st := self.status(a)) is not None and st.level == DiagnosticStatus.ERROR]
+        """Stop the run (ExperimentError) on what ``StackHealth.watch`` says, at ``now`` [s]."""
+        why = self.health.watch(now, self.statuses(), self.publishers())
+        if why:
+            raise ExperimentError(why)
 
     def check(self) -> str:
         """Wait for a healthy stack; the arm's status name, or ExperimentError.
@@ -150,41 +109,20 @@ class Experiment:
         is judged (the mock firmware's and the driver's, in serial mode, come up to a period
         apart), and names the driver as the arm when both run.
         """
-        from diagnostic_msgs.msg import DiagnosticStatus
-
-        def arms() -> Dict[str, Any]:
-            """Return the arm-side statuses seen, by name, the driver's first."""
-            return {a: st for a in ARM_STATUS if (st := self.status(a)) is not None}
-
-        def healthy() -> bool:
-            ctrl, seen = self.status('controller'), arms()
-            return ctrl is not None and bool(seen) and DiagnosticStatus.ERROR not in (
-                ctrl.level, next(iter(seen.values())).level) and not self.unreported()
+        health = self.health
         s = self.session
-        if s.spin_until(healthy, self.wait):
+        if s.spin_until(lambda: health.healthy(self.statuses(), self.publishers()),
+                        self.wait):
             s.spin_for(1.5 * hardware.DIAGNOSTICS_PERIOD_S)
-        ctrl, seen = self.status('controller'), arms()
-        arm = next(iter(seen), None)
-        silent = self.unreported()
-        if ctrl is None:
-            raise ExperimentError(f'no diagnostics from {self.ns}/controller within '
-                                  f'{self.wait:g} s: is the stack running (ros2 run uwmanip '
-                                  'controller, trajectory and mock_hardware or serial_driver) '
-                                  'in this ROS_DOMAIN_ID?')
-        if arm is None:
-            raise ExperimentError(f'no diagnostics from the arm (mock_hardware or '
-                                  f'serial_driver) within {self.wait:g} s')
-        for st in [ctrl, *seen.values()]:
-            if st.level == DiagnosticStatus.ERROR:
-                raise ExperimentError(f'{st.name} reports ERROR: {st.message}')
-        if silent:
-            raise ExperimentError(self._silent_message(silent))
+        why = health.refusal(self.statuses(), self.publishers())
+        if why:
+            raise ExperimentError(why)
         for client, name in ((self.controller, 'controller'), (self.trajectory, 'trajectory')):
             if not client.wait_for_services(timeout_sec=self.wait):
                 raise ExperimentError(f'no parameter services of {self.ns}/{name}')
         if not self.restart_client.wait_for_service(timeout_sec=self.wait):
             raise ExperimentError(f'no {self.ns}/trajectory/restart service')
-        return arm
+        return next(iter(health.arms(self.statuses())))
 
     # ------------------------------------------------------------------ parameters
     def get(self, client, names: Sequence[str]) -> Dict[str, Any]:

@@ -80,8 +80,8 @@ def tracking_against_rate() -> Dict:
     from uwmanip_control.core.sliding_mode import ControllerConfig, Law
     from uwmanip_control.study import sim
     link_cfg = from_yaml(config_path('serial_link.yaml')).config
-    cases = {'1 kHz': {}, '115200 bps': sim.link_timing(115200),
-             '9600 bps': sim.link_timing(9600)}
+    cases = {'1 kHz': {}, '115200 bps': sim.Link.from_baud(115200).timing(),
+             '9600 bps': sim.Link.from_baud(9600).timing()}
     gains = {'table3': ControllerConfig(), 'serial_link': link_cfg}
     out = {}
     for rate, timing in cases.items():

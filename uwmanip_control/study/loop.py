@@ -153,17 +153,38 @@ COMMAND_FRAME_BYTES = protocol.frame_bytes(protocol.FrameType.COMMAND)  # 9
 HOST_COMPUTE_S = 0.0005  # driver + controller time between the two frames
 
 
-def link_timing(baud: int) -> Dict:
-    """Control period and sample-to-torque latency of the RS232 link at ``baud`` (8N1).
+@dataclass(frozen=True)
+class Link:
+    """The link between the host and the servos: sample period and sample-to-torque latency.
 
-    State frames stream back to back, so a sample is one frame old when its last byte
-    arrives; the command frame then takes its own wire time to reach the servos.
+    control_period [s], latency [s]; ``baud`` when they are the RS232 link's (``from_baud``).
+    The one model of the link for every study tool.
     """
-    period = protocol.frame_time(protocol.FrameType.STATE, baud)
-    return {'control_period': period,
-            'latency': period + HOST_COMPUTE_S
-            + protocol.frame_time(protocol.FrameType.COMMAND, baud),
-            'measured_torque': True}
+
+    control_period: float
+    latency: float
+    baud: Optional[int] = None
+
+    @staticmethod
+    def from_baud(baud: int) -> 'Link':
+        """Return the RS232 link at ``baud`` (8N1).
+
+        State frames stream back to back, so a sample is one frame old when its last byte
+        arrives; the command frame then takes its own wire time to reach the servos.
+        """
+        period = protocol.frame_time(protocol.FrameType.STATE, baud)
+        return Link(period, period + HOST_COMPUTE_S
+                    + protocol.frame_time(protocol.FrameType.COMMAND, baud), baud)
+
+    def timing(self) -> Dict:
+        """Return the run's timing arguments; TDE pairs the torque the servos report."""
+        return {'control_period': self.control_period, 'latency': self.latency,
+                'measured_torque': True}
+
+    def describe(self) -> str:
+        head = f'{self.baud} bps: ' if self.baud else ''
+        return (f'{head}sample period {self.control_period * 1e3:.2f} ms, latency '
+                f'{self.latency * 1e3:.1f} ms')
 
 
 def result_metrics(run: RunResult) -> Dict:

@@ -20,7 +20,7 @@ from uwmanip_control.core import stability
 from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import ControllerConfig, Law
 from uwmanip_control.study import cli, extras, sweep, tune
-from uwmanip_control.study.loop import (COMMAND_FRAME_BYTES, compare, HOST_COMPUTE_S, link_timing,
+from uwmanip_control.study.loop import (COMMAND_FRAME_BYTES, compare, HOST_COMPUTE_S, Link,
                                         result_metrics, RunResult, simulate, STATE_FRAME_BYTES)
 from uwmanip_control.study.report import format_table, plot
 from uwmanip_control.study.scenarios import (JOINT_NAMES, PAPER_HOLDING_BAND_NM, PAPER_TRACKING,
@@ -29,7 +29,7 @@ from uwmanip_control.study.scenarios import (JOINT_NAMES, PAPER_HOLDING_BAND_NM,
 
 # The names the benches, the demo and the tests use, from the modules that now hold them.
 __all__ = ['compare', 'COMMAND_FRAME_BYTES', 'format_table', 'HOST_COMPUTE_S', 'JOINT_NAMES',
-           'link_timing', 'main', 'PAPER_HOLDING_BAND_NM', 'PAPER_TRACKING', 'plot',
+           'Link', 'main', 'PAPER_HOLDING_BAND_NM', 'PAPER_TRACKING', 'plot',
            'result_metrics', 'rmse_floor', 'RunResult', 'Scenario', 'SCENARIOS',
            'setpoint_scenario', 'simulate', 'STATE_FRAME_BYTES', 'tracking_scenario']
 
@@ -105,7 +105,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     extra = {}
     baud = args.link or scenario.baud  # the scenario's own link unless --link says another
     if baud:
-        extra = link_timing(baud)
+        extra = Link.from_baud(baud).timing()
     if args.control_period:
         extra['control_period'] = args.control_period
     if args.config:

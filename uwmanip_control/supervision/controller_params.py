@@ -4,7 +4,7 @@ Every rule lives in its spec (``core.params``); ``Settings`` validates all value
 them, adds the rules that span parameters, and builds the law's ControllerConfig.
 """
 
-import math
+from dataclasses import replace
 from typing import Any, Dict, List
 
 from uwmanip_control.core import hardware
@@ -13,12 +13,10 @@ from uwmanip_control.core.joint_limits import pairs, SoftLimits
 from uwmanip_control.core.params import (Check, DISTINCT_NAMES, LIMIT_PAIRS, names, ParamSpec,
                                          validate_all)
 from uwmanip_control.core.params_file import load_settings
-from uwmanip_control.core.reaching_law import FinForm
-from uwmanip_control.core.sliding_mode import ControllerConfig, Law
+from uwmanip_control.core.sliding_mode import ControllerConfig, LAW_SPEC, LAW_SPECS
 from uwmanip_control.core.validation import ParameterError
 
 PEAKS = hardware.PEAK_TORQUE_NM
-INF = math.inf
 ARM = description()  # config/uwmanip.urdf: the soft limits and their gains
 
 
@@ -41,51 +39,16 @@ def joint_peaks(joints: List[str]) -> List[float]:
             for i, j in enumerate(joints)]
 
 
-def _gain(name, default, description, units, low=0.0, high=INF, low_open=True,
-          high_open=False):
-    return ParamSpec(name, default, description, units, low, high, per_joint=True,
-                     low_open=low_open, high_open=high_open)
-
-
 SPECS = [
     ParamSpec('joints', list(hardware.JOINT_NAMES), 'joint names, in command order; changing '
               'them restarts the controller', check=DISTINCT_NAMES),
-    ParamSpec('law', Law.TDE_NRLSMC.value, 'control law', choices=tuple(x.value for x in Law)),
-    _gain('c', 5.0, 'sliding-surface slope c', '1/s'),
-    _gain('k1', 3.0, 'NRL power-term gain k1', 'rad/s^2'),
-    _gain('k2', 6.0, 'NRL tanh-term gain k2', 'rad/s^2'),
-    _gain('k3', 0.0, 'linear reaching gain k3 (k in the paper)', '1/s^2', low_open=False),
-    _gain('alpha', 0.5, 'exponent of fin', '-'),
-    _gain('delta', 0.01, 'boundary layer of fin', 'rad/s', high=1.0, high_open=True),
-    ParamSpec('lead_time', 0.0, 'latency compensation, 0 = off: the law acts on q, qd '
-              'predicted this far past the sample with the TDE acceleration estimate, and on '
-              'the reference this far ahead', 's', 0.0, 1.0),
-    ParamSpec('tde_lead_time', 0.0, 'TDE extrapolation, 0 = off: the law adds the TDE '
-              'estimate carried this far ahead along its slope over the last sample (about '
-              'latency + one sample on a slow link)', 's', 0.0, 1.0),
-    _gain('reference_lead_time', 0.0, 'reference preview, 0 = off: the law follows the '
-          'reference taken lead_time plus this far past the sample (feedforward: it makes '
-          'up for the lag of the loop behind a slow reference; the check cannot see it)', 's',
-          high=1.0, low_open=False),
-    ParamSpec('fin_form', FinForm.PAPER.value, 'inner segment of fin, |s| <= delta: paper '
-              '(s / delta, Eq. 10 as printed; slope 1/delta near s = 0) or continuous '
-              '(s delta^(alpha-1), no jump at delta)', choices=tuple(x.value for x in FinForm)),
-    _gain('epsilon', 5.0, 'sign-law gain (smc, tde_smc)', 'rad/s^2', low_open=False),
-    _gain('mbar', [0.1, 0.05], 'TDE inertia Mbar (diagonal); the elbow below the 0.1 of '
-          'Table 3, which the coupled loop cannot take with the elbow straight', 'kg m^2'),
-    _gain('torque_limits', list(PEAKS), 'saturation per joint, at most the peak of its '
-          'actuator, found by the joint name in the URDF (joint1 FHA-14C 28, joint2 FHA-11C '
-          '11), else by position (joints beyond two take the smaller)', 'N m',
-          high=max(PEAKS)),
-    ParamSpec('delay_samples', 1, 'TDE delay lambda', 'samples', 1, 1000),
-    ParamSpec('accel_cutoff_hz', 0.0, 'low-pass cutoff of the TDE acceleration, 0 = off', 'Hz',
-              0.0, 10000.0),
+    *[spec for spec in LAW_SPECS if spec.name not in ('max_gap', 'blend_time')],
     ParamSpec('tde_torque_source', 'effort', 'torque that TDE pairs with each measured '
               'acceleration: effort (JointState.effort, the torque the arm applied; falls back '
               'to command when absent) or command (own past saturated commands)',
               choices=('effort', 'command')),
-    ParamSpec('feedback_timeout', 0.1, 'joint_states silence that stops commanding and '
-              'restarts TDE', 's', 0.001, 10.0),
+    replace(LAW_SPEC['max_gap'], name='feedback_timeout', description='joint_states silence '
+            "that stops commanding and restarts TDE (the law's max_gap)"),
     ParamSpec('max_sample_age', 0.1, 'a joint_states sample older than this at receipt (the '
               'wall clock minus its stamp) gets no command: the backlog a host stall leaves '
               'is skipped, never answered late; 0 = off; not checked under use_sim_time', 's',
@@ -103,8 +66,7 @@ SPECS = [
     ParamSpec('reference_stop_distance', 0.03, 'a stream that stops: the reference stops '
               'smoothly (jerk continuous) at most this far past its last point, in at most 1 s '
               '(the preview and the law see the same stop)', 'rad', 0.0, 1.0),
-    ParamSpec('blend_time', 0.2, 'time constant of the bumpless transfer on law/gain changes, '
-              'and the shortest join of the reference onto a stream', 's', 0.0, 10.0),
+    LAW_SPEC['blend_time'],
     ParamSpec('join_speed', 0.3, 'joining the reference onto a stream (the first point, one '
               'after a timeout) or from the measured state when torque begins to act '
               '(enable, a hold, a fault or an e-stop ended): the offset moves at most this '
@@ -143,7 +105,6 @@ SPECS = [
               '~/tde_estimate, ~/torque_command and ~/torque_applied'),
 ]
 NAMES = names(SPECS)
-GAINS = tuple(s.name for s in SPECS if s.per_joint)
 
 
 class Settings:
@@ -171,12 +132,7 @@ class Settings:
             j, x, pk = over[0]
             raise ParameterError('torque_limits', v['torque_limits'], f'{j} at most {pk:g} N m, '
                                  "the peak of its actuator (by name from the URDF)")
-        self.config = ControllerConfig.create(
-            n, law=Law.parse(v['law']), delay_samples=v['delay_samples'],
-            accel_cutoff_hz=v['accel_cutoff_hz'], max_gap=self.feedback_timeout,
-            blend_time=v['blend_time'], fin_form=FinForm(v['fin_form']),
-            lead_time=v['lead_time'], tde_lead_time=v['tde_lead_time'],
-            **{g: v[g] for g in GAINS})
+        self.config = ControllerConfig.from_valid(n, {**v, 'max_gap': self.feedback_timeout})
         bounds = v['inertia_bounds']
         self.inertia_bounds = [(bounds[2 * i], bounds[2 * i + 1]) for i in range(n)] \
             if bounds else None

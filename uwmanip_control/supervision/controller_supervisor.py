@@ -35,7 +35,7 @@ from uwmanip_control.supervision.controller_params import Settings
 from uwmanip_control.supervision.feedback import FeedbackMonitor
 from uwmanip_control.supervision.joint_map import JointMap
 from uwmanip_control.supervision.reference import arrived_ahead, ReferenceTracker
-from uwmanip_control.supervision.samples import JointSample, ReferencePoint
+from uwmanip_control.supervision.samples import ahead_of_clock, JointSample, ReferencePoint
 
 MAX_PERIODS = 100_000  # sample periods kept between two diagnostics reads
 PERIOD_SAMPLES = 9  # stamp differences whose median is the sample period the check takes
@@ -205,7 +205,7 @@ class ControllerSupervisor:
             if age > self._settings.reference_timeout:
                 raise Rejected('reference_stale', f'stamp {point.stamp:.3f} s is {age:.3f} s '
                                f'old (reference_timeout {self._settings.reference_timeout} s)')
-            if age < -hardware.MAX_CLOCK_SKEW_S:
+            if ahead_of_clock(point.stamp, clock_now):
                 raise Rejected('reference_future', f'stamp {point.stamp:.3f} s is {-age:.3f} s '
                                f'ahead of the clock (at most {hardware.MAX_CLOCK_SKEW_S} s)')
             _plausible_reference(point)
@@ -337,7 +337,7 @@ class ControllerSupervisor:
         try:
             idx = self._joints.index(names)
             sample = JointSample.parse(idx, len(names), position, velocity, effort, stamp)
-            if clock_now is not None and stamp > clock_now + hardware.MAX_CLOCK_SKEW_S:
+            if clock_now is not None and ahead_of_clock(stamp, clock_now):
                 raise Rejected('future_stamp', f'stamp {stamp:.6f} s is {stamp - clock_now:.3f}'
                                f' s ahead of the clock (at most {hardware.MAX_CLOCK_SKEW_S} s)')
             if self._last_stamp is not None and stamp <= self._last_stamp:

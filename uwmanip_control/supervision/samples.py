@@ -8,7 +8,8 @@ from dataclasses import dataclass
 import math
 from typing import List, Optional, Sequence
 
-from uwmanip_control.core.hardware import MAX_EFFORT_NM, MAX_POSITION_RAD, MAX_SPEED_RAD_S
+from uwmanip_control.core.hardware import (MAX_CLOCK_SKEW_S, MAX_EFFORT_NM, MAX_POSITION_RAD,
+                                           MAX_SPEED_RAD_S)
 from uwmanip_control.core.rejects import Rejected
 
 
@@ -17,6 +18,15 @@ MAX_SAMPLE_VELOCITY = 2.0 * MAX_SPEED_RAD_S  # [rad/s] beyond twice the actuator
 
 def _finite(xs: Sequence[float]) -> bool:
     return all(math.isfinite(x) for x in xs)
+
+
+def ahead_of_clock(stamp: float, clock_now: float) -> bool:
+    """Return True for a stamp [s] further ahead of the clock than two clocks may differ.
+
+    The one rule for a feedback sample and a reference point: more than
+    ``MAX_CLOCK_SKEW_S`` past ``clock_now`` [s] (the node's clock) is refused.
+    """
+    return stamp > clock_now + MAX_CLOCK_SKEW_S
 
 
 @dataclass(frozen=True)

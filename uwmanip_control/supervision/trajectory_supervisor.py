@@ -21,7 +21,7 @@ from uwmanip_control.supervision.joint_map import JointMap
 from uwmanip_control.supervision.samples import ReferencePoint
 from uwmanip_control.supervision.trajectory_params import Settings
 
-Log = Tuple[str, str]  # (level: 'info', 'warning' or 'error', message)
+Log = Tuple[str, str]  # (level: 'info', 'warn' or 'error', message)
 
 
 class TrajectorySupervisor:
@@ -169,7 +169,7 @@ class TrajectorySupervisor:
                 t = self.profile_time(now)
                 self._pause_t = t
                 self.generator.switch(t, HoldProfile(tuple(self.generator.sample(t)[0])))
-            self._log.append(('warning', 'emergency stop: the reference holds'))
+            self._log.append(('warn', 'emergency stop: the reference holds'))
         elif not stopped and self.paused:
             self.paused = False
             if self.generator is not None and self._pause_t is not None:
@@ -191,7 +191,7 @@ class TrajectorySupervisor:
             if wall_now < self._wait_until:
                 return None
             self.waiting = False
-            self._log.append(('warning', f'no {self.source} within start_wait '
+            self._log.append(('warn', f'no {self.source} within start_wait '
                                          f'({self.settings.start_wait:g} s): starting from '
                                          'the profile'))
         if self.limits_refusal:

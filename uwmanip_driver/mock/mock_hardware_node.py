@@ -21,7 +21,7 @@ only decides when.  Every mode does what the servo controllers do when commands 
 import threading
 import time
 import traceback
-from typing import Any, Dict, List, Optional, Tuple
+from typing import List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
@@ -150,8 +150,7 @@ class MockHardwareNode(Node):
         return self._started
 
     # ------------------------------------------------------------------ parameters
-    def _apply(self, values: Dict[str, Any]) -> None:
-        new = Settings(values)
+    def _apply(self, new: Settings) -> None:
         with self.lock:
             self.settings = new
             self.runtime.reconfigure(new.arm)
