@@ -7,7 +7,7 @@ import pytest
 
 from uwmanip_control.core import reaching_law as rl
 from uwmanip_control.core import tde
-from uwmanip_control.core.sliding_mode import (ControllerConfig, Law, SampleRejected,
+from uwmanip_control.core.sliding_mode import (ControllerConfig, Law, LAW_SPEC, SampleRejected,
                                                SlidingModeController)
 from uwmanip_control.core.validation import ParameterError
 
@@ -173,22 +173,27 @@ def test_time_must_increase():
 
 
 @pytest.mark.parametrize('name,value,rule', [
-    ('c', 0.0, '(0, inf]'), ('c', -1.0, '(0, inf]'), ('k1', 0.0, '(0, inf]'),
-    ('k2', -2.0, '(0, inf]'), ('k3', -0.1, '[0, inf]'), ('delta', 0.0, '(0, 1)'),
-    ('delta', 1.0, '(0, 1)'), ('alpha', 0.0, '(0, inf]'), ('mbar', 0.0, '(0, inf]'),
-    ('mbar', (0.1, -0.1), '(0, inf]'), ('torque_limits', 0.0, '(0, inf]'),
-    ('epsilon', -1.0, '[0, inf]'), ('c', math.nan, 'finite'), ('k1', math.inf, 'finite'),
-    ('c', (1.0, 2.0, 3.0), 'exactly 2'), ('k1', 'x', 'a number or a list'),
-    ('delay_samples', 0, 'integer in [1, 1000]'), ('delay_samples', 1.5, 'integer'),
-    ('accel_cutoff_hz', -1.0, '[0, inf]'), ('max_gap', 0.0, '(0, inf]'),
+    ('c', 0.0, '(0, inf)'), ('c', -1.0, '(0, inf)'), ('k1', 0.0, '(0, inf)'),
+    ('k2', -2.0, '(0, inf)'), ('k3', -0.1, '[0, inf)'), ('delta', 0.0, '(0, 1)'),
+    ('delta', 1.0, '(0, 1)'), ('alpha', 0.0, '(0, inf)'), ('mbar', 0.0, '(0, inf)'),
+    ('mbar', (0.1, -0.1), '(0, inf)'), ('torque_limits', 0.0, '(0, 28]'),
+    ('torque_limits', 29.0, '(0, 28]'),
+    ('epsilon', -1.0, '[0, inf)'), ('c', math.nan, 'finite'), ('k1', math.inf, 'finite'),
+    ('c', (1.0, 2.0, 3.0), 'exactly 2'), ('k1', 'x', 'a number or exactly 2 numbers'),
+    ('delay_samples', 0, 'in [1, 1000]'), ('delay_samples', 1.5, 'an integer'),
+    ('accel_cutoff_hz', -1.0, '[0, 10000]'), ('max_gap', 0.0, '[0.001, 10]'),
     ('law', 'pid', 'one of smc'), ('gain', 1.0, 'known controller parameter'),
 ])
 def test_invalid_parameters_name_the_rule(name, value, rule):
+    """The config is checked by the law's specs (LAW_SPECS): their rule, word for word."""
     with pytest.raises(ParameterError) as err:
         ControllerConfig().updated(**{name: value})
     msg = str(err.value)
     assert name in msg and rule in msg
     assert repr(value)[:3] in msg or 'nan' in msg or 'inf' in msg
+    spec = LAW_SPEC.get(name)
+    if spec is not None and spec.range_text:
+        assert spec.range_text in msg  # the same range the node declares and the README shows
 
 
 @settings(max_examples=60, deadline=None)
@@ -254,7 +259,7 @@ def test_tde_extrapolation_carries_a_ramping_load_along_its_slope(slope, lead, d
     outs = {}
     for hl in (0.0, lead):
         cfg = ControllerConfig.create(2, law=Law.TDE_NRLSMC, mbar=m, tde_lead_time=hl,
-                                      torque_limits=(1e6, 1e6))
+                                      torque_limits=(28.0, 28.0))  # saturated or not
         outs[hl] = run_loop(SlidingModeController(cfg), RampingLoad(m, h0, (slope, -slope)),
                             dt, 8)
     for k, (off, on) in enumerate(zip(outs[0.0], outs[lead])):

@@ -127,7 +127,7 @@ def test_without_the_held_reference_it_starts_from_the_profile_after_start_wait(
     assert sup.tick(0.1, 12.0) == SineProfile().sample(0.0)
     assert sup.started_from is StartFrom.PROFILE
     assert sup.drain_log()[-1] == ('warn', 'no controller/reference within start_wait '
-                                              '(2 s): starting from the profile')
+                                           '(2 s): starting from the profile')
 
 
 def test_nothing_is_published_until_its_limits_are_inside_the_arm_sides():

@@ -192,8 +192,8 @@ class TrajectorySupervisor:
                 return None
             self.waiting = False
             self._log.append(('warn', f'no {self.source} within start_wait '
-                                         f'({self.settings.start_wait:g} s): starting from '
-                                         'the profile'))
+                                      f'({self.settings.start_wait:g} s): starting from '
+                                      'the profile'))
         if self.limits_refusal:
             return None
         t = self.profile_time(now)
