@@ -117,23 +117,57 @@ def ros2_run_env(install, domain_id):
     return env
 
 
-class Proc:
-    """A started executable whose output is collected by a thread."""
+def node_of(cmd) -> str:
+    """Return the node an executable of ours starts: its name, or the ``__node:=`` and
+    ``__ns:=`` remaps."""
+    name, ns = os.path.basename(str(cmd[0])), ''
+    for arg in cmd:
+        if arg.startswith('__node:='):
+            name = arg.split(':=', 1)[1]
+        if arg.startswith('__ns:='):
+            ns = arg.split(':=', 1)[1].rstrip('/')
+    return f'{ns}/{name}'
 
-    def __init__(self, cmd, env, ready: str) -> None:
+
+class Proc:
+    """A started executable whose output is collected by a thread.
+
+    ``ready`` is set once its node has published its parameter set on ``NODE/parameters``
+    (latched; every node of ours does so when its parameters are in force), seen from a
+    context of its own in the process's domain: a condition with a deadline, not its log.
+    ``node`` None: ``node_of(cmd)``; False: no node to wait for.
+    """
+
+    def __init__(self, cmd, env, node=None) -> None:
         self.p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
                                   stderr=subprocess.STDOUT, text=True)
         self.lines = []
         self.ready = threading.Event()
-        self.marker = ready
         self.reader = threading.Thread(target=self.read_lines, daemon=True)
         self.reader.start()
+        self.node = node_of(cmd) if node is None else node
+        if self.node:
+            threading.Thread(target=self._watch, args=(int(env['ROS_DOMAIN_ID']),),
+                             daemon=True).start()
+
+    def _watch(self, domain_id: int, timeout: float = 60.0) -> None:
+        from rcl_interfaces.msg import ParameterEvent
+
+        from uwmanip_control.ros.qos import PARAMETERS_QOS
+        session = Session(domain_id)
+        try:
+            got = []
+            session.node('ready_probe').create_subscription(
+                ParameterEvent, f'{self.node}/parameters', got.append, PARAMETERS_QOS)
+            if session.spin_until(lambda: bool(got) or self.p.poll() is not None, timeout) \
+                    and got:
+                self.ready.set()
+        finally:
+            session.close()
 
     def read_lines(self) -> None:
         for line in self.p.stdout:
             self.lines.append(line)
-            if self.marker in line:
-                self.ready.set()
 
     def stop(self, signum: int, timeout: float = 15.0) -> int:
         self.p.send_signal(signum)

@@ -18,8 +18,6 @@ from ros_harness import DiagRecorder, Harness, Proc, ros2_run_env
 from uwmanip_control.ros.qos import QOS
 
 HELD = '[1.0, 0.5]'  # [rad] initial joint angles, 0 = hanging down
-MOCK_READY = 'mock arm:'
-CONTROLLER_READY = 'tde_nrlsmc on'
 
 
 def _stamp(m) -> float:
@@ -54,13 +52,13 @@ def stack(install, domain_id):
     lib = install / 'uwmanip' / 'lib' / 'uwmanip'
     env = ros2_run_env(install, domain_id)
     procs = [Proc([str(lib / 'mock_hardware'), '--ros-args', '-p', 'waves_enabled:=false',
-                   '-p', f'initial_positions:={HELD}'], env, MOCK_READY)]
+                   '-p', f'initial_positions:={HELD}'], env)]
     assert procs[0].ready.wait(30.0), procs[0].output
     h = Harness(domain_id)
     obs = Observer(h)
 
     def start_controller(*args: str) -> Proc:
-        p = Proc([str(lib / 'controller'), *args], env, CONTROLLER_READY)
+        p = Proc([str(lib / 'controller'), *args], env)
         procs.append(p)
         assert p.ready.wait(30.0), p.output
         return p

@@ -34,18 +34,18 @@ def serial_stack(install, domain_id, tmp_path):
     env = ros2_run_env(install, domain_id)
     port = str(tmp_path / 'uwarm')
     cmds = [
-        ([str(lib / 'mock_hardware'), '--ros-args', '-p', f'serial_port:={port}',
-          '-p', 'baud:=9600'], 'mock arm:'),
-        ([str(lib / 'serial_driver'), '--ros-args', '-p', f'port:={port}', '-p',
-          'enable_on_start:=true'], 'serial driver on'),
-        ([str(lib / 'controller'), '--ros-args', '--params-file',
-          os.path.join(CONFIG, 'serial_link.yaml')], 'on ['),
-        ([str(lib / 'trajectory')], 'profile sine on'),
+        [str(lib / 'mock_hardware'), '--ros-args', '-p', f'serial_port:={port}',
+         '-p', 'baud:=9600'],
+        [str(lib / 'serial_driver'), '--ros-args', '-p', f'port:={port}', '-p',
+         'enable_on_start:=true'],
+        [str(lib / 'controller'), '--ros-args', '--params-file',
+         os.path.join(CONFIG, 'serial_link.yaml')],
+        [str(lib / 'trajectory')],
     ]
     procs = []
     try:
-        for cmd, ready in cmds:
-            procs.append(Proc(cmd, env, ready))
+        for cmd in cmds:
+            procs.append(Proc(cmd, env))
             assert procs[-1].ready.wait(30.0), procs[-1].output
         yield lib, env, domain_id
     finally:
@@ -212,10 +212,10 @@ def test_an_error_of_a_stack_just_started_is_waited_out_and_a_lasting_one_refuse
     """
     env = ros2_run_env(install, domain_id)
     lib = install / 'uwmanip' / 'lib' / 'uwmanip'
-    procs = [Proc([str(lib / 'controller')], env, 'on ['),
-             Proc([str(lib / 'trajectory')], env, 'profile sine on'),
+    procs = [Proc([str(lib / 'controller')], env),
+             Proc([str(lib / 'trajectory')], env),
              Proc([str(lib / 'serial_driver'), '--ros-args', '-p',
-                   'port:=/nonexistent/uwmanip_experiment'], env, 'serial driver on')]
+                   'port:=/nonexistent/uwmanip_experiment'], env)]
     try:
         for p in procs:
             assert p.ready.wait(30.0), p.output
@@ -237,7 +237,7 @@ def test_an_error_of_a_stack_just_started_is_waited_out_and_a_lasting_one_refuse
         finally:
             probe.close()
         assert exp.poll() is None, exp.communicate()
-        procs.append(Proc([str(lib / 'mock_hardware')], env, 'mock arm:'))
+        procs.append(Proc([str(lib / 'mock_hardware')], env))
         stdout, stderr = exp.communicate(timeout=90)
         # It ran: 0, or 1 when this loaded host let the 1 kHz recording fall below 99 %
         # (the README's known limitation); 2 would be the refusal.
@@ -247,7 +247,7 @@ def test_an_error_of_a_stack_just_started_is_waited_out_and_a_lasting_one_refuse
         # Every arm-side status is judged, not only the first seen: a driver without its
         # device beside the healthy mock refuses the experiment.
         procs.append(Proc([str(lib / 'serial_driver'), '--ros-args', '-p',
-                           'port:=/nonexistent/uwmanip_experiment'], env, 'serial driver on'))
+                           'port:=/nonexistent/uwmanip_experiment'], env))
         assert procs[-1].ready.wait(30.0), procs[-1].output
         done = subprocess.run([str(lib / 'uwmanip-experiment'), '--wait', '5', '--out',
                                str(tmp_path / 'second')], env=env, capture_output=True,

@@ -133,7 +133,7 @@ class Chain:
         self.op = Operator(self.h)
 
     def start(self, name: str, *args: str) -> Proc:
-        proc = Proc([str(self.lib / name), *args], self.env, '\0never')
+        proc = Proc([str(self.lib / name), *args], self.env, node=False)
         self.procs[name] = proc
         return proc
 

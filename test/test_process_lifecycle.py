@@ -16,12 +16,7 @@ from ros_harness import Harness, Proc, ros2_run_env
 
 ROUNDS = int(os.environ.get('UWMANIP_SIGNAL_ROUNDS', '50'))
 PARALLEL = 2  # processes signalled at once (2 cores)
-READY = {  # a line each node logs once it is up
-    'controller': 'tde_nrlsmc on',
-    'trajectory': 'profile sine on',
-    'serial_driver': 'serial driver on',
-    'mock_hardware': 'mock arm:',
-}
+EXECUTABLES = ('controller', 'mock_hardware', 'serial_driver', 'trajectory')
 
 
 def _args(exe: str, i: int):
@@ -41,15 +36,14 @@ def stack(install, tmp_path_factory):
     domain = next_domain_id()
     lib = install / 'uwmanip' / 'lib' / 'uwmanip'
     env = ros2_run_env(install, domain)
-    procs = [Proc([str(lib / name)], env, READY[name]) for name in ('mock_hardware',
-                                                                    'trajectory')]
+    procs = [Proc([str(lib / name)], env) for name in ('mock_hardware', 'trajectory')]
     assert all(p.ready.wait(30.0) for p in procs), [p.output for p in procs]
     yield lib, env, domain
     for p in procs:
         p.stop(signal.SIGINT)
 
 
-@pytest.mark.parametrize('exe', sorted(READY))
+@pytest.mark.parametrize('exe', EXECUTABLES)
 def test_every_sigint_and_sigterm_ends_with_exit_code_0(stack, exe):
     lib, env, _ = stack
     rng = random.Random(exe)
@@ -57,7 +51,7 @@ def test_every_sigint_and_sigterm_ends_with_exit_code_0(stack, exe):
     done = 0
     while done < ROUNDS:
         batch = range(done, min(ROUNDS, done + PARALLEL))
-        procs = [(i, Proc([str(lib / exe)] + _args(exe, i), env, READY[exe])) for i in batch]
+        procs = [(i, Proc([str(lib / exe)] + _args(exe, i), env)) for i in batch]
         for i, p in procs:
             assert p.ready.wait(30.0), f'{exe} round {i} never came up:\n{p.output}'
         time.sleep(rng.uniform(0.0, 0.3))  # land the signal at different moments
@@ -83,7 +77,7 @@ def quiet_domain():
     return next_domain_id()
 
 
-@pytest.mark.parametrize('exe', sorted(READY))
+@pytest.mark.parametrize('exe', EXECUTABLES)
 def test_node_and_namespace_remaps_rename_only_that_node(stack, exe, quiet_domain):
     lib, env, _ = stack
     domain = quiet_domain
@@ -91,7 +85,7 @@ def test_node_and_namespace_remaps_rename_only_that_node(stack, exe, quiet_domai
     args = ['--ros-args', '-r', '__node:=renamed', '-r', '__ns:=/remapped']
     if exe == 'serial_driver':
         args += ['-p', 'port:=/nonexistent/uwmanip_remap']
-    p = Proc([str(lib / exe)] + args, env, READY[exe])
+    p = Proc([str(lib / exe)] + args, env)
     h = Harness(domain)
     try:
         assert p.ready.wait(30.0), p.output
@@ -119,8 +113,7 @@ def test_the_public_hot_path_backends_stop_cleanly_too(stack, mode):
     lib, env, _ = stack
     env = dict(env, UWMANIP_HOT_PATH=mode)
     for i, signum in enumerate((signal.SIGINT, signal.SIGTERM, signal.SIGINT, signal.SIGTERM)):
-        p = Proc([str(lib / 'controller'), '--ros-args', '-r', f'__node:=ctrl_{mode}{i}'], env,
-                 READY['controller'])
+        p = Proc([str(lib / 'controller'), '--ros-args', '-r', f'__node:=ctrl_{mode}{i}'], env)
         assert p.ready.wait(30.0), p.output
         rc = p.stop(signum)
         assert rc == 0 and 'Traceback' not in p.output, p.output

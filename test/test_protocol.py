@@ -4,6 +4,7 @@ import itertools
 import math
 
 from hypothesis import given, settings, strategies as st
+import numpy as np
 import pytest
 
 from uwmanip_control.core.hardware import ServoMode
@@ -129,22 +130,42 @@ def _flip(frame: bytes, bits) -> bytes:
 
 @pytest.mark.parametrize('kind', list(T))
 def test_every_error_of_up_to_3_bits_in_every_frame_type_is_detected(kind):
-    """Exhaustive: every 1-, 2- and 3-bit error of a frame of each type yields no frame.
+    """Every 1-, 2- and 3-bit error of a frame of each type yields no frame.
+
+    1 and 2 bits: every one through the decoder.  3 bits: every one by the CRC's residual,
+    which is linear in the error (r(f ^ e) = r(f) ^ S(e)), so a 3-bit error passes the CRC
+    only if the syndromes of its three bits cancel: none do; and 3000 of them, drawn with
+    a seed, and every one inside the header, through the decoder as well.  (The TYPE codes
+    are 4 bits apart, so no 3-bit error changes the frame's length or span.)
 
     Before version 2 the TYPE codes were 1 bit apart: COMMAND a5200000056305429d (seq 0,
     1.280 / 1.379 N m) with TYPE bit 0 flipped was a valid ENABLE with mask 0.
     """
     good = p.encode(kind, 0, EXAMPLES[kind])
     n = len(good) * 8
-    dec = p.StreamDecoder()
-    assert len(dec.feed(good)) == 1
-    checked = 0
-    for k in (1, 2, 3):
+    assert len(p.StreamDecoder().feed(good)) == 1
+
+    def rejected(bits) -> bool:
+        return p.StreamDecoder().feed(_flip(good, bits)) == []
+    for k in (1, 2):
         for bits in itertools.combinations(range(n), k):
-            dec = p.StreamDecoder()
-            assert dec.feed(_flip(good, bits)) == [], (kind, bits)
-            checked += 1
-    assert checked == n + n * (n - 1) // 2 + n * (n - 1) * (n - 2) // 6
+            assert rejected(bits), (kind, bits)
+
+    def residual(frame: bytes) -> int:
+        return p.crc16(frame[:-p.CRC_BYTES]) ^ int.from_bytes(frame[-p.CRC_BYTES:], 'little')
+    zero = bytes(len(good))
+    syndrome = np.array([residual(_flip(zero, [b])) ^ residual(zero) for b in range(n)])
+    assert residual(good) == 0 and np.all(syndrome != 0)
+    pairs = syndrome[:, None] ^ syndrome[None, :]
+    for c in range(2, n):  # every triple a < b < c
+        hit = (pairs[:c, :c] ^ syndrome[c]) == 0
+        assert not np.any(np.triu(hit, 1)), (kind, c)
+    rng = np.random.default_rng(7)
+    for _ in range(3000):
+        bits = tuple(sorted(rng.choice(n, 3, replace=False)))
+        assert rejected(bits), (kind, bits)
+    for bits in itertools.combinations(range(8 * p.HEADER), 3):
+        assert rejected(bits), (kind, bits)
 
 
 def test_the_version_1_counterexample_is_no_longer_a_frame():

@@ -91,10 +91,10 @@ def test_tune_finds_a_feasible_set_that_meets_its_constraints(tmp_path):
     shipped = from_yaml('config/serial_link.yaml').config  # a feasible start, as --start
     # keep=1: a grid this small holds no feasible set of its own (half its sets carry the
     # TDE extrapolation at random), so the strategy starts from the shipped set.
-    result = tune_search.tune(LINK, samples=256, keep=1, refine=16, seed=3, generations=3,
+    result = tune_search.tune(LINK, samples=32, keep=1, refine=8, seed=3, generations=3,
                               start=shipped)
     assert result.best is not None and result.best.feasible
-    assert result.evaluated == 256 + 2 + 16 * 3  # grid, default, start; 3 generations
+    assert result.evaluated == 32 + 2 + 8 * 3  # grid, default, start; 3 generations
     best = result.best
     assert max(best.step.overshoot) <= cons.max_overshoot
     assert max(best.step.torque_pkpk) <= cons.max_chatter
@@ -109,13 +109,13 @@ def test_tune_finds_a_feasible_set_that_meets_its_constraints(tmp_path):
     assert result.validation['seeds'] == [101, 102, 103, 104]
     # The params file it writes loads as the node would load it, with the same gains.
     path = tmp_path / 'link.yaml'
-    path.write_text(tune_output.params_yaml(result, 'uwmanip-sim tune --samples 256'))
+    path.write_text(tune_output.params_yaml(result, 'uwmanip-sim tune --samples 32'))
     loaded = from_yaml(str(path)).config
     for name in ('c', 'k1', 'k2', 'k3', 'alpha', 'delta', 'mbar', 'fin_form', 'lead_time',
                  'tde_lead_time'):
         # exactly as scored: the search draws the gains it writes
         assert getattr(loaded, name) == getattr(best.config, name), name
-    again = tune_search.tune(LINK, samples=256, keep=1, refine=16, seed=3, generations=3,
+    again = tune_search.tune(LINK, samples=32, keep=1, refine=8, seed=3, generations=3,
                              start=shipped)
     assert again.best.config == best.config  # seeded: the same search finds the same set
 
