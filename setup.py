@@ -16,7 +16,7 @@ ROS_FROM_PYPI = [
 # rosbags reads and writes rosbag2 without the ros2 CLI, matplotlib draws the figures.  The
 # nodes need none of them.
 STUDY = ['numba', 'matplotlib', 'rosbags']
-TEST = STUDY + ['mcap', 'pytest', 'hypothesis', 'wheel', 'flake8', 'flake8-quotes',
+TEST = STUDY + ['mcap', 'pytest', 'pytest-xdist', 'hypothesis', 'wheel', 'flake8', 'flake8-quotes',
                 'flake8-import-order', 'flake8-builtins', 'flake8-comprehensions',
                 'flake8-blind-except', 'pydocstyle']
 

@@ -30,9 +30,10 @@ def pytest_configure(config):
             '(use .ci/test, which picks one)')
 
 
-# Fixtures that bring DDS up (a domain of their own) or the installed executables: a test
-# using one is marked ``ros``; ``pytest -m "not ros"`` is the fast tier without them.
-ROS_FIXTURES = {'domain_id', 'install'}
+# Fixtures that bring DDS up (a domain of their own), or build and install the package (the
+# executables colcon installs, a pip install): a test using one is marked ``ros``;
+# ``pytest -m "not ros"`` is the fast tier without them.
+ROS_FIXTURES = {'domain_id', 'install', 'pip_site'}
 
 
 def pytest_collection_modifyitems(config, items):
@@ -42,7 +43,10 @@ def pytest_collection_modifyitems(config, items):
 
 
 _BASE = int(os.environ.get('ROS_DOMAIN_ID', '0') or 0)
-_IDS = itertools.count(1)
+# pytest-xdist's workers (-n N) take every N-th domain, so no two of them share one.
+_WORKER = int(os.environ.get('PYTEST_XDIST_WORKER', 'gw0')[2:] or 0)
+_WORKERS = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1') or 1)
+_IDS = itertools.count(1 + _WORKER, _WORKERS)
 
 
 # Domains of in-process tests that closed cleanly (the ``harness`` fixture): no process
@@ -70,6 +74,17 @@ def next_domain_id() -> int:
 @pytest.fixture
 def domain_id() -> int:
     return next_domain_id()
+
+
+@pytest.fixture(scope='session')
+def pip_site(tmp_path_factory):
+    """Install the package with pip (no dependencies) into a directory of its own; its path."""
+    target = tmp_path_factory.mktemp('pip') / 'site'
+    done = subprocess.run([sys.executable, '-m', 'pip', 'install', '--no-deps',
+                           '--no-build-isolation', '--target', str(target), REPO],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return target
 
 
 @pytest.fixture

@@ -118,8 +118,7 @@ def ros2_run_env(install, domain_id):
 
 
 def node_of(cmd) -> str:
-    """Return the node an executable of ours starts: its name, or the ``__node:=`` and
-    ``__ns:=`` remaps."""
+    """Return the node an executable of ours starts, with its ``__node`` and ``__ns`` remaps."""
     name, ns = os.path.basename(str(cmd[0])), ''
     for arg in cmd:
         if arg.startswith('__node:='):

@@ -21,6 +21,7 @@ nothing, or a package import dropped, they would not be).
 """
 
 import ast
+import functools
 import os
 import sys
 from typing import Dict, List, Set, Tuple
@@ -97,7 +98,8 @@ def project_sources() -> Dict[str, str]:
     return out
 
 
-def scan(source: str, path: str) -> Tuple[List[str], bool]:
+@functools.lru_cache(maxsize=None)  # the package's files, parsed once for every fixture
+def scan(source: str, path: str) -> Tuple[Tuple[str, ...], bool]:
     """Return every name an import statement imports, anywhere in the file (``from a import
     b`` imports a.b), and whether the file has a relative import."""
     found: List[str] = []
@@ -109,7 +111,7 @@ def scan(source: str, path: str) -> Tuple[List[str], bool]:
             relative = relative or node.level > 0
             if node.module:  # (``resolve`` finds the module a.b or, if b is a name, a)
                 found.extend(f'{node.module}.{a.name}' for a in node.names)
-    return found, relative
+    return tuple(found), relative
 
 
 def resolve(name: str, modules: Set[str]) -> str:

@@ -23,6 +23,7 @@ JOINTS = ['joint1', 'joint2']
 T0 = 1000.0  # [s] first stamp
 RATE = 1000.0  # [Hz]
 DURATION = 4.0  # [s]
+SHORT = 0.5  # [s] a bag whose metrics are not the subject
 SWITCH = 2.5  # [s] after T0: the law changes from tde_nrlsmc to smc
 
 
@@ -53,9 +54,9 @@ def _event(t: float, law: str, k1: float) -> ParameterEvent:
     return ev
 
 
-def signals():
-    """Known arrays: t [s], q_ref, q [rad], tau [N m], each (samples, 2)."""
-    t = T0 + np.arange(int(DURATION * RATE)) / RATE
+def signals(duration: float = DURATION):
+    """Known arrays: t [s], q_ref, q [rad], tau [N m], each (samples, 2), ``duration`` [s]."""
+    t = T0 + np.arange(int(duration * RATE)) / RATE
     tr = t - T0
     q_ref = np.stack([0.5 * np.sin(tr), 0.2 * np.sin(tr)], axis=1)
     e = np.stack([0.3 * np.exp(-tr / 0.2) * np.cos(6.0 * tr),
@@ -99,14 +100,16 @@ def to_store(msg, store):
 
 def write_bag(path: str, storage: str = 'mcap', skip=(), states: bool = True,
               states_type: str = 'sensor_msgs/msg/JointState', gripper: bool = False,
-              duplicate: bool = False, ref_names=JOINTS, params: bool = True) -> None:
+              duplicate: bool = False, ref_names=JOINTS, params: bool = True,
+              duration: float = DURATION) -> None:
     """A bag of the known signals; ``gripper``: a gripper's JointState on /joint_states
     first and between; ``duplicate``: every sample recorded twice; ``ref_names``: the
-    reference's joint names; ``states_type``: the type /joint_states is declared as."""
+    reference's joint names; ``states_type``: the type /joint_states is declared as;
+    ``duration`` [s] of the signals."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_typestore, Stores
     store = get_typestore(Stores.ROS2_JAZZY)
-    t, q_ref, q, tau = signals()
+    t, q_ref, q, tau = signals(duration)
     plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
     w = Writer(path, version=9, storage_plugin=plugin)
     w.open()
@@ -245,25 +248,28 @@ def _bad(capsys, path) -> str:
 
 def test_bad_bags_give_one_line_and_exit_code_2(tmp_path, capsys):
     assert 'no such bag' in _bad(capsys, tmp_path / 'nothing')
-    write_bag(str(tmp_path / 'empty'), states=False, skip=('/controller/parameters',))
+    write_bag(str(tmp_path / 'empty'), states=False, skip=('/controller/parameters',),
+              duration=SHORT)
     assert 'no messages' in _bad(capsys, tmp_path / 'empty')
-    write_bag(str(tmp_path / 'no_states'), skip=('/joint_states',))
+    write_bag(str(tmp_path / 'no_states'), skip=('/joint_states',), duration=SHORT)
     assert 'no /joint_states' in _bad(capsys, tmp_path / 'no_states')
-    write_bag(str(tmp_path / 'no_reference'), skip=('/reference',))
+    write_bag(str(tmp_path / 'no_reference'), skip=('/reference',), duration=SHORT)
     assert 'no reference' in _bad(capsys, tmp_path / 'no_reference')
-    write_bag(str(tmp_path / 'cut'))
+    write_bag(str(tmp_path / 'cut'), duration=SHORT)
     (mcap_file,) = [f for f in os.listdir(tmp_path / 'cut') if f.endswith('.mcap')]
     data = (tmp_path / 'cut' / mcap_file).read_bytes()
     (tmp_path / 'cut' / mcap_file).write_bytes(data[:len(data) // 2])
     assert 'truncated or corrupted' in _bad(capsys, tmp_path / 'cut')
-    write_bag(str(tmp_path / 'wrong_type'), states_type='std_msgs/msg/Float64MultiArray')
+    write_bag(str(tmp_path / 'wrong_type'), states_type='std_msgs/msg/Float64MultiArray',
+              duration=SHORT)
     assert '/joint_states is std_msgs/msg/Float64MultiArray, not sensor_msgs/msg/JointState' \
         in _bad(capsys, tmp_path / 'wrong_type')
-    write_bag(str(tmp_path / 'bad_metadata'))
+    write_bag(str(tmp_path / 'bad_metadata'), duration=SHORT)
     metadata = tmp_path / 'bad_metadata' / 'metadata.yaml'
     metadata.write_text('rosbag2_bagfile_information: {version: [\n')
     assert 'truncated or corrupted' in _bad(capsys, tmp_path / 'bad_metadata')
-    write_bag(str(tmp_path / 'other_names'), ref_names=['shoulder', 'elbow'], params=False)
+    write_bag(str(tmp_path / 'other_names'), ref_names=['shoulder', 'elbow'], params=False,
+              duration=SHORT)
     err = _bad(capsys, tmp_path / 'other_names')
     assert "['shoulder', 'elbow']" in err and "['joint2', 'joint1']" in err
 
@@ -272,10 +278,10 @@ def test_a_gripper_message_is_skipped_and_a_duplicated_sample_is_one(tmp_path, c
     """A gripper's JointState on the topic (first, and every 100 samples) is another
     device's; a sample recorded twice (same stamp) is one: the metrics are unchanged."""
     plain = tmp_path / 'plain'
-    write_bag(str(plain))
+    write_bag(str(plain), duration=SHORT)
     want = run_json(capsys, str(plain))['runs'][0]
     for name, kw in (('gripper', {'gripper': True}), ('twice', {'duplicate': True})):
-        write_bag(str(tmp_path / name), **kw)
+        write_bag(str(tmp_path / name), duration=SHORT, **kw)
         got = run_json(capsys, str(tmp_path / name))['runs'][0]
         assert got['samples'] == want['samples'], name
         assert got['sample_rate_hz'] == pytest.approx(want['sample_rate_hz']), name

@@ -98,12 +98,8 @@ def test_invalid_parameters_exit_with_a_clear_error(install, domain_id):
     assert 'Traceback' not in done.stderr and len(done.stderr.strip().splitlines()) == 1
 
 
-def test_pip_install_gives_the_packages_and_the_scripts(tmp_path):
-    target = tmp_path / 'site'
-    done = subprocess.run([sys.executable, '-m', 'pip', 'install', '--no-deps',
-                           '--no-build-isolation', '--target', str(target), REPO],
-                          capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stdout + done.stderr
+def test_pip_install_gives_the_packages_and_the_scripts(pip_site, tmp_path):
+    target = pip_site
     for name in ('uwmanip-sim', 'controller', 'mock_hardware', 'serial_driver'):
         assert (target / 'bin' / name).exists(), name
     env = dict(os.environ, PYTHONPATH=str(target))

@@ -10,6 +10,8 @@ import sys
 
 import pytest
 
+import lint_cache
+
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
 PATHS = ['uwmanip_control', 'uwmanip_driver', 'test']
 
@@ -20,10 +22,14 @@ def test_pep257():
     try:
         from ament_pep257.main import main
     except ImportError:
-        out = subprocess.run([sys.executable, '-m', 'pydocstyle', '--convention=pep257',
-                              '--add-ignore=D100,D101,D102,D103,D104,D105,D106,D107', *PATHS],
-                             cwd=ROOT, capture_output=True, text=True)
-        assert out.returncode == 0, f'docstring problems:\n{out.stdout}{out.stderr}'
+        options = ['--convention=pep257', '--add-ignore=D100,D101,D102,D103,D104,D105,D106,D107']
+        files = lint_cache.unchecked('pep257', options + lint_cache.versions('pydocstyle'),
+                                     PATHS)
+        if files:
+            out = subprocess.run([sys.executable, '-m', 'pydocstyle', *options, *files],
+                                 cwd=ROOT, capture_output=True, text=True)
+            assert out.returncode == 0, f'docstring problems:\n{out.stdout}{out.stderr}'
+            lint_cache.passed('pep257', options + lint_cache.versions('pydocstyle'), files)
         return
     rc = main(argv=[os.path.join(ROOT, p) for p in PATHS])
     assert rc == 0, 'Found code style errors / warnings'

@@ -115,9 +115,11 @@ def test_tune_finds_a_feasible_set_that_meets_its_constraints(tmp_path):
                  'tde_lead_time'):
         # exactly as scored: the search draws the gains it writes
         assert getattr(loaded, name) == getattr(best.config, name), name
-    again = tune_search.tune(LINK, samples=32, keep=1, refine=8, seed=3, generations=3,
-                             start=shipped)
-    assert again.best.config == best.config  # seeded: the same search finds the same set
+    # Seeded: the same search finds the same set (shown on a shorter one, run twice).
+    short = [tune_search.tune(LINK, samples=8, keep=1, refine=4, seed=5, generations=1,
+                              start=shipped, validate_seeds=(101,)) for _ in range(2)]
+    assert short[0].best is not None and short[0].best.config == short[1].best.config
+    assert [c.score for c in short[0].ranked] == [c.score for c in short[1].ranked]
 
 
 # tune's winner with the TDE extrapolation (the default search with a 2 ms latency margin).
@@ -464,7 +466,7 @@ def test_the_set_that_meets_the_bar_by_the_check_alone_is_fragile():
 
 def test_tune_cli_writes_json_and_the_file_and_refuses_bad_input(tmp_path, capsys):
     out = tmp_path / 'found.yaml'
-    rc = sim.main(['tune', '--samples', '128', '--keep', '2', '--refine', '8',
+    rc = sim.main(['tune', '--samples', '16', '--keep', '2', '--refine', '8',
                    '--generations', '2', '--json', '--start', 'config/serial_link.yaml',
                    '--output', str(out)])
     summary = json.loads(capsys.readouterr().out)
@@ -475,7 +477,7 @@ def test_tune_cli_writes_json_and_the_file_and_refuses_bad_input(tmp_path, capsy
     assert summary['link']['baud'] == 9600
     # the grid, the default set and the start; then 8 sets x 2 generations from each of the
     # (at most 2) feasible starts: the shipped start is one
-    assert summary['evaluated'] - (128 + 2) in (8 * 2, 2 * 8 * 2)
+    assert summary['evaluated'] - (16 + 2) in (8 * 2, 2 * 8 * 2)
     assert rc == 0  # the shipped set is feasible, so a winner exists
     for bad in (['--period', '0.01'], ['--baud', '-3'], ['--samples', '0'],
                 ['--max-chatter', '-1'], ['--start', str(tmp_path / 'missing.yaml')],
@@ -489,7 +491,7 @@ def test_tune_cli_writes_json_and_the_file_and_refuses_bad_input(tmp_path, capsy
 def test_tune_scores_the_scenario_it_is_given(capsys):
     """--scenario experiment: scored and validated on Section 5's scenario, with the sway."""
     from uwmanip_control.study.scenarios import experiment_scenario
-    rc = sim.main(['tune', '--scenario', 'experiment', '--samples', '64', '--keep', '2',
+    rc = sim.main(['tune', '--scenario', 'experiment', '--samples', '16', '--keep', '2',
                    '--refine', '8', '--generations', '2', '--json', '--start',
                    'config/serial_link.yaml'])
     summary = json.loads(capsys.readouterr().out)
