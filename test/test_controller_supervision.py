@@ -595,3 +595,22 @@ def test_position_limits_outside_the_arm_sides_are_refused_once_known():
     assert sup.limits_refusal(inside) == ''
     sup.apply(inside)
     assert sample(sup, clock, q=(0.3, 0.2), effort=(5.0, 1.0)) is not None
+
+
+def test_under_simulated_time_the_streams_silence_is_judged_on_the_ros_clock():
+    """A lockstep simulation runs at its own pace: a host stall of 1 s of wall time between
+    two 10 ms steps of simulated time is no silence of the stream; 1 s of simulated time
+    without a point is (use_sim_time: ``sim_time``, the node's clock the ROS clock)."""
+    sup, clock = make(reference_timeout=0.5), Clock()
+    sup.sim_time = True
+    t_sim = clock.stamp
+    for k in range(50):  # a point and a sample every 10 ms of simulated time ...
+        t_sim += 0.01
+        clock.now += 1.0  # ... each after a second of wall time
+        sup.on_reference(NAMES, [0.3, 0.3], [0.0, 0.0], [0.0, 0.0], t_sim, clock.now, t_sim)
+        sup.on_joint_state(NAMES, [0.3, 0.3], [0.0, 0.0], [], t_sim, clock.now, t_sim)
+    assert not sup.reference.timed_out and sup.reference.stops == 0
+    for k in range(100):  # then 1 s of simulated time with no point
+        t_sim += 0.01
+        sup.on_joint_state(NAMES, [0.3, 0.3], [0.0, 0.0], [], t_sim, clock.now, t_sim)
+    assert sup.reference.timed_out

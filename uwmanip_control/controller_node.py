@@ -170,6 +170,7 @@ class ControllerNode(Node):
         clock = self.get_clock()
         self._clock_cache = clock.now().nanoseconds * 1e-9
         self._wall_clock = not clock.ros_time_is_active
+        self.supervisor.sim_time = not self._wall_clock
         return self._clock_cache
 
     def _on_joint_state_raw(self, raw: bytes) -> None:

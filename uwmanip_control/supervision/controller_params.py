@@ -59,7 +59,8 @@ SPECS = [
               '(a stream stamped as published) is extrapolated at most this long past it, '
               'second order, before the reference stops; before the first point, at most this '
               'far back; 0 = no extrapolation, the last point held', 's', 0.0, 1.0),
-    ParamSpec('reference_stall', 0.1, 'no reference point for this long (steady clock): the '
+    ParamSpec('reference_stall', 0.1, 'no reference point for this long (the steady clock; '
+              'the ROS clock under use_sim_time, as reference_timeout): the '
               'reference slows along the points it has (the plan published ahead) to rest at '
               'the last one; a stream that comes back is joined', 's', 0.0, 10.0,
               low_open=True),

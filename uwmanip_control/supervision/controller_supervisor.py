@@ -104,6 +104,10 @@ class ControllerSupervisor:
         self._last_stamp: Optional[float] = None
         self._command_stamp: Optional[float] = None  # the newest commanded sample's [s]
         self._stopped = False
+        # Simulated time in force (use_sim_time): the reference stream's silence is judged
+        # on the node's ROS clock, the clock its points are stamped in, not the steady one
+        # (a lockstep mock's simulation runs at its own pace against the wall).
+        self.sim_time = False
         # Torque did not act at the last sample (or there was none): the next sample where it
         # does starts the law from the measured torque and joins the reference from the arm.
         self._torque_off = True
@@ -212,7 +216,7 @@ class ControllerSupervisor:
         except Rejected as err:
             self._reject(err, now)
             return False
-        if self.reference.offer(point, now):
+        if self.reference.offer(point, clock_now if self.sim_time else now):
             self.rejects.note('info', 'reference is back')
         return True
 
@@ -421,7 +425,9 @@ class ControllerSupervisor:
             self.sample_periods.append(stamp - self._last_stamp)
         self._last_stamp = stamp
         stops = self.reference.stops
-        (p, v, a), timed_out = self.reference.at(stamp, sample.q, now)
+        # (under simulated time, the sample's stamp is the ROS clock's reading of it)
+        (p, v, a), timed_out = self.reference.at(stamp, sample.q,
+                                                 stamp if self.sim_time else now)
         if self.reference.stops > stops:
             self.rejects.note('warn', f'reference silent for > {self.reference.stall} s: '
                               'slowing along the points received to rest at the last')
