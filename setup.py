@@ -35,6 +35,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml', 'README.md']),
         ('share/' + PACKAGE + '/config', sorted(glob('config/*.yaml') + glob('config/*.urdf'))),
+        ('share/' + PACKAGE + '/launch', sorted(glob('launch/*.launch.py'))),
     ],
     # What the nodes import (package.xml's exec_depend for rosdep says the same).
     install_requires=['setuptools', 'numpy', 'pyserial', 'PyYAML'],

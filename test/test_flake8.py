@@ -14,7 +14,7 @@ import pytest
 import lint_cache
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
-PATHS = ['uwmanip_control', 'uwmanip_driver', 'test', 'setup.py']
+PATHS = ['uwmanip_control', 'uwmanip_driver', 'test', 'launch', 'setup.py']
 
 
 @pytest.mark.flake8

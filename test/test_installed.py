@@ -29,6 +29,9 @@ def test_install_layout(install):
     assert configs == ['controller.yaml', 'mock_hardware.yaml', 'serial_driver.yaml',
                        'serial_link.yaml', 'serial_link_sway.yaml', 'trajectory.yaml']
     assert (share / 'uwmanip' / 'package.xml').exists()
+    launch_dir = share / 'uwmanip' / 'launch'
+    launch = sorted(os.path.basename(p) for p in glob.glob(str(launch_dir / '*.launch.py')))
+    assert launch == ['arm.launch.py', 'chain.launch.py', 'control.launch.py', 'mock.launch.py']
 
 
 def test_the_installed_executables_run_the_installed_modules(install, domain_id):

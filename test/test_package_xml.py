@@ -17,7 +17,8 @@ ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
 KNOWN_KEYS = {
     'rclpy', 'sensor_msgs', 'std_msgs', 'trajectory_msgs', 'diagnostic_msgs', 'std_srvs',
     'rosgraph_msgs', 'rcl_interfaces', 'builtin_interfaces', 'ament_index_python',
-    'ament_flake8', 'ament_pep257', 'python3-numpy', 'python3-serial', 'python3-yaml',
+    'ament_flake8', 'ament_pep257', 'launch', 'launch_ros', 'python3-numpy', 'python3-serial',
+    'python3-yaml',
     'python3-pytest', 'python3-hypothesis',
 }
 # Top-level import name -> the key that provides it.
@@ -29,6 +30,7 @@ IMPORT_KEYS = {
     'diagnostic_msgs': 'diagnostic_msgs', 'std_srvs': 'std_srvs', 'rosgraph_msgs': 'rosgraph_msgs',
     'rcl_interfaces': 'rcl_interfaces', 'builtin_interfaces': 'builtin_interfaces',
     'rosidl_runtime_py': 'rclpy', 'ament_flake8': 'ament_flake8', 'ament_pep257': 'ament_pep257',
+    'launch': 'launch', 'launch_ros': 'launch_ros',
 }
 OWN = {'uwmanip_control', 'uwmanip_driver'}
 
@@ -107,18 +109,33 @@ def node_third_party():
     return found
 
 
+def launch_third_party():
+    """Top-level imports of the launch files (launch/*.launch.py): {top: file}."""
+    import glob
+    found = {}
+    for path in sorted(glob.glob(os.path.join(ROOT, 'launch', '*.launch.py'))):
+        for node in ast.walk(ast.parse(open(path).read(), path)):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module] if isinstance(node, ast.ImportFrom) and node.module else []
+            for name in names:
+                top = name.split('.')[0]
+                if top not in sys.stdlib_module_names:
+                    found.setdefault(top, path)
+    return found
+
+
 def test_package_xml_declares_exactly_what_the_nodes_import():
-    """The vehicle installs what the nodes import: no more (the study's extras are not
-    exec_depends: numba and matplotlib pull 69 packages on Debian, a pip key blocks the
-    build farm), no less."""
+    """The vehicle installs what the nodes and the launch files import: no more (the
+    study's extras are not exec_depends: numba and matplotlib pull 69 packages on Debian, a
+    pip key blocks the build farm), no less."""
     declared = {key for tag, key in _declared() if tag == 'exec_depend'}
-    imported = node_third_party()
+    imported = {**node_third_party(), **launch_third_party()}
     missing = sorted(f'{top} ({where})' for top, where in imported.items()
                      if IMPORT_KEYS.get(top) not in declared)
     assert not missing, f'node imports without an exec_depend: {missing}'
     needed = {IMPORT_KEYS[top] for top in imported}
     assert declared == needed, f'exec_depends no node imports: {sorted(declared - needed)}'
-    assert not STUDY_EXTRAS & set(imported), 'a node imports a study extra'
+    assert not STUDY_EXTRAS & set(imported), 'a node or a launch file imports a study extra'
 
 
 def test_the_study_imports_only_the_runtime_and_its_extras():

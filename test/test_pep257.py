@@ -13,7 +13,7 @@ import pytest
 import lint_cache
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
-PATHS = ['uwmanip_control', 'uwmanip_driver', 'test']
+PATHS = ['uwmanip_control', 'uwmanip_driver', 'test', 'launch']
 
 
 @pytest.mark.linter
