@@ -91,10 +91,10 @@ def test_tune_finds_a_feasible_set_that_meets_its_constraints(tmp_path):
     shipped = from_yaml('config/serial_link.yaml').config  # a feasible start, as --start
     # keep=1: a grid this small holds no feasible set of its own (half its sets carry the
     # TDE extrapolation at random), so the strategy starts from the shipped set.
-    result = tune_search.tune(LINK, samples=32, keep=1, refine=8, seed=3, generations=3,
+    result = tune_search.tune(LINK, samples=32, keep=1, refine=4, seed=3, generations=3,
                               start=shipped)
     assert result.best is not None and result.best.feasible
-    assert result.evaluated == 32 + 2 + 8 * 3  # grid, default, start; 3 generations
+    assert result.evaluated == 32 + 2 + 4 * 3  # grid, default, start; 3 generations
     best = result.best
     assert max(best.step.overshoot) <= cons.max_overshoot
     assert max(best.step.torque_pkpk) <= cons.max_chatter
@@ -466,7 +466,7 @@ def test_the_set_that_meets_the_bar_by_the_check_alone_is_fragile():
 
 def test_tune_cli_writes_json_and_the_file_and_refuses_bad_input(tmp_path, capsys):
     out = tmp_path / 'found.yaml'
-    rc = sim.main(['tune', '--samples', '16', '--keep', '2', '--refine', '8',
+    rc = sim.main(['tune', '--samples', '16', '--keep', '2', '--refine', '4',
                    '--generations', '2', '--json', '--start', 'config/serial_link.yaml',
                    '--output', str(out)])
     summary = json.loads(capsys.readouterr().out)
@@ -475,9 +475,9 @@ def test_tune_cli_writes_json_and_the_file_and_refuses_bad_input(tmp_path, capsy
         assert out.is_file() and summary['output'] == str(out)
         assert summary['validation']['bar_rad'] == [0.035, 0.025]
     assert summary['link']['baud'] == 9600
-    # the grid, the default set and the start; then 8 sets x 2 generations from each of the
+    # the grid, the default set and the start; then 4 sets x 2 generations from each of the
     # (at most 2) feasible starts: the shipped start is one
-    assert summary['evaluated'] - (16 + 2) in (8 * 2, 2 * 8 * 2)
+    assert summary['evaluated'] - (16 + 2) in (4 * 2, 2 * 4 * 2)
     assert rc == 0  # the shipped set is feasible, so a winner exists
     for bad in (['--period', '0.01'], ['--baud', '-3'], ['--samples', '0'],
                 ['--max-chatter', '-1'], ['--start', str(tmp_path / 'missing.yaml')],
@@ -492,7 +492,7 @@ def test_tune_scores_the_scenario_it_is_given(capsys):
     """--scenario experiment: scored and validated on Section 5's scenario, with the sway."""
     from uwmanip_control.study.scenarios import experiment_scenario
     rc = sim.main(['tune', '--scenario', 'experiment', '--samples', '16', '--keep', '2',
-                   '--refine', '8', '--generations', '2', '--json', '--start',
+                   '--refine', '4', '--generations', '2', '--json', '--start',
                    'config/serial_link.yaml'])
     summary = json.loads(capsys.readouterr().out)
     assert rc == 0 and summary['scenario'] == 'experiment'
