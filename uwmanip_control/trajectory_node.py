@@ -20,7 +20,7 @@ reference with no step.
 """
 
 import time
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
@@ -112,22 +112,23 @@ class TrajectoryNode(Node):
             self._timer = self.create_timer(1.0 / new.rate_hz, self._tick)
         self._say()
 
-    def restart(self) -> None:
-        """Begin the configured profile at t = 0 now, joining from the current reference."""
-        ok, _ = self.supervisor.restart(self._now())
+    def restart(self) -> Tuple[bool, str]:
+        """Begin the configured profile at t = 0 now, joining from the current reference.
+
+        Returns (done, what was done or why not), as ``~/restart`` answers.
+        """
+        done = self.supervisor.restart(self._now())
         self._say()
-        if ok:
+        if done[0]:
             self._tick()
+        return done
 
     def _on_estop(self, stopped: bool) -> None:
         self.supervisor.on_estop(stopped, self._now())
         self._say()
 
     def _srv_restart(self, request, response):
-        response.success, response.message = self.supervisor.restart(self._now())
-        self._say()
-        if response.success:
-            self._tick()
+        response.success, response.message = self.restart()
         return response
 
     def _tick(self) -> None:

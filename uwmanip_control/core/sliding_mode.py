@@ -234,7 +234,7 @@ class LawConstants(NamedTuple):
 
     use_tde, nrl, paper: 1.0 or 0.0 (the law uses TDE; the NRL reaching law, else the sign
     law; fin's paper form); the rest are the config's fields of the same names.  The study
-    keeps the same fields in a record array (``as_record``).
+    keeps the same fields in a record array (``study.engine.records``).
     """
 
     use_tde: float
@@ -361,17 +361,16 @@ class SlidingModeController:
         """The torque [N m] applied from the last sample on (TDE pairs it next)."""
         return list(self.memory.tau_prev)
 
-    @property
-    def acceleration(self) -> List[float]:
-        """Return the latest acceleration estimate of TDE [rad/s^2]."""
-        return list(self.memory.acc)
-
     def raw_estimate(self) -> List[float]:
-        """H_hat [N m] of the oldest buffered pair under the config's Mbar, not carried ahead."""
-        m, n = self.memory, self.n
-        head = int(m.scalars[tde.HEAD])
-        return [m.buf_tau[head * n + i] - self.config.mbar[i] * m.buf_acc[head * n + i]
-                for i in range(n)]
+        """H_hat [N m] of the oldest buffered pair under the config's Mbar, not carried ahead.
+
+        ``tde.estimate`` itself, with no extrapolation, on a scratch copy of what it updates.
+        """
+        m = self.memory
+        scratch = m._replace(h_prev=list(m.h_prev), scalars=list(m.scalars))
+        h = [0.0] * self.n
+        tde.estimate(scratch, self.config.mbar, 0.0, h)
+        return h
 
     def reset(self, tau0: Optional[Sequence[float]] = None) -> None:
         """Forget the past; the next sample restarts TDE from tau0 [N m] (default: last)."""

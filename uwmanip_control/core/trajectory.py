@@ -10,7 +10,7 @@ and acceleration) is carried as a quadratic and faded out by a quintic smoothste
 from dataclasses import dataclass
 import enum
 import math
-from typing import Callable, Hashable, List, Sequence, Tuple
+from typing import Callable, List, Sequence, Tuple
 
 from uwmanip_control.core.validation import in_range, ParameterError, per_joint
 
@@ -31,13 +31,14 @@ def smoothstep_integral(x: float) -> float:
     return x ** 4 * (2.5 - 3.0 * x + x * x)
 
 
-def per_joint_point(at: Callable[[Hashable], Point], keys: Sequence[Hashable]) -> Point:
-    """Return the point whose joint i is joint i of ``at(keys[i])``, each key's point once.
+def previewed(at: Callable[[float], Point], t: float, leads: Sequence[float]) -> Point:
+    """Return the point whose joint i is joint i of ``at(t + leads[i])`` [s], each time once.
 
-    For a reference taken a different time ahead per joint (the reference preview).
+    The reference the law gets at a sample of time t (``sliding_mode.law_leads``: the
+    latency compensation and the preview), in the controller and every study engine alike.
     """
-    points = {key: at(key) for key in set(keys)}
-    p, v, a = ([points[key][part][i] for i, key in enumerate(keys)] for part in range(3))
+    points = {lead: at(t + lead) for lead in set(leads)}
+    p, v, a = ([points[lead][part][i] for i, lead in enumerate(leads)] for part in range(3))
     return p, v, a
 
 

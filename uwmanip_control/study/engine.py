@@ -33,7 +33,7 @@ from uwmanip_control.core import reaching_law, tde
 from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import (apply_torque, ControllerConfig, Law,
                                                law_command, law_constants, law_leads)
-from uwmanip_control.core.trajectory import HoldProfile, per_joint_point, sine_joint, \
+from uwmanip_control.core.trajectory import HoldProfile, previewed, sine_joint, \
     SineProfile
 from uwmanip_control.study.loop import prepare, RunResult, timing_steps
 from uwmanip_control.study.scenarios import Scenario, setpoint_scenario, tracking_scenario
@@ -135,10 +135,7 @@ def _sine_table(amp, w, ph, off, leads, n, dt, out):
     """``SineProfile.sample`` of joint i at t = k dt + leads[i], by its own ``sine_joint``."""
     for k in range(n):
         for i in range(2):
-            t = k * dt
-            if leads[i] != 0.0:
-                t = k * dt + leads[i]
-            p, v, a = sine_joint(amp[i], w[i], ph[i], off[i], t)
+            p, v, a = sine_joint(amp[i], w[i], ph[i], off[i], k * dt + leads[i])
             out[0, k, i] = p
             out[1, k, i] = v
             out[2, k, i] = a
@@ -164,7 +161,7 @@ def reference_table(reference, n: int, dt: float, leads: Sequence[float] = (0.0,
     table = [[], [], []]
     for k in range(n):
         t = k * dt
-        point = per_joint_point(lambda lead: reference.sample(t + lead if lead else t), leads)
+        point = previewed(reference.sample, t, leads)
         for part in range(3):
             table[part].append(list(point[part]))
     return np.asarray(table, dtype=np.float64).reshape(3, n, 2) if JIT else table

@@ -18,7 +18,7 @@ from uwmanip_control.core import metrics
 from uwmanip_control.core.reaching_law import FinForm
 from uwmanip_control.core.sliding_mode import (ControllerConfig, Law, law_leads,
                                                SlidingModeController)
-from uwmanip_control.core.trajectory import per_joint_point
+from uwmanip_control.core.trajectory import previewed
 from uwmanip_control.study.scenarios import JOINT_NAMES, rmse_floor, Scenario
 from uwmanip_driver.link import protocol
 from uwmanip_driver.mock.plant import ArmParameters, quantise, UnderwaterArm
@@ -125,8 +125,7 @@ def simulate(scenario: Scenario, law: Law, plant_dt: float = 0.001,
                 measured = [x / every for x in interval_sum]
             interval_sum = [0.0, 0.0]
             if preview:  # latency compensation and preview: joint i's at t + leads[i]
-                pc, vc, ac = per_joint_point(lambda lead: sample(t + lead if lead else t),
-                                             leads)
+                pc, vc, ac = previewed(sample, t, leads)
                 out = control(t, q, (state[2], state[3]), pc, vc, ac, measured)
             else:
                 out = control(t, q, (state[2], state[3]), p, v, a, measured)

@@ -30,7 +30,7 @@ from uwmanip_control.core.joint_limits import clamp_reference, not_inside
 from uwmanip_control.core.rejects import Rejected, RejectLog
 from uwmanip_control.core.sliding_mode import (ControlOutput, law_leads, SampleRejected,
                                                SlidingModeController)
-from uwmanip_control.core.trajectory import per_joint_point, Point
+from uwmanip_control.core.trajectory import Point, previewed
 from uwmanip_control.supervision.controller_params import Settings
 from uwmanip_control.supervision.feedback import FeedbackMonitor
 from uwmanip_control.supervision.joint_map import JointMap
@@ -468,9 +468,8 @@ class ControllerSupervisor:
         leads = law_leads(self.core.config)
         if not any(leads):
             return at_sample
-        return per_joint_point(
-            lambda lead: clamp_reference(self.reference.ahead(stamp + lead), limits)[0],
-            leads)
+        return previewed(lambda t: clamp_reference(self.reference.ahead(t), limits)[0], stamp,
+                         leads)
 
     # ------------------------------------------------------------------ safety
     def tick(self, now: float) -> bool:

@@ -149,33 +149,21 @@ class UnderwaterArm:
         self._ki1 = wet * params.rho * (1.0 + params.c_a) * area[0]
         self._ki2 = wet * params.rho * (1.0 + params.c_a) * area[1]
         self._l1, self._l2, self._lc1, self._lc2 = l1, l2, lc1, lc2
-        # Wet masses [kg]: a base accelerating at a_b puts -m_wet a_b on each link's centre.
-        self._mw1 = m1 - wet * params.rho * area[0] * l1
-        self._mw2 = m2 - wet * params.rho * area[1] * l2
         self._lim = params.torque_limits
-        # Pre-multiplied constants of the inlined derivative.
-        self._wet = bool(self._kd1 or self._ki1)
-        self._g1c = self._w1 * lc1 + self._w2 * l1
-        self._x1 = tuple(x * l1 for x in _GL_X)
-        self._x2 = tuple(x * l2 for x in _GL_X)
-        self._kq1 = _GL_W[0] * l1 * self._kd1
-        self._kq1m = _GL_W[1] * l1 * self._kd1
-        self._kq2 = _GL_W[0] * l2 * self._kd2
-        self._kq2m = _GL_W[1] * l2 * self._kd2
-        self._fi1 = self._ki1 * l1 * l1 * 0.5
-        self._hl2 = 0.5 * l2 * l2
-        self.constants = self._make_constants()
-
-    def _make_constants(self) -> 'PlantConstants':
-        """Return the constants ``joint_acceleration`` reads (M, C, G, drag, fluid, sway)."""
-        return PlantConstants(
+        # The constants of the inlined derivative, pre-multiplied.  Wet masses [kg]: a base
+        # accelerating at a_b puts -m_wet a_b on each link's centre.
+        x1 = tuple(x * l1 for x in _GL_X)
+        x2 = tuple(x * l2 for x in _GL_X)
+        self.constants = PlantConstants(
             a1=self._a1, a2=self._a2, a3=self._a3, b1=self._b1, b2=self._b2, g22=self._g22,
-            kc=self._kc, g1c=self._g1c, w2lc2=self._w2 * self._lc2,
-            wet=1.0 if self._wet else 0.0, x0=self._x1[0], x1=self._x1[1], x2=self._x1[2],
-            y0=self._x2[0], y1=self._x2[1], y2=self._x2[2], kq1=self._kq1, kq1m=self._kq1m,
-            kq2=self._kq2, kq2m=self._kq2m, fi1=self._fi1, ki2=self._ki2, l1=self._l1,
-            l2=self._l2, hl2=self._hl2, lim1=float(self._lim[0]), lim2=float(self._lim[1]),
-            mw1=self._mw1, mw2=self._mw2, lc1=self._lc1, lc2=self._lc2)
+            kc=self._kc, g1c=self._w1 * lc1 + self._w2 * l1, w2lc2=self._w2 * lc2,
+            wet=1.0 if (self._kd1 or self._ki1) else 0.0, x0=x1[0], x1=x1[1], x2=x1[2],
+            y0=x2[0], y1=x2[1], y2=x2[2], kq1=_GL_W[0] * l1 * self._kd1,
+            kq1m=_GL_W[1] * l1 * self._kd1, kq2=_GL_W[0] * l2 * self._kd2,
+            kq2m=_GL_W[1] * l2 * self._kd2, fi1=self._ki1 * l1 * l1 * 0.5, ki2=self._ki2,
+            l1=l1, l2=l2, hl2=0.5 * l2 * l2, lim1=float(self._lim[0]),
+            lim2=float(self._lim[1]), mw1=m1 - wet * params.rho * area[0] * l1,
+            mw2=m2 - wet * params.rho * area[1] * l2, lc1=lc1, lc2=lc2)
 
     # ----------------------------------------------------------------- model terms
     def mass_matrix(self, q: Sequence[float]) -> Tuple[Tuple[float, float], Tuple[float, float]]:
