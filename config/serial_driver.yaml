@@ -13,7 +13,7 @@
     heartbeat_period: 0.1      # [s]
     reconnect_initial: 0.1     # [s] first reconnect delay
     reconnect_max: 5.0         # [s] cap of the doubling backoff
-    enable_on_start: false     # the arm stays disabled until ~/enable (true for the mock)
+    autostart: inactive        # port open, servos disabled until activate (or ~/enable)
     rt_priority: 50            # SCHED_FIFO priority of the reader thread (0 = normal)
     gripper_open: 0.0          # [rad]
     gripper_closed: 1.5        # [rad]

@@ -2,8 +2,10 @@
 
     ros2 launch uwmanip arm.launch.py port:=/dev/serial/by-id/usb-FTDI_..._port0
 
-The servos stay disabled until an operator enables them (``enable_on_start`` is false in
-``serial_driver.yaml``); the controller takes the gains tuned for the 9600 bps link
+The driver is a managed node: it configures itself (the port opened, the board's VERSION
+checked) and waits, the servos disabled, until an operator activates it (``ros2 lifecycle
+set /serial_driver activate``); ``autostart:=unconfigured`` leaves every transition to a
+lifecycle manager.  The controller takes the gains tuned for the 9600 bps link
 (``serial_link.yaml``) and the trajectory starts with ``profile:=hold`` (the reference
 holds where the arm is) unless told otherwise.  Every params file and the namespace are
 arguments (``ros2 launch uwmanip arm.launch.py --show-args``).
@@ -13,8 +15,12 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription
 from launch.launch_description_sources import PythonLaunchDescriptionSource
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
-from launch_ros.actions import Node
+from launch_ros.actions import LifecycleNode
 from launch_ros.substitutions import FindPackageShare
+
+
+# serial_driver's autostart choices but active: a person enables the real arm
+AUTOSTART = ['unconfigured', 'inactive']
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -23,6 +29,9 @@ def generate_launch_description() -> LaunchDescription:
     return LaunchDescription([
         DeclareLaunchArgument('port', description="the servo electronics' serial port, "
                               'by its stable path: /dev/serial/by-id/...'),
+        DeclareLaunchArgument('autostart', default_value='inactive', choices=AUTOSTART,
+                              description="the driver's lifecycle state at start "
+                              '(unconfigured: a lifecycle manager drives it)'),
         DeclareLaunchArgument('driver_params',
                               default_value=PathJoinSubstitution([config, 'serial_driver.yaml']),
                               description='serial_driver params file'),
@@ -32,10 +41,11 @@ def generate_launch_description() -> LaunchDescription:
                               description='controller params file (the link-tuned gains)'),
         DeclareLaunchArgument('profile', default_value='hold',
                               description='the trajectory profile to start with'),
-        Node(package='uwmanip', executable='serial_driver', name='serial_driver',
-             namespace=LaunchConfiguration('namespace', default=''), output='screen',
-             parameters=[LaunchConfiguration('driver_params'),
-                         {'port': LaunchConfiguration('port')}]),
+        LifecycleNode(package='uwmanip', executable='serial_driver', name='serial_driver',
+                      namespace=LaunchConfiguration('namespace', default=''), output='screen',
+                      parameters=[LaunchConfiguration('driver_params'),
+                                  {'port': LaunchConfiguration('port'),
+                                   'autostart': LaunchConfiguration('autostart')}]),
         IncludeLaunchDescription(PythonLaunchDescriptionSource(
             PathJoinSubstitution([share, 'launch', 'control.launch.py']))),
     ])

@@ -7,16 +7,19 @@ talks to it, and the controller (the link's gains) and the trajectory run as on 
 
 Everything between the host and the servos is what runs on the vehicle: the wire's rate,
 the protocol, the driver's supervision.  The servos come up disabled, as real ones do;
-enable them with ``ros2 service call /serial_driver/enable std_srvs/srv/SetBool
-'{data: true}'`` (``enable:=true`` does it at start, as ``enable_on_start``).
+enable them with ``ros2 lifecycle set /serial_driver activate`` (``autostart:=active`` does
+it at start).
 """
 
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, IncludeLaunchDescription
 from launch.launch_description_sources import PythonLaunchDescriptionSource
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
-from launch_ros.actions import Node
+from launch_ros.actions import LifecycleNode, Node
 from launch_ros.substitutions import FindPackageShare
+
+
+AUTOSTART = ['unconfigured', 'inactive', 'active']  # serial_driver's autostart choices
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -28,8 +31,9 @@ def generate_launch_description() -> LaunchDescription:
                               description='where the mock firmware puts its pty (a path '
                               'only it writes)'),
         DeclareLaunchArgument('baud', default_value='9600', description='the link [bit/s]'),
-        DeclareLaunchArgument('enable', default_value='false', choices=['true', 'false'],
-                              description='enable the servos at start (enable_on_start)'),
+        DeclareLaunchArgument('autostart', default_value='inactive', choices=AUTOSTART,
+                              description="the driver's lifecycle state at start (active: "
+                              'the servos enabled)'),
         DeclareLaunchArgument('mock_params',
                               default_value=PathJoinSubstitution([config, 'mock_hardware.yaml']),
                               description='mock_hardware params file'),
@@ -45,12 +49,12 @@ def generate_launch_description() -> LaunchDescription:
              parameters=[LaunchConfiguration('mock_params'),
                          {'serial_port': LaunchConfiguration('port'),
                           'baud': LaunchConfiguration('baud')}]),
-        Node(package='uwmanip', executable='serial_driver', name='serial_driver',
-             namespace=namespace, output='screen',
-             parameters=[LaunchConfiguration('driver_params'),
-                         {'port': LaunchConfiguration('port'),
-                          'baud': LaunchConfiguration('baud'),
-                          'enable_on_start': LaunchConfiguration('enable')}]),
+        LifecycleNode(package='uwmanip', executable='serial_driver', name='serial_driver',
+                      namespace=namespace, output='screen',
+                      parameters=[LaunchConfiguration('driver_params'),
+                                  {'port': LaunchConfiguration('port'),
+                                   'baud': LaunchConfiguration('baud'),
+                                   'autostart': LaunchConfiguration('autostart')}]),
         IncludeLaunchDescription(PythonLaunchDescriptionSource(
             PathJoinSubstitution([share, 'launch', 'control.launch.py']))),
     ])

@@ -37,7 +37,7 @@ def serial_stack(install, domain_id, tmp_path):
         [str(lib / 'mock_hardware'), '--ros-args', '-p', f'serial_port:={port}',
          '-p', 'baud:=9600'],
         [str(lib / 'serial_driver'), '--ros-args', '-p', f'port:={port}', '-p',
-         'enable_on_start:=true'],
+         'autostart:=active'],
         [str(lib / 'controller'), '--ros-args', '--params-file',
          os.path.join(CONFIG, 'serial_link.yaml')],
         [str(lib / 'trajectory')],

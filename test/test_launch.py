@@ -36,7 +36,7 @@ PORT = '/dev/serial/by-id/usb-FTDI_FT232R_USB_UART_XXXX-if00-port0'
 
 class LaunchFile(NamedTuple):
     declared: Dict[str, ast.Call]  # DeclareLaunchArgument by name
-    nodes: List[ast.Call]  # Node(...) calls
+    nodes: List[ast.Call]  # Node(...) and LifecycleNode(...) calls
     read: Dict[str, bool]  # LaunchConfiguration names read -> with a default of its own
     includes: List[str]  # the launch files it includes (file names)
     tree: ast.Module
@@ -60,7 +60,7 @@ def parse(path: str) -> LaunchFile:
         name = _name(node)
         if name == 'DeclareLaunchArgument':
             out.declared[node.args[0].value] = node
-        elif name == 'Node':
+        elif name in ('Node', 'LifecycleNode'):
             out.nodes.append(node)
         elif name == 'LaunchConfiguration':
             out.read[node.args[0].value] = 'default' in _kwargs(node)
@@ -158,7 +158,28 @@ def test_the_real_arm_needs_its_port_and_starts_holding_on_the_link_gains():
     assert [_kwargs(n)['executable'].value for n in arm.nodes] == ['serial_driver']
     assert arm.includes == ['control.launch.py']
     driver = yaml.safe_load(open(os.path.join(ROOT, 'config', 'serial_driver.yaml')))
-    assert driver['/**/serial_driver']['ros__parameters'].get('enable_on_start', False) is False
+    assert driver['/**/serial_driver']['ros__parameters']['autostart'] == 'inactive'
+    # a person enables the real arm: autostart may not reach active from this file
+    assert _default(arm.declared['autostart']) == 'inactive'
+    assert _constant_list(arm, 'AUTOSTART') == ['unconfigured', 'inactive']
+
+
+def _constant_list(f: LaunchFile, name: str) -> List[str]:
+    (value,) = [ast.literal_eval(n.value) for n in f.tree.body
+                if isinstance(n, ast.Assign) and n.targets[0].id == name]
+    return value
+
+
+def test_the_driver_is_launched_as_a_managed_node_with_its_own_autostart_choices():
+    """launch_ros knows it as a lifecycle node (so ChangeState events reach it), and the
+    files offer only the states the node's own spec allows."""
+    from uwmanip_driver.supervision.driver_lifecycle import AUTOSTART_CHOICES
+    for name in ('arm.launch.py', 'chain.launch.py'):
+        f = FILES[name]
+        (driver,) = [n for n in f.nodes if _kwargs(n)['executable'].value == 'serial_driver']
+        assert _name(driver) == 'LifecycleNode' and 'namespace' in _kwargs(driver)
+        assert set(_constant_list(f, 'AUTOSTART')) <= set(AUTOSTART_CHOICES)
+    assert _constant_list(FILES['chain.launch.py'], 'AUTOSTART') == list(AUTOSTART_CHOICES)
 
 
 @pytest.mark.parametrize('name', sorted(FILES))

@@ -3,6 +3,8 @@
 import os
 
 from diagnostic_msgs.msg import DiagnosticStatus
+from lifecycle_msgs.msg import Transition as LifecycleTransition
+from lifecycle_msgs.srv import ChangeState, GetState
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -37,7 +39,7 @@ def link(domain_id, tmp_path):
     h = Harness(domain_id)
     path = str(tmp_path / 'uwarm')
     mock = h.add(MockHardwareNode, {'serial_port': path, 'baud': 9600, 'waves_enabled': True})
-    drv = h.add(SerialDriverNode, {'port': path, 'enable_on_start': True,
+    drv = h.add(SerialDriverNode, {'port': path, 'autostart': 'active',
                                    'reconnect_initial': 0.05, 'reconnect_max': 0.4})
     h.path = path
     yield h, mock, drv
@@ -462,11 +464,11 @@ def test_enable_is_what_the_board_shows_and_a_board_that_ignores_it_is_never_com
 @pytest.mark.parametrize('faults', [{'version': None}, {'version': (3, 0), 'version_delay': 2}])
 def test_no_enable_and_no_command_before_a_version_of_the_drivers_major(board, faults):
     """A board that never answers VERSION_REQUEST, and one that answers 3.0 two frames late:
-    neither is ever enabled or commanded, even with enable_on_start."""
+    neither is ever enabled or commanded, even with autostart active."""
     h, mock = board
     for k, v in faults.items():
         setattr(mock.link.firmware.board_faults, k, v)
-    drv = _driver(h, enable_on_start=True)
+    drv = _driver(h, autostart='active')
     op = Operator(h)
     assert h.spin_until(lambda: drv.counters['state_frames'] > 40, 10.0)
     assert not op.enable().success
@@ -479,7 +481,7 @@ def test_no_enable_and_no_command_before_a_version_of_the_drivers_major(board, f
 
 def test_a_stop_typed_by_hand_is_heard_and_a_true_then_false_still_latches(board):
     h, mock = board
-    drv = _driver(h, enable_on_start=True)
+    drv = _driver(h, autostart='active')
     op = Operator(h)
     assert h.spin_until(lambda: drv.host.enabled, 10.0)
     op.typed.publish(Bool(data=True))  # volatile, as `ros2 topic pub` sends it
@@ -501,7 +503,7 @@ def test_a_stop_typed_by_hand_is_heard_and_a_true_then_false_still_latches(board
 
 def test_the_boards_own_estop_is_the_systems_and_release_sends_release(board):
     h, mock = board
-    drv = _driver(h, enable_on_start=True)
+    drv = _driver(h, autostart='active')
     op = Operator(h)
     assert h.spin_until(lambda: drv.host.enabled, 10.0)
     with mock.lock:
@@ -520,7 +522,7 @@ def test_the_boards_own_estop_is_the_systems_and_release_sends_release(board):
 def test_a_driver_restarted_during_a_stop_keeps_it_and_a_power_cycled_board_gets_it_again(
         board):
     h, mock = board
-    drv = _driver(h, enable_on_start=True, estop_action='disable')
+    drv = _driver(h, autostart='active', estop_action='disable')
     op = Operator(h)
     assert h.spin_until(lambda: drv.host.enabled, 10.0)
     op.latched.publish(Bool(data=True))
@@ -560,3 +562,127 @@ def test_a_link_that_comes_back_never_reenables_the_arm_on_its_own(board):
     assert h.spin_until(drv.host.accepts_commands, 5.0)
     op.command(list(mock.arm.arm.holding_torque(mock.arm.state[:2])))
     assert drv.counters['commands_sent'] > sent
+
+
+class LifecycleCli:
+    """``ros2 lifecycle set|get /serial_driver``: the node's lifecycle services."""
+
+    def __init__(self, h):
+        self.h = h
+        n = h.node('lifecycle_cli')
+        self._change = n.create_client(ChangeState, '/serial_driver/change_state')
+        self._get = n.create_client(GetState, '/serial_driver/get_state')
+
+    def set(self, label: str) -> bool:  # noqa: A003 (the CLI's verb)
+        request = ChangeState.Request(transition=LifecycleTransition(label=label))
+        return self.h.call(self._change, request, timeout=10.0).success
+
+    def get(self) -> str:
+        return self.h.call(self._get, GetState.Request()).current_state.label
+
+
+def _servo_link(h, rec, predicate, timeout=5.0):
+    """Wait for a 'servo link' status (published at 1 Hz) that satisfies ``predicate``."""
+    return h.spin_until(lambda: rec.values('servo link')[0] is not None and
+                        predicate(*rec.values('servo link')), timeout)
+
+
+def test_ros2_lifecycle_drives_the_driver_configure_activate_deactivate_cleanup(board):
+    """The managed driver on the mock firmware, as ``ros2 lifecycle set`` drives it: each
+    state is what the board shows (port, VERSION, modes) and what goes to the servos."""
+    h, mock = board
+    drv = _driver(h, autostart='unconfigured')
+    op, cli, rec = Operator(h), LifecycleCli(h), Recorder(h.node('observer'))
+    fw = mock.link.firmware
+    assert cli.get() == 'unconfigured'
+    h.spin_for(0.5)
+    assert not drv.transport.connected and fw.decoder.frames == 0  # the port stays closed
+    assert _servo_link(h, rec, lambda s, v: s.level == DiagnosticStatus.WARN and
+                       'unconfigured' in s.message and v['lifecycle_state'] == 'unconfigured')
+    r = op.enable()
+    assert not r.success and 'unconfigured' in r.message
+
+    assert cli.set('configure') and cli.get() == 'inactive'
+    assert drv.host.version_ok and drv.host.reading is not None  # checked before inactive
+    assert mock.arm.mode is ServoMode.DISABLED
+    n = len(rec.js)
+    op.command([1.0, 0.5])
+    assert len(rec.js) > n and drv.counters['commands_sent'] == 0  # read, never commanded
+    assert _servo_link(h, rec, lambda s, v: s.level == DiagnosticStatus.OK and
+                       v['lifecycle_state'] == 'inactive')
+
+    assert cli.set('activate') and cli.get() == 'active'
+    assert mock.arm.mode is ServoMode.HOLD  # the board's word: enabled, holding
+    assert h.spin_until(drv.host.accepts_commands, 5.0)  # the hold has settled
+    op.command(list(mock.arm.arm.holding_torque(mock.arm.state[:2])))
+    assert drv.counters['commands_sent'] > 0 and mock.arm.mode is ServoMode.TORQUE
+
+    assert cli.set('deactivate') and cli.get() == 'inactive'
+    assert h.spin_until(lambda: mock.arm.mode is ServoMode.HOLD, 3.0)  # deactivate holds
+    sent = drv.counters['commands_sent']
+    op.command([1.0, 0.5])
+    assert drv.counters['commands_sent'] == sent and mock.arm.mode is ServoMode.HOLD
+
+    assert cli.set('cleanup') and cli.get() == 'unconfigured'
+    assert not drv.transport.connected
+    h.spin_for(0.2)
+    n = len(rec.js)
+    h.spin_for(0.5)
+    assert len(rec.js) == n  # nothing read with the port closed
+
+    assert cli.set('configure') and cli.get() == 'inactive'  # the port opens again
+    assert cli.set('shutdown') and cli.get() == 'finalized'
+    assert mock.arm.mode is ServoMode.DISABLED and not drv.transport.connected  # disabled
+
+
+def test_activate_is_refused_during_an_emergency_stop_and_the_node_stays_inactive(board):
+    h, mock = board
+    drv = _driver(h)  # autostart inactive, as shipped
+    op, cli = Operator(h), LifecycleCli(h)
+    assert h.spin_until(lambda: drv.lifecycle.value == 'inactive', 10.0)
+    op.latched.publish(Bool(data=True))
+    assert h.spin_until(lambda: drv.estop.active, 3.0)
+    assert not cli.set('activate') and cli.get() == 'inactive'
+    assert mock.arm.mode is ServoMode.DISABLED
+    op.latched.publish(Bool(data=False))
+    assert op.release().success
+    assert cli.set('activate') and cli.get() == 'active'
+
+
+def test_a_board_of_another_protocol_after_a_replug_takes_the_error_transition(board):
+    """The board swapped for one speaking 3.0 while the arm is active: a fault this link
+    cannot recover from.  The servos hold, the port closes, diagnostics say why, and the
+    driver waits for a person (configure again) with nothing commanded."""
+    h, mock = board
+    drv = _driver(h, autostart='active')
+    cli, rec = LifecycleCli(h), Recorder(h.node('observer'))
+    assert h.spin_until(lambda: drv.lifecycle.value == 'active', 10.0)
+    sent = drv.counters['commands_sent']
+    mock.link.firmware.board_faults.version = (3, 0)
+    mock.link.disconnect(0.3)
+    assert h.spin_until(lambda: drv.lifecycle.value == 'unconfigured', 10.0)
+    assert cli.get() == 'unconfigured' and not drv.transport.connected
+    assert _servo_link(h, rec, lambda s, v: s.level == DiagnosticStatus.ERROR and
+                       'protocol 3.0' in s.message)
+    assert mock.arm.mode is ServoMode.HOLD and drv.counters['commands_sent'] == sent
+    assert not cli.set('configure') and cli.get() == 'unconfigured'  # still the wrong board
+    mock.link.firmware.board_faults.version = p.PROTOCOL_VERSION
+    assert cli.set('configure') and cli.get() == 'inactive'
+
+
+def test_autostart_configures_once_the_board_appears(domain_id, tmp_path):
+    """The vehicle's computer boots before the arm's power: configure fails with the reason
+    (ERROR in diagnostics) and is retried at the backoff until the board answers."""
+    h = Harness(domain_id)
+    try:
+        h.path = str(tmp_path / 'uwarm')
+        drv = _driver(h)
+        rec = Recorder(h.node('observer'))
+        assert _servo_link(h, rec, lambda s, v: s.level == DiagnosticStatus.ERROR and
+                           'configure failed: cannot open' in s.message)
+        assert drv.lifecycle.value == 'unconfigured'
+        h.add(MockHardwareNode, {'serial_port': h.path, 'baud': 9600, 'waves_enabled': False})
+        assert h.spin_until(lambda: drv.lifecycle.value == 'inactive', 10.0)
+        assert drv.host.version_ok and not drv.host.armed
+    finally:
+        h.close()

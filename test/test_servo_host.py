@@ -64,28 +64,53 @@ def ready(**overrides):
     return host, wire
 
 
-def test_link_up_asks_the_version_and_enables_only_on_start_once_it_came():
-    host, wire = make(enable_on_start=True)
+def test_link_up_asks_the_version_until_it_comes_and_never_enables_on_its_own():
+    host, wire = make()
     host.link_up(0.0)
-    assert wire.kinds() == [p.FrameType.VERSION_REQUEST]  # ENABLE waits for VERSION, STATE
+    assert wire.kinds() == [p.FrameType.VERSION_REQUEST]
     host.feed(state_bytes(0, fraction=None, modes=DISABLED), 0.02)
-    assert wire.kinds() == [p.FrameType.VERSION_REQUEST]  # no VERSION yet: never enabled
+    assert host.enable_refusal(True) == 'no VERSION from the servo board yet'
     host.tick(0.6)  # asked again while unanswered
     assert wire.kinds().count(p.FrameType.VERSION_REQUEST) == 2
-    host.feed(VERSION, 0.61)
+    host.feed(VERSION + state_bytes(1, fraction=None, modes=DISABLED), 0.61)
+    assert p.FrameType.ENABLE not in wire.kinds()  # the operator enables, nothing else
+    assert host.enable(True, 0.62)  # activate
     assert wire.kinds()[-1] is p.FrameType.ENABLE and wire.frames[-1].payload.mask == 0b111
     assert not host.enabled  # sent is not enabled: the board's STATE decides
-    host.feed(state_bytes(1, fraction=None, modes=HOLDING), 0.63)
+    assert 'DISABLED' in host.active_lost()  # not active until STATE shows it
+    host.feed(state_bytes(2, fraction=None, modes=HOLDING), 0.63)
     assert host.enabled and host.enable_confirmed(0.63)
     host.link_up(1.0)  # unplugged and back: nothing enables it again on its own
     host.feed(VERSION + state_bytes(0, fraction=None, modes=HOLDING), 1.02)
     assert p.FrameType.ENABLE not in wire.kinds()[wire.kinds().index(p.FrameType.ENABLE) + 1:]
     assert host.enabled and not host.armed and not host.accepts_commands()
     assert 'not enabled on this link' in host.command_refusal()
-    host, wire = make()  # the default: the arm stays as it is until ~/enable
-    host.link_up(0.0)
-    host.feed(VERSION + state_bytes(0, fraction=None, modes=DISABLED), 0.02)
-    assert wire.kinds() == [p.FrameType.VERSION_REQUEST]
+    assert host.active_lost() == 'the enable ended on this link'  # the node deactivates
+
+
+def test_deactivate_holds_and_ends_the_enable_and_a_disabled_channel_ends_active():
+    host, wire = ready()
+    assert host.active_lost() == '' and host.accepts_commands()
+    assert host.deactivate(0.0) and wire.kinds()[-1] is p.FrameType.HOLD
+    assert not host.armed and 'not enabled on this link' in host.command_refusal()
+    with pytest.raises(Rejected):
+        host.command([1.0, 1.0], 0.01)
+    host, wire = ready()
+    host.feed(state_bytes(252, fraction=None, modes=(ServoMode.DISABLED, ServoMode.TORQUE)),
+              -0.95)  # an e-stop with estop_action disable, or a board power cycle
+    assert host.active_lost() == 'the servos report joint1 DISABLED, joint2 TORQUE'
+    host, wire = ready()
+    host.feed(state_bytes(252, fraction=None, modes=(ServoMode.FAULT, ServoMode.HOLD)), -0.95)
+    assert host.active_lost() == ''  # a servo fault holds: ~/clear_faults resumes it
+
+
+def test_only_a_protocol_this_driver_does_not_speak_needs_a_person():
+    host, wire = ready()
+    assert host.needs_person() == ''
+    host.overspeed = 'joint1 at 9 rad/s'  # latched: ~/clear_faults, not a person's restart
+    assert host.needs_person() == ''
+    host.feed(p.encode(p.FrameType.VERSION, 1, p.Version((3, 0), (3, 0))), -0.9)
+    assert 'protocol 3.0' in host.needs_person() and not host.armed
 
 
 def test_no_enable_and_no_command_before_a_version_of_this_major():
@@ -138,9 +163,11 @@ def test_commands_go_only_to_servos_the_board_shows_enabled():
 
 
 def test_the_arm_is_not_enabled_outside_its_limits():
-    host, wire = make(enable_on_start=True)
+    host, wire = make()
     host.link_up(0.0)
     host.feed(VERSION + state_bytes(0, q=(2.0, 0.0), fraction=None, modes=DISABLED), 0.02)
+    assert 'outside its limits' in host.enable_refusal(True)
+    assert not host.enable(True, 0.03)
     assert wire.kinds() == [p.FrameType.VERSION_REQUEST]  # no ENABLE: the servos stay off
     assert any('outside its limits' in text for _, text in host.drain_log())
     host.feed(state_bytes(1, q=(1.0, 0.0), fraction=None, modes=DISABLED), 0.5)
@@ -511,7 +538,7 @@ def test_calibration_changes_only_with_the_arm_at_rest_and_zero_not_in_motion():
 
 
 def test_a_servo_of_protocol_2_0_is_refused_for_lack_of_hold_torque():
-    host, wire = make(enable_on_start=True)
+    host, wire = make()
     host.link_up(0.0)
     host.feed(p.encode(p.FrameType.VERSION, 0, p.Version((2, 0), (2, 0))) +
               state_bytes(0, fraction=None, modes=DISABLED), 0.01)

@@ -1,11 +1,17 @@
 """The ``serial_driver`` node: the arm's servo controllers over RS232 (PROTOCOL.md).
 
-Replaces ``mock_hardware`` behind the same topics: publishes ``joint_states``
+A managed node (``rclpy.lifecycle``; what each state means: ``supervision/driver_lifecycle``):
+configure opens the port and checks the board's VERSION, activate enables the servos
+(refused outside the limits or during an emergency stop), deactivate makes them hold,
+cleanup closes the port, shutdown disables them, and a fault this link cannot recover from
+takes the error transition (the port closed, ``unconfigured``).  ``autostart`` takes it to
+a state at start.  It replaces ``mock_hardware`` behind the same topics: publishes ``joint_states``
 (sensor_msgs/JointState, stamped at frame receipt; effort = the torque applied over the
 last state interval, reconstructed from the firmware's ack, empty while the servos hold),
 subscribes ``effort_controller/commands`` (std_msgs/Float64MultiArray, ``joints`` order)
 and ``gripper/command`` (std_msgs/Float64, gripper position [rad]).  Services ``~/enable``
-(std_srvs/SetBool; answers success only once STATE shows the servos enabled or disabled),
+(std_srvs/SetBool, the shortcut for activate, and for deactivate with the servos disabled;
+answers success only once STATE shows the servos enabled or disabled),
 ``~/gripper`` (std_srvs/SetBool: true = open, false = close) and ``~/clear_faults``
 (std_srvs/Trigger).  Publishes ``servo_modes`` (``uwmanip_control/ros/servo_modes.py``)
 from every STATE: the board's mode per joint and whether commands go on to it.  Layers:
@@ -22,7 +28,7 @@ from typing import Any, Deque, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -39,15 +45,19 @@ from uwmanip_control.ros.qos import QOS
 from uwmanip_control.ros.servo_modes import ServoModesPublisher
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.link.serial_transport import SerialTransport
+from uwmanip_driver.supervision.driver_lifecycle import Lifecycle, StartPolicy, Transition
 from uwmanip_driver.supervision.driver_params import NAMES, Settings, SPECS
 from uwmanip_driver.supervision.servo_host import confirm_deadline, ENABLED_MODES, ServoHost
 
 __all__ = ['SerialDriverNode', 'main', 'NAMES', 'SPECS', 'Settings']
 
 LATENCY_HISTORY = 3000  # frames (about a minute at 53 Hz) behind latency_p99_ms_recent
+VERSION_WAIT_S = 1.5  # [s] configure waits this long for VERSION and a STATE (3 requests)
+SUCCESS, FAILURE, ERROR = (TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE,
+                           TransitionCallbackReturn.ERROR)
 
 
-class SerialDriverNode(Node):
+class SerialDriverNode(LifecycleNode):
     """The servo board behind joint_states and effort_controller/commands."""
 
     def __init__(self, node_name: str = 'serial_driver', **kwargs) -> None:
@@ -56,6 +66,11 @@ class SerialDriverNode(Node):
         s = Settings(parameters.current_values(self, NAMES))
         self.transport = SerialTransport(s.port, s.baud, backoff=s.backoff,
                                          on_state=self._on_link)
+        self.lifecycle = Lifecycle.UNCONFIGURED  # the primary state, set by the callbacks
+        self._start = StartPolicy(s.autostart.value, s.backoff)
+        self._why = ''  # the reason the last transition failed, for ~/enable's answer
+        self._reader: Optional[threading.Thread] = None
+        self._stopped = False  # safe_stop ran
         # ``_lock`` serialises every call into the host (reader, commands, services, timer).
         self._lock = threading.Lock()
         self._state_seen = threading.Condition(self._lock)  # notified on every STATE
@@ -63,6 +78,7 @@ class SerialDriverNode(Node):
         self._latency = diagnostics.WindowStats()
         self._latency_recent: Deque[float] = deque(maxlen=LATENCY_HISTORY)
         self._stop = threading.Event()
+        self._stop.set()  # no reader until configure
         self.failure: Optional[str] = None  # why the reader thread died
         # (joint_states messages published, stamp [ns] of the newest): one tuple, so the
         # diagnostics thread reads the pair consistently
@@ -87,10 +103,8 @@ class SerialDriverNode(Node):
         self._hot = hot_path.HotPath(
             self, [(Float64MultiArray, 'effort_controller/commands', self._on_command, QOS,
                     False, True)])
-        self._reader = threading.Thread(target=self._read_loop, daemon=True,
-                                        name='serial_reader')
-        self._reader.start()
-        self.get_logger().info(f'serial driver on {s.port} at {s.baud} bit/s')
+        self.get_logger().info(f'serial driver on {s.port} at {s.baud} bit/s, unconfigured; '
+                               f'autostart to {s.autostart.value}')
 
     # ------------------------------------------------------------------ state
     @property
@@ -134,12 +148,11 @@ class SerialDriverNode(Node):
         try:
             self._read_frames()
         except (ArithmeticError, OSError, ValueError, RuntimeError) as err:
-            # Say so and end the process (run() exits non-zero): the servos hold on their own
-            # command timeout, and a driver that looks alive but reads nothing is worse.
+            # Say so; the watchdog takes the error transition (the port closed): the servos
+            # hold on their own command timeout, and a driver that looks alive but reads
+            # nothing is worse.
             self.failure = f'{type(err).__name__}: {err}'
-            self.get_logger().fatal(f'the serial reader failed, shutting down:\n'
-                                    f'{traceback.format_exc()}')
-            self.context.try_shutdown()
+            self.get_logger().fatal(f'the serial reader failed:\n{traceback.format_exc()}')
 
     def _read_frames(self) -> None:
         realtime.raise_thread_priority(self, self.settings.rt_priority, 'the serial reader')
@@ -164,8 +177,7 @@ class SerialDriverNode(Node):
                 modes = [ServoMode(m).name for m in self.host.channel_modes()]
                 refusal = self.host.command_refusal()
                 limits = self.settings.position_limits
-                if readings:
-                    self._state_seen.notify_all()
+                self._state_seen.notify_all()
             if board_stop:
                 self.estop.board_latched()
             self.estop.set_board(board_estop)
@@ -186,6 +198,163 @@ class SerialDriverNode(Node):
                 lat = time.perf_counter() - t_recv
                 self._latency.add(lat)
                 self._latency_recent.append(lat)
+
+    # ------------------------------------------------------------------ lifecycle
+    def _open(self) -> str:
+        """Open the port, start the reader, and wait for the board's VERSION; '' on success."""
+        t = self.transport
+        if not t.connect():
+            return f'cannot open {t.port}: {t.last_error}'
+        self.failure = None
+        with self._lock:
+            self.host.link_up(time.monotonic())
+        self._stop.clear()
+        self._reader = threading.Thread(target=self._read_loop, daemon=True,
+                                        name='serial_reader')
+        self._reader.start()
+        deadline = time.monotonic() + VERSION_WAIT_S
+        with self._lock:
+            host = self.host
+            while (host.version is None or (host.reading is None and not host.incompatible)) \
+                    and time.monotonic() < deadline:
+                host.tick(time.monotonic())  # VERSION_REQUEST again while unanswered
+                self._state_seen.wait(timeout=min(0.05, max(deadline - time.monotonic(), 0)))
+            self._flush_log()
+            if host.version is None or host.reading is None:
+                missing = 'VERSION' if host.version is None else 'STATE'
+                return (f'no {missing} from the servo board on {t.port} within '
+                        f'{VERSION_WAIT_S} s (is it powered, and at {t.baud} bit/s?)')
+            return host.incompatible or ''
+
+    def _close(self) -> None:
+        """Stop the reader and close the port; the board's word is forgotten."""
+        self._stop.set()
+        if self._reader is not None:
+            self._reader.join(timeout=2.0)
+            self._reader = None
+        self.transport.close()
+        with self._lock:
+            self.host.link_down()
+
+    def _became(self, state: Lifecycle, why: str = '') -> TransitionCallbackReturn:
+        """Record the outcome of a transition: SUCCESS into ``state``, or FAILURE with why."""
+        self._why = why
+        if why:
+            self.get_logger().error(why)
+            return FAILURE
+        self.lifecycle = state
+        self.get_logger().info(f'lifecycle: {state.value}')
+        return SUCCESS
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        why = self._open()
+        if why:
+            self._close()
+            return self._became(Lifecycle.UNCONFIGURED, f'configure failed: {why}')
+        return self._became(Lifecycle.INACTIVE)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """ENABLE the servos; success only once STATE shows every joint channel enabled."""
+        with self._lock:
+            refused = self._enable_refusal()
+            sent = not refused and self.host.enable(True, time.monotonic())
+            done = sent and self._wait_for_board(True)
+            self._flush_log()
+            modes = self._modes_text()
+        if refused:
+            return self._became(Lifecycle.INACTIVE, f'not enabled: {refused}')
+        if not sent:
+            return self._became(Lifecycle.INACTIVE, f'link down: {self.transport.last_error}')
+        if not done:
+            return self._became(Lifecycle.INACTIVE, f'the servo board did not enable when '
+                                f'asked: it reports {modes}')
+        return self._became(Lifecycle.ACTIVE)
+
+    def _enable_refusal(self) -> str:
+        """Why the servos may not be enabled now ('' when they may); the lock held."""
+        if self.estop.active:
+            return 'an emergency stop is latched: ~/release first'
+        return self.host.enable_refusal(True)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        with self._lock:
+            self.host.deactivate(time.monotonic())
+        return ERROR if self._person_fault() else self._became(Lifecycle.INACTIVE)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if self._person_fault():
+            return ERROR
+        self._hold_and_close()
+        return self._became(Lifecycle.UNCONFIGURED)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Disable the servos (their state is confirmed, or the port is closed anyway)."""
+        if self.transport.connected:
+            with self._lock:
+                if self.host.enable(False, time.monotonic()):
+                    self._wait_for_board(False)
+                self._flush_log()
+        self._close()
+        return self._became(Lifecycle.FINALIZED)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Take a fault this link cannot recover from: HOLD, close the port, wait for a person."""
+        why = self._person_fault() or 'a transition failed'
+        self.get_logger().error(f'error transition: {why}; the servos hold, the port is '
+                                'closed; configure again once the cause is fixed')
+        self._hold_and_close()
+        self._became(Lifecycle.UNCONFIGURED)
+        self._why = f'error: {why}'
+        return SUCCESS
+
+    def _person_fault(self) -> str:
+        """Return the fault that takes the error transition ('' when there is none)."""
+        if self.failure is not None:
+            return f'the serial reader died: {self.failure}'
+        with self._lock:
+            return self.host.needs_person()
+
+    def _hold_and_close(self) -> None:
+        if self.transport.connected:
+            with self._lock:
+                self.host.hold(time.monotonic())
+        self._close()
+
+    def _wait_for_board(self, on: bool) -> bool:
+        """Wait (lock held) up to ``confirm_deadline`` for STATE to show ENABLE(on) done."""
+        deadline = time.monotonic() + confirm_deadline(self.settings.baud)
+        while True:
+            done = self.host.enable_confirmed(time.monotonic()) if on else \
+                not any(m in ENABLED_MODES for m in self.host.channel_modes())
+            if done or time.monotonic() > deadline:
+                return bool(done)
+            self._state_seen.wait(timeout=max(deadline - time.monotonic(), 0.0))
+
+    def _modes_text(self) -> str:
+        return ', '.join(f'{n} {ServoMode(m).name}' for n, m in
+                         zip(self.settings.joints, self.host.channel_modes()))
+
+    def _supervise_lifecycle(self, now: float) -> None:
+        """On the executor (as the lifecycle services): autostart, and what ends active."""
+        if self._person_fault() and self.lifecycle in (Lifecycle.ACTIVE, Lifecycle.INACTIVE):
+            if self.lifecycle is Lifecycle.ACTIVE:
+                self.trigger_deactivate()  # on_deactivate answers ERROR: on_error
+            else:
+                self.trigger_cleanup()
+            return
+        if self.lifecycle is Lifecycle.ACTIVE:
+            with self._lock:
+                lost = self.host.active_lost() if self.transport.connected else 'link down'
+            if lost:
+                self.get_logger().warn(f'deactivating: {lost}; activate again (or ~/enable) '
+                                       'once the arm is checked')
+                self.trigger_deactivate()
+            return
+        step = self._start.step(self.lifecycle, now)
+        if step is Transition.CONFIGURE:
+            self.trigger_configure()
+        elif step is Transition.ACTIVATE:
+            self.trigger_activate()
 
     # ------------------------------------------------------------------ commands
     def _hold(self) -> None:
@@ -220,38 +389,46 @@ class SerialDriverNode(Node):
             self._flush_log()
 
     def _srv_enable(self, request, response):
-        """ENABLE (or disable) the servos; success only once STATE shows it (the board's word).
+        """Shortcut the lifecycle: true activates, false deactivates and disables the servos.
 
-        Refused during an emergency stop, before the board's VERSION, outside the limits.
-        Waits at most ``confirm_deadline`` (a few STATE frames) for the board to answer.
+        Success only once STATE shows it (the board's word): refused during an emergency
+        stop, before the board's VERSION (configure first), outside the limits.
         """
-        on = bool(request.data)
+        if self.lifecycle is not Lifecycle.INACTIVE and self.lifecycle is not Lifecycle.ACTIVE:
+            response.success = False
+            response.message = (f'not {"enabled" if request.data else "disabled"}: the driver '
+                                f'is {self.lifecycle.value} (configure it first)')
+            return response
+        if request.data:
+            if self.lifecycle is Lifecycle.ACTIVE:
+                with self._lock:
+                    refused = self._enable_refusal()
+                    lost = self.host.active_lost()
+                if refused or not lost:  # already enabled: said again, or refused again
+                    response.success = not refused
+                    response.message = f'not enabled: {refused}' if refused else \
+                        f'enabled: the servos report {self._modes_text()}'
+                    return response
+                self.trigger_deactivate()
+            ok = self.trigger_activate() == SUCCESS
+            response.success = ok
+            response.message = (f'enabled: the servos report {self._modes_text()}' if ok
+                                else self._why)
+            return response
+        if self.lifecycle is Lifecycle.ACTIVE:
+            self.trigger_deactivate()
         with self._lock:
-            refused = 'an emergency stop is latched: ~/release first' \
-                if on and self.estop.active else self.host.enable_refusal(on)
-            sent = not refused and self.host.enable(on, time.monotonic())
+            sent = self.host.enable(False, time.monotonic())
+            done = sent and self._wait_for_board(False)
             self._flush_log()
-            if sent:
-                deadline = time.monotonic() + confirm_deadline(self.settings.baud)
-                while True:
-                    done = self.host.enable_confirmed(time.monotonic()) if on else \
-                        not any(m in ENABLED_MODES for m in self.host.channel_modes())
-                    if done or time.monotonic() > deadline:
-                        break
-                    self._state_seen.wait(timeout=max(deadline - time.monotonic(), 0.0))
-                self._flush_log()
-                modes = ', '.join(f'{n} {ServoMode(m).name}' for n, m in
-                                  zip(self.settings.joints, self.host.channel_modes()))
-        response.success = bool(sent and done)
-        if refused:
-            response.message = f'not enabled: {refused}'
-        elif not sent:
+            modes = self._modes_text()
+        response.success = bool(done)
+        if not sent:
             response.message = f'link down: {self.transport.last_error}'
-        elif response.success:
-            response.message = f'{"enabled" if on else "disabled"}: the servos report {modes}'
+        elif done:
+            response.message = f'disabled: the servos report {modes}'
         else:
-            response.message = (f'the servo board did not {"enable" if on else "disable"} '
-                                f'when asked: it reports {modes}')
+            response.message = f'the servo board did not disable when asked: it reports {modes}'
         return response
 
     def _srv_gripper(self, request, response):
@@ -293,11 +470,12 @@ class SerialDriverNode(Node):
 
     # ------------------------------------------------------------------ safety
     def _watchdog(self) -> None:
-        if not self.transport.connected:
-            return
-        with self._lock:
-            self.host.tick(time.monotonic())
-            self._flush_log()
+        now = time.monotonic()
+        if self.transport.connected:
+            with self._lock:
+                self.host.tick(now)
+                self._flush_log()
+        self._supervise_lifecycle(now)
 
     def _check(self, values: Dict[str, Any]) -> Settings:
         """Validate a change (raises ValueError): the specs, then calibration only at rest."""
@@ -313,20 +491,17 @@ class SerialDriverNode(Node):
             self.host.settings = new
 
     def safe_stop(self) -> None:
-        """Tell the servos to hold position, then close the port."""
+        """Tell the servos to hold position, then close the port (the process ends)."""
         if self.transport.connected:
-            with self._lock:
-                self.host.hold(time.monotonic())
-            self.get_logger().info('sent HOLD before closing the port')
-        self._stop.set()
+            self.get_logger().info('sending HOLD before closing the port')
         if self._hot is not None:
             self._hot.close()
             self._hot = None
-        self._reader.join(timeout=2.0)
-        self.transport.close()
+        self._hold_and_close()
+        self._stopped = True
 
     def destroy_node(self) -> None:
-        if not self._stop.is_set():
+        if not self._stopped:
             self.safe_stop()
         super().destroy_node()
 
@@ -369,8 +544,13 @@ class SerialDriverNode(Node):
                                                values['wire_limit_state_hz'], s.baud)
         if impossible:
             level, message = 'error', impossible
+        values['lifecycle_state'] = self.lifecycle.value
         if not t.connected:
             level, message = 'error', f'link down: {t.last_error}'
+            if self.lifecycle is Lifecycle.UNCONFIGURED and not self._why:
+                level, message = 'warn', 'unconfigured: the port is closed (configure it)'
+            elif self.lifecycle is Lifecycle.UNCONFIGURED:
+                message = f'unconfigured: {self._why}'
         if self.failure is not None:
             level, message = 'error', f'the serial reader died: {self.failure}'
         diagnostics.publish_status(self, self.diag_pub, 'servo link', s.port, level,

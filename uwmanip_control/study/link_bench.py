@@ -37,7 +37,7 @@ def measure_driver(seconds: float = 10.0) -> Dict:
         while not os.path.exists(path) and time.monotonic() < deadline:
             time.sleep(0.05)
         procs.append(ros_bench.spawn([executable('serial_driver'), '--ros-args', '-p',
-                                      f'port:={path}', '-p', 'enable_on_start:=true']))
+                                      f'port:={path}', '-p', 'autostart:=active']))
         procs.append(ros_bench.spawn([executable('controller'), '--ros-args',
                                       '--params-file', share]))
         procs.append(ros_bench.spawn([executable('trajectory')]))

@@ -10,6 +10,7 @@ from uwmanip_control.core.params import (Check, LIMIT_PAIRS, names, ParamSpec, S
 from uwmanip_control.core.validation import ParameterError
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.link.serial_transport import Backoff
+from uwmanip_driver.supervision.driver_lifecycle import AUTOSTART_CHOICES, Lifecycle
 
 PEAKS = hardware.PEAK_TORQUE_NM
 MAX_OFFSET = p.MAX_POSITION  # [rad] a servo angle the STATE frame can carry
@@ -44,8 +45,12 @@ SPECS = [
               0.01, 1.0),
     ParamSpec('reconnect_initial', 0.1, 'first reconnect delay', 's', 0.01, 10.0),
     ParamSpec('reconnect_max', 5.0, 'reconnect delay cap (doubling backoff)', 's', 0.01, 60.0),
-    ParamSpec('enable_on_start', False, 'send ENABLE when the link comes up; false on the real '
-              'arm (enable with ~/enable after checking it), true for the mock'),
+    ParamSpec('autostart', Lifecycle.INACTIVE.value, 'the lifecycle state the driver takes '
+              'itself to at start: unconfigured (a lifecycle manager or ros2 lifecycle '
+              'drives it), inactive (port open, VERSION checked, servos disabled; configure '
+              'is retried at the reconnect backoff until the board answers), active (the '
+              'servos enabled once, as after activate; the mock chain only)',
+              choices=AUTOSTART_CHOICES, read_only=True),
     ParamSpec('rt_priority', 50, 'SCHED_FIFO priority of the serial reader thread; 0 = normal '
               'scheduling; needs CAP_SYS_NICE (or rtprio limits), else it warns', '-', 0, 99,
               read_only=True),
@@ -94,7 +99,7 @@ class Settings:
             raise ParameterError('reconnect_initial', v['reconnect_initial'],
                                  f'at most reconnect_max = {v["reconnect_max"]} s')
         self.backoff = Backoff(v['reconnect_initial'], v['reconnect_max'])
-        self.enable_on_start: bool = v['enable_on_start']
+        self.autostart = Lifecycle(v['autostart'])
         self.estop_action = p.EstopAction[v['estop_action'].upper()]
         self.rt_priority: int = v['rt_priority']
         self.gripper_open: float = v['gripper_open']

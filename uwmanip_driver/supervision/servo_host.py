@@ -11,8 +11,9 @@ The board's word over the host's: what the servos report decides what the host s
 sends.  ``enabled`` is what STATE shows (every joint channel in torque or hold), never what
 was asked; a COMMAND goes out only to a board whose VERSION of this driver's major has
 arrived, whose latest STATE shows every joint channel enabled and no E-STOP, and that the
-operator enabled on this link (``~/enable``): a link that comes back (an unplug, a board
-power cycle, a driver restart) never re-enables or commands on its own.  The link-up
+operator enabled on this link (the lifecycle's activate, or ``~/enable``): a link that
+comes back (an unplug, a board power cycle, a driver restart) never re-enables or commands
+on its own.  The link-up
 sequence is VERSION_REQUEST (again every ``VERSION_RETRY_S`` until answered), and ESTOP
 again when a stop is latched.  A STATE whose position jumped further than the actuators can
 move since the last one is refused and counted.  ``write(frame) -> bool`` is the
@@ -93,7 +94,6 @@ class ServoHost:
         self._last_state = -math.inf
         self._hold_sent = False
         self.armed = False  # the operator enabled the arm on this link (commands may go out)
-        self._enable_at_start = settings.enable_on_start  # the first link only, once
         self._enable_asked: Optional[float] = None  # [s] ENABLE sent, STATE to confirm it
         self.enable_ignored: Optional[str] = None  # the board did not enable when asked
         self._version_asked = -math.inf
@@ -157,10 +157,20 @@ class ServoHost:
     def link_up(self, now: float) -> None:
         """Start the link after the port (re)opened.
 
-        Forget the sequence history and what the board said (it may have been power-cycled
-        or replaced), ask its version, and send ESTOP again when a stop is latched.  Nothing
-        enables the arm: the operator's ``~/enable`` does (or ``enable_on_start``, on the
-        first link only).
+        Forget what the board said (``link_down``), ask its version, and send ESTOP again
+        when a stop is latched.  Nothing enables the arm: the operator does (the driver's
+        activate transition, or ``~/enable``).
+        """
+        self.link_down()
+        self._ask_version(now)
+        if self.stop_latched:
+            self._send_estop(now)
+
+    def link_down(self) -> None:
+        """Forget the sequence history and the board's word; the operator's enable ends.
+
+        The board may be power-cycled or replaced while the port is closed.  A latched stop
+        and the driver's fault latches stay.
         """
         self.decoder.reset_sequence()
         self.armed = False
@@ -174,9 +184,6 @@ class ServoHost:
         self.hold_torque = None
         self._accepted = None
         self._implausible_run = 0
-        self._ask_version(now)
-        if self.stop_latched:
-            self._send_estop(now)
 
     def _ask_version(self, now: float) -> None:
         self._version_asked = now
@@ -211,7 +218,7 @@ class ServoHost:
         if st.estop or self.stop_latched:
             return 'an emergency stop is latched'
         if not self.armed:
-            return 'the arm is not enabled on this link (~/enable)'
+            return 'the arm is not enabled on this link (activate the driver, or ~/enable)'
         if not self.enabled:
             modes = ', '.join(f'{n} {ServoMode(m).name}' for n, m in
                               zip(self.settings.joints, self.channel_modes()))
@@ -404,6 +411,40 @@ class ServoHost:
         self._pending = None
         return self._send(p.FrameType.HOLD, now)
 
+    def deactivate(self, now: float) -> bool:
+        """End the operator's enable on this link and tell the servos to hold.
+
+        They stay enabled, holding position, and no COMMAND goes out until enabled again.
+        """
+        self.armed = False
+        self._enable_asked = None
+        return self.hold(now)
+
+    def active_lost(self) -> str:
+        """Why the operator's enable no longer holds on the board's word ('' while it does).
+
+        The enable ended on this link (a link that came back, a board that ignored ENABLE),
+        or STATE shows a joint channel disabled (an emergency stop with ``estop_action``
+        disable, a board power-cycled).  A servo holding in FAULT or on an emergency stop
+        is still enabled: ``~/clear_faults`` or ``~/release`` resumes it.
+        """
+        if not self.armed:
+            return 'the enable ended on this link'
+        st = self.last_state
+        if st is not None and any(m == ServoMode.DISABLED for m in self.channel_modes()):
+            modes = ', '.join(f'{n} {ServoMode(m).name}' for n, m in
+                              zip(self.settings.joints, self.channel_modes()))
+            return f'the servos report {modes}'
+        return ''
+
+    def needs_person(self) -> str:
+        """Return the fault this link cannot recover from ('' when there is none).
+
+        It takes the lifecycle's error transition: a board whose protocol this driver does
+        not speak (one replaced while the port was open).
+        """
+        return self.incompatible or ''
+
     # ------------------------------------------------------------------ input
     def feed(self, data: bytes, now: float) -> List[JointReading]:
         """Bytes read at ``now`` [s]; the joint readings of the STATE frames among them."""
@@ -443,13 +484,6 @@ class ServoHost:
         self.incompatible = None
         self.rejects.note('info', f'servo firmware {version.firmware}, protocol '
                           f'{version.protocol}')
-        self._maybe_enable_at_start(now)
-
-    def _maybe_enable_at_start(self, now: float) -> None:
-        """``enable_on_start``: ENABLE once, on the first link, with VERSION and a STATE."""
-        if self._enable_at_start and self.version_ok and self.reading is not None:
-            self._enable_at_start = False
-            self.enable(True, now)
 
     def _on_state(self, st: p.State, seq: int, now: float,
                   age: float) -> Optional[JointReading]:
@@ -486,7 +520,6 @@ class ServoHost:
             (faults[ids[0]], faults[ids[1]]), (st.limits[ids[0]], st.limits[ids[1]]), age)
         self.reading = reading
         self._check_speed(reading, now)
-        self._maybe_enable_at_start(now)
         return reading
 
     def _plausible(self, st: p.State, t_sample: float, gap: int, now: float) -> bool:
