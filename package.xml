@@ -2,9 +2,9 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>uwmanip</name>
-  <version>0.1.0</version>
-  <description>Model-free TDE-NRLSMC control of a 2-DOF underwater manipulator on a UVMS: control core, SMC/NRLSMC/TDE-SMC baselines, RS232 servo driver, and a mock arm with underwater dynamics and waves.</description>
-  <maintainer email="uwmanip-maintainers@example.com">uwmanip maintainers</maintainer>
+  <version>0.2.0</version>
+  <description>Model-free TDE-NRLSMC control of the 2-DOF underwater manipulator of a UVMS, with its SMC, NRLSMC and TDE-SMC baselines, an RS232 servo driver and a mock arm with underwater dynamics and waves.</description>
+  <maintainer email="maintainers@users.noreply.uwmanip.example">uwmanip maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>

@@ -1,10 +1,15 @@
 """uwmanip: TDE-NRLSMC control of an underwater manipulator (ament_python)."""
 
 from glob import glob
+import os
+import xml.etree.ElementTree as ElementTree
 
 from setuptools import find_packages, setup
 
 PACKAGE = 'uwmanip'
+# Version, maintainer, description and license are package.xml's, read once from it.
+MANIFEST = ElementTree.parse(os.path.join(os.path.dirname(os.path.abspath(__file__)),
+                                          'package.xml')).getroot()
 
 # The Jazzy wheels from PyPI, for machines without ROS from apt (pinned here only).
 ROS_FROM_PYPI = [
@@ -29,7 +34,7 @@ NODES = {
 
 setup(
     name=PACKAGE,
-    version='0.1.0',
+    version=MANIFEST.findtext('version'),
     packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
@@ -41,10 +46,10 @@ setup(
     install_requires=['setuptools', 'numpy', 'pyserial', 'PyYAML'],
     extras_require={'ros': ROS_FROM_PYPI, 'study': STUDY, 'test': TEST},
     zip_safe=True,
-    maintainer='uwmanip maintainers',
-    maintainer_email='uwmanip-maintainers@example.com',
-    description='Model-free TDE-NRLSMC control of a 2-DOF underwater manipulator',
-    license='Apache-2.0',
+    maintainer=MANIFEST.find('maintainer').text,
+    maintainer_email=MANIFEST.find('maintainer').get('email'),
+    description=MANIFEST.findtext('description'),
+    license=MANIFEST.findtext('license'),
     entry_points={
         'console_scripts': [f'{name} = {module}:main' for name, module in NODES.items()] + [
             'uwmanip-sim = uwmanip_control.study.sim:main',
@@ -52,6 +57,7 @@ setup(
             'uwmanip-demo = uwmanip_control.study.demo:main',
             'uwmanip-analyze = uwmanip_control.study.analyze:main',
             'uwmanip-experiment = uwmanip_control.study.experiment:main',
+            'uwmanip-docs = uwmanip_control.study.reference_docs:main',
         ],
     },
 )

@@ -17,7 +17,7 @@
     reference_lead_time: [0.0, 0.0]  # [s] reference preview per joint, 0 = off
     epsilon: 5.0               # [rad/s^2] sign law gain
     mbar: [0.1, 0.05]          # [kg m^2] TDE inertia Mbar (Table 3: 0.1; the elbow's 0.1 rings
-                               # with the elbow straight: README, "Mbar and the coupled loop")
+                               # with the elbow straight: doc/controller.md, "Mbar")
     torque_limits: [28.0, 11.0]  # [N m] FHA-14C-100 / FHA-11C-100 peaks
     delay_samples: 1           # TDE delay lambda [samples]
     accel_cutoff_hz: 0.0       # [Hz] 0 = no filter

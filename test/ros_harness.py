@@ -4,7 +4,11 @@ import glob
 import os
 import subprocess
 import threading
+from typing import Optional
 
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -181,3 +185,25 @@ class Proc:
     @property
     def output(self) -> str:
         return ''.join(self.lines)
+
+
+class LifecycleCli:
+    """``ros2 lifecycle set|get /NODE``: a managed node's lifecycle services."""
+
+    def __init__(self, h: Harness, node: str = 'serial_driver',
+                 client_node: Optional[Node] = None) -> None:
+        self.h = h
+        n = client_node or h.node(f'lifecycle_cli_{node}')
+        self._change = n.create_client(ChangeState, f'/{node}/change_state')
+        self._get = n.create_client(GetState, f'/{node}/get_state')
+
+    def set(self, label: str) -> bool:  # noqa: A003 (the CLI's verb)
+        """Trigger the transition ``label``; whether it succeeded."""
+        assert self._change.wait_for_service(timeout_sec=10.0)
+        request = ChangeState.Request(transition=Transition(label=label))
+        return self.h.call(self._change, request, timeout=10.0).success
+
+    def get(self) -> str:
+        """Return the current state's label."""
+        assert self._get.wait_for_service(timeout_sec=10.0)
+        return self.h.call(self._get, GetState.Request(), timeout=10.0).current_state.label

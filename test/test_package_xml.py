@@ -157,3 +157,20 @@ def test_the_license_file_matches_the_declared_license():
     assert tree.getroot().find('license').text == 'Apache-2.0'
     text = open(os.path.join(ROOT, 'LICENSE')).read()
     assert 'Apache License' in text and 'Version 2.0' in text
+
+
+def test_the_version_and_the_changelog_agree_and_setup_reads_the_manifest():
+    """One version, package.xml's: setup.py reads it (and the maintainer, the description,
+    the license), and CHANGELOG.rst's newest section is that version, in the ROS format."""
+    import re
+    root = ET.parse(os.path.join(ROOT, 'package.xml')).getroot()
+    version = root.findtext('version')
+    changelog = open(os.path.join(ROOT, 'CHANGELOG.rst')).read()
+    sections = re.findall(r'^(\d+\.\d+\.\d+) \((\d{4}-\d\d-\d\d)\)\n-+\n', changelog, re.M)
+    assert sections and sections[0][0] == version, (sections[:1], version)
+    setup = open(os.path.join(ROOT, 'setup.py')).read()
+    assert "version=MANIFEST.findtext('version')" in setup
+    assert "maintainer_email=MANIFEST.find('maintainer').get('email')" in setup
+    email = root.find('maintainer').get('email')
+    assert '@' in email and not email.endswith('@example.com'), email
+    assert root.findtext('description').count('. ') == 0  # one sentence

@@ -1,4 +1,5 @@
-"""The operator's procedures end to end, as the README writes them, with a safety envelope.
+"""The operator's procedures end to end, as doc/vehicle.md and doc/first-wet-run.md write
+them, with a safety envelope.
 
 The serial chain as on the vehicle: the mock plays the servo board's firmware on a pty at
 9600 bps, and serial_driver, controller and trajectory run as separate processes, started
@@ -21,10 +22,10 @@ import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
-from std_srvs.srv import SetBool, Trigger
+from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from ros_harness import DiagRecorder, Harness, Proc, ros2_run_env
+from ros_harness import DiagRecorder, Harness, LifecycleCli, Proc, ros2_run_env
 from uwmanip_control.ros import servo_modes
 from uwmanip_control.ros.estop import ACTIVE_TOPIC, ESTOP_QOS
 from uwmanip_control.ros.qos import QOS
@@ -34,14 +35,15 @@ from uwmanip_driver.supervision.servo_host import AT_REST_SPEED
 REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
 CONFIG = os.path.join(REPO, 'config')
 DEEP = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
-# The issue's bounds for the second after enable (the README's quick start holds them).
+DDS_LEASE_S = 20.0  # [s] Fast DDS's default participant lease: a killed process's endpoints
+# The issue's bounds for the second after enable (the quick start holds them).
 MAX_SPEED_AFTER_ENABLE = 1.0  # [rad/s]
 MAX_TORQUE_STEP = 5.0  # [N m] between two consecutive commands
 MAX_COMMAND_WHILE_DISABLED = 2.0  # [N m]
 # Elsewhere no joint faster than its reference (the law's, ~/reference_joint_states) plus:
 SPEED_MARGIN = 0.5  # [rad/s]
 # The e-stop at the sine's speed: the drives' hold loops stop the arm within this [rad]
-# (measured 0.040-0.052 rad before HOLD_TORQUE and the join; doc'd in the README).
+# (measured 0.040-0.052 rad before HOLD_TORQUE and the join; in doc/safety.md).
 MAX_STOP_TRAVEL = 0.06
 # A dead reference stream: the arm comes to rest within this of the last point [rad].
 MAX_DEAD_STREAM_TRAVEL = 0.05
@@ -78,7 +80,7 @@ class Operator:
         node.create_subscription(JointTrajectory, 'reference', self._on_plan, DEEP)
         self.diag = DiagRecorder(node)
         self.demand = node.create_publisher(Bool, 'emergency_stop', QOS)  # as typed by hand
-        self.enable_client = node.create_client(SetBool, '/serial_driver/enable')
+        self.lifecycle = LifecycleCli(h, 'serial_driver', node)  # `ros2 lifecycle`
         self.release_client = node.create_client(Trigger, '/serial_driver/release')
 
     def _on_ref(self, m: JointState) -> None:
@@ -97,10 +99,6 @@ class Operator:
         modes, accepting, _, limits = servo_modes.parse(m)
         self.modes.append((time.monotonic(), modes, accepting))
         self.arm_limits = limits
-
-    def enable(self, on: bool = True):
-        assert self.enable_client.wait_for_service(timeout_sec=10.0)
-        return self.h.call(self.enable_client, SetBool.Request(data=on), timeout=10.0)
 
     def release(self):
         assert self.release_client.wait_for_service(timeout_sec=10.0)
@@ -143,7 +141,7 @@ class Chain:
                           '-p', 'baud:=9600')
 
     def driver(self) -> Proc:
-        """As the README starts it: serial_driver.yaml, the port set on the command line."""
+        """As doc/vehicle.md starts it: serial_driver.yaml, the port set on the command line."""
         return self.start('serial_driver', '--ros-args', '--params-file',
                           os.path.join(CONFIG, 'serial_driver.yaml'), '-p',
                           f'port:={self.port}')
@@ -185,7 +183,7 @@ def _within_soft_limits(js, limits) -> bool:
 
 
 def quick_start(chain: Chain, profile: str = 'sine') -> float:
-    """README, "The real arm", step by step; returns when the board shows the servos
+    """doc/vehicle.md, "The real arm", step by step; returns when the board shows the servos
     disabled and every node reports: the monotonic time then."""
     op = chain.op
     chain.board()
@@ -201,9 +199,9 @@ def quick_start(chain: Chain, profile: str = 'sine') -> float:
 
 
 def enable(chain: Chain) -> float:
-    """``ros2 service call /serial_driver/enable ...``: the board's word decides the answer."""
-    resp = chain.op.enable()
-    assert resp.success and resp.message.startswith('enabled'), resp.message
+    """``ros2 lifecycle set /serial_driver activate``: the board's word decides the answer."""
+    assert chain.op.lifecycle.set('activate'), chain.output()
+    assert chain.op.lifecycle.get() == 'active'
     return time.monotonic()
 
 
@@ -230,12 +228,12 @@ def envelope(chain: Chain, t0: float, t1: float = float('inf')) -> Dict[str, flo
             'ignored': chain.op.firmware_ignored(), 'commands': len(cmds)}
 
 
-def assert_rejoins(chain: Chain, since: float) -> Dict[str, float]:
+def assert_rejoins(chain: Chain, since: float, timeout: float = 20.0) -> Dict[str, float]:
     """From the first command after ``since`` (monotonic [s]), two seconds keep the
     envelope: the loop runs, torque steps within the bound, no joint faster than its
     reference plus the margin; and nothing ever reached servos that could not apply it."""
     op = chain.op
-    assert chain.h.spin_until(lambda: op.cmds and op.cmds[-1][0] > since, 20.0), \
+    assert chain.h.spin_until(lambda: op.cmds and op.cmds[-1][0] > since, timeout), \
         chain.output()
     t_first = next(c[0] for c in op.cmds if c[0] > since)
     chain.h.spin_for(max(0.0, t_first + 2.0 - time.monotonic()))
@@ -248,10 +246,11 @@ def assert_rejoins(chain: Chain, since: float) -> Dict[str, float]:
 
 @pytest.mark.parametrize('profile', ['sine', 'hold'])
 def test_the_quick_start_joins_the_arm_to_its_reference_without_a_kick(chain, profile):
-    """README, "The real arm": serial_driver (servos disabled, as shipped), controller with
-    serial_link.yaml, trajectory, then ``~/enable``.  While disabled nothing is commanded
-    (the torque would not act: no wind-up); after enable the law starts from the torque the
-    board holds the arm with and joins the reference from where the arm is."""
+    """doc/vehicle.md, "The real arm": serial_driver (inactive, servos disabled, as
+    shipped), controller with serial_link.yaml, trajectory, then ``ros2 lifecycle set
+    /serial_driver activate``.  While disabled nothing is commanded (the torque would not
+    act: no wind-up); after activation the law starts from the torque the board holds the
+    arm with and joins the reference from where the arm is."""
     op = chain.op
     t_start = quick_start(chain, profile)
     modes, accepting = op.mode_now()
@@ -262,7 +261,7 @@ def test_the_quick_start_joins_the_arm_to_its_reference_without_a_kick(chain, pr
     assert cmds == [], 'commands while the servos were disabled'
     status, values = op.diag.values('controller')
     assert status is not None and 'not commanding' in status.message
-    assert 'not enabled on this link (~/enable)' in status.message
+    assert 'not enabled on this link (activate the driver' in status.message
     assert int(values['torque_off_samples']) > 100
     t_enable = enable(chain)
     chain.h.spin_for(8.0)
@@ -303,8 +302,8 @@ def _at_rest(chain: Chain, seconds: float = 0.5, timeout: float = 30.0) -> None:
     assert chain.h.spin_until(still, timeout), 'the arm never came to rest'
 
 
-def test_the_first_wet_run_as_the_readme_writes_it(chain):
-    """README, "The first wet run", step by step on the serial chain (what a mock cannot
+def test_the_first_wet_run_as_the_checklist_writes_it(chain):
+    """doc/first-wet-run.md, "The checklist", step by step on the serial chain (what a mock cannot
     do, moving a joint by hand, is left to the operator): the driver alone, the zero, the
     limits, the e-stop drill, enable and a slow setpoint with low gains, then the paper's
     trajectory with the full gains, the envelope kept throughout."""
@@ -354,7 +353,7 @@ def test_the_first_wet_run_as_the_readme_writes_it(chain):
         (r,) = future.result().results
         assert not r.successful and "not inside the arm side's" in r.reason, (
             node, r, op.arm_limits)
-    # 4. E-stop drill: latched, as the README types it; every node reports it; released.
+    # 4. E-stop drill: latched, as doc/first-wet-run.md types it; every node reports it; released.
     latched = op.node.create_publisher(Bool, 'emergency_stop', ESTOP_QOS)
     latched.publish(Bool(data=True))
     assert chain.h.spin_until(lambda: op.estop_active and op.estop_active[-1][1], 5.0)
@@ -362,7 +361,8 @@ def test_the_first_wet_run_as_the_readme_writes_it(chain):
         'emergency stop' in (op.diag.find(n).message if op.diag.find(n) else '')
         for n in ('servo link', 'controller', 'trajectory')), 5.0), [
             op.diag.find(n).message for n in ('servo link', 'controller', 'trajectory')]
-    assert not op.enable().success  # ~/enable is refused while the stop is latched
+    assert not op.lifecycle.set('activate')  # refused while the stop is latched
+    assert op.lifecycle.get() == 'inactive'
     latched.publish(Bool(data=False))
     chain.h.spin_for(0.3)
     assert op.release().success
@@ -476,7 +476,10 @@ def test_a_controller_killed_mid_motion_and_started_again_joins_without_a_kick(c
     speeds = sorted(max(abs(v) for v in qd) for _, _, qd in js)
     assert speeds[len(speeds) // 2] < AT_REST_SPEED  # held (the median: waves move it)
     chain.controller()
-    assert_rejoins(chain, time.monotonic())
+    # The killed process's publisher stays in the graph until DDS's participant lease ends
+    # (Fast DDS: 20 s), and while two publishers show the driver holds the arm (one
+    # commander): the new controller commands once the dead one is gone.
+    assert_rejoins(chain, time.monotonic(), timeout=DDS_LEASE_S + 10.0)
 
 
 def test_a_trajectory_killed_mid_motion_stops_the_arm_at_its_last_point_and_rejoins(chain):

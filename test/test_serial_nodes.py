@@ -3,8 +3,6 @@
 import os
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from lifecycle_msgs.msg import Transition as LifecycleTransition
-from lifecycle_msgs.srv import ChangeState, GetState
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -13,7 +11,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
-from ros_harness import DiagRecorder, Harness
+from ros_harness import DiagRecorder, Harness, LifecycleCli
 from uwmanip_control.controller_node import ControllerNode
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.params_file import node_values
@@ -564,23 +562,6 @@ def test_a_link_that_comes_back_never_reenables_the_arm_on_its_own(board):
     assert drv.counters['commands_sent'] > sent
 
 
-class LifecycleCli:
-    """``ros2 lifecycle set|get /serial_driver``: the node's lifecycle services."""
-
-    def __init__(self, h):
-        self.h = h
-        n = h.node('lifecycle_cli')
-        self._change = n.create_client(ChangeState, '/serial_driver/change_state')
-        self._get = n.create_client(GetState, '/serial_driver/get_state')
-
-    def set(self, label: str) -> bool:  # noqa: A003 (the CLI's verb)
-        request = ChangeState.Request(transition=LifecycleTransition(label=label))
-        return self.h.call(self._change, request, timeout=10.0).success
-
-    def get(self) -> str:
-        return self.h.call(self._get, GetState.Request()).current_state.label
-
-
 def _servo_link(h, rec, predicate, timeout=5.0):
     """Wait for a 'servo link' status (published at 1 Hz) that satisfies ``predicate``."""
     return h.spin_until(lambda: rec.values('servo link')[0] is not None and
@@ -684,5 +665,40 @@ def test_autostart_configures_once_the_board_appears(domain_id, tmp_path):
         h.add(MockHardwareNode, {'serial_port': h.path, 'baud': 9600, 'waves_enabled': False})
         assert h.spin_until(lambda: drv.lifecycle.value == 'inactive', 10.0)
         assert drv.host.version_ok and not drv.host.armed
+    finally:
+        h.close()
+
+
+def test_the_shipped_params_files_on_a_healthy_arm_give_ok_in_every_node(domain_id, tmp_path):
+    """config/ as shipped (the mock firmware's, the driver's, the link's gains, Eq. 21) on
+    a healthy arm, activated and tracking: every node's diagnostics say OK, so an operator
+    never learns to ignore yellow."""
+    h = Harness(domain_id)
+    try:
+        path = str(tmp_path / 'uwarm')
+        mock = node_values(os.path.join(CONFIG, 'mock_hardware.yaml'), 'mock_hardware')
+        h.add(MockHardwareNode, {**mock, 'serial_port': path, 'baud': 9600})
+        driver = node_values(os.path.join(CONFIG, 'serial_driver.yaml'), 'serial_driver')
+        drv = h.add(SerialDriverNode, {**driver, 'port': path})
+        h.add(ControllerNode, node_values(os.path.join(CONFIG, 'serial_link.yaml'),
+                                          'controller'))
+        h.add(TrajectoryNode, node_values(os.path.join(CONFIG, 'trajectory.yaml'),
+                                          'trajectory'))
+        rec = Recorder(h.node('observer'))
+        assert h.spin_until(lambda: drv.lifecycle.value == 'inactive', 10.0)
+        assert LifecycleCli(h).set('activate')
+        names = ('servo link', 'controller', 'trajectory', 'mock arm')
+
+        def levels():
+            return {n: (rec.values(n)[0].level, rec.values(n)[0].message)
+                    if rec.values(n)[0] is not None else None for n in names}
+        # torque control takes over once the hold has settled; then a few diagnostics
+        # periods with the check run at the measured sample period
+        assert h.spin_until(lambda: drv.counters['commands_sent'] > 100, 20.0)
+        assert h.spin_until(lambda: all(v is not None and v[0] == DiagnosticStatus.OK
+                                        for v in levels().values()), 10.0), levels()
+        h.spin_for(3.0)
+        assert all(v[0] == DiagnosticStatus.OK for v in levels().values()), levels()
+        assert rec.values('controller')[1].get('discrete_check') in ('ok', 'info')
     finally:
         h.close()

@@ -20,7 +20,7 @@ JointGroupEffortController) and, for bags, what the law used and computed:
 All are stamped with the JointState's stamp and carry the joint names.  dt comes from the
 stamps, so simulated time works.  Every decision is made by
 ``supervision.controller_supervisor``; this node unpacks messages, holds the lock, calls it
-and publishes.  Safety: README, "Safety behaviour".
+and publishes.  Safety: doc/safety.md.
 """
 
 import statistics

@@ -16,8 +16,7 @@ answers success only once STATE shows the servos enabled or disabled),
 (std_srvs/Trigger).  Publishes ``servo_modes`` (``uwmanip_control/ros/servo_modes.py``)
 from every STATE: the board's mode per joint and whether commands go on to it.  Layers:
 codec (``link/protocol.py``), transport with reconnect (``link/serial_transport.py``), the
-host side of the protocol (``supervision/servo_host.py``), this node.  Safety: README,
-"Safety behaviour".
+host side of the protocol (``supervision/servo_host.py``), this node.  Safety: doc/safety.md.
 """
 
 from collections import deque

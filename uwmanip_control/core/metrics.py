@@ -1,6 +1,6 @@
 """Tracking and chattering metrics (Tables 4-5).  Pure numpy.
 
-Definitions (also in the README):
+Definitions (also in doc/results.md):
 * RMSE [rad]: sqrt(mean(e^2)) over the whole run, e = q_r - q.
 * Rise time [s], for tracking as for a step: the 10-90 % rule applied to the initial error,
   i.e. the time from |e| first falling below 0.9 |e(0)| to |e| first falling below

@@ -5,7 +5,7 @@ whether it is read-only, and its rule: a range with open or closed ends (per joi
 per-joint gains, where a bound may differ by joint), a fixed list length, a set of choices,
 or a named check.  From it come the ROS descriptor (``uwmanip_control.ros.parameters``),
 the validation of every node's settings (``validate_all``), the offline tools' loading of a
-params file (``params_file``) and the README's tables (``markdown_table``).
+params file (``params_file``) and doc/nodes.md's tables (``markdown_table``).
 """
 
 from dataclasses import dataclass, field
@@ -21,7 +21,7 @@ Bound = Union[None, float, Tuple[float, ...]]
 class Check:
     """A named rule that a range cannot say: ``fn(name, value, n_joints) -> value``."""
 
-    rule: str  # the rule in words, for the reason, the descriptor and the README
+    rule: str  # the rule in words, for the reason, the descriptor and the docs
     fn: Callable[[str, Any, int], Any]
 
 
@@ -116,7 +116,7 @@ class ParamSpec:
 
     @property
     def rule(self) -> str:
-        """The whole rule in words (the README's range column and every reason)."""
+        """The whole rule in words (the docs' rule column and every reason)."""
         parts = []
         if self.per_joint:
             parts.append('per joint')
@@ -260,7 +260,7 @@ def _fmt(value: Any) -> str:
 
 
 def markdown_table(specs: Iterable[ParamSpec]) -> str:
-    """Make the README's parameter table from the specs (a test holds them equal)."""
+    """Make a node's parameter table for doc/nodes.md from the specs."""
     rows = ['| parameter | type | default | units | rule | runtime | meaning |',
             '|---|---|---|---|---|---|---|']
     for s in specs:

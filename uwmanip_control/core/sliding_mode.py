@@ -79,7 +79,7 @@ def _gain(name, default, description, units, low=0.0, high=math.inf, low_open=Tr
 
 # The law's parameters: the one place of each one's default, units, range and meaning.
 # ``ControllerConfig`` is validated by them; the controller node declares them (with its own,
-# ``supervision.controller_params``); the README's tables are made from them.
+# ``supervision.controller_params``); doc/nodes.md's tables are made from them.
 LAW_SPECS = [
     ParamSpec('law', Law.TDE_NRLSMC.value, 'control law', choices=tuple(x.value for x in Law)),
     _gain('c', 5.0, 'sliding-surface slope c', '1/s'),
@@ -126,7 +126,7 @@ class ControllerConfig:
 
     The elbow's Mbar is 0.05, not 0.1: with the elbow straight the coupled TDE loop needs it
     (``core.stability`` rule 5).  Each field's units and range are its spec's (``LAW_SPECS``,
-    the README's controller table); ``validated`` checks them there, once per config.
+    doc/nodes.md's controller table); ``validated`` checks them there, once per config.
 
     fin_form: the inner segment of fin, ``reaching_law.FinForm`` (paper: s / delta;
     continuous: s delta^(alpha - 1)).
@@ -152,7 +152,7 @@ class ControllerConfig:
     alpha: Tuple[float, ...] = (0.5, 0.5)
     delta: Tuple[float, ...] = (0.01, 0.01)
     epsilon: Tuple[float, ...] = (5.0, 5.0)
-    mbar: Tuple[float, ...] = (0.1, 0.05)  # Table 3 has 0.1: see the README, "Mbar"
+    mbar: Tuple[float, ...] = (0.1, 0.05)  # Table 3 has 0.1: see doc/controller.md, "Mbar"
     torque_limits: Tuple[float, ...] = hardware.PEAK_TORQUE_NM
     delay_samples: int = 1
     accel_cutoff_hz: float = 0.0

@@ -17,7 +17,7 @@ as decoupled with an effective inertia M_i somewhere in ``inertia_bounds``:
    a linear map x_{k+1} = A x_k (with the law's latency compensation and TDE extrapolation,
    ``lead_time`` and ``tde_lead_time``, in it); its spectral radius must stay below 1 at both
    ends of the inertia range.  A radius whose decay rate -ln|z|/dt is below 1/s rings for
-   seconds and is flagged.
+   seconds: below 0.1 1/s a warning, between the two for information.
 4. Sign law: the discrete sliding band is |s| ~ epsilon dt, and the torque chatters by
    about 2 Mbar epsilon / rho; reported for information.
 5. Coupled (TDE laws, given inertia matrices).  Rules 2 and 3 again with the joints coupled
@@ -46,6 +46,13 @@ from uwmanip_control.core import arm_description, hardware, reaching_law
 from uwmanip_control.core.sliding_mode import ControllerConfig
 
 ARM_INERTIA_BOUNDS: Tuple[Tuple[float, float], ...] = hardware.INERTIA_BOUNDS_KGM2
+# [1/s] a sampled loop's slowest mode: below WARN_DECAY_PER_S (10 s to decay by e) a WARN,
+# below SLOW_DECAY_PER_S an INFO.  (The tuner keeps its own design margin above the first:
+# ``tune_scoring.Constraints.min_decay``, 0.25 1/s at the nominal period.)
+WARN_DECAY_PER_S = 0.1
+SLOW_DECAY_PER_S = 1.0
+DECAY_RULE = (f'needs < 1; a decay below {WARN_DECAY_PER_S:g} 1/s warns, below '
+              f'{SLOW_DECAY_PER_S:g} 1/s is slow')
 
 
 class Severity(str, enum.Enum):
@@ -172,12 +179,15 @@ def loop_severity(radius: float, dt: float) -> Tuple[Severity, float]:
     """Judge a sampled loop's pole radius at period dt [s]; (severity, decay rate [1/s]).
 
     UNSTABLE at a radius of 1 or more; WARN when the decay rate -ln(radius) / dt is below
-    1/s (it rings for seconds); else OK.
+    ``WARN_DECAY_PER_S`` (it rings for tens of seconds); INFO below ``SLOW_DECAY_PER_S`` (it
+    rings for seconds in the linearisation at rest: stable, said for information); else OK.
     """
     decay = decay_rate(radius, dt)
     if radius >= 1.0:
         return Severity.UNSTABLE, decay
-    return (Severity.WARN if decay < 1.0 else Severity.OK), decay
+    if decay < WARN_DECAY_PER_S:
+        return Severity.WARN, decay
+    return (Severity.INFO if decay < SLOW_DECAY_PER_S else Severity.OK), decay
 
 
 def check(cfg: ControllerConfig, dt: float,
@@ -225,8 +235,7 @@ def check(cfg: ControllerConfig, dt: float,
         sev, decay = loop_severity(radius, dt)
         out.append(Finding(i, 'tde_loop', sev, radius,
                            f'pole radius {radius:.4f} (decay {decay:.2f} 1/s) at dt = '
-                           f'{dt * 1e3:.2f} ms, latency {latency * 1e3:.1f} ms; needs < 1, '
-                           'decay >= 1/s'))
+                           f'{dt * 1e3:.2f} ms, latency {latency * 1e3:.1f} ms; {DECAY_RULE}'))
         if not cfg.law.uses_nrl:
             amp = 2.0 * cfg.mbar[i] * cfg.epsilon[i] / max(rhos[0], 1e-9)
             out.append(Finding(i, 'sign_chatter', Severity.INFO, amp,
@@ -270,7 +279,7 @@ def coupled(cfg: ControllerConfig, dt: float,
         Finding(-1, 'tde_loop_coupled', loop_sev, worst_loop,
                 f'pole radius {worst_loop:.4f} (decay {decay:.2f} 1/s) with the joints '
                 f'coupled, worst at M11 = {m11:.3f} kg m^2; dt = {dt * 1e3:.2f} ms, latency '
-                f'{latency * 1e3:.1f} ms; needs < 1, decay >= 1/s'),
+                f'{latency * 1e3:.1f} ms; {DECAY_RULE}'),
     ]
 
 

@@ -42,7 +42,7 @@ class Backend(str, enum.Enum):
 
 # The wait set is the default: beside it on this machine the public executor kept the
 # controller's receipt-to-publish p99 within 20 % but cut lockstep throughput by 25-55 %
-# (README, benchmarks).  The public backends are one environment variable away.
+# (doc/development.md, benchmarks).  The public backends are one environment variable away.
 DEFAULT = Backend.WAITSET
 
 

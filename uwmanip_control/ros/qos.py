@@ -1,4 +1,4 @@
-"""The QoS profiles of every uwmanip topic (one place, quoted by the README)."""
+"""The QoS profiles of every uwmanip topic (one place; doc/nodes.md lists them per topic)."""
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 

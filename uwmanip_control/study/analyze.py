@@ -6,7 +6,7 @@ cuts each run where the controller's law or gains changed (``controller/paramete
 prints per run and segment: rise time, overshoot and RMSE per joint, the chattering
 measures, the share of time in saturation, the sample rate and its jitter, feedback and
 reference timeouts, and the law and gains in force.  Definitions: ``study/recording.py``
-and the README ("Analysing bags").
+and doc/experiments.md.
 
     uwmanip-analyze BAG [BAG ...] [--json] [--plot DIR] [--from S] [--to S]
                     [--reference trajectory|controller] [--namespace NS] [--controller NAME]

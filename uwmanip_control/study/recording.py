@@ -1,7 +1,7 @@
 """A recorded run as arrays, cut into segments, with the paper's metrics per segment.  Pure.
 
 The input is what any recorder of the standard topics holds (``bag_io`` reads it from a
-rosbag2); nothing here knows the plant.  Definitions (README, "Analysing bags"):
+rosbag2); nothing here knows the plant.  Definitions (doc/experiments.md):
 
 * **Samples** are the JointState stamps [s].  The **error** at a sample is e = q_r - q, the
   reference q_r evaluated at that stamp from the reference messages by the controller's own

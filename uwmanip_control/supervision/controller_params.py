@@ -92,8 +92,8 @@ SPECS = [
     ParamSpec('check_latency', 0.0, 'sample-to-torque latency assumed by the discrete-time '
               'check in the diagnostics (0.0286 on the 9600 bps link)', 's', 0.0, 1.0),
     ParamSpec('position_limits', ARM.soft_limits, 'soft position limits [lower1, upper1, ...]: '
-              'the reference is clamped into them, and the soft-limit band (README, joint '
-              'limits) cuts outward torque there; default: the URDF soft limits', 'rad',
+              'the reference is clamped into them, and the soft-limit band (doc/safety.md, '
+              'joint limits) cuts outward torque there; default: the URDF soft limits', 'rad',
               -hardware.MAX_POSITION_RAD, hardware.MAX_POSITION_RAD, check=LIMIT_PAIRS),
     ParamSpec('soft_limit_k_position', ARM.joints[0].k_position, 'soft-limit band: position '
               'gain k_p (the URDF safety_controller k_position)', '1/s', 0.0, 1000.0,
