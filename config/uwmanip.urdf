@@ -6,7 +6,9 @@
   torque limits default from it (uwmanip_control/core/arm_description.py parses it, and
   test/test_arm_description.py holds the plant, the limits and this file equal).
 
-  Frames: base_link is fixed to the vehicle; at q = 0 both links hang straight down (-z).
+  Frames: the root is the arm's own, arm_base_link (x forward, z up), so the arm mounts on
+  a vehicle whose body frame is base_link (REP-105) by one static transform, base_link ->
+  arm_base_link (doc/vehicle.md); at q = 0 both links hang straight down (-z).
   Both joints turn about -y, so a positive angle swings the link forward (+x) and up, and
   q2 is link 2's angle relative to link 1 (the paper's Figure 1 convention).
 
@@ -32,10 +34,10 @@
   the RSF-11B's peak torque is unconfirmed.
 -->
 <robot name="uwmanip">
-  <link name="base_link"/>
+  <link name="arm_base_link"/>
 
   <joint name="joint1" type="revolute">
-    <parent link="base_link"/>
+    <parent link="arm_base_link"/>
     <child link="link1"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 -1 0"/>

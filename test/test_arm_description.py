@@ -29,7 +29,7 @@ def test_the_urdf_is_well_formed_with_a_chain_of_revolute_joints():
         lim = joint.find('limit')
         assert float(lim.get('lower')) < float(lim.get('upper'))
     children = [j.find('child').get('link') for j in root.findall('joint')]
-    assert sorted(links - set(children)) == ['base_link']  # one root
+    assert sorted(links - set(children)) == ['arm_base_link']  # the arm's own root (REP-105)
 
 
 def test_the_plant_defaults_are_the_urdf():

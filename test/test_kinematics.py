@@ -29,7 +29,7 @@ def _rpy(r, p, y):
 
 
 def urdf_tool(q):
-    """The gripper joint's origin in base_link, composed from the URDF's joint transforms."""
+    """The gripper joint's origin in arm_base_link, composed from the URDF's joint transforms."""
     root = ET.parse(config_path('uwmanip.urdf')).getroot()
     joints = {j.get('name'): j for j in root.findall('joint')}
     T = np.eye(4)
@@ -57,7 +57,7 @@ def test_forward_is_the_urdfs_transform_chain(q1, q2):
     assert T[0, 3] == pytest.approx(tool.x, abs=1e-12)
     assert T[1, 3] == pytest.approx(0.0, abs=1e-12)  # the arm's plane: y = 0
     assert T[2, 3] == pytest.approx(tool.z, abs=1e-12)
-    # The pitch: the tool frame is base_link's turned by q1 + q2 about -y.
+    # The pitch: the tool frame is arm_base_link's turned by q1 + q2 about -y.
     assert np.allclose(T[:3, :3], _rotation((0, -1, 0), tool.pitch), atol=1e-12)
     x, y, z, w = k.quaternion(tool.pitch)
     R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],

@@ -11,7 +11,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ros_harness import Harness
+from ros_harness import DiagRecorder, Harness
 from uwmanip_control.controller_node import ControllerNode
 from uwmanip_control.core.arm_description import description
 from uwmanip_control.core.hardware import ServoMode
@@ -110,6 +110,16 @@ def test_two_namespaced_stacks_run_without_cross_talk(domain_id):
         q2 = m2.arm.state[0]
         assert not math.isclose(q1, q2, abs_tol=1e-3)
         assert c1.rejects.total == 0 and c2.rejects.total == 0
+        # Each node's diagnostics name the device it drives or is: two arms told apart.
+        diag = DiagRecorder(h.node('observer'))
+        names = [f'/{ns}/{n}: {s}' for ns in ('arm1', 'arm2')
+                 for n, s in (('mock_hardware', 'mock arm'), ('controller', 'controller'),
+                              ('trajectory', 'trajectory'))]
+        assert h.spin_until(lambda: all(diag.find(n) is not None for n in names), 10.0)
+        ids = {n: diag.find(n).hardware_id for n in names}
+        for ns in ('arm1', 'arm2'):
+            mine = {ids[n] for n in names if n.startswith(f'/{ns}/')}
+            assert mine == {f'uwmanip-mock /{ns}/mock_hardware'}, ids
     finally:
         h.close()
 

@@ -96,9 +96,9 @@ class Operator:
         self.js.append((time.monotonic(), list(m.position), list(m.velocity)))
 
     def _on_modes(self, m: DiagnosticStatus) -> None:
-        modes, accepting, _, limits = servo_modes.parse(m)
-        self.modes.append((time.monotonic(), modes, accepting))
-        self.arm_limits = limits
+        arm = servo_modes.parse(m)
+        self.modes.append((time.monotonic(), arm.modes, arm.accepting))
+        self.arm_limits = arm.limits
 
     def release(self):
         assert self.release_client.wait_for_service(timeout_sec=10.0)

@@ -8,7 +8,7 @@ import serial
 
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_driver.link import protocol as p
-from uwmanip_driver.link.serial_transport import Backoff, SerialTransport
+from uwmanip_driver.link.serial_transport import Backoff, SerialTransport, stable_name
 from uwmanip_driver.mock.firmware import FIRMWARE_VERSION, ServoFirmware
 from uwmanip_driver.mock.mock_arm import MockArm, MockSettings
 
@@ -165,3 +165,25 @@ def test_firmware_counts_what_it_could_not_read():
     good = p.encode(p.FrameType.HEARTBEAT, 0)
     fw.receive(b'\x00\xff' + good[:-1] + b'\x00' + good, 0.0)
     assert fw.decoder.error_total >= 1 and fw.decoder.frames == 1
+
+
+def test_a_port_is_named_by_its_stable_by_id_link(tmp_path):
+    """``/dev/ttyUSB1`` is the arm whose by-id link points to it; a by-id path or a port
+    without one is its own name (a pty, a device udev did not name)."""
+    dev = tmp_path / 'dev'
+    by_id = dev / 'serial' / 'by-id'
+    by_id.mkdir(parents=True)
+    for n in (0, 1):
+        (dev / f'ttyUSB{n}').touch()
+    (by_id / 'usb-FTDI_FT232R_A-if00-port0').symlink_to('../../ttyUSB1')
+    (by_id / 'usb-FTDI_FT232R_B-if00-port0').symlink_to('../../ttyUSB0')
+    assert stable_name(str(dev / 'ttyUSB1'), str(by_id)) == \
+        str(by_id / 'usb-FTDI_FT232R_A-if00-port0')
+    assert stable_name(str(dev / 'ttyUSB0'), str(by_id)) == \
+        str(by_id / 'usb-FTDI_FT232R_B-if00-port0')
+    named = str(by_id / 'usb-FTDI_FT232R_A-if00-port0')
+    assert stable_name(named, str(by_id)) == named
+    (dev / 'pts7').touch()
+    assert stable_name(str(dev / 'pts7'), str(by_id)) == str(dev / 'pts7')
+    assert stable_name('/dev/ttyS0', str(tmp_path / 'none')) == '/dev/ttyS0'
+

@@ -75,6 +75,7 @@ class ControllerNode(Node):
         # joint_states is served by its own thread (hot_path.HotPath); ``_lock`` serialises
         # it with the reference, parameter changes and the watchdog.
         self._lock = threading.Lock()
+        self._arm: Optional[servo_modes.ArmState] = None  # the latest servo_modes
         self._hot: Optional[hot_path.HotPath] = None  # started last, once the node is built
         # Two subscriptions on `reference`: the latched one gets a latched publisher's current
         # point at start-up, the volatile one hears every publisher (a volatile publisher
@@ -279,6 +280,7 @@ class ControllerNode(Node):
             self._retry()
 
     def _on_servo_modes(self, arm: servo_modes.ArmState) -> None:
+        self._arm = arm
         with self._lock:
             self.supervisor.on_servo_modes(arm.modes, arm.accepting, arm.why, arm.limits)
             self._retry()
@@ -327,7 +329,8 @@ class ControllerNode(Node):
                        if f.severity in (stability.Severity.WARN, stability.Severity.UNSTABLE)]
                 if bad and level == 'ok':
                     level, message = 'warn', '; '.join(bad)
-        diagnostics.publish_status(self, self.diag_pub, 'controller', 'uwmanip', level,
+        diagnostics.publish_status(self, self.diag_pub, 'controller',
+                                   servo_modes.arm_hardware_id(self._arm), level,
                                    message, values)
 
 

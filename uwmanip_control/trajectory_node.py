@@ -52,6 +52,7 @@ class TrajectoryNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self._timer = self.create_timer(1.0 / settings.rate_hz, self._tick)
         self._last_count = 0
+        self._arm: Optional[servo_modes.ArmState] = None  # the latest servo_modes
         self.create_timer(1.0, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         servo_modes.subscribe(self, self._on_arm_state)
@@ -100,6 +101,7 @@ class TrajectoryNode(Node):
         return self.supervisor.check(values)
 
     def _on_arm_state(self, state: servo_modes.ArmState) -> None:
+        self._arm = state
         self.supervisor.on_arm_limits(state.limits)
         self._say()
 
@@ -151,7 +153,8 @@ class TrajectoryNode(Node):
         level, message, values = self.supervisor.status()
         rate = float(values['published'] - self._last_count)
         self._last_count = values['published']
-        diagnostics.publish_status(self, self.diag_pub, 'trajectory', 'uwmanip', level, message,
+        diagnostics.publish_status(self, self.diag_pub, 'trajectory',
+                                   servo_modes.arm_hardware_id(self._arm), level, message,
                                    {'profile': values['profile'], 'publish_rate_hz': rate,
                                     **{k: v for k, v in values.items() if k != 'profile'}})
 

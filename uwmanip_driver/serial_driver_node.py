@@ -43,7 +43,7 @@ from uwmanip_control.ros.estop import ArmEstop
 from uwmanip_control.ros.qos import QOS
 from uwmanip_control.ros.servo_modes import ServoModesPublisher
 from uwmanip_driver.link import protocol as p
-from uwmanip_driver.link.serial_transport import SerialTransport
+from uwmanip_driver.link.serial_transport import SerialTransport, stable_name
 from uwmanip_driver.supervision.driver_lifecycle import Lifecycle, StartPolicy, Transition
 from uwmanip_driver.supervision.driver_params import NAMES, Settings, SPECS
 from uwmanip_driver.supervision.servo_host import confirm_deadline, ENABLED_MODES, ServoHost
@@ -84,7 +84,8 @@ class SerialDriverNode(LifecycleNode):
         self.published: Tuple[int, int] = (0, 0)
         self.js_pub = self.create_publisher(JointState, 'joint_states', QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
-        self.modes_pub = ServoModesPublisher(self, s.port)
+        self.hardware_id = stable_name(s.port)  # the device, in diagnostics and servo_modes
+        self.modes_pub = ServoModesPublisher(self, self.hardware_id)
         self._hot: Optional[hot_path.HotPath] = None  # started last, once the node is built
         self.create_subscription(Float64, 'gripper/command', self._on_gripper, QOS)
         self.create_service(SetBool, '~/enable', self._srv_enable)
@@ -552,7 +553,7 @@ class SerialDriverNode(LifecycleNode):
                 message = f'unconfigured: {self._why}'
         if self.failure is not None:
             level, message = 'error', f'the serial reader died: {self.failure}'
-        diagnostics.publish_status(self, self.diag_pub, 'servo link', s.port, level,
+        diagnostics.publish_status(self, self.diag_pub, 'servo link', self.hardware_id, level,
                                    message, values)
 
 

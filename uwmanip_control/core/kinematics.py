@@ -1,7 +1,7 @@
 """Kinematics of the 2-link arm in its plane, from the URDF's link lengths.  Pure.
 
 Conventions (as ``config/uwmanip.urdf`` and the plant): the arm moves in the x-z plane of its
-base frame (``base_link``: x forward, z up); both joints turn about -y; q = (0, 0) hangs
+base frame (``arm_base_link``: x forward, z up); both joints turn about -y; q = (0, 0) hangs
 straight down; q1 = pi/2 points link 1 forward (+x).  The tool point is the gripper joint's
 origin at the end of link 2:
 

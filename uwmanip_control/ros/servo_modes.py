@@ -50,12 +50,17 @@ def message(joints: Sequence[str], modes: Sequence[str], accepting: bool, why: s
 
 
 class ArmState(NamedTuple):
-    """What ``servo_modes`` says: modes by joint, whether commands act, why not, limits."""
+    """What ``servo_modes`` says: modes by joint, whether commands act, why not, limits.
+
+    ``hardware_id``: the device that says it (the serial port's by-id path, or the mock's
+    name).
+    """
 
     modes: Dict[str, str]
     accepting: bool
     why: str
     limits: Optional[Dict[str, Tuple[float, float]]]  # joint -> (lower, upper) [rad]
+    hardware_id: str = ''
 
 
 def parse(msg: DiagnosticStatus) -> ArmState:
@@ -71,7 +76,8 @@ def parse(msg: DiagnosticStatus) -> ArmState:
             x = []
         if len(x) == 2 * len(modes):
             limits = {j: (x[2 * i], x[2 * i + 1]) for i, j in enumerate(modes)}
-    return ArmState(modes, accepting, '' if accepting else msg.message, limits)
+    return ArmState(modes, accepting, '' if accepting else msg.message, limits,
+                    msg.hardware_id)
 
 
 class ServoModesPublisher:
@@ -90,6 +96,13 @@ class ServoModesPublisher:
             self._last = key
             self._pub.publish(message(joints, modes, accepting, why, self.hardware_id,
                                       limits))
+
+
+def arm_hardware_id(state: Optional[ArmState]) -> str:
+    """Name the device a controlling node drives, for its diagnostics' ``hardware_id``."""
+    if state is None or not state.hardware_id:
+        return 'no arm side yet (servo_modes)'
+    return state.hardware_id
 
 
 def subscribe(node: Node, callback: Callable[[ArmState], None]) -> None:

@@ -8,11 +8,34 @@ up to ``max_delay``, and resets it after a successful open.
 """
 
 from dataclasses import dataclass
+import os
 import threading
 import time
 from typing import Callable, Optional
 
 import serial
+
+BY_ID = '/dev/serial/by-id'  # udev's stable names of serial devices
+
+
+def stable_name(port: str, by_id: str = BY_ID) -> str:
+    """Return the port's stable ``/dev/serial/by-id/...`` name (``port`` if it has none).
+
+    A port given as ``/dev/ttyUSB0`` is named by the by-id link that points to it, so two
+    arms on one computer are told apart whatever order they were plugged in.
+    """
+    if os.path.dirname(os.path.abspath(port)) == os.path.abspath(by_id):
+        return port
+    try:
+        names = sorted(os.listdir(by_id))
+    except OSError:
+        return port
+    target = os.path.realpath(port)
+    for name in names:
+        path = os.path.join(by_id, name)
+        if os.path.realpath(path) == target:
+            return path
+    return port
 
 
 @dataclass

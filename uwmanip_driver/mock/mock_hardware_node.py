@@ -73,6 +73,10 @@ class MockHardwareNode(Node):
         # diagnostics thread reads the pair consistently
         self.published: Tuple[int, int] = (0, 0)
         self.link: Optional[PtyLink] = None
+        # The device it stands for, in diagnostics and servo_modes: the mock by its node's
+        # name (and its pty, in serial mode), so two simulated arms are told apart.
+        self.hardware_id = f'uwmanip-mock {self.get_fully_qualified_name()}' + (
+            f' on {self.settings.serial_port}' if self.settings.serial_port else '')
         self._hot: Optional[hot_path.HotPath] = None
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -87,7 +91,7 @@ class MockHardwareNode(Node):
             self.estop = ArmEstop(self, self._estop_engage, lambda: None)
             self._commander_watch = CommanderWatch(self, self._hold, 'holding position')
             self.commanders = self._commander_watch.guard
-            self._modes_pub = ServoModesPublisher(self, 'uwmanip-mock')
+            self._modes_pub = ServoModesPublisher(self, self.hardware_id)
             self._publish_modes()
             self.create_timer(MODES_PERIOD_S, self._publish_modes, clock=steady)
         if self.settings.serial_port:
@@ -335,7 +339,7 @@ class MockHardwareNode(Node):
 
         if self.failure is not None:
             level, message = 'error', f'a worker thread died: {self.failure}'
-        diagnostics.publish_status(self, self.diag_pub, 'mock arm', 'uwmanip-mock', level,
+        diagnostics.publish_status(self, self.diag_pub, 'mock arm', self.hardware_id, level,
                                    message, values)
 
 
