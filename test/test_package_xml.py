@@ -16,6 +16,7 @@ ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), '..'))
 # rosdep keys known to resolve on Ubuntu 24.04 for Jazzy (checked by hand, see docstring).
 KNOWN_KEYS = {
     'rclpy', 'sensor_msgs', 'std_msgs', 'trajectory_msgs', 'diagnostic_msgs', 'std_srvs',
+    'geometry_msgs',
     'rosgraph_msgs', 'rcl_interfaces', 'builtin_interfaces', 'ament_index_python',
     'ament_flake8', 'ament_pep257', 'launch', 'launch_ros', 'python3-numpy', 'python3-serial',
     'python3-yaml',
@@ -30,7 +31,7 @@ IMPORT_KEYS = {
     'diagnostic_msgs': 'diagnostic_msgs', 'std_srvs': 'std_srvs', 'rosgraph_msgs': 'rosgraph_msgs',
     'rcl_interfaces': 'rcl_interfaces', 'builtin_interfaces': 'builtin_interfaces',
     'rosidl_runtime_py': 'rclpy', 'ament_flake8': 'ament_flake8', 'ament_pep257': 'ament_pep257',
-    'launch': 'launch', 'launch_ros': 'launch_ros',
+    'launch': 'launch', 'launch_ros': 'launch_ros', 'geometry_msgs': 'geometry_msgs',
 }
 OWN = {'uwmanip_control', 'uwmanip_driver'}
 

@@ -186,4 +186,3 @@ def test_a_port_is_named_by_its_stable_by_id_link(tmp_path):
     (dev / 'pts7').touch()
     assert stable_name(str(dev / 'pts7'), str(by_id)) == str(dev / 'pts7')
     assert stable_name('/dev/ttyS0', str(tmp_path / 'none')) == '/dev/ttyS0'
-

@@ -3,6 +3,12 @@
 The decisions are ``supervision.trajectory_supervisor``'s; this node wires it to the clock,
 the topics, the parameters and the ``~/restart`` service.
 
+It also publishes the gripper's pose, ``~/tool_pose`` (geometry_msgs/PoseStamped in the
+URDF's root frame, ``arm_base_link``; the tool point at the end of link 2, pitched about
+-y, ``core.kinematics``), from ``joint_states`` at most at ``rate_hz``, stamped as the
+sample.  The 1 kHz samples are taken by a hot-path thread on the helper node
+``trajectory_io`` (``ros/hot_path.py``), and only a sample a pose is due for is decoded.
+
 trajectory_msgs/JointTrajectory, stamped, with ``joint_names`` and one point holding
 positions [rad], velocities [rad/s] and accelerations [rad/s^2] at its time: the stamp
 plus the point's ``time_from_start``, which is ``lookahead``.  The node works at that
@@ -23,14 +29,19 @@ import time
 from typing import Any, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from uwmanip_control.core import kinematics
 from uwmanip_control.core.trajectory import StartFrom
-from uwmanip_control.ros import diagnostics, parameters, process, servo_modes
+from uwmanip_control.ros import (diagnostics, hot_path, joint_state_cdr, parameters, process,
+                                 servo_modes)
 from uwmanip_control.ros.estop import EstopFollower
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 from uwmanip_control.supervision.trajectory_params import NAMES, Settings, SPECS
@@ -58,6 +69,10 @@ class TrajectoryNode(Node):
         servo_modes.subscribe(self, self._on_arm_state)
         parameters.install_parameter_handlers(self, NAMES, self._check, self._apply)
         self.create_service(Trigger, '~/restart', self._srv_restart)
+        self.tool_pub = self.create_publisher(PoseStamped, '~/tool_pose', QOS)
+        self._tool_frame = kinematics.base_frame()
+        self._tool_due = 0.0  # [s] steady: joint_states before then are not even decoded
+        self._hot: Optional[hot_path.HotPath] = None  # started last, once the node is built
         self.estop = EstopFollower(self, self._on_estop)
         self._source = None
         self.get_logger().info(f'profile {settings.kind.value} on {settings.joints} '
@@ -66,6 +81,9 @@ class TrajectoryNode(Node):
             self._source = self.create_subscription(JointTrajectory, REFERENCE_SOURCE,
                                                     self._on_source, QOS)
         self._tick()  # t = 0 goes out at once (latched), not one period late
+        # Last, once the node is built: the 1 kHz joint_states off the executor.
+        self._hot = hot_path.HotPath(
+            self, [(JointState, 'joint_states', self._on_joint_state_raw, QOS, True)])
 
     @property
     def settings(self) -> Settings:
@@ -148,6 +166,32 @@ class TrajectoryNode(Node):
                                                            time_from_start=self._ahead)])
         msg.header.stamp = now.to_msg()
         self.pub.publish(msg)
+
+    def _on_joint_state_raw(self, raw: bytes) -> None:
+        """Publish the tool's pose from a JointState, at most at ``rate_hz`` (hot path)."""
+        now = time.monotonic()
+        if now < self._tool_due:
+            return
+        js = joint_state_cdr.decode(raw)
+        if js is None:  # not little-endian CDR as written here: the middleware's decoder
+            js = joint_state_cdr.from_message(deserialize_message(raw, JointState))
+        tool = self.supervisor.tool(js.name, js.position)
+        if tool is None:
+            return  # not the arm's joints (a gripper's own message, say)
+        self._tool_due = now + 1.0 / self.settings.rate_hz
+        msg = PoseStamped()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = js.sec, js.nanosec
+        msg.header.frame_id = self._tool_frame
+        msg.pose.position.x, msg.pose.position.z = tool.x, tool.z
+        o = msg.pose.orientation
+        o.x, o.y, o.z, o.w = kinematics.quaternion(tool.pitch)
+        self.tool_pub.publish(msg)
+
+    def destroy_node(self) -> None:
+        if self._hot is not None:
+            self._hot.close()
+            self._hot = None
+        super().destroy_node()
 
     def _publish_diagnostics(self) -> None:
         level, message, values = self.supervisor.status()

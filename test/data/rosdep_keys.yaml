@@ -18,6 +18,7 @@ jazzy:
   ament_pep257: ament_lint
   builtin_interfaces: rcl_interfaces
   diagnostic_msgs: common_interfaces
+  geometry_msgs: common_interfaces
   launch: launch
   launch_ros: launch_ros
   rcl_interfaces: rcl_interfaces

@@ -51,6 +51,7 @@ class ArmDescription:
     joints: Tuple[JointDescription, JointDescription]
     links: Tuple[LinkDescription, LinkDescription]
     gripper: JointDescription
+    base_link: str = 'arm_base_link'  # the root link: the arm's own base frame
 
     @property
     def position_limits(self) -> List[float]:
@@ -117,7 +118,8 @@ def parse(text: str) -> ArmDescription:
     j1, j2, grip = (joints[n] for n in ARM_JOINTS + (GRIPPER_JOINT,))
     l1 = _link(links[j1.find('child').get('link')], _offset(j2))
     l2 = _link(links[j2.find('child').get('link')], _offset(grip))
-    return ArmDescription((_joint(j1), _joint(j2)), (l1, l2), _joint(grip))
+    base = j1.find('parent').get('link')
+    return ArmDescription((_joint(j1), _joint(j2)), (l1, l2), _joint(grip), base)
 
 
 @dataclass(frozen=True)

@@ -112,6 +112,11 @@ TRAJECTORY = COMMON + ESTOP_FOLLOWER + [
               'from the current reference over `blend_time`; refused while paused'),
     Interface(S, 'controller/reference', JT, Qos.STREAM, 'the point the controller holds, to '
               'start from (until it arrives or `start_wait` passes)', 'start_from reference'),
+    Interface(S, 'joint_states', JS, Qos.STREAM, "the arm's joints by the URDF's names, for "
+              'the tool pose (a sample is decoded only when a pose is due)'),
+    Interface(P, '~/tool_pose', 'geometry_msgs/msg/PoseStamped', Qos.STREAM, "the gripper's "
+              "pose in `arm_base_link` (the URDF's root) at most at `rate_hz`, stamped as "
+              'the sample: the tool point at the end of link 2, pitched about -y'),
 ]
 
 MOCK_HARDWARE = COMMON + [

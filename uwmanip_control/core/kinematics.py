@@ -39,6 +39,11 @@ class Unreachable(ValueError):
     """A tool point the arm cannot reach, or only outside its limits; the message says why."""
 
 
+def base_frame() -> str:
+    """Return the URDF's root link, the frame the tool's pose is given in."""
+    return description().base_link
+
+
 def lengths() -> Tuple[float, float]:
     """Return the links' lengths [m] from the URDF (joint1 to joint2, joint2 to the tool)."""
     return tuple(link.length for link in description().links)

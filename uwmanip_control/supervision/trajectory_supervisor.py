@@ -11,8 +11,11 @@ first frontier, so the first point is the profile's t = 0); a profile change, a 
 pause takes effect there, after the points already sent.
 """
 
+import math
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
+from uwmanip_control.core import kinematics
+from uwmanip_control.core.arm_description import ARM_JOINTS
 from uwmanip_control.core.joint_limits import not_inside
 from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.core.trajectory import (HoldProfile, Point, ProfileKind,
@@ -43,6 +46,7 @@ class TrajectorySupervisor:
         self.waiting = settings.start_from is StartFrom.REFERENCE
         self._wait_until = wall_now + settings.start_wait
         self._joints = JointMap(settings.joints, 'reference_joint_names')
+        self._arm_joints = JointMap(ARM_JOINTS)  # the URDF's chain, shoulder then elbow
         self.published = 0
         self._log: List[Log] = []
 
@@ -179,6 +183,24 @@ class TrajectorySupervisor:
                 self._join(self._pause_t, current)
             self._pause_t = None
             self._log.append(('info', 'emergency stop over: the profile resumes'))
+
+    def tool(self, names: Sequence[str], positions: Sequence[float]
+             ) -> Optional[kinematics.Tool]:
+        """Return the tool's point and pitch at a JointState's positions, or None.
+
+        The URDF's joints are found by name; None when they are missing, repeated or not
+        finite (a gripper's own message, say).
+        """
+        try:
+            idx = self._arm_joints.index(names)
+        except Rejected:
+            return None
+        if len(positions) != len(names):
+            return None
+        q = [float(positions[i]) for i in idx]
+        if not all(math.isfinite(x) for x in q):
+            return None
+        return kinematics.forward(q)
 
     # ------------------------------------------------------------------ output
     def tick(self, now: float, wall_now: float) -> Optional[Point]:
