@@ -16,3 +16,7 @@
     start_from: profile        # profile | reference (join the controller's held reference)
     start_wait: 2.0            # [s] start_from reference: wait this long, then the profile
     position_limits: [-1.75, 1.75, -2.25, 2.25]  # [rad] every profile and target inside
+    goal_speed: 0.5            # [rad/s] a goal (~/goal, ~/tool_goal) moves no joint faster
+    goal_acceleration: 1.0     # [rad/s^2] nor accelerates one more
+    goal_tolerance: 0.02       # [rad] arrived once the move ended and the arm is this close
+    elbow: nearest             # tool goals: positive | negative | nearest (to the reference)

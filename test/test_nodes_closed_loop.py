@@ -2,6 +2,8 @@
 
 import math
 
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PointStamped
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -13,11 +15,12 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ros_harness import DiagRecorder, Harness
 from uwmanip_control.controller_node import ControllerNode
+from uwmanip_control.core import kinematics
 from uwmanip_control.core.arm_description import description
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.sliding_mode import Law
 from uwmanip_control.ros.estop import ESTOP_QOS
-from uwmanip_control.ros.qos import QOS
+from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 from uwmanip_control.study import sim
 from uwmanip_control.trajectory_node import TrajectoryNode
 from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
@@ -99,8 +102,9 @@ def test_two_namespaced_stacks_run_without_cross_talk(domain_id):
         t2.set_parameters([t2.get_parameter('profile').__class__('profile', value='hold')])
         assert h.spin_until(lambda: m1.sim_time >= 1.0 and m2.sim_time >= 1.0, 60.0)
         assert c1.get_fully_qualified_name() == '/arm1/controller'
-        assert m1.count_subscribers('/arm1/joint_states') == 1
-        assert m2.count_subscribers('/arm2/joint_states') == 1
+        # each arm's joint_states: its own controller and trajectory (the tool pose) only
+        assert m1.count_subscribers('/arm1/joint_states') == 2
+        assert m2.count_subscribers('/arm2/joint_states') == 2
         assert m1.count_publishers('/arm1/effort_controller/commands') == 1
         assert m1.count_publishers('/arm1/clock') == 1 and m1.count_publishers('/clock') == 0
         assert t1.get_clock().now().nanoseconds <= int(m1.sim_time * 1e9) + 1
@@ -115,11 +119,12 @@ def test_two_namespaced_stacks_run_without_cross_talk(domain_id):
         names = [f'/{ns}/{n}: {s}' for ns in ('arm1', 'arm2')
                  for n, s in (('mock_hardware', 'mock arm'), ('controller', 'controller'),
                               ('trajectory', 'trajectory'))]
-        assert h.spin_until(lambda: all(diag.find(n) is not None for n in names), 10.0)
-        ids = {n: diag.find(n).hardware_id for n in names}
-        for ns in ('arm1', 'arm2'):
-            mine = {ids[n] for n in names if n.startswith(f'/{ns}/')}
-            assert mine == {f'uwmanip-mock /{ns}/mock_hardware'}, ids
+        want = {n: f'uwmanip-mock /{n.split("/")[1]}/mock_hardware' for n in names}
+
+        def ids():
+            return {n: diag.find(n).hardware_id if diag.find(n) else None for n in names}
+        # (a node's first status may come before it has heard the arm side's servo_modes)
+        assert h.spin_until(lambda: ids() == want, 10.0), ids()
     finally:
         h.close()
 
@@ -208,5 +213,44 @@ def test_a_reference_beyond_the_limit_ends_inside_the_soft_band(domain_id, gains
         assert ctrl.supervisor.counts()["reference_clamped"] > 0
         assert peak[0] < hard_hi and mock.arm.stop_contacts == 0, peak
         assert soft_hi - 0.15 < mock.arm.state[1] <= soft_hi + 0.02, mock.arm.state
+    finally:
+        h.close()
+
+
+def test_a_tool_goal_ends_with_the_gripper_within_5_mm_of_the_target(domain_id):
+    """``ros2 topic pub -1 /trajectory/tool_goal geometry_msgs/msg/PointStamped`` on the
+    lockstep stack: the inverse kinematics, a rest-to-rest move within the goal's speed and
+    acceleration, the law tracking it, and ``~/goal_status`` saying arrived; the gripper's
+    point (the arm's own joint angles through the URDF's chain) within 5 mm of the target."""
+    h = Harness(domain_id)
+    try:
+        mock, ctrl, traj = stack(h, 'tde_nrlsmc')
+        traj.set_parameters([Parameter('profile', value='hold')])
+        assert h.spin_until(lambda: mock.sim_time >= 1.0, 60.0)
+        operator = h.node('operator')
+        goal = operator.create_publisher(PointStamped, '/trajectory/tool_goal', QOS)
+        said = []
+        operator.create_subscription(DiagnosticStatus, '/trajectory/goal_status',
+                                     said.append, REFERENCE_QOS)
+        assert h.spin_until(lambda: goal.get_subscription_count() > 0, 10.0)
+        target = kinematics.forward((0.5, 0.8))
+        msg = PointStamped()
+        msg.header.frame_id = 'arm_base_link'
+        msg.point.x, msg.point.z = target.x, target.z
+        goal.publish(msg)
+
+        def state():
+            return said[-1].values[0].value if said else ''
+        assert h.spin_until(lambda: state() == 'arrived', 120.0), [s.message for s in said]
+        assert [s.values[0].value for s in said][0] == 'moving'
+        assert traj.get_parameter('profile').value == 'setpoint'  # the goal, as parameters
+        tool = kinematics.forward(mock.arm.state[:2])
+        assert math.hypot(tool.x - target.x, tool.z - target.z) < 0.005, (tool, target)
+        # an unreachable point is refused, saying why, and the arm stays where it is
+        msg.point.x, msg.point.z = 0.0, -0.7
+        goal.publish(msg)
+        assert h.spin_until(lambda: state() == 'refused', 10.0)
+        assert 'out of reach' in said[-1].message
+        assert said[-1].level == DiagnosticStatus.ERROR
     finally:
         h.close()

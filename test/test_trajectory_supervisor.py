@@ -146,3 +146,89 @@ def test_nothing_is_published_until_its_limits_are_inside_the_arm_sides():
 
 def test_names_cover_every_spec():
     assert set(NAMES) == set(DEFAULTS) and JOINTS == DEFAULTS['joints']
+
+
+# ---------------------------------------------------------------------- goals
+def _apply_goal(sup, values, now):
+    """What the node does with a goal: the parameters, then the goal followed."""
+    sup.apply(sup.check({**sup.settings.values, **values}), now)
+    sup.goal_started(values, now)
+
+
+def test_a_joint_goal_is_the_shortest_move_the_speed_and_acceleration_allow():
+    from uwmanip_control.core.trajectory import smoothstep
+    sup = supervisor(lookahead=0.0, blend_time=0.0, profile='hold', goal_speed=[0.5, 0.2],
+                     goal_acceleration=[1.0, 1.0])
+    ticks(sup, 0.0, 0.1)
+    start = sup.tick(0.1, 100.0)[0]
+    values = sup.goal(['joint1'], [0.8], 0.1)  # a subset: joint2 stays where it is
+    assert values['profile'] == 'setpoint' and values['target'][1] == pytest.approx(start[1])
+    d = abs(0.8 - start[0])
+    speed_bound, accel_bound = 15.0 / 8.0 * d / 0.5, math.sqrt(10.0 / math.sqrt(3.0) * d)
+    assert values['move_duration'] == pytest.approx(max(speed_bound, accel_bound))
+    _apply_goal(sup, values, 0.1)
+    points = ticks(sup, 0.1, 0.1 + values['move_duration'] + 0.5, dt=0.005)
+    v = [p[1][0] for _, p in points]
+    a = [p[2][0] for _, p in points]
+    assert max(abs(x) for x in v) <= 0.5 * 1.001 and max(abs(x) for x in a) <= 1.0 * 1.001
+    assert points[-1][1][0] == pytest.approx([0.8, start[1]], abs=1e-9)
+    assert smoothstep(1.0)[0] == 1.0
+
+
+def test_a_goal_is_refused_with_the_reason_and_nothing_applied():
+    from uwmanip_control.core.rejects import Rejected
+    sup = supervisor(lookahead=0.0, profile='hold')
+    with pytest.raises(Rejected, match='goal_not_started'):
+        sup.goal(['joint1'], [0.1], 0.0)
+    ticks(sup, 0.0, 0.1)
+    for names, positions, reason in ((['joint1'], [2.0], 'goal_beyond_limits'),
+                                     (['joint1'], [math.nan], 'goal_not_finite'),
+                                     (['wrist'], [0.1], 'goal_unknown_joint'),
+                                     (['joint1', 'joint1'], [0.1, 0.2], 'goal_malformed'),
+                                     (['joint1'], [0.1, 0.2], 'goal_malformed')):
+        with pytest.raises(Rejected, match=reason):
+            sup.goal(names, positions, 0.1)
+    assert sup.settings.kind.value == 'hold'
+    sup.on_estop(True, 0.2)
+    with pytest.raises(Rejected, match='goal_paused'):
+        sup.goal(['joint1'], [0.1], 0.3)
+
+
+def test_a_tool_goal_is_the_inverse_kinematics_then_a_joint_goal():
+    from uwmanip_control.core import kinematics
+    from uwmanip_control.core.rejects import Rejected
+    sup = supervisor(lookahead=0.0, profile='hold', elbow='positive')
+    ticks(sup, 0.0, 0.1)
+    tool = kinematics.forward((0.4, 0.6))
+    values = sup.tool_goal('arm_base_link', tool.x, 0.001, tool.z, 0.1)
+    assert values['target'] == pytest.approx([0.4, 0.6], abs=1e-9)
+    assert sup.tool_goal('', tool.x, 0.0, tool.z, 0.1)['target'] == pytest.approx([0.4, 0.6])
+    negative = supervisor(lookahead=0.0, profile='hold', elbow='negative')
+    ticks(negative, 0.0, 0.1)
+    q = negative.tool_goal('', tool.x, 0.0, tool.z, 0.1)['target']
+    assert kinematics.forward(q)[:2] == pytest.approx(tool[:2], abs=1e-12) and q[1] < 0
+    for frame, xyz, reason in (('base_link', (tool.x, 0.0, tool.z), 'tool_goal_frame'),
+                               ('', (tool.x, 0.02, tool.z), 'tool_goal_off_plane'),
+                               ('', (0.0, 0.0, -0.7), 'tool_goal_unreachable'),
+                               ('', (math.inf, 0.0, 0.0), 'goal_not_finite')):
+        with pytest.raises(Rejected, match=reason):
+            sup.tool_goal(frame, *xyz, 0.1)
+    # a point whose only solutions leave the soft limits (the elbow folded back)
+    with pytest.raises(Rejected, match='outside its limits'):
+        sup.tool_goal('', 0.0, 0.0, -0.07, 0.1)
+
+
+def test_a_goal_is_moving_then_settling_until_the_arm_is_within_tolerance_then_arrived():
+    sup = supervisor(lookahead=0.5, blend_time=0.2, profile='hold', goal_tolerance=0.01)
+    ticks(sup, 0.0, 0.1)
+    values = sup.goal(['joint1', 'joint2'], [0.3, 0.2], 0.1)
+    _apply_goal(sup, values, 0.1)
+    arrive = 0.1 + 0.5 + values['move_duration']
+    assert sup.goal_state(arrive - 0.01, None)[0] == 'moving'
+    assert sup.goal_state(arrive + 0.01, None)[0] == 'settling'  # no joint_states
+    assert sup.goal_state(arrive + 0.01, (0.25, 0.2))[0] == 'settling'
+    state, text = sup.goal_state(arrive + 0.5, (0.305, 0.195))
+    assert state == 'arrived' and '[0.3000, 0.2000]' in text
+    assert sup.goal_state(arrive + 0.6, (0.2, 0.2))[0] == 'arrived'  # arrival is latched
+    sup.apply(sup.check({**sup.settings.values, 'profile': 'sine'}), arrive + 1.0)
+    assert sup.goal_state(arrive + 1.0, None) == ('', '')  # superseded

@@ -28,17 +28,19 @@ reference with no step.
 import time
 from typing import Any, Dict, List, Optional, Tuple
 
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from uwmanip_control.core import kinematics
+from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.core.trajectory import StartFrom
 from uwmanip_control.ros import (diagnostics, hot_path, joint_state_cdr, parameters, process,
                                  servo_modes)
@@ -73,6 +75,12 @@ class TrajectoryNode(Node):
         self._tool_frame = kinematics.base_frame()
         self._tool_due = 0.0  # [s] steady: joint_states before then are not even decoded
         self._hot: Optional[hot_path.HotPath] = None  # started last, once the node is built
+        # Goals: a joint goal, a tool goal, and the goal's state (latched).
+        self._measured: Optional[Tuple[float, ...]] = None  # q [rad], joints order (hot path)
+        self._goal_said = ''  # the goal state last published
+        self.goal_pub = self.create_publisher(DiagnosticStatus, '~/goal_status', REFERENCE_QOS)
+        self.create_subscription(JointState, '~/goal', self._on_goal, QOS)
+        self.create_subscription(PointStamped, '~/tool_goal', self._on_tool_goal, QOS)
         self.estop = EstopFollower(self, self._on_estop)
         self._source = None
         self.get_logger().info(f'profile {settings.kind.value} on {settings.joints} '
@@ -151,12 +159,66 @@ class TrajectoryNode(Node):
         response.success, response.message = self.restart()
         return response
 
+    # ------------------------------------------------------------------ goals
+    def _on_goal(self, msg: JointState) -> None:
+        now = self._now()
+        try:
+            values = self.supervisor.goal(list(msg.name), list(msg.position), now)
+        except Rejected as err:
+            self._goal_refused(f'goal refused: {err.detail}')
+            return
+        self._start_goal(values, now, f'joint goal {dict(zip(msg.name, msg.position))}')
+
+    def _on_tool_goal(self, msg: PointStamped) -> None:
+        now = self._now()
+        p = msg.point
+        try:
+            values = self.supervisor.tool_goal(msg.header.frame_id, p.x, p.y, p.z, now)
+        except Rejected as err:
+            self._goal_refused(f'tool goal refused: {err.detail}')
+            return
+        self._start_goal(values, now, f'tool goal ({p.x:.4f}, {p.z:.4f}) m')
+
+    def _start_goal(self, values: Dict[str, Any], now: float, what: str) -> None:
+        """Make the goal the profile through the parameters (one validation, one record)."""
+        result = self.set_parameters_atomically([
+            Parameter('profile', value=values['profile']),
+            Parameter('target', value=[float(x) for x in values['target']]),
+            Parameter('move_duration', value=float(values['move_duration']))])
+        if not result.successful:
+            self._goal_refused(f'{what} refused: {result.reason}')
+            return
+        self.supervisor.goal_started(values, now)
+        self._goal_said = ''
+        self.get_logger().info(f'{what}: moving to {list(values["target"])} rad in '
+                               f'{values["move_duration"]:.2f} s')
+        self._say_goal()
+
+    def _goal_refused(self, why: str) -> None:
+        self.get_logger().error(why)
+        self._goal_said = 'refused'
+        self._publish_goal('refused', why, DiagnosticStatus.ERROR)
+
+    def _say_goal(self) -> None:
+        state, text = self.supervisor.goal_state(self._now(), self._measured)
+        if state and state != self._goal_said:
+            self._goal_said = state
+            level = DiagnosticStatus.WARN if state == 'settling' else DiagnosticStatus.OK
+            self._publish_goal(state, text, level)
+
+    def _publish_goal(self, state: str, text: str, level: bytes) -> None:
+        self.goal_pub.publish(DiagnosticStatus(
+            level=level, name='goal', message=text,
+            hardware_id=servo_modes.arm_hardware_id(self._arm),
+            values=[KeyValue(key='state', value=state)]))
+
     def _tick(self) -> None:
         now = self.get_clock().now()
         point = self.supervisor.tick(now.nanoseconds * 1e-9, time.monotonic())
         if not self.supervisor.waiting:
             self._stop_listening()
         self._say()
+        self._say_goal()
         if point is None:
             return
         p, v, a = point
@@ -179,6 +241,9 @@ class TrajectoryNode(Node):
         if tool is None:
             return  # not the arm's joints (a gripper's own message, say)
         self._tool_due = now + 1.0 / self.settings.rate_hz
+        joints = self.settings.joints
+        if all(j in js.name for j in joints):
+            self._measured = tuple(float(js.position[js.name.index(j)]) for j in joints)
         msg = PoseStamped()
         msg.header.stamp.sec, msg.header.stamp.nanosec = js.sec, js.nanosec
         msg.header.frame_id = self._tool_frame

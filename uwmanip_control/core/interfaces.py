@@ -114,6 +114,14 @@ TRAJECTORY = COMMON + ESTOP_FOLLOWER + [
               'start from (until it arrives or `start_wait` passes)', 'start_from reference'),
     Interface(S, 'joint_states', JS, Qos.STREAM, "the arm's joints by the URDF's names, for "
               'the tool pose (a sample is decoded only when a pose is due)'),
+    Interface(S, '~/goal', JS, Qos.STREAM, 'a joint goal: positions [rad] by joint name (a '
+              'subset keeps the others where they are); a rest-to-rest move within '
+              '`goal_speed` and `goal_acceleration`, made the setpoint profile'),
+    Interface(S, '~/tool_goal', 'geometry_msgs/msg/PointStamped', Qos.STREAM, 'a tool goal '
+              "in `arm_base_link`, in the arm's x-z plane: the inverse kinematics (`elbow`), "
+              'then a joint goal'),
+    Interface(P, '~/goal_status', DIAG_STATUS, Qos.LATCHED, "the goal's state (value "
+              '`state`: moving, settling, arrived, refused) and, in the message, why'),
     Interface(P, '~/tool_pose', 'geometry_msgs/msg/PoseStamped', Qos.STREAM, "the gripper's "
               "pose in `arm_base_link` (the URDF's root) at most at `rate_hz`, stamped as "
               'the sample: the tool point at the end of link 2, pitched about -y'),

@@ -26,6 +26,27 @@ def smoothstep(x: float) -> Tuple[float, float, float]:
             60.0 * x * (1.0 - x) * (1.0 - 2.0 * x))
 
 
+# The smoothstep's peaks: |S'| <= 15/8 (at x = 1/2), |S''| <= 10/sqrt(3) (at x = (3 - sqrt 3)/6).
+SMOOTHSTEP_PEAK_SPEED = 15.0 / 8.0
+SMOOTHSTEP_PEAK_ACCELERATION = 10.0 / math.sqrt(3.0)
+
+
+def rest_to_rest_duration(start: Sequence[float], target: Sequence[float],
+                          speeds: Sequence[float], accelerations: Sequence[float]) -> float:
+    """Return the shortest duration [s] of a quintic move from ``start`` to ``target``.
+
+    Positions [rad]; no joint faster than ``speeds`` [rad/s] or accelerating more than
+    ``accelerations`` [rad/s^2] (``smoothstep``'s peaks); the slowest joint's duration, so
+    all joints arrive together.
+    """
+    duration = 0.0
+    for p0, p1, v, a in zip(start, target, speeds, accelerations):
+        d = abs(p1 - p0)
+        duration = max(duration, SMOOTHSTEP_PEAK_SPEED * d / v,
+                       math.sqrt(SMOOTHSTEP_PEAK_ACCELERATION * d / a))
+    return duration
+
+
 def smoothstep_integral(x: float) -> float:
     """Return the integral of ``smoothstep`` from 0 to x: x^4 (5/2 - 3x + x^2)."""
     return x ** 4 * (2.5 - 3.0 * x + x * x)

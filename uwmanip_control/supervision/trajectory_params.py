@@ -1,11 +1,12 @@
 """The trajectory node's parameters: specs, and the validated settings made from them.  Pure."""
 
 import math
-from typing import Any, Dict
+from typing import Any, Dict, Tuple
 
 from uwmanip_control.core import hardware
 from uwmanip_control.core.arm_description import description
 from uwmanip_control.core.joint_limits import pairs
+from uwmanip_control.core.kinematics import Elbow
 from uwmanip_control.core.params import (DISTINCT_NAMES, LIMIT_PAIRS, names, ParamSpec,
                                          validate_all)
 from uwmanip_control.core.trajectory import ProfileKind, setpoint_from, sine_from, StartFrom
@@ -50,6 +51,17 @@ SPECS = [
     ParamSpec('start_wait', 2.0, 'start_from reference: how long to wait for the '
               "controller's reference before starting from the profile (warned)", 's', 0.0,
               60.0, read_only=True),
+    ParamSpec('goal_speed', 0.5, 'a goal (~/goal, ~/tool_goal) moves no joint faster: the '
+              "move's duration is the slowest joint's; at most the actuators' 58 r/min",
+              'rad/s', 0.0, hardware.MAX_SPEED_RAD_S, low_open=True, per_joint=True),
+    ParamSpec('goal_acceleration', 1.0, 'a goal accelerates no joint more than this',
+              'rad/s^2', 0.0, 100.0, low_open=True, per_joint=True),
+    ParamSpec('goal_tolerance', 0.02, 'a goal has arrived once its move has ended and every '
+              'joint (joint_states) is this close to it', 'rad', 0.0, 1.0, low_open=True,
+              per_joint=True),
+    ParamSpec('elbow', Elbow.NEAREST.value, 'the inverse solution of a tool goal: positive '
+              '(q2 > 0), negative (q2 < 0), or the one nearer the current reference',
+              choices=tuple(e.value for e in Elbow)),
 ]
 NAMES = names(SPECS)
 
@@ -73,6 +85,10 @@ class Settings:
         self.position_limits = pairs(v['position_limits'])
         self._check_limits()
         self.start_wait: float = v['start_wait']
+        self.goal_speed: Tuple[float, ...] = v['goal_speed']  # per joint (validate_all's)
+        self.goal_acceleration: Tuple[float, ...] = v['goal_acceleration']
+        self.goal_tolerance: Tuple[float, ...] = v['goal_tolerance']
+        self.elbow = Elbow(v['elbow'])
 
     def _check_limits(self) -> None:
         """Refuse a sine or a target that leaves ``position_limits``."""

@@ -19,11 +19,13 @@ from uwmanip_control.core.arm_description import ARM_JOINTS
 from uwmanip_control.core.joint_limits import not_inside
 from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.core.trajectory import (HoldProfile, Point, ProfileKind,
-                                             ReferenceGenerator, setpoint_from, StartFrom)
+                                             ReferenceGenerator, rest_to_rest_duration,
+                                             setpoint_from, StartFrom)
 from uwmanip_control.supervision.joint_map import JointMap
 from uwmanip_control.supervision.samples import ReferencePoint
 from uwmanip_control.supervision.trajectory_params import Settings
 
+PLANE_TOLERANCE_M = 0.005  # [m] a tool goal's y off the arm's plane that is still its plane
 Log = Tuple[str, str]  # (level: 'info', 'warn' or 'error', message)
 
 
@@ -49,6 +51,10 @@ class TrajectorySupervisor:
         self._arm_joints = JointMap(ARM_JOINTS)  # the URDF's chain, shoulder then elbow
         self.published = 0
         self._log: List[Log] = []
+        # The goal followed: (target [rad] in joints order, monotonic time [s] its reference
+        # arrives), and whether the arm has come within goal_tolerance of it.
+        self._goal: Optional[Tuple[Tuple[float, ...], float]] = None
+        self._goal_arrived = False
 
     def drain_log(self) -> List[Log]:
         """Return what happened since the last call, for the node to log."""
@@ -124,9 +130,15 @@ class TrajectorySupervisor:
         self.limits_refusal = why
 
     def apply(self, new: Settings, now: float) -> None:
-        """Make validated settings current at ``now``: the profile blends into the new one."""
+        """Make validated settings current at ``now``: the profile blends into the new one.
+
+        A goal followed is superseded (``goal_started`` follows the next one).
+        """
         old = self.settings
         self.settings = new
+        if self._goal is not None:
+            self._log.append(('info', 'the goal is superseded by a change of the profile'))
+            self._goal = None
         self._judge_limits()
         if new.joints != old.joints:
             self._joints = JointMap(new.joints, 'reference_joint_names')
@@ -183,6 +195,121 @@ class TrajectorySupervisor:
                 self._join(self._pause_t, current)
             self._pause_t = None
             self._log.append(('info', 'emergency stop over: the profile resumes'))
+
+    # ------------------------------------------------------------------ goals
+    def goal(self, names: Sequence[str], positions: Sequence[float], now: float
+             ) -> Dict[str, Any]:
+        """Return the parameter values that make a joint goal the running profile.
+
+        ``names`` / ``positions`` [rad]: a subset of ``joints`` by name (the others keep
+        where the reference is).  The move is the setpoint profile, rest to rest from the
+        reference at ``now``'s frontier, as short as ``goal_speed`` and
+        ``goal_acceleration`` allow.  Raises Rejected (the reason says why): unknown or
+        repeated joints, lengths that differ, a value not finite or outside
+        ``position_limits``, no reference yet, an emergency stop.
+        """
+        s = self.settings
+        if len(names) != len(positions) or not names:
+            raise Rejected('goal_malformed', f'{len(names)} names and {len(positions)} '
+                           'positions: one position per named joint')
+        if len(set(names)) != len(names):
+            raise Rejected('goal_malformed', f'a joint named twice: {list(names)}')
+        unknown = [n for n in names if n not in s.joints]
+        if unknown:
+            raise Rejected('goal_unknown_joint', f'{unknown} not among joints {s.joints}')
+        if self.paused:
+            raise Rejected('goal_paused', 'an emergency stop holds the reference')
+        if self.generator is None or self.waiting:
+            raise Rejected('goal_not_started', 'no reference published yet')
+        current = list(self.generator.sample(self.profile_time(now))[0])
+        target = list(current)
+        for name, x in zip(names, positions):
+            j = s.joints.index(name)
+            lo, hi = s.position_limits[j]
+            if not math.isfinite(x):
+                raise Rejected('goal_not_finite', f'{name} at {x}')
+            if not lo <= x <= hi:
+                raise Rejected('goal_beyond_limits', f'{name} at {x:.4g} rad is outside '
+                               f'position_limits [{lo:g}, {hi:g}]')
+            target[j] = float(x)
+        duration = rest_to_rest_duration(current, target, s.goal_speed, s.goal_acceleration)
+        return {'profile': ProfileKind.SETPOINT.value, 'target': target,
+                'move_duration': duration}
+
+    def tool_goal(self, frame: str, x: float, y: float, z: float, now: float
+                  ) -> Dict[str, Any]:
+        """Return the parameter values of the joint goal that puts the tool at (x, z) [m].
+
+        In the arm's base frame (``frame`` empty or the URDF's root; no transform is
+        looked up), in its plane (``y`` within ``PLANE_TOLERANCE_M``); the inverse of
+        ``core.kinematics`` with ``elbow`` (nearest: the solution nearer the reference),
+        inside ``position_limits``.  Raises Rejected saying why.
+        """
+        base = kinematics.base_frame()
+        if frame not in ('', base):
+            raise Rejected('tool_goal_frame', f'frame {frame!r}: give the point in {base} '
+                           '(no transform is looked up)')
+        if not all(math.isfinite(c) for c in (x, y, z)):
+            raise Rejected('goal_not_finite', f'tool point ({x}, {y}, {z}) m')
+        if abs(y) > PLANE_TOLERANCE_M:
+            raise Rejected('tool_goal_off_plane', f'y = {y:.4g} m: the arm moves in its x-z '
+                           f'plane (|y| <= {PLANE_TOLERANCE_M} m)')
+        s = self.settings
+        try:
+            idx = self._arm_joints_of(s.joints)
+        except Rejected as err:
+            raise Rejected('tool_goal_joints', err.detail) from None
+        near = None
+        if self.generator is not None:
+            ref = self.generator.sample(self.profile_time(now))[0]
+            near = [ref[i] for i in idx]
+        limits = [s.position_limits[i] for i in idx]
+        try:
+            q = kinematics.inverse(x, z, s.elbow, near=near or [0.0, 0.0], limits=limits)
+        except kinematics.Unreachable as err:
+            raise Rejected('tool_goal_unreachable', str(err)) from None
+        return self.goal([s.joints[i] for i in idx], list(q), now)
+
+    def _arm_joints_of(self, joints: Sequence[str]) -> List[int]:
+        """Return where the URDF's shoulder and elbow are in ``joints`` (Rejected if not)."""
+        missing = [j for j in ARM_JOINTS if j not in joints]
+        if missing:
+            raise Rejected('tool_goal_joints', f"joints {list(joints)} lack the URDF's "
+                           f'{missing}')
+        return [list(joints).index(j) for j in ARM_JOINTS]
+
+    def goal_started(self, values: Mapping[str, Any], now: float) -> None:
+        """Follow the goal whose ``values`` (``goal``'s) were applied at ``now``.
+
+        Its reference arrives ``lookahead`` + the move (or the blend into it, if longer)
+        later.
+        """
+        s = self.settings
+        self._goal = (tuple(values['target']), now + s.lookahead +
+                      max(float(values['move_duration']), s.blend_time))
+        self._goal_arrived = False
+
+    def goal_state(self, now: float, q: Optional[Sequence[float]]) -> Tuple[str, str]:
+        """Return (state, text) of the goal followed ('' when there is none).
+
+        States: moving; settling (the reference has arrived, the arm is not yet within
+        ``goal_tolerance``); arrived.  ``q``: the arm's latest positions [rad] in ``joints``
+        order (None: not known).
+        """
+        if self._goal is None:
+            return '', ''
+        target, arrive = self._goal
+        if now < arrive:
+            return 'moving', f'moving to {_fmt(target)} rad, {arrive - now:.2f} s to go'
+        if q is None:
+            return 'settling', f'the reference is at {_fmt(target)} rad; no joint_states'
+        err = [abs(a - b) for a, b in zip(q, target)]
+        if all(e <= tol for e, tol in zip(err, self.settings.goal_tolerance)):
+            self._goal_arrived = True
+        if self._goal_arrived:
+            return 'arrived', f'arrived at {_fmt(target)} rad (error {_fmt(err)} rad)'
+        return 'settling', (f'the reference is at {_fmt(target)} rad; the arm {_fmt(err)} rad '
+                            'off')
 
     def tool(self, names: Sequence[str], positions: Sequence[float]
              ) -> Optional[kinematics.Tool]:
@@ -244,3 +371,7 @@ class TrajectorySupervisor:
                                 'published': self.published, 'started_from': started,
                                 'emergency_stop': self.paused,
                                 'arm_limits_known': self.arm_limits is not None}
+
+
+def _fmt(values: Sequence[float]) -> str:
+    return '[' + ', '.join(f'{x:.4f}' for x in values) + ']'
