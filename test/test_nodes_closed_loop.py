@@ -249,8 +249,10 @@ def test_a_tool_goal_ends_with_the_gripper_within_5_mm_of_the_target(domain_id):
         # an unreachable point is refused, saying why, and the arm stays where it is
         msg.point.x, msg.point.z = 0.0, -0.7
         goal.publish(msg)
-        assert h.spin_until(lambda: state() == 'refused', 10.0)
+        assert h.spin_until(lambda: state() == 'refused', 10.0), [s.message for s in said]
         assert 'out of reach' in said[-1].message
         assert said[-1].level == DiagnosticStatus.ERROR
+        h.spin_for(0.5)
+        assert state() == 'refused'  # the arrived goal is not said again over it
     finally:
         h.close()

@@ -195,8 +195,12 @@ class TrajectoryNode(Node):
         self._say_goal()
 
     def _goal_refused(self, why: str) -> None:
+        """Say a goal was refused; the goal followed before goes on.
+
+        Its state is not said again until it changes, so the refusal stays the last word.
+        """
         self.get_logger().error(why)
-        self._goal_said = 'refused'
+        self._goal_said = self.supervisor.goal_state(self._now(), self._measured)[0]
         self._publish_goal('refused', why, DiagnosticStatus.ERROR)
 
     def _say_goal(self) -> None:
