@@ -1,5 +1,6 @@
 """In-process ROS 2 test harness: one rclpy.Context per test, bounded spinning, teardown."""
 
+import atexit
 import glob
 import os
 import subprocess
@@ -164,7 +165,26 @@ class ReadyWatcher:
         self._requests: List[Tuple[str, threading.Event, Callable[[], bool], float]] = []
         self._watching: List[list] = []
         self._mutex = threading.Lock()
-        threading.Thread(target=self._spin, daemon=True, name='ready_watcher').start()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True, name='ready_watcher')
+        self._thread.start()
+        if not ReadyWatcher._by_domain:
+            atexit.register(ReadyWatcher.close_all)
+
+    @classmethod
+    def close_all(cls) -> None:
+        """Stop every watcher and shut its context down.
+
+        At exit: a context left spinning in a thread aborts the interpreter's teardown.
+        """
+        with cls._lock:
+            watchers, cls._by_domain = list(cls._by_domain.values()), {}
+        for w in watchers:
+            w._stop.set()
+            w._thread.join(timeout=2.0)
+            w._executor.shutdown(timeout_sec=1.0)
+            w._node.destroy_node()
+            w._context.try_shutdown()
 
     def watch(self, node: str, event: threading.Event, gone: Callable[[], bool],
               timeout: float = 60.0) -> None:
@@ -176,7 +196,7 @@ class ReadyWatcher:
         from rcl_interfaces.msg import ParameterEvent
 
         from uwmanip_control.ros.qos import PARAMETERS_QOS
-        while self._context.ok():
+        while self._context.ok() and not self._stop.is_set():
             with self._mutex:
                 new, self._requests = self._requests, []
             for node, event, gone, deadline in new:

@@ -314,9 +314,12 @@ def test_the_first_wet_run_as_the_checklist_writes_it(chain):
     chain.driver()
     assert chain.h.spin_until(lambda: op.diag.value('servo link', 'state_rate_hz') is not None
                               and len(op.js) > 100, 30.0), chain.output()
+    # about 53 Hz, as the checklist says: a diagnostics window that began before the link
+    # was up, or a host stall, reads lower, so the operator looks again
+    assert chain.h.spin_until(lambda: float(op.diag.value('servo link', 'state_rate_hz')) ==
+                              pytest.approx(53.3, rel=0.1), 10.0), op.diag.values('servo link')
     status, values = op.diag.values('servo link')
     assert status.level == DiagnosticStatus.OK, status.message
-    assert float(values['state_rate_hz']) == pytest.approx(53.3, rel=0.1)
     assert int(values['servo_rx_errors']) == 0 and values['enabled'] == 'False'
     assert set(op.mode_now()[0].values()) == {'DISABLED'}
     # 2. Zero: the links hang at rest; set_zero reports the offsets and applies them.  The

@@ -627,6 +627,9 @@ def test_activate_is_refused_during_an_emergency_stop_and_the_node_stays_inactiv
     assert mock.arm.mode is ServoMode.DISABLED
     op.latched.publish(Bool(data=False))
     assert op.release().success
+    # STATE frames sampled before RELEASE arrived still show the board's stop: activate is
+    # refused until the board's word has changed
+    assert h.spin_until(lambda: not drv.estop.active and not drv.host.board_estop, 3.0)
     assert cli.set('activate') and cli.get() == 'active'
 
 
