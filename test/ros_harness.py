@@ -1,12 +1,10 @@
 """In-process ROS 2 test harness: one rclpy.Context per test, bounded spinning, teardown."""
 
-import atexit
 import glob
 import os
 import subprocess
 import threading
-import time
-from typing import Callable, Dict, List, Optional, Tuple
+from typing import Optional
 
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
@@ -134,93 +132,13 @@ def node_of(cmd) -> str:
     return f'{ns}/{name}'
 
 
-class ReadyWatcher:
-    """One participant per domain that sees executables come up (their ``~/parameters``).
-
-    Each ``Proc`` asks it to watch a node; it subscribes to that node's latched
-    ``NODE/parameters``, sets the event when the set arrives, and drops the subscription.
-    One long-lived participant per domain, spun by one thread, instead of one participant
-    made and destroyed per process: Fast DDS was seen to hang in a participant's
-    destruction (holding the GIL) after hundreds of them.
-    """
-
-    _by_domain: Dict[int, 'ReadyWatcher'] = {}
-    _lock = threading.Lock()
-
-    @classmethod
-    def of(cls, domain_id: int) -> 'ReadyWatcher':
-        with cls._lock:
-            if domain_id not in cls._by_domain:
-                cls._by_domain[domain_id] = cls(domain_id)
-            return cls._by_domain[domain_id]
-
-    def __init__(self, domain_id: int) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        self._context = rclpy.Context()
-        rclpy.init(context=self._context, domain_id=domain_id)
-        self._node = rclpy.create_node('ready_probe', context=self._context)
-        self._executor = SingleThreadedExecutor(context=self._context)
-        self._executor.add_node(self._node)
-        self._requests: List[Tuple[str, threading.Event, Callable[[], bool], float]] = []
-        self._watching: List[list] = []
-        self._mutex = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True, name='ready_watcher')
-        self._thread.start()
-        if not ReadyWatcher._by_domain:
-            atexit.register(ReadyWatcher.close_all)
-
-    @classmethod
-    def close_all(cls) -> None:
-        """Stop every watcher and shut its context down.
-
-        At exit: a context left spinning in a thread aborts the interpreter's teardown.
-        """
-        with cls._lock:
-            watchers, cls._by_domain = list(cls._by_domain.values()), {}
-        for w in watchers:
-            w._stop.set()
-            w._thread.join(timeout=2.0)
-            w._executor.shutdown(timeout_sec=1.0)
-            w._node.destroy_node()
-            w._context.try_shutdown()
-
-    def watch(self, node: str, event: threading.Event, gone: Callable[[], bool],
-              timeout: float = 60.0) -> None:
-        """Set ``event`` once ``node`` has published its parameters (``gone``: give up)."""
-        with self._mutex:
-            self._requests.append((node, event, gone, time.monotonic() + timeout))
-
-    def _spin(self) -> None:
-        from rcl_interfaces.msg import ParameterEvent
-
-        from uwmanip_control.ros.qos import PARAMETERS_QOS
-        while self._context.ok() and not self._stop.is_set():
-            with self._mutex:
-                new, self._requests = self._requests, []
-            for node, event, gone, deadline in new:
-                entry = [None, event, gone, deadline]
-                entry[0] = self._node.create_subscription(
-                    ParameterEvent, f'{node}/parameters', lambda m, e=event: e.set(),
-                    PARAMETERS_QOS)
-                self._watching.append(entry)
-            self._executor.spin_once(timeout_sec=0.01)
-            now = time.monotonic()
-            for entry in list(self._watching):
-                sub, event, gone, deadline = entry
-                if event.is_set() or gone() or now > deadline:
-                    self._node.destroy_subscription(sub)
-                    self._watching.remove(entry)
-
-
 class Proc:
     """A started executable whose output is collected by a thread.
 
     ``ready`` is set once its node has published its parameter set on ``NODE/parameters``
-    (latched; every node of ours does so when its parameters are in force), seen by the
-    domain's ``ReadyWatcher``: a condition with a deadline, not its log.  ``node`` None:
-    ``node_of(cmd)``; False: no node to wait for.
+    (latched; every node of ours does so when its parameters are in force), seen from a
+    context of its own in the process's domain: a condition with a deadline, not its log.
+    ``node`` None: ``node_of(cmd)``; False: no node to wait for.
     """
 
     def __init__(self, cmd, env, node=None) -> None:
@@ -232,8 +150,23 @@ class Proc:
         self.reader.start()
         self.node = node_of(cmd) if node is None else node
         if self.node:
-            ReadyWatcher.of(int(env['ROS_DOMAIN_ID'])).watch(
-                self.node, self.ready, lambda: self.p.poll() is not None)
+            threading.Thread(target=self._watch, args=(int(env['ROS_DOMAIN_ID']),),
+                             daemon=True).start()
+
+    def _watch(self, domain_id: int, timeout: float = 60.0) -> None:
+        from rcl_interfaces.msg import ParameterEvent
+
+        from uwmanip_control.ros.qos import PARAMETERS_QOS
+        session = Session(domain_id)
+        try:
+            got = []
+            session.node('ready_probe').create_subscription(
+                ParameterEvent, f'{self.node}/parameters', got.append, PARAMETERS_QOS)
+            if session.spin_until(lambda: bool(got) or self.p.poll() is not None, timeout) \
+                    and got:
+                self.ready.set()
+        finally:
+            session.close()
 
     def read_lines(self) -> None:
         for line in self.p.stdout:

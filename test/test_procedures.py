@@ -316,8 +316,12 @@ def test_the_first_wet_run_as_the_checklist_writes_it(chain):
                               and len(op.js) > 100, 30.0), chain.output()
     # about 53 Hz, as the checklist says: a diagnostics window that began before the link
     # was up, or a host stall, reads lower, so the operator looks again
-    assert chain.h.spin_until(lambda: float(op.diag.value('servo link', 'state_rate_hz')) ==
-                              pytest.approx(53.3, rel=0.1), 10.0), op.diag.values('servo link')
+
+    def rate_ok() -> bool:
+        _, values = op.diag.values('servo link')
+        return 'servo_rx_errors' in values and \
+            float(values['state_rate_hz']) == pytest.approx(53.3, rel=0.1)
+    assert chain.h.spin_until(rate_ok, 10.0), op.diag.values('servo link')
     status, values = op.diag.values('servo link')
     assert status.level == DiagnosticStatus.OK, status.message
     assert int(values['servo_rx_errors']) == 0 and values['enabled'] == 'False'

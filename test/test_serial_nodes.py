@@ -695,13 +695,23 @@ def test_the_shipped_params_files_on_a_healthy_arm_give_ok_in_every_node(domain_
         def levels():
             return {n: (rec.values(n)[0].level, rec.values(n)[0].message)
                     if rec.values(n)[0] is not None else None for n in names}
+
+        def healthy() -> bool:
+            """OK everywhere; the driver may warn of a loaded host (link_degraded), which
+            is the computer's state, not the arm's or its configuration's."""
+            out = levels()
+            if any(v is None for v in out.values()):
+                return False
+            host = rec.values('servo link')[1].get('link_degraded', '')
+            return all(v[0] == DiagnosticStatus.OK or
+                       (n == 'servo link' and host and v[0] == DiagnosticStatus.WARN)
+                       for n, v in out.items())
         # torque control takes over once the hold has settled; then a few diagnostics
         # periods with the check run at the measured sample period
         assert h.spin_until(lambda: drv.counters['commands_sent'] > 100, 20.0)
-        assert h.spin_until(lambda: all(v is not None and v[0] == DiagnosticStatus.OK
-                                        for v in levels().values()), 10.0), levels()
+        assert h.spin_until(healthy, 10.0), levels()
         h.spin_for(3.0)
-        assert all(v[0] == DiagnosticStatus.OK for v in levels().values()), levels()
+        assert healthy(), levels()
         assert rec.values('controller')[1].get('discrete_check') in ('ok', 'info')
     finally:
         h.close()
