@@ -213,6 +213,10 @@ def test_a_tool_goal_is_the_inverse_kinematics_then_a_joint_goal():
                                ('', (math.inf, 0.0, 0.0), 'goal_not_finite')):
         with pytest.raises(Rejected, match=reason):
             sup.tool_goal(frame, *xyz, 0.1)
+    other = supervisor(lookahead=0.0, profile='hold', joints=['wrist', 'elbow'])
+    ticks(other, 0.0, 0.1)
+    with pytest.raises(Rejected, match="tool_goal_joints.*lack the URDF's"):
+        other.tool_goal('', tool.x, 0.0, tool.z, 0.1)
     # a point whose only solutions leave the soft limits (the elbow folded back)
     with pytest.raises(Rejected, match='outside its limits'):
         sup.tool_goal('', 0.0, 0.0, -0.07, 0.1)

@@ -260,7 +260,7 @@ class SerialDriverNode(LifecycleNode):
             sent = not refused and self.host.enable(True, time.monotonic())
             done = sent and self._wait_for_board(True)
             self._flush_log()
-            modes = self._modes_text()
+            modes = self.host.modes_text()
         if refused:
             return self._became(Lifecycle.INACTIVE, f'not enabled: {refused}')
         if not sent:
@@ -329,10 +329,6 @@ class SerialDriverNode(LifecycleNode):
             if done or time.monotonic() > deadline:
                 return bool(done)
             self._state_seen.wait(timeout=max(deadline - time.monotonic(), 0.0))
-
-    def _modes_text(self) -> str:
-        return ', '.join(f'{n} {ServoMode(m).name}' for n, m in
-                         zip(self.settings.joints, self.host.channel_modes()))
 
     def _supervise_lifecycle(self, now: float) -> None:
         """On the executor (as the lifecycle services): autostart, and what ends active."""
@@ -407,12 +403,12 @@ class SerialDriverNode(LifecycleNode):
                 if refused or not lost:  # already enabled: said again, or refused again
                     response.success = not refused
                     response.message = f'not enabled: {refused}' if refused else \
-                        f'enabled: the servos report {self._modes_text()}'
+                        f'enabled: the servos report {self.host.modes_text()}'
                     return response
                 self.trigger_deactivate()
             ok = self.trigger_activate() == SUCCESS
             response.success = ok
-            response.message = (f'enabled: the servos report {self._modes_text()}' if ok
+            response.message = (f'enabled: the servos report {self.host.modes_text()}' if ok
                                 else self._why)
             return response
         if self.lifecycle is Lifecycle.ACTIVE:
@@ -421,7 +417,7 @@ class SerialDriverNode(LifecycleNode):
             sent = self.host.enable(False, time.monotonic())
             done = sent and self._wait_for_board(False)
             self._flush_log()
-            modes = self._modes_text()
+            modes = self.host.modes_text()
         response.success = bool(done)
         if not sent:
             response.message = f'link down: {self.transport.last_error}'

@@ -255,10 +255,11 @@ class TrajectorySupervisor:
             raise Rejected('tool_goal_off_plane', f'y = {y:.4g} m: the arm moves in its x-z '
                            f'plane (|y| <= {PLANE_TOLERANCE_M} m)')
         s = self.settings
-        try:
-            idx = self._arm_joints_of(s.joints)
-        except Rejected as err:
-            raise Rejected('tool_goal_joints', err.detail) from None
+        try:  # where the URDF's shoulder and elbow are in our joints
+            idx = self._arm_joints.index(s.joints)
+        except Rejected:
+            raise Rejected('tool_goal_joints', f"joints {s.joints} lack the URDF's "
+                           f'{list(ARM_JOINTS)}') from None
         near = None
         if self.generator is not None:
             ref = self.generator.sample(self.profile_time(now))[0]
@@ -269,14 +270,6 @@ class TrajectorySupervisor:
         except kinematics.Unreachable as err:
             raise Rejected('tool_goal_unreachable', str(err)) from None
         return self.goal([s.joints[i] for i in idx], list(q), now)
-
-    def _arm_joints_of(self, joints: Sequence[str]) -> List[int]:
-        """Return where the URDF's shoulder and elbow are in ``joints`` (Rejected if not)."""
-        missing = [j for j in ARM_JOINTS if j not in joints]
-        if missing:
-            raise Rejected('tool_goal_joints', f"joints {list(joints)} lack the URDF's "
-                           f'{missing}')
-        return [list(joints).index(j) for j in ARM_JOINTS]
 
     def goal_started(self, values: Mapping[str, Any], now: float) -> None:
         """Follow the goal whose ``values`` (``goal``'s) were applied at ``now``.

@@ -220,8 +220,7 @@ class ServoHost:
         if not self.armed:
             return 'the arm is not enabled on this link (activate the driver, or ~/enable)'
         if not self.enabled:
-            modes = ', '.join(f'{n} {ServoMode(m).name}' for n, m in
-                              zip(self.settings.joints, self.channel_modes()))
+            modes = self.modes_text()
             return f'the servos are not enabled ({modes})'
         if self.settling:
             return 'the servos hold and the arm is not still yet (the hold is settling)'
@@ -243,6 +242,11 @@ class ServoHost:
         if st is None:
             return [ServoMode.DISABLED] * p.N_JOINTS
         return [st.modes[i] for i in self.settings.servo_ids]
+
+    def modes_text(self) -> str:
+        """Each joint's mode as the latest STATE shows it, for messages: 'joint1 HOLD, ...'."""
+        return ', '.join(f'{n} {ServoMode(m).name}' for n, m in
+                         zip(self.settings.joints, self.channel_modes()))
 
     def accepts_commands(self) -> bool:
         """Say whether a COMMAND would go out and act now (``command_refusal`` empty)."""
@@ -368,8 +372,7 @@ class ServoHost:
             return False
         if now - self._enable_asked <= confirm_deadline(self.settings.baud):
             return None
-        modes = ', '.join(f'{n} {ServoMode(m).name}' for n, m in
-                          zip(self.settings.joints, self.channel_modes()))
+        modes = self.modes_text()
         self.enable_ignored = f'the servo board did not enable when asked (STATE: {modes})'
         self.rejects.note('error', self.enable_ignored)
         self.armed = False
@@ -432,8 +435,7 @@ class ServoHost:
             return 'the enable ended on this link'
         st = self.last_state
         if st is not None and any(m == ServoMode.DISABLED for m in self.channel_modes()):
-            modes = ', '.join(f'{n} {ServoMode(m).name}' for n, m in
-                              zip(self.settings.joints, self.channel_modes()))
+            modes = self.modes_text()
             return f'the servos report {modes}'
         return ''
 
