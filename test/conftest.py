@@ -11,6 +11,7 @@ import itertools
 import os
 import subprocess
 import sys
+import warnings
 
 import pytest
 
@@ -72,8 +73,13 @@ def next_domain_id() -> int:
 
 
 @pytest.fixture
-def domain_id() -> int:
-    return next_domain_id()
+def domain_id():
+    """A DDS domain of the test's own; at its end, no process the test started runs on."""
+    yield next_domain_id()
+    harness = sys.modules.get('ros_harness')
+    left = harness.Proc.kill_survivors() if harness else []
+    if left:
+        warnings.warn(f'killed what the test left running: {", ".join(left)}')
 
 
 @pytest.fixture(scope='session')

@@ -1,10 +1,12 @@
 """In-process ROS 2 test harness: one rclpy.Context per test, bounded spinning, teardown."""
 
+import ctypes
 import glob
 import os
+import signal
 import subprocess
 import threading
-from typing import Optional
+from typing import List, Optional
 
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
@@ -132,6 +134,16 @@ def node_of(cmd) -> str:
     return f'{ns}/{name}'
 
 
+_PR_SET_PDEATHSIG = 1  # prctl(2)
+_LIBC = ctypes.CDLL(None, use_errno=True)
+
+
+def _die_with_the_test_process() -> None:
+    """In the child: SIGKILL when the test process ends, however it ends (a faulthandler
+    exit left whole stacks running at full speed, loading every run after)."""
+    _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
 class Proc:
     """A started executable whose output is collected by a thread.
 
@@ -141,9 +153,13 @@ class Proc:
     ``node`` None: ``node_of(cmd)``; False: no node to wait for.
     """
 
+    live: List['Proc'] = []  # started and not yet seen to end: ``kill_survivors``
+
     def __init__(self, cmd, env, node=None) -> None:
         self.p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
-                                  stderr=subprocess.STDOUT, text=True)
+                                  stderr=subprocess.STDOUT, text=True,
+                                  preexec_fn=_die_with_the_test_process)
+        Proc.live.append(self)
         self.lines = []
         self.ready = threading.Event()
         self.reader = threading.Thread(target=self.read_lines, daemon=True)
@@ -185,6 +201,20 @@ class Proc:
     @property
     def output(self) -> str:
         return ''.join(self.lines)
+
+    @classmethod
+    def kill_survivors(cls) -> List[str]:
+        """SIGKILL every process a test left running; their commands (a test's teardown that
+        failed early leaves a stack loading every later test, or sharing a later run's
+        domain)."""
+        left = []
+        for proc in cls.live:
+            if proc.p.poll() is None:
+                left.append(' '.join(os.path.basename(a) for a in proc.p.args[:1]))
+                proc.p.kill()
+                proc.p.wait()
+        cls.live.clear()
+        return left
 
 
 class LifecycleCli:

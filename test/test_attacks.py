@@ -7,6 +7,7 @@ observer.  Each case reproduces a failure of the hostile-input review and holds 
 
 import signal
 import time
+from typing import Optional
 
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
@@ -15,36 +16,75 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from ros_harness import DiagRecorder, Harness, Proc, ros2_run_env
+from uwmanip_control.ros import joint_state_cdr
 from uwmanip_control.ros.qos import QOS
 
 HELD = '[1.0, 0.5]'  # [rad] initial joint angles, 0 = hanging down
 
 
-def _stamp(m) -> float:
-    return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
-
-
 class Observer:
     """Joint states and the controller's applied torques: (receive time, effort), and by
-    stamp (ROS time, which in the real-time mock is the wall clock) in ``*_stamped``."""
+    stamp (ROS time, which in the real-time mock is the wall clock) in ``*_stamped``.
+
+    Both 1 kHz streams are taken serialised and decoded when read: decoding 2,000 messages
+    a second in this process fell behind after the controller's restart on a busy host,
+    and a deep reliable queue then never caught up (none of the samples after the restart
+    arrived within 20 s).
+    """
 
     def __init__(self, h: Harness) -> None:
         node = h.node('observer')
         deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
-        self.js, self.js_stamped = [], []
-        self.applied, self.applied_stamped = [], []
-
-        def on_js(m):
-            self.js.append((time.monotonic(), list(m.effort)))
-            self.js_stamped.append((_stamp(m), list(m.effort)))
-
-        def on_applied(m):
-            self.applied.append((time.monotonic(), list(m.effort)))
-            self.applied_stamped.append((_stamp(m), list(m.effort)))
-        node.create_subscription(JointState, 'joint_states', on_js, deep)
-        node.create_subscription(JointState, '/controller/torque_applied', on_applied, deep)
+        self._raw = {'js': [], 'applied': []}
+        self._decoded = {'js': [], 'applied': []}
+        node.create_subscription(JointState, 'joint_states', self._taker('js'), deep, raw=True)
+        node.create_subscription(JointState, '/controller/torque_applied',
+                                 self._taker('applied'), deep, raw=True)
         self.diag = DiagRecorder(node)
         self.node = node
+
+    def _taker(self, kind: str):
+        raw = self._raw[kind]
+        return lambda data: raw.append((time.monotonic(), data))
+
+    def _stream(self, kind: str):
+        """[(receive time, stamp [s], effort [N m])], decoded up to the newest taken."""
+        raw, done = self._raw[kind], self._decoded[kind]
+        for t, data in raw[len(done):]:
+            m = joint_state_cdr.decode(data)
+            done.append((t, m.sec + m.nanosec * 1e-9, list(m.effort)))
+        return done
+
+    @property
+    def js(self):
+        return [(t, e) for t, _, e in self._stream('js')]
+
+    @property
+    def js_stamped(self):
+        return [(s, e) for _, s, e in self._stream('js')]
+
+    @property
+    def applied(self):
+        return [(t, e) for t, _, e in self._stream('applied')]
+
+    @property
+    def applied_stamped(self):
+        return [(s, e) for _, s, e in self._stream('applied')]
+
+    def newer_than(self, kind: str, since: float, enough: int) -> int:
+        """How many of the newest messages of ``kind`` are stamped after ``since`` [s],
+        counted from the newest back and up to ``enough`` (cheap to poll)."""
+        n = 0
+        for _, stamp, _ in reversed(self._stream(kind)):
+            if stamp <= since or n >= enough:
+                break
+            n += 1
+        return n
+
+    def newest_stamp(self, kind: str) -> float:
+        """The stamp [s] of the newest message taken of ``kind`` ('js' or 'applied')."""
+        stream = self._stream(kind)
+        return stream[-1][1] if stream else float('-inf')
 
 
 @pytest.fixture
@@ -71,9 +111,14 @@ def stack(install, domain_id):
                 p.stop(signal.SIGINT)
 
 
-def _commanding(h: Harness, obs: Observer, timeout: float = 20.0) -> None:
-    n = len(obs.applied)
-    assert h.spin_until(lambda: len(obs.applied) > n + 500, timeout), 'no commands'
+def _commanding(h: Harness, obs: Observer, timeout: float = 20.0,
+                since: Optional[float] = None) -> None:
+    """Spin until 500 commands stamped after ``since`` (wall time [s]; default: now) have
+    arrived: a loaded host delivers seconds late, so a count alone can be a dead
+    controller's."""
+    since = time.time() if since is None else since
+    assert h.spin_until(lambda: obs.newer_than('applied', since, 500) >= 500, timeout), \
+        'no commands'
 
 
 def test_a_controller_killed_and_restarted_starts_from_the_held_torque(stack):
@@ -92,8 +137,11 @@ def test_a_controller_killed_and_restarted_starts_from_the_held_torque(stack):
     h.spin_for(1.0)  # the mock's servos hold on their 0.1 s command timeout
     t_restart = time.time()
     start_controller()
-    _commanding(h, obs)
+    _commanding(h, obs, since=t_restart)
     t_first = min(t for t, _ in obs.applied_stamped if t > t_restart)
+    # A loaded host delivers the 1 kHz samples late (CI: none after t_first - 0.3 s had
+    # arrived when the 500th command had): wait for those the step check reads.
+    assert h.spin_until(lambda: obs.newest_stamp('js') > t_first + 0.3, 20.0)
     js = sorted(obs.js_stamped)
     holding = np.array([e for t, e in js if t_kill + 0.5 < t < t_first and len(e) == 2])
     assert len(holding) > 100

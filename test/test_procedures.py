@@ -500,17 +500,20 @@ def test_a_trajectory_killed_mid_motion_stops_the_arm_at_its_last_point_and_rejo
     at_speed(chain, 0.5)
     chain.stop('trajectory', signal.SIGKILL)
     t_kill = time.monotonic()
-    chain.h.spin_for(2.5)
+    chain.h.spin_for(3.0)
     _, last = op.plan[-1]
-    js, _ = op.since(t_kill + 1.0)
+    # At rest: the last second of the three.  (From 1.0 s after the kill, a loaded CI host
+    # still had the arm settling: 0.11 rad away at most, 0.02-0.035 rad by the median.)
+    js, _ = op.since(t_kill + 2.0)
     qs = np.array([q for _, q, _ in js]) - np.array(last)
     rest, away = np.abs(np.median(qs, axis=0)), np.max(np.abs(qs), axis=0)
+    worst = js[int(np.argmax(np.max(np.abs(qs), axis=1)))][0] - t_kill
     # Where it rests (the median): measured 0.001-0.007 rad from the last point in 4 runs;
     # the waves move the arm about it by up to 0.064 rad (the law's own error in waves).
-    assert np.all(rest <= MAX_DEAD_STREAM_TRAVEL), (rest, away, last)
-    assert np.all(away <= MAX_DEAD_STREAM_TRAVEL + WAVE_MOTION), (rest, away, last)
+    assert np.all(rest <= MAX_DEAD_STREAM_TRAVEL), (rest, away, last, worst)
+    assert np.all(away <= MAX_DEAD_STREAM_TRAVEL + WAVE_MOTION), (rest, away, last, worst)
     assert max(abs(v) for t, vs in op.ref_v if t > t_kill + 1.5 for v in vs) < 1e-3
-    stop = envelope(chain, t_kill, t_kill + 2.5)
+    stop = envelope(chain, t_kill, t_kill + 3.0)
     # (measured: torque steps 0.73-0.94 N m, no joint faster than its reference)
     assert stop['torque_step'] <= MAX_TORQUE_STEP and stop['inside'], stop
     assert stop['speed'] <= stop['ref_speed'] + SPEED_MARGIN, stop
