@@ -16,7 +16,11 @@
     start_from: profile        # profile | reference (join the controller's held reference)
     start_wait: 2.0            # [s] start_from reference: wait this long, then the profile
     position_limits: [-1.75, 1.75, -2.25, 2.25]  # [rad] every profile and target inside
-    goal_speed: 0.5            # [rad/s] a goal (~/goal, ~/tool_goal) moves no joint faster
-    goal_acceleration: 1.0     # [rad/s^2] nor accelerates one more
+    speed_limits: 0.5          # [rad/s] goals are planned at it, trajectories refused beyond
+    acceleration_limits: 1.0   # [rad/s^2] likewise
     goal_tolerance: 0.02       # [rad] arrived once the move ended and the arm is this close
     elbow: nearest             # tool goals: positive | negative | nearest (to the reference)
+    jog_speed: 0.2             # [rad/s] a jog moves no joint faster
+    jog_tool_speed: 0.05       # [m/s] a tool jog moves the tool no faster
+    jog_timeout: 0.2           # [s] the deadman: the jog comes to rest this long after the last
+    jog_tool_stamped: false    # ~/jog_tool takes TwistStamped instead of Twist

@@ -74,7 +74,7 @@ def next_domain_id() -> int:
 
 @pytest.fixture
 def domain_id():
-    """A DDS domain of the test's own; at its end, no process the test started runs on."""
+    """Give the test a DDS domain of its own; at its end, no process it started runs on."""
     yield next_domain_id()
     harness = sys.modules.get('ros_harness')
     left = harness.Proc.kill_survivors() if harness else []

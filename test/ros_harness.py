@@ -21,6 +21,12 @@ from uwmanip_control.ros.servo_modes import announce_ready_arm
 from uwmanip_control.ros.session import DiagnosticsReader, Session
 
 
+# The waypoint trajectory the lockstep and the serial-chain tests send:
+# (time_from_start [s], (joint1, joint2) [rad]), at most about 0.3 rad/s.
+FIVE_WAYPOINTS = [(2.0, (0.3, 0.2)), (4.0, (0.6, 0.5)), (6.0, (0.4, 0.8)), (8.0, (0.1, 0.4)),
+                  (10.0, (0.0, 0.2))]
+
+
 class Harness(Session):
     """A Session in its own domain with the hot-path switch interval, as the tests use it."""
 
@@ -139,8 +145,10 @@ _LIBC = ctypes.CDLL(None, use_errno=True)
 
 
 def _die_with_the_test_process() -> None:
-    """In the child: SIGKILL when the test process ends, however it ends (a faulthandler
-    exit left whole stacks running at full speed, loading every run after)."""
+    """Ask, in the child, for SIGKILL when the test process ends, however it ends.
+
+    A faulthandler exit left whole stacks running at full speed, loading every run after.
+    """
     _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
 
 
@@ -204,9 +212,11 @@ class Proc:
 
     @classmethod
     def kill_survivors(cls) -> List[str]:
-        """SIGKILL every process a test left running; their commands (a test's teardown that
-        failed early leaves a stack loading every later test, or sharing a later run's
-        domain)."""
+        """SIGKILL every process a test left running; return their commands.
+
+        A test's teardown that failed early leaves a stack loading every later test, or
+        sharing a later run's domain.
+        """
         left = []
         for proc in cls.live:
             if proc.p.poll() is None:

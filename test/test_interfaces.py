@@ -27,10 +27,11 @@ DURABILITY = {1: 'transient local', 2: 'volatile'}
 
 CASES = {  # id: (node class, parameters, modes)
     'controller': (ControllerNode, {}, ()),
-    'trajectory': (TrajectoryNode, {}, ()),
+    'trajectory': (TrajectoryNode, {}, ('twist jog',)),
     'trajectory-start-from-reference': (TrajectoryNode, {'start_from': 'reference',
                                                          'start_wait': 30.0},
-                                        ('start_from reference',)),
+                                        ('start_from reference', 'twist jog')),
+    'trajectory-stamped-jog': (TrajectoryNode, {'jog_tool_stamped': True}, ('stamped jog',)),
     'mock_hardware-realtime': (MockHardwareNode, {}, ('topic',)),
     'mock_hardware-lockstep': (MockHardwareNode, {'mode': 'lockstep'}, ('topic', 'lockstep')),
     'mock_hardware-serial': (MockHardwareNode, {'serial_port': 'PTY'}, ('serial',)),

@@ -115,3 +115,24 @@ def test_the_nearest_elbow_is_the_one_nearer_the_arm():
     assert k.inverse(tool.x, tool.z, near=(0.3, 0.8))[1] > 0.0
     other = k.inverse(tool.x, tool.z, k.Elbow.NEGATIVE)
     assert k.inverse(tool.x, tool.z, near=other) == pytest.approx(other)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(-1.7, 1.7), st.floats(-2.2, 2.2).filter(lambda q2: abs(math.sin(q2)) > 0.05),
+       st.floats(-0.1, 0.1), st.floats(-0.1, 0.1))
+def test_the_jacobian_is_the_derivative_and_joint_velocity_its_inverse(q1, q2, vx, vz):
+    h = 1e-6
+    jac = k.jacobian((q1, q2))
+    for col, dq in enumerate(((h, 0.0), (0.0, h))):
+        up = k.forward((q1 + dq[0], q2 + dq[1]))
+        down = k.forward((q1 - dq[0], q2 - dq[1]))
+        assert jac[0][col] == pytest.approx((up.x - down.x) / (2 * h), abs=1e-6)
+        assert jac[1][col] == pytest.approx((up.z - down.z) / (2 * h), abs=1e-6)
+    qd = k.joint_velocity((q1, q2), vx, vz)
+    assert jac[0][0] * qd[0] + jac[0][1] * qd[1] == pytest.approx(vx, abs=1e-9)
+    assert jac[1][0] * qd[0] + jac[1][1] * qd[1] == pytest.approx(vz, abs=1e-9)
+
+
+def test_no_joint_velocity_moves_the_tool_at_the_stretched_pose():
+    with pytest.raises(ValueError, match='singular'):
+        k.joint_velocity((0.3, 0.0), 0.01, 0.0)

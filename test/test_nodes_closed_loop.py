@@ -13,12 +13,13 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ros_harness import DiagRecorder, Harness
+from ros_harness import DiagRecorder, FIVE_WAYPOINTS as FIVE_POINTS, Harness
 from uwmanip_control.controller_node import ControllerNode
 from uwmanip_control.core import kinematics
 from uwmanip_control.core.arm_description import description
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.sliding_mode import Law
+from uwmanip_control.ros import hot_path, joint_state_cdr
 from uwmanip_control.ros.estop import ESTOP_QOS
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 from uwmanip_control.study import sim
@@ -32,7 +33,7 @@ DURATION = 6.0
 TOLERANCE = 0.05
 
 
-def stack(h, law, namespace=None, extra=None):
+def stack(h, law, namespace=None, extra=None, trajectory=None):
     # /clock is global: each simulated stack gets its own (README, Known limitations).
     remap = {'/clock': f'{namespace}/clock'} if namespace else None
     # A generous lockstep timeout: the loop steps on commands only, whatever the load.
@@ -47,8 +48,8 @@ def stack(h, law, namespace=None, extra=None):
                                       **(extra or {})), namespace=namespace, remap=remap)
     # lookahead 0: the profile from t = 0, as the study has it (0.3 s ahead, its first
     # 0.3 s would never be published: the node starts at t = 0).
-    traj = h.add(TrajectoryNode, {'use_sim_time': True, 'start_time': 0.0, 'lookahead': 0.0},
-                 namespace=namespace, remap=remap)
+    traj = h.add(TrajectoryNode, {'use_sim_time': True, 'start_time': 0.0, 'lookahead': 0.0,
+                                  **(trajectory or {})}, namespace=namespace, remap=remap)
     return mock, ctrl, traj
 
 
@@ -255,4 +256,165 @@ def test_a_tool_goal_ends_with_the_gripper_within_5_mm_of_the_target(domain_id):
         h.spin_for(0.5)
         assert state() == 'refused'  # the arrived goal is not said again over it
     finally:
+        h.close()
+
+
+class RawJointStates:
+    """A JointState topic taken serialised on a hot-path thread, decoded when read.
+
+    Served by the harness's executor, a recorder of a lockstep stack's 1 kHz topics lags
+    the loop (the controller's own hot path) by more than the publishers keep (100), and a
+    lagging reliable reader loses samples.  ``close`` before the harness.
+    """
+
+    def __init__(self, node, topic: str, *fields: str) -> None:
+        self.fields = fields
+        self._raw, self._rows = [], []
+        deep = QoSProfile(depth=100000, reliability=ReliabilityPolicy.RELIABLE)
+        self._hot = hot_path.HotPath(node, [(JointState, topic, self._raw.append, deep, True)],
+                                     suffix=f'rec{id(self) % 10000}')
+
+    def close(self) -> None:
+        self._hot.close()
+
+    def rows(self):
+        """[(stamp [s], *fields)] of every message taken so far."""
+        for data in self._raw[len(self._rows):]:
+            m = joint_state_cdr.decode(data)
+            self._rows.append((m.sec + m.nanosec * 1e-9,
+                               *(list(getattr(m, f)) for f in self.fields)))
+        return self._rows
+
+    def newest(self) -> float:
+        rows = self.rows()
+        return rows[-1][0] if rows else float('-inf')
+
+
+def _trajectory(points, start: float = 0.0) -> JointTrajectory:
+    msg = JointTrajectory(joint_names=['joint1', 'joint2'])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(round(start * 1e9), 1_000_000_000)
+    for t, q in points:
+        pt = JointTrajectoryPoint(positions=list(q))
+        pt.time_from_start.sec, pt.time_from_start.nanosec = divmod(round(t * 1e9),
+                                                                    1_000_000_000)
+        msg.points.append(pt)
+    return msg
+
+
+def test_a_waypoint_trajectory_passes_each_point_in_time_and_a_replacement_joins_smoothly(
+        domain_id):
+    """``ros2 topic pub -1 /trajectory/joint_trajectory trajectory_msgs/msg/JointTrajectory``
+    on the lockstep stack, the sea running: five points, stamped 1 s ahead, each passed
+    within ``goal_tolerance`` at its time, ``~/goal_status`` counting them and saying
+    arrived; then a trajectory replaced mid-motion by another joins it with no step in the
+    reference, the arm's q and q-dot or the applied torque beyond the motion's own."""
+    h = Harness(domain_id)
+    recorders = []
+    try:
+        # The node's own lookahead: points go out 0.5 s ahead, so the controller has each
+        # at its time however late this process hands the node its /clock.
+        mock, ctrl, traj = stack(h, 'tde_nrlsmc', trajectory={'lookahead': 0.5})
+        traj.set_parameters([Parameter('profile', value='hold')])
+        operator = h.node('operator')
+        said = []
+        states = RawJointStates(operator, 'joint_states', 'position', 'velocity')
+        torques = RawJointStates(operator, '/controller/torque_applied', 'effort')
+        refs = RawJointStates(operator, '/controller/reference_joint_states', 'position',
+                              'velocity')
+        recorders.extend((states, torques, refs))
+        operator.create_subscription(DiagnosticStatus, '/trajectory/goal_status',
+                                     said.append, REFERENCE_QOS)
+        pub = operator.create_publisher(JointTrajectory, '/trajectory/joint_trajectory', QOS)
+        assert h.spin_until(lambda: mock.sim_time >= 1.0 and pub.get_subscription_count(),
+                            60.0)
+        start = mock.sim_time + 1.0
+        pub.publish(_trajectory(FIVE_POINTS, start))
+
+        def state():
+            return said[-1].values[0].value if said else ''
+        assert h.spin_until(lambda: state() == 'arrived', 180.0), [s.message for s in said]
+        assert traj.get_parameter('profile').value == 'trajectory'
+        seen = [(s.values[0].value, {kv.key: kv.value for kv in s.values}.get(
+            'points_passed', '')) for s in said]
+        assert seen[0] == ('scheduled', '') and ('moving', '2/5') in seen, seen
+        tolerance = traj.settings.goal_tolerance  # per joint
+
+        def caught_up(t):  # the recorders take 3 kHz in this process: they lag the loop
+            return lambda: all(x.newest() >= t for x in (states, refs, torques))
+        assert h.spin_until(caught_up(start + FIVE_POINTS[-1][0]), 120.0)
+        for t, q in FIVE_POINTS:
+            at = min(states.rows(), key=lambda s: abs(s[0] - (start + t)))
+            assert abs(at[0] - (start + t)) < 0.002, at  # none lost
+            assert np.all(np.abs(np.array(at[1]) - q) <= tolerance), (t, at, q)
+
+        # A replacement mid-motion: the second trajectory starts from the reference then.
+        t_first = mock.sim_time
+        pub.publish(_trajectory([(3.0, (0.8, 0.6)), (6.0, (0.2, 0.3))]))
+        assert h.spin_until(lambda: mock.sim_time >= t_first + 1.5, 60.0)
+        t_swap = mock.sim_time
+        pub.publish(_trajectory([(2.0, (0.3, 0.9)), (4.0, (0.4, 0.4))]))
+        assert h.spin_until(lambda: mock.sim_time >= t_swap + 2.0, 60.0)
+        assert h.spin_until(caught_up(t_swap + 1.0), 120.0)
+
+        def steps(series, k, t0, t1):
+            rows = [s for s in series.rows() if t0 <= s[0] < t1]
+            d = np.abs(np.diff(np.array([s[k] for s in rows]), axis=0))
+            return np.max(d, axis=0), rows[int(np.argmax(np.max(d, axis=1)))][0]
+        # Each starts at the node's frontier, lookahead (0.5 s) after it was sent.
+        ahead = traj.get_parameter('lookahead').value
+        for name, series, parts in (('reference', refs, (1, 2)), ('arm', states, (1, 2)),
+                                    ('torque', torques, (1,))):
+            for k in parts:
+                across, when = steps(series, k, t_swap + ahead - 0.2, t_swap + ahead + 0.3)
+                own, _ = steps(series, k, t_first + ahead + 0.2, t_swap + ahead - 0.2)
+                assert np.all(across <= 1.5 * own + 1e-4), (name, k, across, own, when)
+    finally:
+        for r in recorders:
+            r.close()
+        h.close()
+
+
+def test_a_jog_stops_within_the_deadman_timeout_plus_its_stopping_distance(domain_id):
+    """A joystick's 20 Hz ``~/jog`` at 0.2 rad/s for joint1 on the lockstep stack, then
+    silence: the reference keeps the jog speed for ``jog_timeout`` after the last message,
+    comes to rest within the filter's stopping distance (2 v / w), and the arm stops
+    there."""
+    h = Harness(domain_id)
+    recorders = []
+    try:
+        mock, ctrl, traj = stack(h, 'tde_nrlsmc')
+        traj.set_parameters([Parameter('profile', value='hold')])
+        operator = h.node('operator')
+        states = RawJointStates(operator, 'joint_states', 'position')
+        refs = RawJointStates(operator, '/controller/reference_joint_states', 'position',
+                              'velocity')
+        recorders.extend((states, refs))
+        pub = operator.create_publisher(JointState, '/trajectory/jog', QOS)
+        assert h.spin_until(lambda: mock.sim_time >= 1.0 and pub.get_subscription_count(),
+                            60.0)
+        t_last = None
+        for k in range(40):  # 2 s of sim time at 20 Hz
+            assert h.spin_until(lambda: mock.sim_time >= 1.0 + 0.05 * k, 30.0)
+            pub.publish(JointState(name=['joint1'], velocity=[0.2]))
+            t_last = mock.sim_time
+        assert traj.get_parameter('profile').value == 'jog'
+        timeout = traj.get_parameter('jog_timeout').value
+        omega = traj.supervisor.generator.profile.omega
+        rest_by = t_last + timeout + 8.5 / omega  # the velocity below 0.2 % by then
+        assert h.spin_until(lambda: mock.sim_time >= rest_by + 1.0, 120.0)
+        assert h.spin_until(lambda: min(states.newest(), refs.newest()) >= rest_by + 1.0,
+                            120.0)
+        moving = [v[0] for t, _, v in refs.rows() if t_last - 0.5 < t < t_last]
+        assert min(moving) == pytest.approx(0.2, abs=1e-3)  # at the jog speed
+        at_deadline = next(p[0] for t, p, _ in refs.rows() if t >= t_last + timeout)
+        rest = [(p[0], v[0]) for t, p, v in refs.rows() if t >= rest_by]
+        assert max(abs(v) for _, v in rest) < 0.001
+        # The stopping distance, from the deadline counted from when the last message was
+        # sent (the node took it up to 5 ms of the loop later, still at 0.2 rad/s).
+        assert rest[-1][0] - at_deadline <= 2.0 * 0.2 / omega + 0.2 * 0.005
+        arm = [q[0] for t, q in states.rows() if t >= rest_by + 0.5]
+        assert max(abs(q - rest[-1][0]) for q in arm) < traj.settings.goal_tolerance[0]
+    finally:
+        for r in recorders:
+            r.close()
         h.close()

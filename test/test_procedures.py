@@ -23,12 +23,13 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray
 from std_srvs.srv import Trigger
-from trajectory_msgs.msg import JointTrajectory
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ros_harness import DiagRecorder, Harness, LifecycleCli, Proc, ros2_run_env
+from ros_harness import (DiagRecorder, FIVE_WAYPOINTS as WAYPOINTS, Harness, LifecycleCli,
+                         Proc, ros2_run_env)
 from uwmanip_control.ros import servo_modes
 from uwmanip_control.ros.estop import ACTIVE_TOPIC, ESTOP_QOS
-from uwmanip_control.ros.qos import QOS
+from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 from uwmanip_control.supervision.controller_params import from_yaml
 from uwmanip_driver.supervision.servo_host import AT_REST_SPEED
 
@@ -501,7 +502,13 @@ def test_a_trajectory_killed_mid_motion_stops_the_arm_at_its_last_point_and_rejo
     chain.stop('trajectory', signal.SIGKILL)
     t_kill = time.monotonic()
     chain.h.spin_for(3.0)
-    _, last = op.plan[-1]
+    # The last point the controller got is the reference it holds (what this process saw
+    # of the killed node's stream can end earlier: a busy test process had taken its
+    # points 0.3 s late, and a dead writer sends nothing again).
+    last = op.ref_p[-1][1]
+    assert all(abs(a - b) < 1e-9 for t, p in op.ref_p if t > t_kill + 1.5
+               for a, b in zip(p, last))  # it holds one point
+    assert abs(last[1] - last[0] / 3.0) < 1e-3, last  # on Eq. 21's path (0.6 / 0.2 sin)
     # At rest: the last second of the three.  (From 1.0 s after the kill, a loaded CI host
     # still had the arm settling: 0.11 rad away at most, 0.02-0.035 rad by the median.)
     js, _ = op.since(t_kill + 2.0)
@@ -613,3 +620,43 @@ def test_a_law_switch_and_a_gain_change_mid_motion_keep_the_envelope(chain):
         assert change['speed'] <= change['ref_speed'] + SPEED_MARGIN, change
     whole = envelope(chain, t_start)
     assert whole['inside'] and whole['ignored'] == 0, whole
+
+
+def test_a_waypoint_trajectory_on_the_serial_chain_arrives_and_keeps_the_envelope(chain):
+    """``ros2 topic pub -1 /trajectory/joint_trajectory ...`` at 9600 bps with
+    serial_link.yaml: five points from the hold, ``~/goal_status`` counting them and saying
+    arrived; every point passed within the link set's tracking (0.1 rad here, where the
+    lockstep test holds goal_tolerance), and the envelope all the way."""
+    op = chain.op
+    said = []
+    op.node.create_subscription(DiagnosticStatus, '/trajectory/goal_status', said.append,
+                                REFERENCE_QOS)
+    pub = op.node.create_publisher(JointTrajectory, '/trajectory/joint_trajectory', QOS)
+    t_start = quick_start(chain, 'hold')
+    enable(chain)
+    assert chain.h.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
+    chain.h.spin_for(1.0)
+    msg = JointTrajectory(joint_names=['joint1', 'joint2'])
+    for t, q in WAYPOINTS:
+        point = JointTrajectoryPoint(positions=list(q))
+        point.time_from_start.sec = int(t)
+        msg.points.append(point)
+    pub.publish(msg)
+    t_sent = time.monotonic()
+
+    def state() -> str:
+        return said[-1].values[0].value if said else ''
+    assert chain.h.spin_until(lambda: state() == 'arrived', 60.0), [s.message for s in said]
+    values = [{kv.key: kv.value for kv in s.values} for s in said]
+    assert values[0]['state'] == 'moving' and values[-1]['points_passed'] == '5/5', values
+    # The trajectory began at the node's frontier, lookahead (0.5 s) after it was sent.
+    start = t_sent + 0.5
+    for t, q in WAYPOINTS:
+        js, _ = op.since(start + t - 0.05, start + t + 0.05)
+        assert js, t
+        assert np.all(np.abs(np.array(js[len(js) // 2][1]) - q) < 0.1), (t, js[len(js) // 2])
+    whole = envelope(chain, t_start)
+    assert whole['inside'] and whole['ignored'] == 0, whole
+    moving = envelope(chain, t_sent + 1.0, start + WAYPOINTS[-1][0])
+    assert moving['torque_step'] <= MAX_TORQUE_STEP, moving
+    assert moving['speed'] <= moving['ref_speed'] + SPEED_MARGIN, moving

@@ -157,8 +157,8 @@ def _apply_goal(sup, values, now):
 
 def test_a_joint_goal_is_the_shortest_move_the_speed_and_acceleration_allow():
     from uwmanip_control.core.trajectory import smoothstep
-    sup = supervisor(lookahead=0.0, blend_time=0.0, profile='hold', goal_speed=[0.5, 0.2],
-                     goal_acceleration=[1.0, 1.0])
+    sup = supervisor(lookahead=0.0, blend_time=0.0, profile='hold', speed_limits=[0.5, 0.2],
+                     acceleration_limits=[1.0, 1.0])
     ticks(sup, 0.0, 0.1)
     start = sup.tick(0.1, 100.0)[0]
     values = sup.goal(['joint1'], [0.8], 0.1)  # a subset: joint2 stays where it is
@@ -231,8 +231,8 @@ def test_a_goal_is_moving_then_settling_until_the_arm_is_within_tolerance_then_a
     assert sup.goal_state(arrive - 0.01, None)[0] == 'moving'
     assert sup.goal_state(arrive + 0.01, None)[0] == 'settling'  # no joint_states
     assert sup.goal_state(arrive + 0.01, (0.25, 0.2))[0] == 'settling'
-    state, text = sup.goal_state(arrive + 0.5, (0.305, 0.195))
+    state, text, _ = sup.goal_state(arrive + 0.5, (0.305, 0.195))
     assert state == 'arrived' and '[0.3000, 0.2000]' in text
     assert sup.goal_state(arrive + 0.6, (0.2, 0.2))[0] == 'arrived'  # arrival is latched
     sup.apply(sup.check({**sup.settings.values, 'profile': 'sine'}), arrive + 1.0)
-    assert sup.goal_state(arrive + 1.0, None) == ('', '')  # superseded
+    assert sup.goal_state(arrive + 1.0, None) == ('', '', '')  # superseded

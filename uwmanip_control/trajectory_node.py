@@ -29,7 +29,7 @@ import time
 from typing import Any, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PointStamped, PoseStamped
+from geometry_msgs.msg import PointStamped, PoseStamped, Twist, TwistStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -39,7 +39,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from uwmanip_control.core import kinematics
+from uwmanip_control.core import kinematics, waypoints
 from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.core.trajectory import StartFrom
 from uwmanip_control.ros import (diagnostics, hot_path, joint_state_cdr, parameters, process,
@@ -77,10 +77,19 @@ class TrajectoryNode(Node):
         self._hot: Optional[hot_path.HotPath] = None  # started last, once the node is built
         # Goals: a joint goal, a tool goal, and the goal's state (latched).
         self._measured: Optional[Tuple[float, ...]] = None  # q [rad], joints order (hot path)
-        self._goal_said = ''  # the goal state last published
+        self._goal_said = ('', '')  # the goal's (state, progress) last published
         self.goal_pub = self.create_publisher(DiagnosticStatus, '~/goal_status', REFERENCE_QOS)
         self.create_subscription(JointState, '~/goal', self._on_goal, QOS)
         self.create_subscription(PointStamped, '~/tool_goal', self._on_tool_goal, QOS)
+        self.create_subscription(JointTrajectory, '~/joint_trajectory', self._on_trajectory,
+                                 QOS)
+        # Jogging: joint velocities, or the tool's (a joystick's Twist, teleop_twist_joy).
+        self.create_subscription(JointState, '~/jog', self._on_jog, QOS)
+        if settings.jog_tool_stamped:
+            self.create_subscription(TwistStamped, '~/jog_tool',
+                                     lambda m: self._on_jog_tool(m.twist), QOS)
+        else:
+            self.create_subscription(Twist, '~/jog_tool', self._on_jog_tool, QOS)
         self.estop = EstopFollower(self, self._on_estop)
         self._source = None
         self.get_logger().info(f'profile {settings.kind.value} on {settings.joints} '
@@ -179,6 +188,86 @@ class TrajectoryNode(Node):
             return
         self._start_goal(values, now, f'tool goal ({p.x:.4f}, {p.z:.4f}) m')
 
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        """Take a waypoint trajectory; one point at time 0 is a joint goal (planned here)."""
+        now = self._now()
+        points = msg.points
+        if len(points) == 1 and _seconds(points[0].time_from_start) == 0.0:
+            self._on_goal(JointState(name=list(msg.joint_names),
+                                     position=list(points[0].positions)))
+            return
+        wps = [waypoints.Waypoint(_seconds(p.time_from_start), tuple(p.positions),
+                                  tuple(p.velocities) if len(p.velocities) else None,
+                                  tuple(p.accelerations) if len(p.accelerations) else None)
+               for p in points[:waypoints.MAX_WAYPOINTS + 1]]
+        if len(points) > waypoints.MAX_WAYPOINTS:
+            wps.append(wps[-1])  # the count is what is refused, not the points' content
+        try:
+            spline = self.supervisor.trajectory(list(msg.joint_names), wps,
+                                                _seconds(msg.header.stamp), now)
+        except Rejected as err:
+            self._goal_refused(f'trajectory refused: {err.detail}')
+            return
+        self._say()
+        if spline is None:  # scheduled for its stamp
+            self._goal_said = ('', '')
+            self._say_goal()
+            return
+        self._begin_trajectory(spline)
+
+    def _on_jog(self, msg: JointState) -> None:
+        try:
+            values = self.supervisor.jog(list(msg.name), list(msg.velocity), self._now())
+        except Rejected as err:
+            self._jog_refused(err)
+            return
+        self._apply_values(values, 'jog')
+
+    def _on_jog_tool(self, msg: Twist) -> None:
+        """Jog the tool by linear.x and linear.z [m/s] in the arm's plane.
+
+        The rest cannot be done (no y, and the tool's pitch follows the joints) and is not
+        used.
+        """
+        try:
+            values = self.supervisor.jog_tool(msg.linear.x, msg.linear.z, self._now())
+        except Rejected as err:
+            self._jog_refused(err)
+            return
+        self._apply_values(values, 'jog')
+
+    def _jog_refused(self, err: Rejected) -> None:
+        # A joystick sends 10-50 messages a second: one line every 2 s says it.
+        self.get_logger().warn(f'jog refused: {err.detail}', throttle_duration_sec=2.0)
+
+    def _apply_values(self, values: Dict[str, Any], what: str) -> bool:
+        """Apply the supervisor's parameter values (if any); False, and said, if refused."""
+        if not values:
+            return True
+        result = self.set_parameters_atomically(
+            [Parameter(name, value=value) for name, value in values.items()])
+        if not result.successful:
+            self.supervisor.unstage()
+            self.get_logger().error(f'{what} refused: {result.reason}')
+            return False
+        self._say()
+        return True
+
+    def _begin_trajectory(self, spline: waypoints.WaypointSpline) -> None:
+        """Make ``spline`` the profile.
+
+        ``profile: trajectory`` is set through the parameters when it is another: one
+        validation, one record.
+        """
+        values = self.supervisor.start_trajectory(spline, self._now())
+        if not self._apply_values(values, 'trajectory'):
+            self._goal_refused('trajectory refused: the profile could not be set')
+            return
+        self.supervisor.trajectory_started(spline)
+        self._goal_said = ('', '')
+        self._say()
+        self._say_goal()
+
     def _start_goal(self, values: Dict[str, Any], now: float, what: str) -> None:
         """Make the goal the profile through the parameters (one validation, one record)."""
         result = self.set_parameters_atomically([
@@ -189,7 +278,7 @@ class TrajectoryNode(Node):
             self._goal_refused(f'{what} refused: {result.reason}')
             return
         self.supervisor.goal_started(values, now)
-        self._goal_said = ''
+        self._goal_said = ('', '')
         self.get_logger().info(f'{what}: moving to {list(values["target"])} rad in '
                                f'{values["move_duration"]:.2f} s')
         self._say_goal()
@@ -200,23 +289,34 @@ class TrajectoryNode(Node):
         Its state is not said again until it changes, so the refusal stays the last word.
         """
         self.get_logger().error(why)
-        self._goal_said = self.supervisor.goal_state(self._now(), self._measured)[0]
-        self._publish_goal('refused', why, DiagnosticStatus.ERROR)
+        state, _, progress = self.supervisor.goal_state(self._now(), self._measured)
+        self._goal_said = (state, progress)
+        self._publish_goal('refused', why, DiagnosticStatus.ERROR, '')
 
     def _say_goal(self) -> None:
-        state, text = self.supervisor.goal_state(self._now(), self._measured)
-        if state and state != self._goal_said:
-            self._goal_said = state
-            level = DiagnosticStatus.WARN if state == 'settling' else DiagnosticStatus.OK
-            self._publish_goal(state, text, level)
+        state, text, progress = self.supervisor.goal_state(self._now(), self._measured)
+        if state and (state, progress) != self._goal_said:
+            self._goal_said = (state, progress)
+            level = DiagnosticStatus.WARN if state in ('settling', 'aborted') \
+                else DiagnosticStatus.OK
+            self._publish_goal(state, text, level, progress)
 
-    def _publish_goal(self, state: str, text: str, level: bytes) -> None:
+    def _publish_goal(self, state: str, text: str, level: bytes, progress: str) -> None:
+        values = [KeyValue(key='state', value=state)]
+        if progress:
+            values.append(KeyValue(key='points_passed', value=progress))
         self.goal_pub.publish(DiagnosticStatus(
             level=level, name='goal', message=text,
-            hardware_id=servo_modes.arm_hardware_id(self._arm),
-            values=[KeyValue(key='state', value=state)]))
+            hardware_id=servo_modes.arm_hardware_id(self._arm), values=values))
 
     def _tick(self) -> None:
+        try:
+            due = self.supervisor.due_trajectory(self._now())
+        except Rejected as err:
+            self._goal_refused(f'scheduled trajectory refused at its start: {err.detail}')
+            due = None
+        if due is not None:
+            self._begin_trajectory(due)
         now = self.get_clock().now()
         point = self.supervisor.tick(now.nanoseconds * 1e-9, time.monotonic())
         if not self.supervisor.waiting:
@@ -270,6 +370,11 @@ class TrajectoryNode(Node):
                                    servo_modes.arm_hardware_id(self._arm), level, message,
                                    {'profile': values['profile'], 'publish_rate_hz': rate,
                                     **{k: v for k, v in values.items() if k != 'profile'}})
+
+
+def _seconds(t) -> float:
+    """Return a builtin_interfaces Time or Duration in seconds."""
+    return t.sec + t.nanosec * 1e-9
 
 
 def main(args: Optional[List[str]] = None) -> int:

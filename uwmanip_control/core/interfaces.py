@@ -116,12 +116,24 @@ TRAJECTORY = COMMON + ESTOP_FOLLOWER + [
               'the tool pose (a sample is decoded only when a pose is due)'),
     Interface(S, '~/goal', JS, Qos.STREAM, 'a joint goal: positions [rad] by joint name (a '
               'subset keeps the others where they are); a rest-to-rest move within '
-              '`goal_speed` and `goal_acceleration`, made the setpoint profile'),
+              '`speed_limits` and `acceleration_limits`, made the setpoint profile'),
     Interface(S, '~/tool_goal', 'geometry_msgs/msg/PointStamped', Qos.STREAM, 'a tool goal '
               "in `arm_base_link`, in the arm's x-z plane: the inverse kinematics (`elbow`), "
               'then a joint goal'),
-    Interface(P, '~/goal_status', DIAG_STATUS, Qos.LATCHED, "the goal's state (value "
-              '`state`: moving, settling, arrived, refused) and, in the message, why'),
+    Interface(S, '~/joint_trajectory', JT, Qos.STREAM, 'a waypoint trajectory: points with '
+              '`time_from_start`, positions and optionally velocities and accelerations, '
+              'joints by name (a subset keeps the others); `header.stamp` 0 starts it now; '
+              'one point at time 0 is a joint goal (doc/controller.md)'),
+    Interface(S, '~/jog', JS, Qos.STREAM, 'jog: velocities [rad/s] by joint name (the '
+              'others come to rest), within `jog_speed`, held `jog_timeout` (the deadman)'),
+    Interface(S, '~/jog_tool', 'geometry_msgs/msg/Twist', Qos.STREAM, 'jog the tool: '
+              '`linear.x`, `linear.z` [m/s] in `arm_base_link`, within `jog_tool_speed`, held '
+              '`jog_timeout`; stopping at the limits and the singular poses', 'twist jog'),
+    Interface(S, '~/jog_tool', 'geometry_msgs/msg/TwistStamped', Qos.STREAM, 'as above, '
+              'stamped (`teleop_twist_joy` with `publish_stamped_twist`)', 'stamped jog'),
+    Interface(P, '~/goal_status', DIAG_STATUS, Qos.LATCHED, "the goal's or trajectory's "
+              'state (value `state`: scheduled, moving, settling, arrived, aborted, refused; '
+              '`points_passed`: k/n of a trajectory) and, in the message, why'),
     Interface(P, '~/tool_pose', 'geometry_msgs/msg/PoseStamped', Qos.STREAM, "the gripper's "
               "pose in `arm_base_link` (the URDF's root) at most at `rate_hz`, stamped as "
               'the sample: the tool point at the end of link 2, pitched about -y'),
@@ -179,7 +191,9 @@ NODES: Dict[str, List[Interface]] = {'controller': CONTROLLER, 'trajectory': TRA
                                      'serial_driver': SERIAL_DRIVER}
 # The modes an interface may exist in, per node: (mode label, what selects it).
 MODES: Dict[str, Tuple[Tuple[str, str], ...]] = {
-    'trajectory': (('start_from reference', 'start_from: reference'),),
+    'trajectory': (('start_from reference', 'start_from: reference'),
+                   ('twist jog', 'jog_tool_stamped: false (the default)'),
+                   ('stamped jog', 'jog_tool_stamped: true')),
     'mock_hardware': (('topic', 'serial_port empty (joint_states and commands on topics)'),
                       ('lockstep', "serial_port empty and mode: lockstep"),
                       ('serial', 'serial_port set (the firmware on a pty)')),

@@ -19,6 +19,9 @@ from typing import NamedTuple, Optional, Sequence, Tuple
 from uwmanip_control.core.arm_description import description
 
 
+SINGULAR_EPS = 1e-9  # |sin q2| below which the pose is singular to rounding
+
+
 class Tool(NamedTuple):
     """The tool point [m] in the arm's base frame and its pitch [rad] about -y."""
 
@@ -103,6 +106,32 @@ def inverse(x: float, z: float, elbow: Elbow = Elbow.NEAREST,
                                   f'{q[i]:.4g} rad, outside its limits [{lo:g}, {hi:g}] '
                                   f'({elbow.value} elbow)')
     return q
+
+
+def jacobian(q: Sequence[float], link_lengths: Optional[Sequence[float]] = None
+             ) -> Tuple[Tuple[float, float], Tuple[float, float]]:
+    """Return d(x, z)/d(q1, q2) [m/rad] at q [rad]: rows x and z.
+
+    Its determinant is l1 l2 sin q2, zero at the singular poses.
+    """
+    l1, l2 = lengths() if link_lengths is None else link_lengths
+    q12 = q[0] + q[1]
+    c1, s1, c12, s12 = math.cos(q[0]), math.sin(q[0]), math.cos(q12), math.sin(q12)
+    return ((l1 * c1 + l2 * c12, l2 * c12), (l1 * s1 + l2 * s12, l2 * s12))
+
+
+def joint_velocity(q: Sequence[float], vx: float, vz: float,
+                   link_lengths: Optional[Sequence[float]] = None) -> Tuple[float, float]:
+    """Return the joint velocities [rad/s] that move the tool point at (vx, vz) [m/s].
+
+    From q [rad]; ValueError at a singular pose (|sin q2| < ``SINGULAR_EPS``), where none
+    does.
+    """
+    (a, b), (c, d) = jacobian(q, link_lengths)
+    det = a * d - b * c
+    if abs(math.sin(q[1])) < SINGULAR_EPS:
+        raise ValueError(f'singular pose q2 = {q[1]:.4g} rad: the tool cannot move so')
+    return ((d * vx - b * vz) / det, (-c * vx + a * vz) / det)
 
 
 def quaternion(pitch: float) -> Tuple[float, float, float, float]:

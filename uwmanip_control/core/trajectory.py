@@ -76,13 +76,16 @@ class ProfileKind(str, enum.Enum):
     SINE = 'sine'
     SETPOINT = 'setpoint'
     HOLD = 'hold'
+    TRAJECTORY = 'trajectory'  # the latest waypoint trajectory; holds where it ends
+    JOG = 'jog'  # moved at the velocity jogged; at rest when the jog stops
 
     @staticmethod
     def parse(value: str) -> 'ProfileKind':
         try:
             return ProfileKind(value)
         except ValueError:
-            raise ParameterError('profile', value, 'one of sine, setpoint, hold') from None
+            raise ParameterError('profile', value, 'one of ' + ', '.join(
+                k.value for k in ProfileKind)) from None
 
 
 @dataclass(frozen=True)
@@ -175,12 +178,10 @@ class ReferenceGenerator:
     def sample(self, t: float) -> Point:
         p, v, a = self.profile.sample(t)
         dp, dv, da = self._delta
-        if dp:
+        if dp:  # (no state changes here: a look ahead must not end a blend early)
             T = self.blend_time
             tau = t - self._t_switch
-            if T <= 0.0 or tau >= T:
-                self._delta = ([], [], [])
-            elif tau >= 0.0:
+            if 0.0 <= tau < T:
                 w, dw, ddw = _smooth_fade(tau / T)
                 dw /= T
                 ddw /= T * T

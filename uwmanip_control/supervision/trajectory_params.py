@@ -51,14 +51,26 @@ SPECS = [
     ParamSpec('start_wait', 2.0, 'start_from reference: how long to wait for the '
               "controller's reference before starting from the profile (warned)", 's', 0.0,
               60.0, read_only=True),
-    ParamSpec('goal_speed', 0.5, 'a goal (~/goal, ~/tool_goal) moves no joint faster: the '
-              "move's duration is the slowest joint's; at most the actuators' 58 r/min",
-              'rad/s', 0.0, hardware.MAX_SPEED_RAD_S, low_open=True, per_joint=True),
-    ParamSpec('goal_acceleration', 1.0, 'a goal accelerates no joint more than this',
-              'rad/s^2', 0.0, 100.0, low_open=True, per_joint=True),
-    ParamSpec('goal_tolerance', 0.02, 'a goal has arrived once its move has ended and every '
-              'joint (joint_states) is this close to it', 'rad', 0.0, 1.0, low_open=True,
-              per_joint=True),
+    ParamSpec('speed_limits', 0.5, 'no joint of a goal or a trajectory moves faster: a goal '
+              "(~/goal, ~/tool_goal) is planned at it, a trajectory (~/joint_trajectory) "
+              "beyond it is refused; at most the actuators' 58 r/min", 'rad/s', 0.0,
+              hardware.MAX_SPEED_RAD_S, low_open=True, per_joint=True),
+    ParamSpec('acceleration_limits', 1.0, 'no joint of a goal or a trajectory accelerates '
+              'more (planned at, or refused beyond, as speed_limits)', 'rad/s^2', 0.0, 100.0,
+              low_open=True, per_joint=True),
+    ParamSpec('goal_tolerance', 0.02, 'a goal or a trajectory has arrived once its move has '
+              'ended and every joint (joint_states) is this close to its last point', 'rad',
+              0.0, 1.0, low_open=True, per_joint=True),
+    ParamSpec('jog_speed', 0.2, 'a jog (~/jog, ~/jog_tool) moves no joint faster (nor '
+              'faster than speed_limits)', 'rad/s', 0.0, hardware.MAX_SPEED_RAD_S,
+              low_open=True, per_joint=True),
+    ParamSpec('jog_tool_speed', 0.05, 'a tool jog (~/jog_tool) moves the tool point no '
+              'faster', 'm/s', 0.0, 1.0, low_open=True),
+    ParamSpec('jog_timeout', 0.2, 'the deadman: a jog holds this long after its latest '
+              'message, then the reference comes to rest smoothly', 's', 0.01, 5.0),
+    ParamSpec('jog_tool_stamped', False, '~/jog_tool takes geometry_msgs/TwistStamped '
+              'instead of Twist (what teleop_twist_joy publishes with publish_stamped_twist)',
+              read_only=True),
     ParamSpec('elbow', Elbow.NEAREST.value, 'the inverse solution of a tool goal: positive '
               '(q2 > 0), negative (q2 < 0), or the one nearer the current reference',
               choices=tuple(e.value for e in Elbow)),
@@ -85,10 +97,15 @@ class Settings:
         self.position_limits = pairs(v['position_limits'])
         self._check_limits()
         self.start_wait: float = v['start_wait']
-        self.goal_speed: Tuple[float, ...] = v['goal_speed']  # per joint (validate_all's)
-        self.goal_acceleration: Tuple[float, ...] = v['goal_acceleration']
+        self.speed_limits: Tuple[float, ...] = v['speed_limits']  # per joint (validate_all's)
+        self.acceleration_limits: Tuple[float, ...] = v['acceleration_limits']
         self.goal_tolerance: Tuple[float, ...] = v['goal_tolerance']
         self.elbow = Elbow(v['elbow'])
+        self.jog_speed: Tuple[float, ...] = tuple(
+            min(a, b) for a, b in zip(v['jog_speed'], self.speed_limits))
+        self.jog_tool_speed: float = v['jog_tool_speed']
+        self.jog_timeout: float = v['jog_timeout']
+        self.jog_tool_stamped: bool = v['jog_tool_stamped']
 
     def _check_limits(self) -> None:
         """Refuse a sine or a target that leaves ``position_limits``."""
