@@ -27,6 +27,7 @@
     hold_kd: 20.0              # [N m s/rad]
     hold_ki: 600.0             # [N m/(rad s)]
     rt_priority: 50            # SCHED_FIFO priority of the 1 kHz loop (0 = normal)
+    gripper_object_at: -1.0    # [rad] an object in the jaws stops the gripper closing; < 0: none
     serial_port: ''            # set for serial (firmware) mode
     baud: 9600                 # [bit/s]
     fault_garbage_prob: 0.0    # serial mode fault injection, per frame

@@ -17,6 +17,8 @@
     rt_priority: 50            # SCHED_FIFO priority of the reader thread (0 = normal)
     gripper_open: 0.0          # [rad]
     gripper_closed: 1.5        # [rad]
+    gripper_tolerance: 0.02    # [rad] gripper/status says arrived this close
+    gripper_stall_time: 2.5    # [s] ... and stalled after this long without progress
     position_offsets: [0.0, 0.0]  # [rad] servo angle at each joint's zero (~/set_zero)
     directions: [1, 1]         # +1 / -1: the servo's sign in the joint convention
     gripper_offset: 0.0        # [rad]

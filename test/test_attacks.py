@@ -52,24 +52,18 @@ class Observer:
         raw, done = self._raw[kind], self._decoded[kind]
         for t, data in raw[len(done):]:
             m = joint_state_cdr.decode(data)
-            done.append((t, m.sec + m.nanosec * 1e-9, list(m.effort)))
+            # the arm's joints (the mock's joint_states carry gripper_joint after them)
+            done.append((t, m.sec + m.nanosec * 1e-9, list(m.effort)[:2]))
         return done
 
-    @property
-    def js(self):
-        return [(t, e) for t, _, e in self._stream('js')]
+    def pairs(self, kind: str, by_stamp: bool = False):
+        """[(receive time, or stamp, effort)] of ``kind`` ('js' or 'applied')."""
+        return [(s if by_stamp else t, e) for t, s, e in self._stream(kind)]
 
-    @property
-    def js_stamped(self):
-        return [(s, e) for _, s, e in self._stream('js')]
-
-    @property
-    def applied(self):
-        return [(t, e) for t, _, e in self._stream('applied')]
-
-    @property
-    def applied_stamped(self):
-        return [(s, e) for _, s, e in self._stream('applied')]
+    js = property(lambda self: self.pairs('js'))
+    js_stamped = property(lambda self: self.pairs('js', True))
+    applied = property(lambda self: self.pairs('applied'))
+    applied_stamped = property(lambda self: self.pairs('applied', True))
 
     def newer_than(self, kind: str, since: float, enough: int) -> int:
         """How many of the newest messages of ``kind`` are stamped after ``since`` [s],

@@ -51,3 +51,22 @@ def test_a_move_with_no_report_yet_is_moving_until_it_stalls():
     assert 'at unknown' in g.text()
     g.report(0.0, 10.0)
     assert g.tick(11.6) and g.state is GripperMove.STALLED
+
+
+def test_the_mock_gripper_travels_at_its_speed_and_an_object_stops_it_closing():
+    from uwmanip_driver.mock.gripper_plant import GripperPlant, SPEED
+    g = GripperPlant(object_at=0.5)
+    g.target = 1.5
+    g.step(0.1)
+    assert g.position == 0.0  # disabled: no torque, no travel
+    g.enabled = True
+    for _ in range(100):
+        g.step(0.001)
+    assert math.isclose(g.position, 0.1 * SPEED)
+    for _ in range(2000):
+        g.step(0.001)
+    assert g.position == 0.5  # the jaws met the object
+    g.target = 0.0
+    for _ in range(1000):
+        g.step(0.001)
+    assert g.position == 0.0  # opening is free

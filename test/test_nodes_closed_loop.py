@@ -145,8 +145,8 @@ def test_an_emergency_stop_mid_motion_holds_and_release_resumes_without_a_torque
         states = []
         deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
         probe.create_subscription(JointState, 'joint_states', lambda m: states.append(
-            (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, list(m.position),
-             list(m.effort))), deep)
+            (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, list(m.position)[:2],
+             list(m.effort)[:2])), deep)  # the arm's joints (then gripper_joint)
         stop = probe.create_publisher(Bool, 'emergency_stop', ESTOP_QOS)
         release = probe.create_client(Trigger, '/mock_hardware/release')
         assert h.spin_until(lambda: mock.sim_time >= 2.0, 60.0)

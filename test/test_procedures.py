@@ -94,7 +94,8 @@ class Operator:
                           list(m.points[0].positions)))
 
     def _on_js(self, m: JointState) -> None:
-        self.js.append((time.monotonic(), list(m.position), list(m.velocity)))
+        # The arm's joints; the driver adds gripper_joint after them once STATUS came.
+        self.js.append((time.monotonic(), list(m.position)[:2], list(m.velocity)[:2]))
 
     def _on_modes(self, m: DiagnosticStatus) -> None:
         arm = servo_modes.parse(m)

@@ -1,5 +1,6 @@
 """controller <-> serial_driver <-> pty <-> mock firmware, at 9600 bps, with faults."""
 
+import math
 import os
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -16,6 +17,7 @@ from uwmanip_control.controller_node import ControllerNode
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.params_file import node_values
 from uwmanip_control.core.sliding_mode import Law
+from uwmanip_control.ros import gripper as gripper_ros
 from uwmanip_control.ros.estop import ESTOP_QOS
 from uwmanip_control.ros.qos import QOS
 from uwmanip_control.study import engine
@@ -122,7 +124,7 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway, lead):
     # max_sample_age (skipped, not answered late).
     assert ctrl.rejects.total == ctrl.rejects.counts.get('late_sample', 0) <= 5
     assert drv.decoder.error_total == joined
-    assert all(len(m.effort) == 2 for m in rec.js[10:])  # applied torque reconstructed
+    assert all(len(m.effort) == len(m.name) for m in rec.js[10:])  # applied torque rebuilt
     st, values = rec.values('servo link')
     # OK, or WARN only for a degraded link (this process runs all four nodes on a shared
     # host, so its rate or latency may fall short of the WARN bounds: 90 %, 2 ms p99).
@@ -201,7 +203,7 @@ def test_command_safety_timeout_hold_and_shutdown(link):
     h.spin_until(lambda: gp.get_subscription_count() > 0, 3.0)
     gp.publish(Float64(data=0.5))
     gp.publish(Float64(data=5.0))
-    assert h.spin_until(lambda: abs(mock.link.firmware.gripper_position - 0.5) < 1e-3, 3.0)
+    assert h.spin_until(lambda: abs(mock.link.firmware.gripper.position - 0.5) < 1e-3, 3.0)
     assert drv.rejects.counts['gripper_range'] == 1
     # Shutdown: HOLD goes out before the port closes.
     mock.arm.command([1.0, 1.0], mock.sim_time)
@@ -288,8 +290,9 @@ def test_set_zero_over_the_link_makes_the_current_pose_zero(link):
     # The reported pose is the arm's less the new offsets (the waves move the held arm by
     # a few mrad, so "near zero" alone would not tell), and near zero: the servos hold.
     offsets = np.array(drv.settings.position_offsets)
-    assert np.allclose(rec.js[-1].position, np.array(mock.arm.state[:2]) - offsets, atol=5e-4)
-    assert np.allclose(rec.js[-1].position, [0.0, 0.0], atol=5e-3)
+    arm = rec.js[-1].position[:2]  # (then the gripper_joint)
+    assert np.allclose(arm, np.array(mock.arm.state[:2]) - offsets, atol=5e-4)
+    assert np.allclose(arm, [0.0, 0.0], atol=5e-3)
     pub = h.nodes[-1].create_publisher(Float64MultiArray, 'effort_controller/commands', QOS)
     h.spin_until(lambda: pub.get_subscription_count() > 0, 3.0)
     pub.publish(Float64MultiArray(data=[0.0, 0.0]))
@@ -384,7 +387,7 @@ def test_a_burst_of_commands_is_conflated_on_the_link_never_queued(link):
     n = len(rec.js)
     h.spin_for(0.5)
     late = rec.js[n:]
-    assert late and sum(len(m.effort) == 2 for m in late) >= 0.9 * len(late)
+    assert late and sum(len(m.effort) == len(m.name) for m in late) >= 0.9 * len(late)
 
 
 # ---------------------------------------------------------------- the board's word, e-stop
@@ -713,5 +716,74 @@ def test_the_shipped_params_files_on_a_healthy_arm_give_ok_in_every_node(domain_
         h.spin_for(3.0)
         assert healthy(), levels()
         assert rec.values('controller')[1].get('discrete_check') in ('ok', 'info')
+    finally:
+        h.close()
+
+
+def _gripper_said(node):
+    said = []
+    node.create_subscription(DiagnosticStatus, 'gripper/status', said.append,
+                             gripper_ros.QOS)
+    return said
+
+
+def _state(said) -> str:
+    return {kv.key: kv.value for kv in said[-1].values}['state'] if said else ''
+
+
+@pytest.mark.parametrize('blocked', [False, True], ids=['free', 'an object'])
+def test_the_gripper_over_the_link_arrives_or_stalls_and_is_in_joint_states(link, blocked):
+    """``ros2 topic pub -1 /gripper/command std_msgs/msg/Float64 "{data: 1.2}"`` to the
+    driver: the board moves the gripper (1 rad/s); joint_states carries gripper_joint as
+    of each STATUS (1 Hz), and gripper/status says moving, then arrived within
+    gripper_tolerance; with an object in the jaws at 0.5 rad, stalled there."""
+    h, mock, drv = link
+    if blocked:
+        mock.set_parameters([Parameter('gripper_object_at', value=0.5)])
+    operator = h.node('operator')
+    rec = Recorder(operator)
+    said = _gripper_said(operator)
+    pub = operator.create_publisher(Float64, 'gripper/command', QOS)
+    assert h.spin_until(lambda: rec.js and 'gripper_joint' in rec.js[-1].name, 10.0)
+    assert h.spin_until(lambda: pub.get_subscription_count() > 0, 5.0)
+    pub.publish(Float64(data=1.2))
+    assert h.spin_until(lambda: _state(said) == 'moving', 5.0)
+    want = 'stalled' if blocked else 'arrived'
+    assert h.spin_until(lambda: _state(said) == want, 10.0), [s.message for s in said]
+    final = float({kv.key: kv.value for kv in said[-1].values}['position'])
+    assert final == pytest.approx(0.5 if blocked else 1.2, abs=0.02)
+    assert said[-1].level == (DiagnosticStatus.WARN if blocked else DiagnosticStatus.OK)
+    # joint_states carry it from that STATUS on (the recorder may be some samples behind)
+    assert h.spin_until(lambda: abs(rec.js[-1].position[2] - final) < 1e-3, 3.0)
+    msg = rec.js[-1]
+    assert list(msg.name) == ['joint1', 'joint2', 'gripper_joint']
+    assert math.isnan(msg.velocity[2]) and len(msg.position) == 3
+    # The arm's own joints are untouched by it: the controller reads them by name.
+    bad = operator.create_publisher(Float64, 'gripper/command', QOS)
+    bad.publish(Float64(data=5.0))  # beyond gripper_closed: refused by the driver
+    h.spin_for(0.5)
+    assert _state(said) == want and drv.host.rejects.counts.get('gripper_range') == 1
+
+
+def test_the_mock_on_topics_moves_its_gripper_and_says_where(domain_id):
+    """The mock standing in for the driver on topics: the same gripper/command, the
+    gripper_joint in its 1 kHz joint_states, and gripper/status."""
+    h = Harness(domain_id)
+    try:
+        h.add(MockHardwareNode, {'waves_enabled': False})
+        operator = h.node('operator')
+        said = _gripper_said(operator)
+        states = []
+        operator.create_subscription(JointState, 'joint_states', states.append, QOS)
+        pub = operator.create_publisher(Float64, 'gripper/command', QOS)
+        assert h.spin_until(lambda: pub.get_subscription_count() > 0 and states, 10.0)
+        assert states[-1].name[-1] == 'gripper_joint'
+        pub.publish(Float64(data=0.8))
+        assert h.spin_until(lambda: _state(said) == 'arrived', 10.0), [s.message for s in said]
+        at = float({kv.key: kv.value for kv in said[-1].values}['position'])
+        assert abs(at - 0.8) <= 0.02 + 1e-9  # within gripper_tolerance
+        assert [_state([s]) for s in said][0] == 'moving'
+        # it goes on to the target itself (the status says when it came within tolerance)
+        assert h.spin_until(lambda: abs(states[-1].position[-1] - 0.8) < 1e-9, 5.0)
     finally:
         h.close()

@@ -37,7 +37,7 @@ from uwmanip_control.core import hardware
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.metrics import percentile
 from uwmanip_control.core.rejects import Rejected
-from uwmanip_control.ros import diagnostics, hot_path, parameters, process, realtime
+from uwmanip_control.ros import diagnostics, gripper, hot_path, parameters, process, realtime
 from uwmanip_control.ros.commanders import CommanderWatch
 from uwmanip_control.ros.estop import ArmEstop
 from uwmanip_control.ros.qos import QOS
@@ -86,6 +86,7 @@ class SerialDriverNode(LifecycleNode):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', QOS)
         self.hardware_id = stable_name(s.port)  # the device, in diagnostics and servo_modes
         self.modes_pub = ServoModesPublisher(self, self.hardware_id)
+        self.gripper_status = gripper.StatusPublisher(self, self.hardware_id)
         self._hot: Optional[hot_path.HotPath] = None  # started last, once the node is built
         self.create_subscription(Float64, 'gripper/command', self._on_gripper, QOS)
         self.create_service(SetBool, '~/enable', self._srv_enable)
@@ -177,6 +178,8 @@ class SerialDriverNode(LifecycleNode):
                 modes = [ServoMode(m).name for m in self.host.channel_modes()]
                 refusal = self.host.command_refusal()
                 limits = self.settings.position_limits
+                grip = self.host.gripper_position()
+                self.gripper_status.update(self.host.gripper_move)
                 self._state_seen.notify_all()
             if board_stop:
                 self.estop.board_latched()
@@ -186,6 +189,7 @@ class SerialDriverNode(LifecycleNode):
                 msg = JointState(name=joints, position=r.q, velocity=r.qd)
                 if r.effort is not None:
                     msg.effort = r.effort
+                gripper.add_to(msg, grip)  # as of the latest STATUS
                 # Stamped at the sample, not at receipt: a STATE is a frame time (18.75 ms
                 # at 9600 bps) old when its last byte arrives (PROTOCOL.md).
                 # A read delayed more than a frame time could date a sample before the one
@@ -470,6 +474,7 @@ class SerialDriverNode(LifecycleNode):
         if self.transport.connected:
             with self._lock:
                 self.host.tick(now)
+                self.gripper_status.update(self.host.gripper_move)  # a stall: time passed
                 self._flush_log()
         self._supervise_lifecycle(now)
 

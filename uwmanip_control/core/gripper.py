@@ -13,6 +13,9 @@ import enum
 import math
 from typing import Optional, Tuple
 
+DEFAULT_TOLERANCE = 0.02  # [rad] the driver's gripper_tolerance, and the mock's on topics
+DEFAULT_STALL_TIME = 2.5  # [s] the driver's gripper_stall_time, and the mock's on topics
+
 
 class GripperMove(str, enum.Enum):
     """Where the latest gripper command stands, by the ``state`` value reported."""
@@ -34,11 +37,13 @@ class GripperWatch:
         self.target: Optional[float] = None
         self.position: Optional[float] = None  # [rad] the latest reported
         self._since: Tuple[float, Optional[float]] = (0.0, None)  # (time, position) of progress
+        self.moves = 0  # commands so far: a new one is a new move even to the same state
 
     def command(self, target: float, now: float) -> None:
         """Start a new move to ``target`` [rad], sent at ``now``, judged from here."""
         self.target = target
         self.state = GripperMove.MOVING
+        self.moves += 1
         self._since = (now, self.position)
         self._judge(now)
 

@@ -139,11 +139,20 @@ TRAJECTORY = COMMON + ESTOP_FOLLOWER + [
               'the sample: the tool point at the end of link 2, pitched about -y'),
 ]
 
+GRIPPER_STATUS = Interface(P, 'gripper/status', DIAG_STATUS, Qos.LATCHED, "the latest "
+                           'gripper command: value `state` moving, arrived (within '
+                           '`gripper_tolerance`) or stalled (short of it, not moving: an '
+                           'object in the jaws?), `target`, `position` [rad]')
+
 MOCK_HARDWARE = COMMON + [
     Interface(V, '~/reset', TRIGGER, Qos.SERVICE, 'put the simulated arm back at its '
               'initial state'),
     Interface(P, 'joint_states', JS, Qos.STREAM, 'the simulated arm at 1 kHz (position, '
-              'velocity, applied effort)', 'topic'),
+              'velocity, applied effort), and `gripper_joint` (position; velocity and effort '
+              'NaN)', 'topic'),
+    Interface(S, 'gripper/command', 'std_msgs/msg/Float64', Qos.STREAM, 'gripper position '
+              "[rad], within the URDF's gripper limits", 'topic'),
+    GRIPPER_STATUS._replace(when='topic'),
     Interface(S, 'effort_controller/commands', F64A, Qos.STREAM, 'joint torques [N m]',
               'topic'),
     SERVO_MODES_OUT._replace(when='topic'),
@@ -167,7 +176,10 @@ SERIAL_DRIVER = COMMON + ARM_ESTOP + [
     Interface(P, 'joint_states', JS, Qos.STREAM, 'per STATE frame while configured: '
               "stamped at the sample instant (receipt less the frame's wire time), in the "
               'joint convention (calibrated); effort = torque applied over the last interval '
-              "(from the firmware's ack), empty while a servo holds or is disabled"),
+              "(from the firmware's ack), empty while a servo holds or is disabled; and "
+              "`gripper_joint`, as of the board's latest STATUS (1 Hz; velocity and effort "
+              'NaN)'),
+    GRIPPER_STATUS,
     Interface(S, 'effort_controller/commands', F64A, Qos.STREAM, 'torques [N m] in `joints` '
               'order, sent while active; clamped to `torque_limits`, NaN/Inf refused; never '
               'queued: the newest waits in a one-slot mailbox while the wire is busy'),

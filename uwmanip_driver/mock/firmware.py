@@ -17,11 +17,11 @@ from typing import List, Optional, Sequence, Tuple
 from uwmanip_control.core.hardware import COMMAND_ACTS, ServoMode
 from uwmanip_control.core.joint_limits import pushes_outward
 from uwmanip_driver.link import protocol as p
+from uwmanip_driver.mock.gripper_plant import GripperPlant
 from uwmanip_driver.mock.mock_arm import MockArm
 
 FIRMWARE_VERSION = (2, 1)
 HOLD_TORQUE_EVERY = 5  # STATE frames per HOLD_TORQUE while a channel holds (PROTOCOL.md)
-GRIPPER_SPEED = 1.0  # [rad/s] worm-gear gripper travel speed
 NO_LIMITS = ((-p.MAX_POSITION, p.MAX_POSITION),) * p.N_JOINTS
 
 
@@ -49,8 +49,9 @@ class ServoFirmware:
 
     def __init__(self, arm: MockArm, host_timeout: float = 0.5, status_period: float = 1.0,
                  position_limits: Sequence[Tuple[float, float]] = NO_LIMITS,
-                 host_grace: float = 0.05) -> None:
+                 host_grace: float = 0.05, gripper: Optional[GripperPlant] = None) -> None:
         self.arm = arm
+        self.gripper = gripper if gripper is not None else GripperPlant()
         self.host_grace = host_grace  # [s] two STATE frames and a COMMAND on the wire
         self.host_timeout = host_timeout
         self.status_period = status_period
@@ -58,9 +59,6 @@ class ServoFirmware:
         self.decoder = p.StreamDecoder(accept=p.HOST_TO_SERVO)
         self.board_faults = BoardFaults()
         self._version_due: Optional[Tuple[int, bytes]] = None  # (STATEs to wait, frame)
-        self.gripper_position = 0.0
-        self.gripper_target = 0.0
-        self.gripper_enabled = False
         self.estop: Optional[p.EstopAction] = None  # latched until RELEASE
         self.limit_hit = [False] * p.N_JOINTS
         self._tx_seq = dict.fromkeys(p.SERVO_TO_HOST, 0)
@@ -98,7 +96,7 @@ class ServoFirmware:
                 if self.estop is None and not self.board_faults.ignore_enable:
                     mask = frame.payload.mask
                     self.arm.set_channels([bool(mask & (1 << i)) for i in range(p.N_JOINTS)])
-                    self.gripper_enabled = bool(mask & 0b100)
+                    self.gripper.enabled = bool(mask & 0b100)
             elif kind is p.FrameType.HOLD:
                 self.arm.enter_hold()
             elif kind is p.FrameType.ESTOP:
@@ -110,7 +108,7 @@ class ServoFirmware:
             elif kind is p.FrameType.RELEASE:
                 self.estop = None  # channels stay holding (or disabled) until commanded
             elif kind is p.FrameType.GRIPPER:
-                self.gripper_target = frame.payload.position
+                self.gripper.target = frame.payload.position
             elif kind is p.FrameType.CLEAR_FAULTS:
                 self.arm.faults = [0, 0]
                 self.arm.modes = [ServoMode.HOLD if m is ServoMode.FAULT else m
@@ -143,7 +141,7 @@ class ServoFirmware:
         """Power off and on: every channel disabled, no stop, no command, counters anew."""
         self.estop = None
         self.arm.set_enabled(False)
-        self.gripper_enabled = False
+        self.gripper.enabled = False
         self._tx_seq = dict.fromkeys(p.SERVO_TO_HOST, 0)
         self._queue.clear()
         self._version_due = None
@@ -208,17 +206,14 @@ class ServoFirmware:
             self.arm.enter_hold(reason_timeout=self.arm.mode is ServoMode.TORQUE)
         self._check_limits()
         self.arm.step(t)
-        if self.gripper_enabled:
-            d = self.gripper_target - self.gripper_position
-            move = GRIPPER_SPEED * self.arm.dt
-            self.gripper_position += max(-move, min(move, d))
+        self.gripper.step(self.arm.dt)
 
     def _status(self) -> p.Status:
-        grip = int(ServoMode.TORQUE if self.gripper_enabled else ServoMode.DISABLED)
+        grip = int(ServoMode.TORQUE if self.gripper.enabled else ServoMode.DISABLED)
         faults = [f | (int(p.Fault.LIMIT_HIT) if hit else 0)
                   for f, hit in zip(self.arm.faults, self.limit_hit)]
         return p.Status((int(self.arm.modes[0]), int(self.arm.modes[1]), grip),
-                        (faults[0], faults[1], 0), self.gripper_position,
+                        (faults[0], faults[1], 0), self.gripper.position,
                         self.decoder.error_total)
 
     def next_frame(self, t: float) -> bytes:

@@ -18,6 +18,7 @@ only decides when.  Every mode does what the servo controllers do when commands 
 ``~/reset`` (std_srvs/Trigger) puts the arm back to its initial state.
 """
 
+import math
 import threading
 import time
 import traceback
@@ -28,14 +29,17 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from uwmanip_control.core import hardware
+from uwmanip_control.core.arm_description import description
 from uwmanip_control.core.commanders import CommanderGuard
+from uwmanip_control.core.gripper import DEFAULT_STALL_TIME, DEFAULT_TOLERANCE, GripperWatch
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.rejects import Rejected
-from uwmanip_control.ros import diagnostics, hot_path, parameters, process, realtime
+from uwmanip_control.ros import (diagnostics, gripper, hot_path, parameters, process,
+                                 realtime)
 from uwmanip_control.ros.commanders import CommanderWatch
 from uwmanip_control.ros.estop import ArmEstop
 from uwmanip_control.ros.qos import QOS
@@ -61,6 +65,7 @@ class MockHardwareNode(Node):
         self.settings = Settings(parameters.current_values(self, NAMES))
         self.dt = 1.0 / self.settings.rate_hz
         self.runtime = MockRuntime(MockArm(self.settings.arm, self.dt))
+        self.runtime.gripper.object_at = self.settings.gripper_object_at
         self._advance_lock = threading.RLock()  # lockstep: one whole step per advance
         self._stopping = threading.Event()
         self._thread: Optional[threading.Thread] = None
@@ -102,6 +107,12 @@ class MockHardwareNode(Node):
             self.create_service(Trigger, '~/servo_alarm', self._on_servo_alarm)
         else:
             self.js_pub = self.create_publisher(JointState, 'joint_states', QOS)
+            # The gripper on topics, as the driver offers it: a position command, its
+            # joint in joint_states and its move on gripper/status (judged on sim time).
+            self.runtime.gripper.enabled = True
+            self.gripper_move = GripperWatch(DEFAULT_TOLERANCE, DEFAULT_STALL_TIME)
+            self.gripper_status = gripper.StatusPublisher(self, self.hardware_id)
+            self.create_subscription(Float64, 'gripper/command', self._on_gripper, QOS)
             topic = [(Float64MultiArray, 'effort_controller/commands', self._on_command, QOS,
                       False, True)]
             if self.settings.mode == 'lockstep':
@@ -158,6 +169,7 @@ class MockHardwareNode(Node):
         with self.lock:
             self.settings = new
             self.runtime.reconfigure(new.arm)
+            self.runtime.gripper.object_at = new.gripper_object_at
         if self.link is not None:
             self.link.faults = new.faults
 
@@ -218,9 +230,26 @@ class MockHardwareNode(Node):
             self._advance()
 
     # ------------------------------------------------------------------ time
+    def _on_gripper(self, msg: Float64) -> None:
+        """Take a gripper position [rad] within the URDF's limits; refuse others, warned."""
+        lo, hi = description().gripper.lower, description().gripper.upper
+        x = msg.data
+        if not (math.isfinite(x) and lo <= x <= hi):
+            self.get_logger().warn(f'gripper command {x} refused: outside [{lo:g}, {hi:g}] '
+                                   'rad', throttle_duration_sec=2.0)
+            return
+        with self.runtime.lock:
+            self.runtime.gripper.target = x
+            self.gripper_move.command(x, self.runtime.sim_time)
+
     def _publish_state(self, stamp_ns: int) -> None:
-        _, q, qd, eff = self.runtime.measure()
+        t, q, qd, eff = self.runtime.measure()
         msg = JointState(name=self.settings.joints, position=q, velocity=qd, effort=eff)
+        with self.runtime.lock:
+            position = self.runtime.gripper.position
+            self.gripper_move.report(position, t)
+        gripper.add_to(msg, position)
+        self.gripper_status.update(self.gripper_move)
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
         self.js_pub.publish(msg)
         self.published = (self.published[0] + 1, stamp_ns)

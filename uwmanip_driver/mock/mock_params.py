@@ -57,6 +57,9 @@ SPECS = [
     ParamSpec('rt_priority', 50, 'real time: SCHED_FIFO priority of the 1 kHz thread, as '
               'ros2_control uses; 0 = normal scheduling; needs CAP_SYS_NICE (or rtprio limits), '
               'else it warns and runs normally', '-', 0, 99, read_only=True),
+    ParamSpec('gripper_object_at', -1.0, 'an object between the gripper jaws: a closing '
+              'gripper stops at this position [rad], short of its target (the host sees a '
+              'stall); < 0: none', 'rad', -1.0, 10.0),
     ParamSpec('serial_port', '', 'serial mode: path of the pty link to create; empty = topics',
               read_only=True),
     ParamSpec('baud', 9600, 'serial mode: bit rate the firmware paces its bytes at', 'bit/s',
@@ -104,3 +107,5 @@ class Settings:
                                  v['fault_drop_prob'], v['fault_stall'])
         self.disconnect_s: float = v['fault_disconnect_s']
         self.baud: int = v['baud']
+        self.gripper_object_at = v['gripper_object_at'] if v['gripper_object_at'] >= 0.0 \
+            else None

@@ -64,7 +64,7 @@ class PtyLink:
         self.firmware = ServoFirmware(runtime.arm, position_limits=pairs(
             description().position_limits), host_grace=(
                 2 * protocol.frame_time(protocol.FrameType.STATE, baud) +
-                protocol.frame_time(protocol.FrameType.COMMAND, baud)))
+                protocol.frame_time(protocol.FrameType.COMMAND, baud)), gripper=runtime.gripper)
         self.faults = LinkFaults()
         self._rng = random.Random(0)
         self._stop = threading.Event()
@@ -237,7 +237,7 @@ class PtyLink:
         out['serial_port'] = self.path
         out['serial_rx_errors'] = fw.decoder.error_total
         out['serial_rx_frames'] = fw.decoder.frames
-        out['gripper_position_rad'] = round(fw.gripper_position, 4)
+        out['gripper_position_rad'] = round(fw.gripper.position, 4)
         for why, n in fw.ignored_commands.items():
             out[f'firmware_ignored_commands_{why}'] = n
         out['firmware_in_flight_commands'] = fw.in_flight_commands

@@ -12,6 +12,7 @@ from typing import Callable, List, Sequence, Tuple
 
 from uwmanip_control.core.hardware import N_JOINTS
 from uwmanip_control.core.rejects import Rejected, RejectLog
+from uwmanip_driver.mock.gripper_plant import GripperPlant
 from uwmanip_driver.mock.mock_arm import MockArm, MockSettings
 
 
@@ -25,6 +26,7 @@ class MockRuntime:
         self.steps = 0
         self.late = 0  # real-time ticks that ran more than periodic.LATE_S late
         self.rejects = RejectLog()
+        self.gripper = GripperPlant()  # stepped here on topics; the firmware steps it on a pty
 
     @property
     def sim_time(self) -> float:
@@ -60,7 +62,11 @@ class MockRuntime:
         ``advance(t)`` replaces the arm's own step (the firmware steps the arm itself).
         """
         with self.lock:
-            (advance or self.arm.step)(self.sim_time)
+            if advance is None:
+                self.arm.step(self.sim_time)
+                self.gripper.step(self.dt)
+            else:
+                advance(self.sim_time)
             self.steps += 1
             return self.sim_time
 

@@ -2,7 +2,7 @@
 
 from typing import Any, Dict, List
 
-from uwmanip_control.core import hardware
+from uwmanip_control.core import gripper, hardware
 from uwmanip_control.core.arm_description import description
 from uwmanip_control.core.joint_limits import pairs
 from uwmanip_control.core.params import (Check, LIMIT_PAIRS, names, ParamSpec, SIGNS,
@@ -56,6 +56,13 @@ SPECS = [
               read_only=True),
     ParamSpec('gripper_open', 0.0, 'gripper position for open', 'rad', -10.0, 10.0),
     ParamSpec('gripper_closed', 1.5, 'gripper position for closed', 'rad', -10.0, 10.0),
+    ParamSpec('gripper_tolerance', gripper.DEFAULT_TOLERANCE, 'a gripper command has arrived '
+              'once the board reports the gripper this close to it (gripper/status)', 'rad',
+              0.0, 1.0, low_open=True),
+    ParamSpec('gripper_stall_time', gripper.DEFAULT_STALL_TIME, 'a gripper command has '
+              'stalled when the positions reported over this long moved less than '
+              'gripper_tolerance (the board reports the gripper in STATUS, at 1 Hz: keep it '
+              'above 2 reports)', 's', 2.0, 60.0),
     ParamSpec('position_offsets', [0.0, 0.0], "calibration: each joint's servo angle at its "
               'zero (the link hanging straight down), so q = direction (q_servo - offset); '
               '~/set_zero measures them', 'rad', -MAX_OFFSET, MAX_OFFSET, length=p.N_JOINTS),
@@ -104,6 +111,8 @@ class Settings:
         self.rt_priority: int = v['rt_priority']
         self.gripper_open: float = v['gripper_open']
         self.gripper_closed: float = v['gripper_closed']
+        self.gripper_tolerance: float = v['gripper_tolerance']
+        self.gripper_stall_time: float = v['gripper_stall_time']
         self.position_offsets: List[float] = v['position_offsets']
         self.directions: List[int] = v['directions']
         self.gripper_offset: float = v['gripper_offset']

@@ -25,6 +25,7 @@ import math
 from typing import Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 from uwmanip_control.core import hardware
+from uwmanip_control.core.gripper import GripperWatch
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.joint_limits import pushes_outward
 from uwmanip_control.core.rejects import Rejected, RejectLog
@@ -81,6 +82,9 @@ class ServoHost:
     """The protocol state of the host: call it for every input and tick, write what it says."""
 
     def __init__(self, settings: Settings, write: Callable[[bytes], bool]) -> None:
+        # The latest gripper command's move, judged from the positions STATUS reports.
+        self.gripper_move = GripperWatch(settings.gripper_tolerance,
+                                         settings.gripper_stall_time)
         self.settings = settings
         self._write = write
         self.decoder = p.StreamDecoder(accept=p.SERVO_TO_HOST)
@@ -293,6 +297,17 @@ class ServoHost:
             return True  # waits for the wire; the newest wins
         return self.flush(now)
 
+    @property
+    def settings(self) -> Settings:
+        return self._settings
+
+    @settings.setter
+    def settings(self, new: Settings) -> None:
+        """Make ``new`` (validated) current; the gripper's move is judged by it from now."""
+        self._settings = new
+        self.gripper_move.tolerance = new.gripper_tolerance
+        self.gripper_move.stall_time = new.gripper_stall_time
+
     def gripper(self, position: float, now: float) -> bool:
         """Gripper target [rad], within [gripper_open, gripper_closed]; raises Rejected."""
         lo = min(self.settings.gripper_open, self.settings.gripper_closed)
@@ -302,7 +317,10 @@ class ServoHost:
             raise self.rejects.refuse(err, now)
         s = self.settings
         raw = s.gripper_direction * position + s.gripper_offset
-        return self._send(p.FrameType.GRIPPER, now, p.Gripper(raw))
+        sent = self._send(p.FrameType.GRIPPER, now, p.Gripper(raw))
+        if sent:
+            self.gripper_move.command(position, now)
+        return sent
 
     def _outward(self, torques: Sequence[float]) -> str:
         """Why ``torques`` push a joint further past its limit ('' when they do not)."""
@@ -465,6 +483,7 @@ class ServoHost:
                 self.hold_torque = frame.payload.torques
             elif frame.kind is p.FrameType.STATUS:
                 self._on_status(frame.payload)
+                self.gripper_move.report(self.gripper_position(), now)  # not None now
             elif frame.kind is p.FrameType.VERSION:
                 self._on_version(frame.payload, now)
         return out
@@ -658,6 +677,7 @@ class ServoHost:
     def tick(self, now: float) -> None:
         """Run the watchdogs at ``now`` [s]; call while the link is up."""
         self.flush(now)
+        self.gripper_move.tick(now)
         s = self.settings
         if self._last_cmd > -math.inf and now - self._last_cmd > s.command_timeout and \
                 not self._hold_sent:
