@@ -278,11 +278,13 @@ class RawJointStates:
         self._hot.close()
 
     def rows(self):
-        """[(stamp [s], *fields)] of every message taken so far."""
+        """[(stamp [s], *fields)] of every message taken so far, the arm's joints only
+        (the mock's joint_states carry gripper_joint too)."""
         for data in self._raw[len(self._rows):]:
             m = joint_state_cdr.decode(data)
+            idx = [list(m.name).index(j) for j in ('joint1', 'joint2')]
             self._rows.append((m.sec + m.nanosec * 1e-9,
-                               *(list(getattr(m, f)) for f in self.fields)))
+                               *([getattr(m, f)[i] for i in idx] for f in self.fields)))
         return self._rows
 
     def newest(self) -> float:
@@ -406,12 +408,15 @@ def test_a_jog_stops_within_the_deadman_timeout_plus_its_stopping_distance(domai
                             120.0)
         moving = [v[0] for t, _, v in refs.rows() if t_last - 0.5 < t < t_last]
         assert min(moving) == pytest.approx(0.2, abs=1e-3)  # at the jog speed
-        at_deadline = next(p[0] for t, p, _ in refs.rows() if t >= t_last + timeout)
+        # The deadman: the reference slows from the last message's timeout on (within the
+        # 0.05 s the node's /clock may lag or the message take, in this one process) ...
+        t_slow, at_slow = next((t, p[0]) for t, p, v in refs.rows()
+                               if t > t_last - 0.5 and v[0] < 0.2 - 1e-3)
+        assert abs(t_slow - (t_last + timeout)) < 0.05, (t_slow, t_last)
+        # ... and comes to rest within the filter's stopping distance, 2 v / w.
         rest = [(p[0], v[0]) for t, p, v in refs.rows() if t >= rest_by]
         assert max(abs(v) for _, v in rest) < 0.001
-        # The stopping distance, from the deadline counted from when the last message was
-        # sent (the node took it up to 5 ms of the loop later, still at 0.2 rad/s).
-        assert rest[-1][0] - at_deadline <= 2.0 * 0.2 / omega + 0.2 * 0.005
+        assert rest[-1][0] - at_slow <= 2.0 * 0.2 / omega * 1.01
         arm = [q[0] for t, q in states.rows() if t >= rest_by + 0.5]
         assert max(abs(q - rest[-1][0]) for q in arm) < traj.settings.goal_tolerance[0]
     finally:
