@@ -196,12 +196,11 @@ class TrajectoryNode(Node):
             self._on_goal(JointState(name=list(msg.joint_names),
                                      position=list(points[0].positions)))
             return
+        # One point past the most a trajectory may have is enough to refuse it for its count.
         wps = [waypoints.Waypoint(_seconds(p.time_from_start), tuple(p.positions),
                                   tuple(p.velocities) if len(p.velocities) else None,
                                   tuple(p.accelerations) if len(p.accelerations) else None)
                for p in points[:waypoints.MAX_WAYPOINTS + 1]]
-        if len(points) > waypoints.MAX_WAYPOINTS:
-            wps.append(wps[-1])  # the count is what is refused, not the points' content
         try:
             spline = self.supervisor.trajectory(list(msg.joint_names), wps,
                                                 _seconds(msg.header.stamp), now)
@@ -219,9 +218,9 @@ class TrajectoryNode(Node):
         try:
             values = self.supervisor.jog(list(msg.name), list(msg.velocity), self._now())
         except Rejected as err:
-            self._jog_refused(err)
+            self._jog_refused(err.detail)
             return
-        self._apply_values(values, 'jog')
+        self._jog_refused(self._apply_values(values))
 
     def _on_jog_tool(self, msg: Twist) -> None:
         """Jog the tool by linear.x and linear.z [m/s] in the arm's plane.
@@ -232,26 +231,29 @@ class TrajectoryNode(Node):
         try:
             values = self.supervisor.jog_tool(msg.linear.x, msg.linear.z, self._now())
         except Rejected as err:
-            self._jog_refused(err)
+            self._jog_refused(err.detail)
             return
-        self._apply_values(values, 'jog')
+        self._jog_refused(self._apply_values(values))
 
-    def _jog_refused(self, err: Rejected) -> None:
+    def _jog_refused(self, why: str) -> None:
         # A joystick sends 10-50 messages a second: one line every 2 s says it.
-        self.get_logger().warn(f'jog refused: {err.detail}', throttle_duration_sec=2.0)
+        if why:
+            self.get_logger().warn(f'jog refused: {why}', throttle_duration_sec=2.0)
 
-    def _apply_values(self, values: Dict[str, Any], what: str) -> bool:
-        """Apply the supervisor's parameter values (if any); False, and said, if refused."""
+    def _apply_values(self, values: Dict[str, Any]) -> str:
+        """Apply the supervisor's parameter values (if any) at once; '' or why refused.
+
+        Through the node's own parameters: validated once, recorded on ``~/parameters``.
+        """
         if not values:
-            return True
+            return ''
         result = self.set_parameters_atomically(
             [Parameter(name, value=value) for name, value in values.items()])
         if not result.successful:
             self.supervisor.unstage()
-            self.get_logger().error(f'{what} refused: {result.reason}')
-            return False
+            return result.reason
         self._say()
-        return True
+        return ''
 
     def _begin_trajectory(self, spline: waypoints.WaypointSpline) -> None:
         """Make ``spline`` the profile.
@@ -259,9 +261,9 @@ class TrajectoryNode(Node):
         ``profile: trajectory`` is set through the parameters when it is another: one
         validation, one record.
         """
-        values = self.supervisor.start_trajectory(spline, self._now())
-        if not self._apply_values(values, 'trajectory'):
-            self._goal_refused('trajectory refused: the profile could not be set')
+        why = self._apply_values(self.supervisor.start_trajectory(spline, self._now()))
+        if why:
+            self._goal_refused(f'trajectory refused: {why}')
             return
         self.supervisor.trajectory_started(spline)
         self._goal_said = ('', '')
@@ -270,12 +272,9 @@ class TrajectoryNode(Node):
 
     def _start_goal(self, values: Dict[str, Any], now: float, what: str) -> None:
         """Make the goal the profile through the parameters (one validation, one record)."""
-        result = self.set_parameters_atomically([
-            Parameter('profile', value=values['profile']),
-            Parameter('target', value=[float(x) for x in values['target']]),
-            Parameter('move_duration', value=float(values['move_duration']))])
-        if not result.successful:
-            self._goal_refused(f'{what} refused: {result.reason}')
+        why = self._apply_values(values)
+        if why:
+            self._goal_refused(f'{what} refused: {why}')
             return
         self.supervisor.goal_started(values, now)
         self._goal_said = ('', '')

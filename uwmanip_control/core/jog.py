@@ -37,6 +37,11 @@ REST_SPEED = 1e-5  # [rad/s] with no command, slower than this is at rest (exact
 REST_ACCELERATION = 1e-4  # [rad/s^2]
 
 
+def stopping_speed(room: float, deceleration: float) -> float:
+    """Return the speed that comes to rest within ``room`` at ``deceleration``: v^2 = 2 a d."""
+    return math.sqrt(2.0 * deceleration * room) if room > 0.0 else 0.0
+
+
 class JogProfile:
     """The jogged reference of n joints, from ``point`` (p, v, a) at profile time ``t``."""
 
@@ -110,8 +115,7 @@ class JogProfile:
     def _joint_target(self, p: Sequence[float], v: Sequence[float], t: float) -> List[float]:
         target = list(self._joints) if t < self._until else [0.0] * len(p)
         for i in range(len(p)):
-            room = self._room(p, v, i, target[i])
-            allowed = math.sqrt(2.0 * self._brake(i) * room) if room > 0.0 else 0.0
+            allowed = stopping_speed(self._room(p, v, i, target[i]), self._brake(i))
             target[i] = math.copysign(min(abs(target[i]), allowed), target[i])
         return target
 
@@ -148,15 +152,13 @@ class JogProfile:
             now_radial = (u[0] * tool.x + u[1] * tool.z) / r
             lag = 2.0 * abs(now_radial) / self.omega
             room = (self._reach[1] - r if radial > 0.0 else r - self._reach[0]) - lag
-            brake = 0.25 * self.omega * math.hypot(vx, vz)
-            allowed = math.sqrt(2.0 * brake * room) if room > 0.0 else 0.0
+            allowed = stopping_speed(room, 0.25 * self.omega * math.hypot(vx, vz))
             scale = min(scale, allowed / abs(radial))
         for i, x in ((i1, qd[0]), (i2, qd[1])):
             if x == 0.0:
                 continue
             scale = min(scale, self.speeds[i] / abs(x))
-            room = self._room(p, v, i, x)
-            allowed = math.sqrt(2.0 * self._brake(i) * room) if room > 0.0 else 0.0
+            allowed = stopping_speed(self._room(p, v, i, x), self._brake(i))
             scale = min(scale, allowed / abs(x))
         return vx * scale, vz * scale
 

@@ -359,9 +359,6 @@ class TrajectorySupervisor:
             raise Rejected('trajectory_paused', 'an emergency stop holds the reference')
         if self.generator is None or self.waiting:
             raise Rejected('trajectory_not_started', 'no reference published yet')
-        if len(points) > waypoints.MAX_WAYPOINTS:
-            raise Rejected('trajectory_too_long', f'{len(points)} points; at most '
-                           f'{waypoints.MAX_WAYPOINTS}')
         frontier = self.frontier(now)
         start = frontier if stamp <= frontier else stamp
         if start - frontier > MAX_START_AHEAD_S:
