@@ -9,6 +9,7 @@ it (the firmware counts any), no torque step beyond the bound, no joint faster t
 bound, never past the soft limits.
 """
 
+import math
 import os
 import signal
 import subprocess
@@ -27,6 +28,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ros_harness import (DiagRecorder, FIVE_WAYPOINTS as WAYPOINTS, Harness, LifecycleCli,
                          Proc, ros2_run_env)
+from uwmanip_control.core import hardware
 from uwmanip_control.ros import servo_modes
 from uwmanip_control.ros.estop import ACTIVE_TOPIC, ESTOP_QOS
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
@@ -49,6 +51,10 @@ MAX_STOP_TRAVEL = 0.06
 # A dead reference stream: the arm comes to rest within this of the last point [rad].
 MAX_DEAD_STREAM_TRAVEL = 0.05
 WAVE_MOTION = 0.035  # [rad] how far the waves move an arm the law holds still (0.03 measured)
+# No two samples dated closer than the wire carries STATE frames (9600 bps, UART 3 % fast;
+# less 50 us: the ROS and steady clocks are read together to 10-20 us, and NTP slews).
+SHORTEST_SAMPLE_GAP = 18 * 10 / 9600 * (1.0 - hardware.UART_BAUD_TOLERANCE) - 50e-6
+REFERENCE_REST_S = 2.5  # [s] from the stream's death to the reference at rest
 
 
 class Operator:
@@ -59,6 +65,7 @@ class Operator:
         node = h.node('operator')
         self.node = node
         self.js: List[Tuple[float, List[float], List[float]]] = []  # (t, q, qd)
+        self.js_stamps: List[float] = []  # [s] each one's header stamp, the sample instant
         self.cmds: List[Tuple[float, List[float]]] = []  # (t, torques)
         self.modes: List[Tuple[float, Dict[str, str], bool]] = []
         self.estop_active: List[Tuple[float, bool]] = []
@@ -66,6 +73,8 @@ class Operator:
         self.ref_v: List[Tuple[float, List[float]]] = []  # the law's reference velocity
         self.plan: List[Tuple[float, List[float]]] = []  # (point time [s], positions)
         self.ref_p: List[Tuple[float, List[float]]] = []  # the law's reference position
+        # (sample stamp [s], q_r [rad], qd_r [rad/s])
+        self.ref_stamped: List[Tuple[float, List[float], List[float]]] = []
         node.create_subscription(JointState, 'joint_states', self._on_js, DEEP)
         node.create_subscription(Float64MultiArray, 'effort_controller/commands',
                                  lambda m: self.cmds.append((time.monotonic(), list(m.data))),
@@ -87,6 +96,9 @@ class Operator:
     def _on_ref(self, m: JointState) -> None:
         self.ref_v.append((time.monotonic(), list(m.velocity)))
         self.ref_p.append((time.monotonic(), list(m.position)))
+        st = m.header.stamp
+        self.ref_stamped.append((st.sec + st.nanosec * 1e-9, list(m.position),
+                                 list(m.velocity)))
 
     def _on_plan(self, m: JointTrajectory) -> None:
         st, ahead = m.header.stamp, m.points[0].time_from_start
@@ -96,6 +108,7 @@ class Operator:
     def _on_js(self, m: JointState) -> None:
         # The arm's joints; the driver adds gripper_joint after them once STATUS came.
         self.js.append((time.monotonic(), list(m.position)[:2], list(m.velocity)[:2]))
+        self.js_stamps.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
 
     def _on_modes(self, m: DiagnosticStatus) -> None:
         arm = servo_modes.parse(m)
@@ -174,9 +187,14 @@ def chain(install, domain_id, tmp_path):
     c.close()
 
 
-def _torque_steps(cmds) -> float:
+def _torque_steps(cmds) -> Tuple[float, float]:
+    """The largest step [N m] between consecutive commands, and when it came (monotonic)."""
     taus = np.array([c[1] for c in cmds])
-    return float(np.max(np.abs(np.diff(taus, axis=0)))) if len(taus) > 1 else 0.0
+    if len(taus) < 2:
+        return 0.0, float('nan')
+    steps = np.max(np.abs(np.diff(taus, axis=0)), axis=1)
+    k = int(np.argmax(steps))
+    return float(steps[k]), cmds[k + 1][0]
 
 
 def _within_soft_limits(js, limits) -> bool:
@@ -217,16 +235,21 @@ def at_speed(chain: Chain, speed: float = 0.35, timeout: float = 15.0) -> float:
 
 def envelope(chain: Chain, t0: float, t1: float = float('inf')) -> Dict[str, float]:
     """The safety envelope over [t0, t1): the largest joint speed and reference speed
-    [rad/s] and torque step [N m], whether every sample was inside the soft limits, and the
+    [rad/s] and torque step [N m] (and how long after t0 it came), whether every sample was
+    inside the soft limits, the shortest interval between joint_states stamps [s], and the
     COMMANDs the board got later than it could have told the host it would not apply them
     (all of them, ever)."""
     js, cmds = chain.op.since(t0, t1)
+    stamps = [s for (t, _, _), s in zip(chain.op.js, chain.op.js_stamps) if t0 <= t < t1]
     soft = from_yaml(os.path.join(CONFIG, 'serial_link.yaml')).soft_limits.limits
     assert chain.h.spin_until(lambda: chain.op.diag.find('mock arm') is not None, 5.0)
     ref = [v for t, vs in chain.op.ref_v if t0 <= t < t1 for v in vs]
+    step, step_at = _torque_steps(cmds)
     return {'speed': max((abs(v) for _, _, qd in js for v in qd), default=0.0),
             'ref_speed': max((abs(v) for v in ref), default=0.0),
-            'torque_step': _torque_steps(cmds), 'inside': _within_soft_limits(js, soft),
+            'torque_step': step, 'step_after': step_at - t0,
+            'inside': _within_soft_limits(js, soft),
+            'sample_gap': float(np.min(np.diff(stamps))) if len(stamps) > 1 else math.inf,
             'ignored': chain.op.firmware_ignored(), 'commands': len(cmds)}
 
 
@@ -241,6 +264,7 @@ def assert_rejoins(chain: Chain, since: float, timeout: float = 20.0) -> Dict[st
     chain.h.spin_for(max(0.0, t_first + 2.0 - time.monotonic()))
     after = envelope(chain, t_first, t_first + 2.0)
     assert after['commands'] > 60 and after['torque_step'] <= MAX_TORQUE_STEP, after
+    assert after['sample_gap'] >= SHORTEST_SAMPLE_GAP, after
     assert after['speed'] <= after['ref_speed'] + SPEED_MARGIN, after
     assert envelope(chain, 0.0)['ignored'] == 0
     return after
@@ -388,6 +412,7 @@ def test_the_first_wet_run_as_the_checklist_writes_it(chain):
     slow = envelope(chain, t_first + 0.5)
     assert slow['speed'] <= slow['ref_speed'] + SPEED_MARGIN, slow
     assert slow['torque_step'] <= MAX_TORQUE_STEP and slow['inside'], slow
+    assert slow['sample_gap'] >= SHORTEST_SAMPLE_GAP, slow
     # 6. The paper's trajectory (Eq. 21), then the full gains.
     gains = from_yaml(os.path.join(CONFIG, 'serial_link.yaml')).config
     _set(chain, 'trajectory', profile='sine')
@@ -501,18 +526,28 @@ def test_a_trajectory_killed_mid_motion_stops_the_arm_at_its_last_point_and_rejo
     enable(chain)
     at_speed(chain, 0.5)
     chain.stop('trajectory', signal.SIGKILL)
-    t_kill = time.monotonic()
-    chain.h.spin_for(3.0)
-    # The last point the controller got is the reference it holds (what this process saw
-    # of the killed node's stream can end earlier: a busy test process had taken its
-    # points 0.3 s late, and a dead writer sends nothing again).
+    t_kill, t_kill_stamp = time.monotonic(), time.time()
+    chain.h.spin_for(4.0)
+    # The last point the controller got is the reference it comes to hold (what this
+    # process saw of the killed node's stream can end earlier: a busy test process had
+    # taken its points 0.3 s late, and a dead writer sends nothing again).  When it rests
+    # is judged by the samples' stamps, not by when this process took them.
     last = op.ref_p[-1][1]
-    assert all(abs(a - b) < 1e-9 for t, p in op.ref_p if t > t_kill + 1.5
-               for a, b in zip(p, last))  # it holds one point
+    held = [all(abs(a - b) < 1e-9 for a, b in zip(p, last)) for _, p, _ in op.ref_stamped]
+    first_held = len(held)
+    while first_held > 0 and held[first_held - 1]:
+        first_held -= 1
+    rest_after = op.ref_stamped[first_held][0] - t_kill_stamp
+    # Slowed along the 0.5 s of points ahead it rests within a second; a join from the arm
+    # still under way (enabled a second before the kill) decays onto it in its own time
+    # (measured 0.7 s, and 1.8 s with the join).
+    assert rest_after <= REFERENCE_REST_S, rest_after
+    assert max(abs(v) for _, _, vs in op.ref_stamped[first_held:] for v in vs) < 1e-3
     assert abs(last[1] - last[0] / 3.0) < 1e-3, last  # on Eq. 21's path (0.6 / 0.2 sin)
-    # At rest: the last second of the three.  (From 1.0 s after the kill, a loaded CI host
-    # still had the arm settling: 0.11 rad away at most, 0.02-0.035 rad by the median.)
-    js, _ = op.since(t_kill + 2.0)
+    # At rest: the last second of the four.  (From 1.0 s after the reference rested, a
+    # loaded CI host still had the arm settling: 0.11 rad away at most, 0.02-0.035 rad by
+    # the median.)
+    js, _ = op.since(t_kill + 3.0)
     qs = np.array([q for _, q, _ in js]) - np.array(last)
     rest, away = np.abs(np.median(qs, axis=0)), np.max(np.abs(qs), axis=0)
     worst = js[int(np.argmax(np.max(np.abs(qs), axis=1)))][0] - t_kill
@@ -520,8 +555,7 @@ def test_a_trajectory_killed_mid_motion_stops_the_arm_at_its_last_point_and_rejo
     # the waves move the arm about it by up to 0.064 rad (the law's own error in waves).
     assert np.all(rest <= MAX_DEAD_STREAM_TRAVEL), (rest, away, last, worst)
     assert np.all(away <= MAX_DEAD_STREAM_TRAVEL + WAVE_MOTION), (rest, away, last, worst)
-    assert max(abs(v) for t, vs in op.ref_v if t > t_kill + 1.5 for v in vs) < 1e-3
-    stop = envelope(chain, t_kill, t_kill + 3.0)
+    stop = envelope(chain, t_kill, t_kill + 4.0)
     # (measured: torque steps 0.73-0.94 N m, no joint faster than its reference)
     assert stop['torque_step'] <= MAX_TORQUE_STEP and stop['inside'], stop
     assert stop['speed'] <= stop['ref_speed'] + SPEED_MARGIN, stop

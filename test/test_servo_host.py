@@ -5,13 +5,14 @@ import math
 
 import pytest
 
+from uwmanip_control.core import hardware
 from uwmanip_control.core.hardware import ServoMode
 from uwmanip_control.core.params import defaults
 from uwmanip_control.core.rejects import Rejected
 from uwmanip_control.core.validation import ParameterError
 from uwmanip_driver.link import protocol as p
 from uwmanip_driver.supervision.driver_params import Settings, SPECS
-from uwmanip_driver.supervision.servo_host import ServoHost
+from uwmanip_driver.supervision.servo_host import sample_instant, ServoHost
 
 
 class Wire:
@@ -447,6 +448,40 @@ def test_a_state_is_dated_at_its_sample_not_at_its_receipt():
     assert r.age == pytest.approx(18 * 10 / 9600)  # 18.75 ms: the frame's wire time
     (r,) = host.feed(state_bytes(1) + b'\x00' * 6, 1.1)  # 6 bytes came after it
     assert r.age == pytest.approx((18 + 6) * 10 / 9600)
+
+
+def test_a_read_the_host_made_late_does_not_bring_the_next_samples_closer_than_the_wire():
+    """On the serial chain a STATE was dated 1.0-1.7 ms after the one before (a late read
+    then one on time), and the unfiltered TDE made it a torque step of 12 N m."""
+    host, _ = make()
+    frame_time = 18 * 10 / 9600
+    shortest = frame_time * (1.0 - hardware.UART_BAUD_TOLERANCE)
+    late = 0.040  # [s] the reader's delay on frame 10
+    true = [1.0 + k * frame_time for k in range(120)]  # the board's sample instants
+    dated = []
+    for k, t in enumerate(true):
+        read = t + frame_time + (late if k == 10 else 0.0)
+        (r,) = host.feed(state_bytes(k & 0xFF), read)
+        dated.append(read - r.age)
+    gaps = [b - a for a, b in zip(dated, dated[1:])]
+    assert min(gaps) >= shortest - 1e-12  # never closer than the wire carries frames
+    assert all(d >= t - 1e-12 for d, t in zip(dated, true))  # never before the sample
+    assert dated[10] == pytest.approx(true[10] + late)  # what the late read could know
+    # ... and back on the receipt's date by 3 % of a frame per frame:
+    back = 10 + math.ceil(late / (frame_time - shortest)) + 1
+    assert dated[back:] == pytest.approx(true[back:], abs=1e-12)
+    assert dated[:10] == pytest.approx(true[:10], abs=1e-12)  # on time: the receipt's date
+
+
+def test_lost_states_widen_the_shortest_interval_by_their_count():
+    host, _ = make()
+    frame_time = 18 * 10 / 9600
+    (r0,) = host.feed(state_bytes(7), 1.0)
+    (r1,) = host.feed(state_bytes(10), 1.2)  # 8 and 9 lost on the wire, read late
+    assert (1.2 - r1.age) - (1.0 - r0.age) == pytest.approx(0.2)  # the receipt's date
+    assert sample_instant(0.5, 0.49, 3, 9600) == pytest.approx(
+        0.49 + 3 * frame_time * (1.0 - hardware.UART_BAUD_TOLERANCE))
+    assert sample_instant(0.9, 0.49, 3, 9600) == 0.9
 
 
 def test_a_slow_or_late_link_is_called_degraded():

@@ -6,7 +6,7 @@ configure opens the port and checks the board's VERSION, activate enables the se
 cleanup closes the port, shutdown disables them, and a fault this link cannot recover from
 takes the error transition (the port closed, ``unconfigured``).  ``autostart`` takes it to
 a state at start.  It replaces ``mock_hardware`` behind the same topics: publishes ``joint_states``
-(sensor_msgs/JointState, stamped at frame receipt; effort = the torque applied over the
+(sensor_msgs/JointState, stamped at the sample instant; effort = the torque applied over the
 last state interval, reconstructed from the firmware's ack, empty while the servos hold),
 subscribes ``effort_controller/commands`` (std_msgs/Float64MultiArray, ``joints`` order)
 and ``gripper/command`` (std_msgs/Float64, gripper position [rad]).  Services ``~/enable``
@@ -20,6 +20,7 @@ host side of the protocol (``supervision/servo_host.py``), this node.  Safety: d
 """
 
 from collections import deque
+import math
 import threading
 import time
 import traceback
@@ -52,6 +53,8 @@ __all__ = ['SerialDriverNode', 'main', 'NAMES', 'SPECS', 'Settings']
 
 LATENCY_HISTORY = 3000  # frames (about a minute at 53 Hz) behind latency_p99_ms_recent
 VERSION_WAIT_S = 1.5  # [s] configure waits this long for VERSION and a STATE (3 requests)
+CLOCK_PAIR_TRIES = 3  # readings of the ROS and steady clocks together, the closest kept
+CLOCK_PAIR_TIGHT_S = 10e-6  # [s] a pair read this close together is kept at once
 SUCCESS, FAILURE, ERROR = (TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE,
                            TransitionCallbackReturn.ERROR)
 
@@ -168,8 +171,9 @@ class SerialDriverNode(LifecycleNode):
             if not data:
                 continue
             t_recv = time.perf_counter()
+            read_ns, read_at = self._clocks_now()  # the samples' ages are from this instant
             with self._lock:
-                readings = self.host.feed(data, time.monotonic())
+                readings = self.host.feed(data, read_at)
                 self.commanders.on_state(len(readings))
                 self._flush_log()
                 joints = self.settings.joints
@@ -192,16 +196,33 @@ class SerialDriverNode(LifecycleNode):
                 gripper.add_to(msg, grip)  # as of the latest STATUS
                 # Stamped at the sample, not at receipt: a STATE is a frame time (18.75 ms
                 # at 9600 bps) old when its last byte arrives (PROTOCOL.md).
-                # A read delayed more than a frame time could date a sample before the one
-                # published last; stamps only ever increase.
-                ns = max(self.get_clock().now().nanoseconds - int(r.age * 1e9),
-                         self.published[1] + 1000)
+                # The host keeps samples a frame's wire time apart (sample_instant); should
+                # the ROS clock step back, stamps still only ever increase.
+                ns = max(read_ns - round(r.age * 1e9), self.published[1] + 1000)
                 msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
                 self.js_pub.publish(msg)
                 self.published = (self.published[0] + 1, ns)
                 lat = time.perf_counter() - t_recv
                 self._latency.add(lat)
                 self._latency_recent.append(lat)
+
+    def _clocks_now(self) -> Tuple[int, float]:
+        """Read the ROS clock [ns] and the steady one [s] at one instant (the host's ``now``).
+
+        Read steady, ROS, steady, and the ROS reading dated at the middle; of up to three
+        tries the closest pair (phc2sys's way): a thread switch between two readings would
+        move every stamp of this read by its length.
+        """
+        best = (math.inf, 0, 0.0)
+        for _ in range(CLOCK_PAIR_TRIES):
+            before = time.monotonic()
+            ns = self.get_clock().now().nanoseconds
+            after = time.monotonic()
+            if after - before < best[0]:
+                best = (after - before, ns, 0.5 * (before + after))
+            if best[0] <= CLOCK_PAIR_TIGHT_S:
+                break
+        return best[1], best[2]
 
     # ------------------------------------------------------------------ lifecycle
     def _open(self) -> str:

@@ -42,6 +42,10 @@ MIN_STATE_RATE_SHARE = 0.9
 # the board runs faster than the driver was told (its samples would be misdated): ERROR.
 MAX_STATE_RATE_SHARE = 1.1
 MAX_DRIVER_LATENCY_P99_MS = 2.0
+# How much faster than nominal a UART's bit clock may run [-]: RS232 links work within about
+# +-2 % per side; the shortest interval the wire can carry a frame in is its nominal time
+# less this share.
+UART_BAUD_TOLERANCE = 0.03
 
 # Effective joint inertia about each joint [kg m^2], (min, max), the range the discrete-time
 # check assumes: the paper's arm in water (added mass included), M11 spanning 0.82-2.27 over

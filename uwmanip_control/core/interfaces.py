@@ -174,8 +174,9 @@ LIFECYCLE = [(name, srv, text) for name, srv, text in (
 SERIAL_DRIVER = COMMON + ARM_ESTOP + [
     SERVO_MODES_OUT,
     Interface(P, 'joint_states', JS, Qos.STREAM, 'per STATE frame while configured: '
-              "stamped at the sample instant (receipt less the frame's wire time), in the "
-              'joint convention (calibrated); effort = torque applied over the last interval '
+              "stamped at the sample instant (receipt less the frame's wire time, never "
+              'closer to the one before than the wire carries frames), in the joint '
+              'convention (calibrated); effort = torque applied over the last interval '
               "(from the firmware's ack), empty while a servo holds or is disabled; and "
               "`gripper_joint`, as of the board's latest STATUS (1 Hz; velocity and effort "
               'NaN)'),

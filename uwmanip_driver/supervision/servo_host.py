@@ -62,6 +62,24 @@ def confirm_deadline(baud: float) -> float:
     return max(ESTOP_GRACE_MIN_S, ESTOP_GRACE_FRAMES * p.frame_time(p.FrameType.STATE, baud))
 
 
+def sample_instant(read_at: float, previous: float, frames: int, baud: float) -> float:
+    """When a STATE's sample was taken [s], in the clock of ``read_at`` and ``previous``.
+
+    ``read_at`` is its receipt less its own wire time and that of the bytes read after it
+    (PROTOCOL.md), ``previous`` the instant of the STATE before it and ``frames`` how many
+    STATE frames later this one is (its SEQ's step).  A read the host made late dates its
+    frames late, and the next frame read on time would be dated closer to them than the
+    wire can carry frames: a velocity difference over a millisecond is an acceleration many
+    times the arm's, and the time-delay estimate makes it a torque step (12 N m on the serial
+    chain).  So the instant is at least ``frames`` STATE frame times after ``previous``, the
+    UART up to ``UART_BAUD_TOLERANCE`` fast: a late date comes back to the receipt's by that
+    share of a frame per frame, and an early one is impossible (the wire time is the least).
+    """
+    shortest = frames * p.frame_time(p.FrameType.STATE, baud) * (
+        1.0 - hardware.UART_BAUD_TOLERANCE)
+    return max(read_at, previous + shortest)
+
+
 class JointReading(NamedTuple):
     """One STATE in joint order.
 
@@ -75,7 +93,7 @@ class JointReading(NamedTuple):
     effort: Optional[List[float]]
     faults: Tuple[int, int]
     limits: Tuple[bool, bool] = (False, False)
-    age: float = 0.0  # [s] from the sample instant to the reading (wire time and after)
+    age: float = 0.0  # [s] from the sample instant (``sample_instant``) to the reading
 
 
 class ServoHost:
@@ -114,6 +132,7 @@ class ServoHost:
         self.status: Optional[p.Status] = None
         self.last_state: Optional[p.State] = None
         self._last_state_seq: Optional[int] = None
+        self._sampled = -math.inf  # [s] the latest STATE's sample instant
         self.version: Optional[p.Version] = None
         self.incompatible: Optional[str] = None  # why the servo's protocol is refused
         self.reading: Optional[JointReading] = None  # the latest STATE, joint convention
@@ -516,7 +535,9 @@ class ServoHost:
         self._last_state = now
         gap = 1 if self._last_state_seq is None else max((seq - self._last_state_seq) & 0xFF, 1)
         self._last_state_seq = seq
-        if not self._plausible(st, now - age, gap, now):
+        self._sampled = sample_instant(now - age, self._sampled, gap, self.settings.baud)
+        age = now - self._sampled
+        if not self._plausible(st, self._sampled, now):
             return None
         eff = p.applied_torque(st, self._sent, previous, self.hold_torque)
         if all(m == ServoMode.HOLD for m in st.modes):
@@ -543,18 +564,19 @@ class ServoHost:
         self._check_speed(reading, now)
         return reading
 
-    def _plausible(self, st: p.State, t_sample: float, gap: int, now: float) -> bool:
+    def _plausible(self, st: p.State, t_sample: float, now: float) -> bool:
         """Refuse a STATE whose joints jumped further than the actuators can move.
 
-        Against the last accepted STATE, over the longer of the sample times' difference
-        and ``gap`` STATE frame times.  ``JUMP_RUN`` in a row are a real jump (an encoder
-        fault, a board re-homed): the STATE is taken, HOLD sent and a fault latched.
+        Against the last accepted STATE, over the sample instants' difference (at least the
+        wire time of the STATE frames between, ``sample_instant``).  ``JUMP_RUN`` in a row
+        are a real jump (an encoder fault, a board re-homed): the STATE is taken, HOLD sent
+        and a fault latched.
         """
         prev = self._accepted
         q = (st.positions[0], st.positions[1])
         if prev is not None:
             t0, q0 = prev
-            dt = max(t_sample - t0, gap * p.frame_time(p.FrameType.STATE, self.settings.baud))
+            dt = t_sample - t0
             bound = JUMP_SPEED_FACTOR * hardware.MAX_SPEED_RAD_S * dt + JUMP_MARGIN_RAD
             worst = max(range(p.N_JOINTS), key=lambda i: abs(q[i] - q0[i]))
             jump = abs(q[worst] - q0[worst])
