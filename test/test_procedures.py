@@ -57,6 +57,11 @@ SHORTEST_SAMPLE_GAP = 18 * 10 / 9600 * (1.0 - hardware.UART_BAUD_TOLERANCE) - 50
 REFERENCE_REST_S = 2.5  # [s] from the stream's death to the reference at rest
 
 
+def _seconds(t) -> float:
+    """A builtin_interfaces Time or Duration in seconds."""
+    return t.sec + t.nanosec * 1e-9
+
+
 class Operator:
     """The operator's node: what they see (topics, diagnostics) and call (services)."""
 
@@ -70,11 +75,9 @@ class Operator:
         self.modes: List[Tuple[float, Dict[str, str], bool]] = []
         self.estop_active: List[Tuple[float, bool]] = []
         self.errors: List[Tuple[float, List[float]]] = []
-        self.ref_v: List[Tuple[float, List[float]]] = []  # the law's reference velocity
         self.plan: List[Tuple[float, List[float]]] = []  # (point time [s], positions)
-        self.ref_p: List[Tuple[float, List[float]]] = []  # the law's reference position
-        # (sample stamp [s], q_r [rad], qd_r [rad/s])
-        self.ref_stamped: List[Tuple[float, List[float], List[float]]] = []
+        # The law's reference: (t, the sample's stamp [s], q_r [rad], qd_r [rad/s]).
+        self.ref: List[Tuple[float, float, List[float], List[float]]] = []
         node.create_subscription(JointState, 'joint_states', self._on_js, DEEP)
         node.create_subscription(Float64MultiArray, 'effort_controller/commands',
                                  lambda m: self.cmds.append((time.monotonic(), list(m.data))),
@@ -94,21 +97,17 @@ class Operator:
         self.release_client = node.create_client(Trigger, '/serial_driver/release')
 
     def _on_ref(self, m: JointState) -> None:
-        self.ref_v.append((time.monotonic(), list(m.velocity)))
-        self.ref_p.append((time.monotonic(), list(m.position)))
-        st = m.header.stamp
-        self.ref_stamped.append((st.sec + st.nanosec * 1e-9, list(m.position),
-                                 list(m.velocity)))
+        self.ref.append((time.monotonic(), _seconds(m.header.stamp), list(m.position),
+                         list(m.velocity)))
 
     def _on_plan(self, m: JointTrajectory) -> None:
-        st, ahead = m.header.stamp, m.points[0].time_from_start
-        self.plan.append((st.sec + st.nanosec * 1e-9 + ahead.sec + ahead.nanosec * 1e-9,
+        self.plan.append((_seconds(m.header.stamp) + _seconds(m.points[0].time_from_start),
                           list(m.points[0].positions)))
 
     def _on_js(self, m: JointState) -> None:
         # The arm's joints; the driver adds gripper_joint after them once STATUS came.
         self.js.append((time.monotonic(), list(m.position)[:2], list(m.velocity)[:2]))
-        self.js_stamps.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
+        self.js_stamps.append(_seconds(m.header.stamp))
 
     def _on_modes(self, m: DiagnosticStatus) -> None:
         arm = servo_modes.parse(m)
@@ -243,7 +242,7 @@ def envelope(chain: Chain, t0: float, t1: float = float('inf')) -> Dict[str, flo
     stamps = [s for (t, _, _), s in zip(chain.op.js, chain.op.js_stamps) if t0 <= t < t1]
     soft = from_yaml(os.path.join(CONFIG, 'serial_link.yaml')).soft_limits.limits
     assert chain.h.spin_until(lambda: chain.op.diag.find('mock arm') is not None, 5.0)
-    ref = [v for t, vs in chain.op.ref_v if t0 <= t < t1 for v in vs]
+    ref = [v for t, _, _, vs in chain.op.ref if t0 <= t < t1 for v in vs]
     step, step_at = _torque_steps(cmds)
     return {'speed': max((abs(v) for _, _, qd in js for v in qd), default=0.0),
             'ref_speed': max((abs(v) for v in ref), default=0.0),
@@ -532,17 +531,17 @@ def test_a_trajectory_killed_mid_motion_stops_the_arm_at_its_last_point_and_rejo
     # process saw of the killed node's stream can end earlier: a busy test process had
     # taken its points 0.3 s late, and a dead writer sends nothing again).  When it rests
     # is judged by the samples' stamps, not by when this process took them.
-    last = op.ref_p[-1][1]
-    held = [all(abs(a - b) < 1e-9 for a, b in zip(p, last)) for _, p, _ in op.ref_stamped]
+    last = op.ref[-1][2]
+    held = [all(abs(a - b) < 1e-9 for a, b in zip(p, last)) for _, _, p, _ in op.ref]
     first_held = len(held)
     while first_held > 0 and held[first_held - 1]:
         first_held -= 1
-    rest_after = op.ref_stamped[first_held][0] - t_kill_stamp
+    rest_after = op.ref[first_held][1] - t_kill_stamp
     # Slowed along the 0.5 s of points ahead it rests within a second; a join from the arm
     # still under way (enabled a second before the kill) decays onto it in its own time
     # (measured 0.7 s, and 1.8 s with the join).
     assert rest_after <= REFERENCE_REST_S, rest_after
-    assert max(abs(v) for _, _, vs in op.ref_stamped[first_held:] for v in vs) < 1e-3
+    assert max(abs(v) for _, _, _, vs in op.ref[first_held:] for v in vs) < 1e-3
     assert abs(last[1] - last[0] / 3.0) < 1e-3, last  # on Eq. 21's path (0.6 / 0.2 sin)
     # At rest: the last second of the four.  (From 1.0 s after the reference rested, a
     # loaded CI host still had the arm settling: 0.11 rad away at most, 0.02-0.035 rad by
