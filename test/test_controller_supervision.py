@@ -77,11 +77,43 @@ def test_feedback_loss_stops_commanding_reports_error_and_resumes_from_the_measu
     assert sup.state() == ('error', 'no joint_states: not commanding')
     assert sup.counts()['feedback_timeouts'] == 1
     assert any(level == 'error' for level, _ in sup.drain_log())
-    # Feedback returns holding 12 / 2 N m with e = e_dot = 0: the first command is exactly it.
+    # Feedback returns holding 12 / 2 N m with e = e_dot = 0; the arm side's word from
+    # before the silence is not taken, so the sample waits for it to speak again, and the
+    # first command is then exactly the held torque.
     reference(sup, clock, (1.0, 0.5))
-    step = sample(sup, clock, q=(1.0, 0.5), effort=(12.0, 2.0), dt=0.3)
+    assert sample(sup, clock, q=(1.0, 0.5), effort=(12.0, 2.0), dt=0.3) is None
+    sup.on_servo_modes(TORQUE, True)
+    step = sup.retry(clock.now)
     assert step.out.tau == pytest.approx([12.0, 2.0], abs=1e-12)
     assert step.out.restarted and sup.state()[0] == 'ok'
+
+
+def test_after_a_loss_of_feedback_the_arm_sides_old_word_is_not_taken():
+    """The driver dies in torque mode and a new one starts: its samples can come before its
+    word (another topic, matched on its own), and the word the controller holds is the dead
+    driver's.  No command until the arm side speaks again, and then its word decides: the
+    new driver holds, not enabled on this link, so still none; once enabled, the law starts."""
+    sup, clock = make(feedback_timeout=0.1), Clock()
+    for _ in range(20):
+        assert sample(sup, clock, q=(1.0, 0.5), effort=(12.0, 2.0)) is not None
+    clock.now += 0.2
+    assert sup.tick(clock.now)
+    for _ in range(5):  # the new driver's samples, before its word
+        assert sample(sup, clock, q=(1.0, 0.5), effort=(12.0, 2.0), dt=0.02) is None
+    assert any('has not spoken (servo_modes) since joint_states were lost' in text
+               for _, text in sup.drain_log())
+    sup.on_servo_modes({'joint1': 'HOLD', 'joint2': 'HOLD'}, False, 'not enabled on this link')
+    assert sup.retry(clock.now) is None
+    assert sample(sup, clock, q=(1.0, 0.5), effort=(12.0, 2.0), dt=0.02) is None
+    sup.on_servo_modes({'joint1': 'HOLD', 'joint2': 'HOLD'}, True)
+    step = sup.retry(clock.now)
+    assert step is not None and step.out.tau == pytest.approx([12.0, 2.0], abs=1e-12)
+    # Without the arm side's state (a simulator that publishes none) nothing waits for it.
+    free, clock = make(arm_ready=False, feedback_timeout=0.1, require_arm_state=False), Clock()
+    assert sample(free, clock, effort=(1.0, 1.0)) is not None
+    clock.now += 0.2
+    assert free.tick(clock.now)
+    assert sample(free, clock, effort=(1.0, 1.0), dt=0.02) is not None
 
 
 def test_reference_loss_comes_to_rest_without_a_step_and_warns():
@@ -435,8 +467,11 @@ def test_feedback_that_only_arrives_late_is_reported_as_late_not_silent():
     level, message = sup.state()
     assert level == 'error' and 'late (20 older than max_sample_age 0.1 s' in message
     assert any(lv == 'error' and 'joint_states late' in text for lv, text in sup.drain_log())
-    # A fresh sample ends it: the law restarts from the measured torque.
-    step = sample(sup, clock, q=(1.0, 0.5), effort=(12.0, 2.0))
+    # A fresh sample, and the arm side's word repeated after it, end it: the law restarts
+    # from the measured torque.
+    assert sample(sup, clock, q=(1.0, 0.5), effort=(12.0, 2.0)) is None
+    sup.on_servo_modes(TORQUE, True)
+    step = sup.retry(clock.now)
     assert step.out.restarted and sup.state()[0] == 'ok'
 
 

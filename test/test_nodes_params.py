@@ -172,8 +172,8 @@ def test_the_trajectory_publishes_only_inside_the_arm_sides_limits(harness):
     probe.create_subscription(JointTrajectory, 'reference', got.append, QOS)
     assert harness.spin_until(lambda: len(got) > 5, 5.0)
     arm = servo_modes.ServoModesPublisher(probe, 'board')
-    arm.update(['joint1', 'joint2'], ['HOLD', 'HOLD'], False, 'not enabled',
-               [(-0.5, 1.6), (-2.4, 2.4)])  # (the setpoint target, 1.571 rad, inside)
+    arm.update(['joint1', 'joint2'], ['HOLD', 'HOLD'], False, 'not enabled', now=0.0,
+               limits=[(-0.5, 1.6), (-2.4, 2.4)])  # (the setpoint target, 1.571 rad, inside)
     assert harness.spin_until(lambda: traj.supervisor.limits_refusal != '', 5.0)
     assert "joint1 [-1.75, 1.75] are not inside the arm side's [-0.5, 1.6]" in \
         traj.supervisor.limits_refusal

@@ -188,7 +188,7 @@ class SerialDriverNode(LifecycleNode):
             if board_stop:
                 self.estop.board_latched()
             self.estop.set_board(board_estop)
-            self.modes_pub.update(joints, modes, not refusal, refusal, limits)
+            self.modes_pub.update(joints, modes, not refusal, refusal, now=read_at, limits=limits)
             for r in readings:
                 msg = JointState(name=joints, position=r.q, velocity=r.qd)
                 if r.effort is not None:

@@ -2,7 +2,9 @@
 
 Published by the arm's side (serial_driver from every STATE, mock_hardware in topic mode)
 as diagnostic_msgs/DiagnosticStatus on ``servo_modes`` (relative, so it follows the
-namespace), reliable, transient local, keep last 1, whenever it changes:
+namespace), reliable, transient local, keep last 1, whenever it changes and at least every
+``REPEAT_S`` while the arm side's state flows (a controller that lost joint_states takes
+the arm side's word again only from a message that came after the loss):
 
 * ``values``: one KeyValue per joint, key = the joint's name, value = its servo's mode as
   the board reports it: ``TORQUE``, ``HOLD`` (a command acts on both: it returns a holding
@@ -19,6 +21,7 @@ The controller commands only while ``accepting_commands`` is true and every join
 TORQUE or HOLD (``require_arm_state``); ``ros2 topic echo servo_modes`` shows it.
 """
 
+import math
 from typing import Callable, Dict, NamedTuple, Optional, Sequence, Tuple
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -32,6 +35,7 @@ QOS = REFERENCE_QOS  # latched: a controller that starts late learns the modes a
 ACCEPTING = 'accepting_commands'
 LIMITS = 'position_limits'
 NOT_JOINTS = (ACCEPTING, LIMITS)
+REPEAT_S = 0.5  # [s] the arm side says its word again at least this often, unchanged or not
 
 
 def message(joints: Sequence[str], modes: Sequence[str], accepting: bool, why: str,
@@ -81,21 +85,25 @@ def parse(msg: DiagnosticStatus) -> ArmState:
 
 
 class ServoModesPublisher:
-    """Publishes ``servo_modes`` when what it says changes."""
+    """Publishes ``servo_modes`` when what it says changes, and at least every REPEAT_S."""
 
     def __init__(self, node: Node, hardware_id: str) -> None:
         self.hardware_id = hardware_id
         self._pub = node.create_publisher(DiagnosticStatus, TOPIC, QOS)
         self._last: Optional[tuple] = None
+        self._sent_at = -math.inf  # [s] steady time of the last message
 
     def update(self, joints: Sequence[str], modes: Sequence[str], accepting: bool,
-               why: str, limits: Optional[Sequence[Tuple[float, float]]] = None) -> None:
+               why: str, *, now: float,
+               limits: Optional[Sequence[Tuple[float, float]]] = None) -> bool:
+        """Say the arm side's state at steady time ``now`` [s]; True when it was published."""
         key = (tuple(joints), tuple(modes), bool(accepting), why,
                None if limits is None else tuple(map(tuple, limits)))
-        if key != self._last:
-            self._last = key
-            self._pub.publish(message(joints, modes, accepting, why, self.hardware_id,
-                                      limits))
+        if key == self._last and now - self._sent_at < REPEAT_S:
+            return False
+        self._last, self._sent_at = key, now
+        self._pub.publish(message(joints, modes, accepting, why, self.hardware_id, limits))
+        return True
 
 
 def arm_hardware_id(state: Optional[ArmState]) -> str:

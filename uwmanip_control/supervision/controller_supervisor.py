@@ -6,6 +6,10 @@
   (``JointSample``); stamps must increase; a sample that passes runs one law step.
 * the watchdog (``tick``): joint_states silent for ``feedback_timeout`` -> stop commanding
   and reset the law; when samples come back the law restarts from the measured effort.
+  The arm side's word (``servo_modes``) from before the silence is no longer taken: the
+  side that speaks now may be another process (a driver restarted), whose samples can
+  arrive before its word.  Torque acts again once ``servo_modes`` came after the silence
+  began (a live arm side repeats it every ``servo_modes.REPEAT_S``).
 * torque that does not act is never integrated: while the arm's side says a joint's servo
   does not apply torque (``on_servo_modes``: disabled, faulted, not enabled on the link),
   while an emergency stop is in force or not yet known (``set_estop``), and while a source
@@ -127,6 +131,7 @@ class ControllerSupervisor:
         self.servo_modes: Dict[str, str] = {}  # joint -> the arm side's servo mode
         self.arm_accepting = not settings.require_arm_state  # the arm side takes commands
         self._arm_why = ''  # why it does not, in its words
+        self._arm_word_stale = False  # joint_states were lost since the arm side last spoke
         self.arm_limits: Optional[Dict[str, Tuple[float, float]]] = None  # the arm side's
         self.sample_periods: List[float] = []  # stamp differences since the last drain [s]
 
@@ -236,6 +241,7 @@ class ControllerSupervisor:
             self.core.reset()
         self.servo_modes = dict(modes)
         self.arm_accepting = bool(accepting) or not self._settings.require_arm_state
+        self._arm_word_stale = False
         self._arm_why = why
         self.arm_limits = dict(limits) if limits else None
 
@@ -249,6 +255,9 @@ class ControllerSupervisor:
         if not self.estop_known:
             return 'the arm side has not said whether an emergency stop is latched'
         if self._settings.require_arm_state:
+            if self._arm_word_stale:
+                return ('the arm side has not spoken (servo_modes) since joint_states were '
+                        'lost: its word from before may be a process that is gone')
             if not self.arm_accepting:
                 return ('the arm side does not take commands: '
                         f'{self._arm_why or "(servo_modes)"}')
@@ -479,6 +488,7 @@ class ControllerSupervisor:
         self._last_stamp = None
         self.core.reset()
         self._torque_off, self._why_off = True, 'joint_states were lost'
+        self._arm_word_stale = self._settings.require_arm_state
         self.rejects.note('error', f'{self._no_feedback()} for > {self.feedback.timeout} s: '
                           'stopped commanding (the servos hold position on their command '
                           'timeout); TDE reset')

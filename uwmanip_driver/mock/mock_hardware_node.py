@@ -199,12 +199,13 @@ class MockHardwareNode(Node):
             self.arm.enter_hold()
 
     def _publish_modes(self) -> None:
-        """Topic mode: the simulated servos' modes on ``servo_modes`` (when they change)."""
+        """Topic mode: the simulated servos' modes on ``servo_modes`` (changed, or repeated)."""
         with self.lock:
             modes = [m.name for m in self.arm.modes]
         stopped = self.estop.active
         self._modes_pub.update(self.settings.joints, modes, not stopped,
-                               'an emergency stop is latched' if stopped else '')
+                               'an emergency stop is latched' if stopped else '',
+                               now=time.monotonic())
 
     def _estop_engage(self) -> None:
         with self.lock:
