@@ -205,6 +205,7 @@ class SerialDriverNode(LifecycleNode):
                 lat = time.perf_counter() - t_recv
                 self._latency.add(lat)
                 self._latency_recent.append(lat)
+            self.modes_pub.repeat(read_at)
 
     def _clocks_now(self) -> Tuple[int, float]:
         """Read the ROS clock [ns] and the steady one [s] at one instant (the host's ``now``).

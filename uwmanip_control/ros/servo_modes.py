@@ -85,25 +85,44 @@ def parse(msg: DiagnosticStatus) -> ArmState:
 
 
 class ServoModesPublisher:
-    """Publishes ``servo_modes`` when what it says changes, and at least every REPEAT_S."""
+    """Publishes ``servo_modes``: on a change (``update``), and again after REPEAT_S.
+
+    ``repeat`` says the last state again when REPEAT_S passed without a message.
+    """
 
     def __init__(self, node: Node, hardware_id: str) -> None:
         self.hardware_id = hardware_id
         self._pub = node.create_publisher(DiagnosticStatus, TOPIC, QOS)
         self._last: Optional[tuple] = None
+        self._msg: Optional[DiagnosticStatus] = None
         self._sent_at = -math.inf  # [s] steady time of the last message
 
     def update(self, joints: Sequence[str], modes: Sequence[str], accepting: bool,
                why: str, *, now: float,
                limits: Optional[Sequence[Tuple[float, float]]] = None) -> bool:
-        """Say the arm side's state at steady time ``now`` [s]; True when it was published."""
+        """Say the arm side's state at steady time ``now`` [s] if it changed; True if sent."""
         key = (tuple(joints), tuple(modes), bool(accepting), why,
                None if limits is None else tuple(map(tuple, limits)))
-        if key == self._last and now - self._sent_at < REPEAT_S:
+        if key == self._last:
             return False
-        self._last, self._sent_at = key, now
-        self._pub.publish(message(joints, modes, accepting, why, self.hardware_id, limits))
+        self._last = key
+        self._msg = message(joints, modes, accepting, why, self.hardware_id, limits)
+        self._send(now)
         return True
+
+    def repeat(self, now: float) -> bool:
+        """Say the last state again if REPEAT_S [s] passed since a message; True if sent.
+
+        The driver calls it after the samples of a read, so the repeat costs them no latency.
+        """
+        if self._msg is None or now - self._sent_at < REPEAT_S:
+            return False
+        self._send(now)
+        return True
+
+    def _send(self, now: float) -> None:
+        self._sent_at = now
+        self._pub.publish(self._msg)
 
 
 def arm_hardware_id(state: Optional[ArmState]) -> str:

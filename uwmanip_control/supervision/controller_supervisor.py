@@ -6,7 +6,7 @@
   (``JointSample``); stamps must increase; a sample that passes runs one law step.
 * the watchdog (``tick``): joint_states silent for ``feedback_timeout`` -> stop commanding
   and reset the law; when samples come back the law restarts from the measured effort.
-  The arm side's word (``servo_modes``) from before the silence is no longer taken: the
+  The arm side's word (``servo_modes``) from before the silence is not taken: the
   side that speaks now may be another process (a driver restarted), whose samples can
   arrive before its word.  Torque acts again once ``servo_modes`` came after the silence
   began (a live arm side repeats it every ``servo_modes.REPEAT_S``).

@@ -206,6 +206,7 @@ class MockHardwareNode(Node):
         self._modes_pub.update(self.settings.joints, modes, not stopped,
                                'an emergency stop is latched' if stopped else '',
                                now=time.monotonic())
+        self._modes_pub.repeat(time.monotonic())
 
     def _estop_engage(self) -> None:
         with self.lock:
