@@ -139,6 +139,15 @@ def test_bad_yaml_values_and_unknown_keys_refuse_to_start(harness, tmp_path):
     with pytest.raises(ValueError, match='unknown parameter.*k_1'):
         ControllerNode(context=harness.context, cli_args=['--ros-args', '--params-file',
                                                           str(typo)])
+    # A value of the wrong type: the type, and the rule when there is more to it.
+    with pytest.raises(ParameterError) as err:
+        TrajectoryNode(context=harness.context, cli_args=['--ros-args', '-p', 'profile:=3'])
+    assert str(err.value) == ("profile=3 is invalid: must be string, one of sine, setpoint, "
+                              'hold, trajectory, jog')
+    from uwmanip_driver.serial_driver_node import SerialDriverNode
+    with pytest.raises(ParameterError) as err:
+        SerialDriverNode(context=harness.context, cli_args=['--ros-args', '-p', 'port:=3'])
+    assert str(err.value) == 'port=3 is invalid: must be string'
 
 
 def test_descriptors_state_units_and_ranges(harness):

@@ -62,7 +62,8 @@ def declare(node: Node, specs: Iterable[ParamSpec]) -> None:
                 node.declare_parameter(spec.name, spec.default, descriptor(spec))
         except (InvalidParameterTypeException, InvalidParameterValueException) as err:
             shown = given.value if given is not None else spec.default
-            raise ParameterError(spec.name, shown, f'{spec.kind}, {spec.rule}') from err
+            rule = spec.rule if spec.rule == spec.kind else f'{spec.kind}, {spec.rule}'
+            raise ParameterError(spec.name, shown, rule) from err
     known = {s.name for s in specs} | STANDARD_PARAMETERS
     unknown = sorted(n for n in overrides if n not in known and not n.startswith('qos_overrides.'))
     if unknown:
