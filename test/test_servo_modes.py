@@ -29,7 +29,7 @@ def test_the_word_goes_out_on_a_change_and_again_every_repeat_period_unchanged()
     assert not pub.repeat(t)  # nothing said yet: nothing to repeat
     assert pub.update(JOINTS, HOLD, False, 'not enabled', now=t)
     # 53 Hz of STATE with nothing new: quiet until the repeat period has passed.
-    for k in range(1, 26):  # 25 / 53 s < REPEAT_S
+    for k in range(1, 6):  # 5 / 53 s < REPEAT_S
         assert not pub.update(JOINTS, HOLD, False, 'not enabled', now=t + k / 53.0)
         assert not pub.repeat(t + k / 53.0)
     assert pub.repeat(t + servo_modes.REPEAT_S)

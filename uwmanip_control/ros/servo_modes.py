@@ -35,7 +35,11 @@ QOS = REFERENCE_QOS  # latched: a controller that starts late learns the modes a
 ACCEPTING = 'accepting_commands'
 LIMITS = 'position_limits'
 NOT_JOINTS = (ACCEPTING, LIMITS)
-REPEAT_S = 0.5  # [s] the arm side says its word again at least this often, unchanged or not
+# [s] the arm side says its word again at least this often, unchanged or not: the driver's
+# default command_timeout, so that after a stall of the controller's host the wait for the
+# word adds little to the hold (with 0.5 s the whole-chain test of test_serial_nodes lost
+# effort in its samples under load in 3 runs of 3).
+REPEAT_S = 0.1
 
 
 def message(joints: Sequence[str], modes: Sequence[str], accepting: bool, why: str,
