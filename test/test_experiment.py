@@ -68,8 +68,19 @@ def _analyse(lib, env, bag, *args) -> dict:
     return run
 
 
+# [s] --wait for a stack the test expects healthy (the check returns once it is): on this
+# shared 2-core host DDS has taken more than 10 s, the default, to bring a fresh
+# participant a running driver's diagnostics (CI, twice), though it had its graph.
+HEALTHY_WAIT = '30'
+# [s] --wait where an ERROR is expected to last it out (the check waits all of it): long
+# enough for that ERROR to be heard at all.
+ERROR_WAIT = '15'
+
+
 def _experiment(lib, env, *args) -> subprocess.Popen:
-    return subprocess.Popen([str(lib / 'uwmanip-experiment'), *args], env=env,
+    """Start uwmanip-experiment; ``--wait HEALTHY_WAIT`` unless ``args`` give one."""
+    wait = [] if '--wait' in args else ['--wait', HEALTHY_WAIT]
+    return subprocess.Popen([str(lib / 'uwmanip-experiment'), *wait, *args], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -219,7 +230,7 @@ def test_an_error_of_a_stack_just_started_is_waited_out_and_a_lasting_one_refuse
     try:
         for p in procs:
             assert p.ready.wait(30.0), p.output
-        done = subprocess.run([str(lib / 'uwmanip-experiment'), '--wait', '8', '--out',
+        done = subprocess.run([str(lib / 'uwmanip-experiment'), '--wait', ERROR_WAIT, '--out',
                                str(tmp_path / 'refused')], env=env, capture_output=True,
                               text=True, timeout=60)
         assert done.returncode == 2, done.stdout + done.stderr
@@ -249,7 +260,7 @@ def test_an_error_of_a_stack_just_started_is_waited_out_and_a_lasting_one_refuse
         procs.append(Proc([str(lib / 'serial_driver'), '--ros-args', '-p',
                            'port:=/nonexistent/uwmanip_experiment'], env))
         assert procs[-1].ready.wait(30.0), procs[-1].output
-        done = subprocess.run([str(lib / 'uwmanip-experiment'), '--wait', '5', '--out',
+        done = subprocess.run([str(lib / 'uwmanip-experiment'), '--wait', ERROR_WAIT, '--out',
                                str(tmp_path / 'second')], env=env, capture_output=True,
                               text=True, timeout=60)
         assert done.returncode == 2, done.stdout + done.stderr
