@@ -16,7 +16,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from uwmanip_control.ros import process, servo_modes
+from uwmanip_control.ros import process
 from uwmanip_control.ros.qos import QOS, REFERENCE_QOS
 from uwmanip_control.ros.servo_modes import announce_ready_arm
 from uwmanip_control.ros.session import DiagnosticsReader, Session
@@ -48,17 +48,13 @@ def set_params(h, client, params):
     return future.result().results
 
 
-SAMPLE_GAP_S = 0.05  # [s] a FakeArm sample after a longer gap says the arm side's word again
-
-
 class FakeArm:
     """The arm's side by hand: publishes JointStates and a reference, records commands.
 
     ``ready``: it says, latched, that no stop is latched and torque acts on every joint
-    (``servo_modes``), as the serial driver or the mock does once enabled, and says it
-    again every ``servo_modes.REPEAT_S`` and with the first sample after a gap (a live arm
-    side repeats its word; a controller that lost the samples takes it only from a message
-    after the loss).
+    (``servo_modes``), as the serial driver or the mock does once enabled, and repeats it
+    with its samples as they do (``ServoModesPublisher.repeat``: a controller that lost the
+    samples takes the word only from a message after the loss).
     """
 
     def __init__(self, h, q=(0.3, 0.2), qd=(0.0, 0.0), ready=True):
@@ -74,7 +70,6 @@ class FakeArm:
         self.q, self.qd = list(q), list(qd)
         # Stamps in the node's clock (ROS time), as a real arm's would be.
         self.t = self._clock()
-        self._sample_at = self._word_at = time.monotonic()  # [s] steady
 
     def reference(self, p, v=(0.0, 0.0), a=(0.0, 0.0), names=('joint1', 'joint2')):
         msg = JointTrajectory(joint_names=list(names), points=[JointTrajectoryPoint(
@@ -95,13 +90,8 @@ class FakeArm:
         """
         self.t = max(self.t + dt, self._clock())
         t = self.t if stamp is None else stamp
-        now = time.monotonic()
-        if self.arm_side and (now - self._sample_at > SAMPLE_GAP_S or
-                              now - self._word_at >= servo_modes.REPEAT_S):
-            self.arm_side[1].publish(servo_modes.message(
-                ['joint1', 'joint2'], ['TORQUE', 'TORQUE'], True, '', 'fake_arm'))
-            self._word_at = now
-        self._sample_at = now
+        if self.arm_side:
+            self.arm_side[1].repeat(time.monotonic())
         msg = JointState(name=list(names), position=list(self.q if q is None else q),
                          velocity=list(self.qd if qd is None else qd), effort=list(effort))
         msg.header.stamp.sec = int(t)

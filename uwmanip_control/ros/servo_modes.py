@@ -22,6 +22,7 @@ TORQUE or HOLD (``require_arm_state``); ``ros2 topic echo servo_modes`` shows it
 """
 
 import math
+import time
 from typing import Callable, Dict, NamedTuple, Optional, Sequence, Tuple
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
@@ -146,14 +147,15 @@ def announce_ready_arm(node: Node, joints: Sequence[str], hardware_id: str) -> l
 
     For a node that stands in for the arm's side (a benchmark's or a test's fake arm): it
     says on ``emergency_stop/active`` that no stop is latched and on ``servo_modes`` that
-    every joint is in torque mode and commands are taken.  Returns the publishers (keep
-    them: the latched values live in them).
+    every joint is in torque mode and commands are taken.  Returns the e-stop publisher and
+    the ``ServoModesPublisher`` (keep them: the latched values live in them; call its
+    ``repeat`` with the samples, as a live arm side does).
     """
     from std_msgs.msg import Bool
 
     from uwmanip_control.ros.estop import ACTIVE_TOPIC, ESTOP_QOS
     estop = node.create_publisher(Bool, ACTIVE_TOPIC, ESTOP_QOS)
     estop.publish(Bool(data=False))
-    modes = node.create_publisher(DiagnosticStatus, TOPIC, QOS)
-    modes.publish(message(joints, ['TORQUE'] * len(joints), True, '', hardware_id))
+    modes = ServoModesPublisher(node, hardware_id)
+    modes.update(joints, ['TORQUE'] * len(joints), True, '', now=time.monotonic())
     return [estop, modes]

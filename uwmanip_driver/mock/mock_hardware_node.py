@@ -203,10 +203,10 @@ class MockHardwareNode(Node):
         with self.lock:
             modes = [m.name for m in self.arm.modes]
         stopped = self.estop.active
+        now = time.monotonic()
         self._modes_pub.update(self.settings.joints, modes, not stopped,
-                               'an emergency stop is latched' if stopped else '',
-                               now=time.monotonic())
-        self._modes_pub.repeat(time.monotonic())
+                               'an emergency stop is latched' if stopped else '', now=now)
+        self._modes_pub.repeat(now)
 
     def _estop_engage(self) -> None:
         with self.lock:
