@@ -17,7 +17,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from uwmanip_control.core import metrics
-from uwmanip_control.study import analyze
+from uwmanip_control.study import analyze, bag_io
 
 JOINTS = ['joint1', 'joint2']
 T0 = 1000.0  # [s] first stamp
@@ -101,11 +101,13 @@ def to_store(msg, store):
 def write_bag(path: str, storage: str = 'mcap', skip=(), states: bool = True,
               states_type: str = 'sensor_msgs/msg/JointState', gripper: bool = False,
               duplicate: bool = False, ref_names=JOINTS, params: bool = True,
-              duration: float = DURATION) -> None:
+              duration: float = DURATION, lead_in: int = 0) -> None:
     """A bag of the known signals; ``gripper``: a gripper's JointState on /joint_states
     first and between; ``duplicate``: every sample recorded twice; ``ref_names``: the
     reference's joint names; ``states_type``: the type /joint_states is declared as;
-    ``duration`` [s] of the signals."""
+    ``duration`` [s] of the signals; ``lead_in``: the first reference message carries the
+    first ``lead_in`` + 1 points (stamped at the first, each at its time_from_start), as the
+    trajectory node's first message with a start_time does."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import get_typestore, Stores
     store = get_typestore(Stores.ROS2_JAZZY)
@@ -140,12 +142,12 @@ def write_bag(path: str, storage: str = 'mcap', skip=(), states: bool = True,
             put('/joint_states', grip, t[k] - 0.0001)
         if abs(t[k] - (T0 + SWITCH)) < 0.5 / RATE:
             put('/controller/parameters', _event(t[k], 'smc', 8.0), t[k])
-        tr = t[k] - T0
-        ref = JointTrajectory(joint_names=list(ref_names), points=[JointTrajectoryPoint(
-            positions=list(q_ref[k]), velocities=[0.5 * math.cos(tr), 0.2 * math.cos(tr)],
-            accelerations=[-0.5 * math.sin(tr), -0.2 * math.sin(tr)])])
-        _stamp(ref, t[k])
-        put('/reference', ref, t[k])
+        if k == 0 or k > lead_in:
+            ref = JointTrajectory(joint_names=list(ref_names), points=[
+                _ref_point(q_ref[i], t[i] - T0, t[i] - t[k])
+                for i in range(k, (lead_in + 1) if k == 0 else k + 1)])
+            _stamp(ref, t[k])
+            put('/reference', ref, t[k])
         js = JointState(name=list(reversed(JOINTS)), position=list(q[k][::-1]),
                         velocity=[0.0, 0.0], effort=[0.0, 0.0])  # joints taken by name
         _stamp(js, t[k])
@@ -156,6 +158,16 @@ def write_bag(path: str, storage: str = 'mcap', skip=(), states: bool = True,
         _stamp(ta, t[k])
         put('/controller/torque_applied', ta, t[k])
     w.close()
+
+
+def _ref_point(p, tr: float, ahead: float) -> JointTrajectoryPoint:
+    """The reference's point at profile time ``tr`` [s], ``ahead`` [s] after its stamp."""
+    sec, nsec = divmod(int(round(ahead * 1e9)), 1_000_000_000)
+    pt = JointTrajectoryPoint(positions=list(p), velocities=[0.5 * math.cos(tr),
+                                                             0.2 * math.cos(tr)],
+                              accelerations=[-0.5 * math.sin(tr), -0.2 * math.sin(tr)])
+    pt.time_from_start.sec, pt.time_from_start.nanosec = sec, nsec
+    return pt
 
 
 def expected():
@@ -203,6 +215,21 @@ def test_known_signals_give_the_known_metrics_exactly(bag, capsys):
         assert r['sample_rate_hz'] == pytest.approx(RATE, rel=1e-6)
         assert r['feedback_timeouts'] == 0 and r['reference_timeouts'] == 0
     assert runs[0]['saturation_share'][0] == pytest.approx(0.1 / SWITCH, abs=2e-3)
+
+
+def test_a_message_of_several_points_gives_each_point_at_its_time(tmp_path, capsys):
+    one, many = str(tmp_path / 'one'), str(tmp_path / 'many')
+    write_bag(one, duration=SHORT)
+    write_bag(many, duration=SHORT, lead_in=50)
+    a, b = bag_io.read_bag(one), bag_io.read_bag(many)
+    assert len(a.reference) == len(b.reference) == len(a.states) > 50
+    assert np.allclose(a.reference.t, b.reference.t, atol=1e-9)
+    assert np.allclose(a.reference.values['position'], b.reference.values['position'])
+    assert b.reference.values['ahead'][:50].sum() > 0  # the message's points were ahead
+
+    def rmse(path):
+        return [j['rmse_rad'] for r in run_json(capsys, path)['runs'] for j in r['joints']]
+    assert rmse(many) == pytest.approx(rmse(one), rel=1e-12)
 
 
 def test_rmse_window_narrows_only_the_rmse(bag, capsys):

@@ -262,6 +262,47 @@ def test_the_copy_from_the_second_subscription_is_applied_once():
     assert sup.rejects.total == 0
 
 
+def ramp(times=(0.0, 0.01, 0.02), q0=(0.1, -0.1), v=(1.0, 0.5)):
+    """The points of a JointTrajectory on a ramp: (p, v, a, time_from_start) each."""
+    return [([q0[0] + v[0] * t, q0[1] + v[1] * t], list(v), [0.0, 0.0], t) for t in times]
+
+
+def test_a_message_of_several_points_is_followed_through_them():
+    # join_from_arm off: the points are taken as they are (no join from the arm's hold).
+    sup, clock = make(join_from_arm=False), Clock()
+    assert sup.on_reference_points(NAMES, ramp(), clock.stamp + 0.001,
+                                   clock.now, clock.stamp)
+    assert sup.reference.point.stamp == pytest.approx(clock.stamp + 0.021)
+    steps = [sample(sup, clock) for _ in range(20)]  # samples at +0.001 ... +0.020
+    for k, step in enumerate(steps):  # the quintic between points: the ramp itself
+        assert step.p == pytest.approx([0.1 + 1.0 * k * 0.001, -0.1 + 0.5 * k * 0.001])
+        assert step.v == pytest.approx([1.0, 0.5])
+    assert sup.rejects.total == 0
+
+
+@pytest.mark.parametrize('bad, reason', [
+    (lambda pts: [pts[0], pts[2], pts[1]], 'reference_time'),
+    (lambda pts: pts[:2] + [([math.nan, 0.0],) + pts[2][1:]], 'reference_non_finite'),
+    (lambda pts: pts[:2] + [([0.1],) + pts[2][1:]], 'reference_length'),
+])
+def test_one_bad_point_refuses_the_whole_message(bad, reason):
+    sup, clock = make(join_from_arm=False), Clock()
+    assert not sup.on_reference_points(NAMES, bad(ramp()), clock.stamp, clock.now,
+                                       clock.stamp)
+    assert sup.counts()[f'rejected_{reason}'] == 1
+    assert sup.reference.point is None  # nothing of it applied
+    step = sample(sup, clock, q=(0.3, -0.2))
+    assert step.p == [0.3, -0.2]  # still held where the arm is
+
+
+def test_the_copy_of_a_message_of_several_points_is_applied_once():
+    sup, clock = make(join_from_arm=False), Clock()
+    assert sup.on_reference_points(NAMES, ramp(), clock.stamp, clock.now, clock.stamp)
+    assert not sup.on_reference_points(NAMES, ramp(), clock.stamp, clock.now, clock.stamp)
+    assert sup.rejects.total == 0 and sup.reference.point.stamp == pytest.approx(clock.stamp
+                                                                                 + 0.02)
+
+
 def test_a_reference_stamped_zero_takes_the_node_clock():
     sup, clock = make(), Clock()
     assert reference(sup, clock, (0.2, 0.2), stamp=0.0)

@@ -26,11 +26,20 @@ from uwmanip_control.study import sim
 from uwmanip_control.trajectory_node import TrajectoryNode
 from uwmanip_driver.mock.mock_hardware_node import MockHardwareNode
 
-DURATION = 6.0
-# The ROS loop differs from the study only by the 100 Hz reference (published at its time,
-# so the controller takes each point's rest between them) and the first reference arriving
-# 10 ms late; RMSE agrees within 5 %.
+DURATION = 6.0  # [s] simulated: the window compared with the study
+# A subscriber in this process shares the GIL with the lockstep loop, which runs flat out on
+# its hot-path threads: here it took 170-1000 messages a second, so it falls seconds behind
+# the 1 kHz streams.  It is given a history that holds the whole run, the streams stop
+# (publish_study_topics) once the window is published, and it catches up then.
+DEEP = QoSProfile(depth=100000, reliability=ReliabilityPolicy.RELIABLE)
+CATCH_UP_S = 120.0  # [s] of wall time to catch up (returns as soon as it has)
+# The ROS loop differs from the study only by the reference: the 100 Hz points, published
+# STUDY_LOOKAHEAD ahead (from t = 0: start_time 0), with the quintic between them.  Ahead,
+# the points are in the controller before their time however late the trajectory node's
+# timer runs under load; published at their time they were not, and the reference rested
+# between them (RMSE off by 5-110 % under load).  RMSE agrees within 5 %.
 TOLERANCE = 0.05
+STUDY_LOOKAHEAD = 0.5
 
 
 def stack(h, law, namespace=None, extra=None, trajectory=None):
@@ -46,8 +55,8 @@ def stack(h, law, namespace=None, extra=None, trajectory=None):
                                        'epsilon': 5.0, 'k3': 3.0 if 'smc' == law[-3:] else 0.0,
                                        'join_from_arm': False},
                                       **(extra or {})), namespace=namespace, remap=remap)
-    # lookahead 0: the profile from t = 0, as the study has it (0.3 s ahead, its first
-    # 0.3 s would never be published: the node starts at t = 0).
+    # start_time 0: the profile from t = 0, as the study has it.  lookahead 0 unless given:
+    # the jog and goal tests time the reference from its publication.
     traj = h.add(TrajectoryNode, {'use_sim_time': True, 'start_time': 0.0, 'lookahead': 0.0,
                                   **(trajectory or {})}, namespace=namespace, remap=remap)
     return mock, ctrl, traj
@@ -57,38 +66,44 @@ class ErrorRecorder:
     def __init__(self, node, topic):
         self.e = []
         self.t = []
-        deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
-        node.create_subscription(JointState, topic, self.on_message, deep)
+        node.create_subscription(JointState, topic, self.on_message, DEEP)
 
     def on_message(self, msg):
         self.t.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
         self.e.append(list(msg.position))
 
-    def rmse(self):
-        e = np.array(self.e)
-        return np.sqrt(np.mean(e ** 2, axis=0))
+    def window(self, end: float):
+        """Return the stamps [s] and errors [rad] recorded up to ``end`` [s]."""
+        t = np.array(self.t)
+        keep = t <= end + 1e-9
+        return t[keep], np.array(self.e)[keep]
 
 
 @pytest.mark.parametrize('law', [Law.TDE_NRLSMC, Law.TDE_SMC])
 def test_lockstep_closed_loop_reproduces_the_study(law, domain_id):
     h = Harness(domain_id)
     try:
-        mock, ctrl, _ = stack(h, law.value)
+        mock, ctrl, _ = stack(h, law.value, trajectory={'lookahead': STUDY_LOOKAHEAD})
         rec = ErrorRecorder(h.node('recorder'), '/controller/error')
-        assert h.spin_until(lambda: mock.sim_time >= DURATION, 120.0)
-        end = mock.sim_time  # every error sample up to here was published
+        # A step past the window: its last error sample is out (published after the command
+        # that advanced the mock).
+        assert h.spin_until(lambda: mock.sim_time >= DURATION + 0.01, 120.0)
         ctrl.set_parameters([Parameter('publish_study_topics', value=False)])
-        assert h.spin_until(lambda: rec.t and rec.t[-1] >= end - 0.01, 30.0)
-        run = sim.simulate(sim.tracking_scenario(), law, duration=rec.t[-1] + 0.001)
-        ours = rec.rmse()
+        # What the loop met up to here (it runs on while the study is simulated).
+        rejects, timeouts = dict(ctrl.rejects.counts), ctrl.counters['feedback_timeouts']
+        mock_timeouts, steps = mock.arm.timeouts, mock.steps
+        assert h.spin_until(lambda: rec.t and rec.t[-1] >= DURATION, CATCH_UP_S), (
+            len(rec.t), rec.t[-1:])
+        t, e = rec.window(DURATION)
+        run = sim.simulate(sim.tracking_scenario(), law, duration=t[-1] + 0.001)
+        ours = np.sqrt(np.mean(e ** 2, axis=0))
         study = [m['rmse_rad'] for m in sim.result_metrics(run)['joints']]
         for j in range(2):
             assert ours[j] == pytest.approx(study[j], rel=TOLERANCE)
-        assert ctrl.rejects.total == 0 and ctrl.counters['feedback_timeouts'] == 0, (
-            ctrl.counters, mock.arm.timeouts, mock.steps)
-        assert mock.arm.timeouts == 0
-        # Lockstep: one command per step, stamps 1 ms apart.
-        assert np.allclose(np.diff(rec.t), 0.001, atol=1e-9)
+        assert not rejects and timeouts == 0 and mock_timeouts == 0, (
+            rejects, timeouts, mock_timeouts, steps)
+        # Lockstep: one command per step, stamps 1 ms apart, from t = 0.
+        assert t[0] == 0.0 and np.allclose(np.diff(t), 0.001, atol=1e-9)
     finally:
         h.close()
 

@@ -172,7 +172,9 @@ def test_law_switch_mid_run_is_bumpless(harness):
     harness.add(TrajectoryNode, {'use_sim_time': True, 'start_time': 0.0})
     probe = harness.node('probe')
     taus = []
-    deep = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+    # The probe shares the GIL with the lockstep loop, which runs flat out: it falls seconds
+    # behind, so its history holds the whole run and it catches up once the stream stops.
+    deep = QoSProfile(depth=100000, reliability=ReliabilityPolicy.RELIABLE)
     probe.create_subscription(JointState, '/controller/torque_applied',
                               lambda m: taus.append((m.header.stamp.sec +
                                                      m.header.stamp.nanosec * 1e-9,
@@ -189,7 +191,9 @@ def test_law_switch_mid_run_is_bumpless(harness):
         t_next = mock.sim_time + 1.0
         assert harness.spin_until(lambda: mock.sim_time >= t_next, 60.0)
     end = mock.sim_time - 0.002
-    assert harness.spin_until(lambda: taus and taus[-1][0] >= end, 30.0)  # probe caught up
+    ctrl.set_parameters([Parameter('publish_study_topics', value=False)])
+    counts = dict(ctrl.counters)  # what the loop met up to here (it runs on)
+    assert harness.spin_until(lambda: taus and taus[-1][0] >= end, 120.0)  # probe caught up
     t = np.array([x[0] for x in taus])
     tau = np.array([x[1] for x in taus])
     assert np.allclose(np.diff(t), 0.001)  # every sample recorded
@@ -206,7 +210,6 @@ def test_law_switch_mid_run_is_bumpless(harness):
         own = np.max(steps[k + 500:k + 1000], axis=0)
         assert np.all(after <= 1.2 * own + 0.5), (ts, after, own)
     assert ctrl.core.config.law.value == 'tde_nrlsmc'
-    counts = ctrl.counters
     assert counts['feedback_timeouts'] == counts['reference_timeouts'] == 0, counts
     assert counts['restarts'] == 1, counts  # the start-up's only
 

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from uwmanip_control.core.trajectory import SineProfile, StartFrom
@@ -38,6 +39,39 @@ def test_the_first_point_is_the_profile_at_zero_lookahead_ahead():
     assert point == SineProfile().sample(0.0)
     assert sup.profile_time(10.2) == pytest.approx(0.2)  # valid at 10.5 + t
     assert sup.started_from is StartFrom.PROFILE and sup.published == 1
+
+
+def test_a_start_time_within_the_lookahead_is_followed_from_t_zero():
+    # start_time 0, first tick at 0 with 0.5 s lookahead: the first message also carries the
+    # profile's points at 0, 0.01, ... 0.49 s; then one point a tick, from 0.5 s on.
+    sup = supervisor(lookahead=0.5, start_time=0.0, rate_hz=100.0)
+    point = sup.tick(0.0, 0.0)
+    assert point == SineProfile().sample(0.5)
+    lead_in = sup.lead_in()
+    assert [at for at, _ in lead_in] == pytest.approx([k * 0.01 for k in range(50)])
+    for at, p in lead_in:
+        assert np.allclose(p, SineProfile().sample(at), atol=1e-12)
+    assert sup.lead_in() == [] and sup.published == 51  # given once
+    assert np.allclose(sup.tick(0.01, 0.0), SineProfile().sample(0.51), atol=1e-12)
+    assert sup.lead_in() == []
+
+
+def test_a_start_time_that_has_passed_is_followed_from_now():
+    sup = supervisor(lookahead=0.3, start_time=2.0, rate_hz=50.0)
+    assert sup.tick(2.25, 0.0) == SineProfile().sample(0.55)
+    assert [at for at, _ in sup.lead_in()] == pytest.approx([2.25 + k * 0.02
+                                                             for k in range(15)])
+
+
+def test_no_lead_in_without_a_start_time_or_when_starting_from_the_reference():
+    sup = supervisor(lookahead=0.5)  # start_time unset: t = 0 is the first frontier
+    sup.tick(0.0, 1.0)
+    assert sup.lead_in() == [] and sup.published == 1
+    sup = supervisor(lookahead=0.5, start_time=0.0, start_from='reference')
+    assert sup.on_held_reference(JOINTS, [0.1, 0.2], [0.0, 0.0], [0.0, 0.0])
+    sup.tick(0.0, 1.0)  # joined from the held point: nothing of the profile before it
+    assert sup.started_from is StartFrom.REFERENCE
+    assert sup.lead_in() == [] and sup.published == 1
 
 
 def test_an_emergency_stop_holds_the_reference_and_profile_time_stands_still():

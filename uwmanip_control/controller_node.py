@@ -154,13 +154,13 @@ class ControllerNode(Node):
     # ------------------------------------------------------------------ inputs
     def _on_reference(self, msg: JointTrajectory) -> None:
         st = msg.header.stamp
-        pt = msg.points[0] if msg.points else JointTrajectoryPoint()
+        points = [(pt.positions, pt.velocities, pt.accelerations,
+                   pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9)
+                  for pt in msg.points]
         with self._lock:
-            self.supervisor.on_reference(
-                msg.joint_names, pt.positions, pt.velocities, pt.accelerations,
-                st.sec + st.nanosec * 1e-9, time.monotonic(),
-                self.get_clock().now().nanoseconds * 1e-9, has_point=bool(msg.points),
-                time_from_start=pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9)
+            self.supervisor.on_reference_points(
+                msg.joint_names, points, st.sec + st.nanosec * 1e-9, time.monotonic(),
+                self.get_clock().now().nanoseconds * 1e-9)
             self._flush_log()
 
     def _clock_now(self) -> float:

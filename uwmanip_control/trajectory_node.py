@@ -15,7 +15,9 @@ plus the point's ``time_from_start``, which is ``lookahead``.  The node works at
 frontier: profile time t is the point being published, valid at clock time t0 + t (t0 =
 ``start_time``, or ``lookahead`` after the first tick, so the first point is the profile's
 t = 0), and a profile change, a restart or a pause takes effect there, after the points
-already sent.
+already sent.  When ``start_time`` lies before the first frontier, the first message also
+carries the profile's points from then (or from now, if it has passed) at ``rate_hz``, so
+the profile is followed from its start whatever the lookahead.
 Profiles: ``sine`` (Eq. 21 by default), ``setpoint`` (a quintic rest-to-rest move to
 ``target`` in ``move_duration``, from wherever the reference is) and ``hold``.  Changing the
 profile or any of its values at runtime blends the reference over ``blend_time`` with no jump
@@ -325,10 +327,14 @@ class TrajectoryNode(Node):
         if point is None:
             return
         p, v, a = point
-        msg = JointTrajectory(joint_names=self.settings.joints,
-                              points=[JointTrajectoryPoint(positions=p, velocities=v,
-                                                           accelerations=a,
-                                                           time_from_start=self._ahead)])
+        seconds = now.nanoseconds * 1e-9
+        points = [JointTrajectoryPoint(positions=lp, velocities=lv, accelerations=la,
+                                       time_from_start=Duration(
+                                           seconds=max(0.0, at - seconds)).to_msg())
+                  for at, (lp, lv, la) in self.supervisor.lead_in()]
+        points.append(JointTrajectoryPoint(positions=p, velocities=v, accelerations=a,
+                                           time_from_start=self._ahead))
+        msg = JointTrajectory(joint_names=self.settings.joints, points=points)
         msg.header.stamp = now.to_msg()
         self.pub.publish(msg)
 

@@ -79,9 +79,10 @@ CONTROLLER = COMMON + ESTOP_FOLLOWER + [
     Interface(S, 'joint_states', JS, Qos.STREAM, 'position [rad], velocity [rad/s], effort '
               '= applied torque [N m] (optional), stamped at the sample; joints matched by '
               'name, extra joints ignored: the only feedback the law gets'),
-    Interface(S, 'reference', JT, Qos.LATCHED_AND_STREAM, 'first point: positions, '
+    Interface(S, 'reference', JT, Qos.LATCHED_AND_STREAM, 'each point: positions, '
               'velocities, accelerations at the stamp plus its `time_from_start` (a zero '
-              'stamp is now); the quintic between points; points older than '
+              'stamp is now), increasing along the message; the quintic between points; a '
+              'message is refused whole when one point is bad: points older than '
               '`reference_timeout`, more than 1 s ahead, or beyond 4 pi rad, 6.07 rad/s or '
               '100 rad/s^2 are refused and counted'),
     Interface(P, 'effort_controller/commands', F64A, Qos.STREAM, 'saturated torque [N m] in '
@@ -106,7 +107,9 @@ TRAJECTORY = COMMON + ESTOP_FOLLOWER + [
     SERVO_MODES_IN,
     Interface(P, 'reference', JT, Qos.LATCHED, '`joint_names`, one point: positions [rad], '
               'velocities [rad/s], accelerations [rad/s^2] at the stamp plus its '
-              '`time_from_start` = `lookahead` (published that long ahead); nothing while '
+              '`time_from_start` = `lookahead` (published that long ahead); the first message '
+              'of a profile whose `start_time` lies within the lookahead also carries its '
+              'points from `start_time` (or now) at `rate_hz`; nothing while '
               "`position_limits` are not inside the arm side's"),
     Interface(V, '~/restart', TRIGGER, Qos.SERVICE, 'begin the profile at t = 0 now, joined '
               'from the current reference over `blend_time`; refused while paused'),

@@ -200,17 +200,15 @@ def _reference(msgs: List, joints: List[str], full: bool) -> Optional[Series]:
     rows = []
     for item in msgs:
         m = item[1]
-        if not m.points:
-            continue
-        pt = m.points[0]
-        p = _ordered(m.joint_names, pt.positions, joints)
-        if p is None:
-            continue
-        v = _ordered(m.joint_names, pt.velocities, joints) or [0.0] * len(joints)
-        a = _ordered(m.joint_names, pt.accelerations, joints) or [0.0] * len(joints)
-        ahead = pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9 if full else 0.0
-        t = _stamp(item) + ahead
-        rows.append((t, p, v, a, arrived_ahead(t, item[0]), item[0]))
+        for pt in m.points:  # each at the stamp plus its time_from_start, as the controller
+            p = _ordered(m.joint_names, pt.positions, joints)
+            if p is None:
+                continue
+            v = _ordered(m.joint_names, pt.velocities, joints) or [0.0] * len(joints)
+            a = _ordered(m.joint_names, pt.accelerations, joints) or [0.0] * len(joints)
+            ahead = pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9 if full else 0.0
+            t = _stamp(item) + ahead
+            rows.append((t, p, v, a, arrived_ahead(t, item[0]), item[0]))
     if not rows:
         return None
     rows.sort(key=lambda r: r[0])

@@ -125,10 +125,10 @@ class DemoLoop:
                                         # coupled TDE loop the check calls unstable with
                                         # the elbow straight (the run never gets there)
                                         join_from_arm=False, allow_unstable_gains=True)))
-        # The profile from t = 0 as the paper's simulation has it: published at its time
-        # (with the 0.3 s lookahead its first 0.3 s would precede the node's start).
+        # The profile from t = 0 as the paper's simulation has it (start_time 0: the first
+        # message carries its points up to the lookahead), published ahead as on the vehicle.
         self._nodes += [TrajectoryNode(context=context, parameter_overrides=params(
-            {'use_sim_time': True, 'start_time': 0.0, 'lookahead': 0.0})), controller]
+            {'use_sim_time': True, 'start_time': 0.0})), controller]
         for n in self._nodes:
             executor.add_node(n)
         deadline = time.monotonic() + 10.0

@@ -38,7 +38,7 @@ from uwmanip_control.core.trajectory import Point, previewed
 from uwmanip_control.supervision.controller_params import Settings
 from uwmanip_control.supervision.feedback import FeedbackMonitor
 from uwmanip_control.supervision.joint_map import JointMap
-from uwmanip_control.supervision.reference import arrived_ahead, ReferenceTracker
+from uwmanip_control.supervision.reference import arrived_ahead, MAX_POINTS, ReferenceTracker
 from uwmanip_control.supervision.samples import ahead_of_clock, JointSample, ReferencePoint
 
 MAX_PERIODS = 100_000  # sample periods kept between two diagnostics reads
@@ -46,7 +46,10 @@ PERIOD_SAMPLES = 9  # stamp differences whose median is the sample period the ch
 CHECK_CACHE = 8  # discrete-time checks kept (by gains, period and bounds)
 GROWTH_RULES = ('eq17', 'tde_loop', 'eq17_coupled', 'tde_loop_coupled')  # value: a radius
 MARGINAL = 1e-6  # a radius within this of 1 is marginal, not growing
-RECENT_REFERENCES = 8  # points remembered to drop the copy heard on the second subscription
+RECENT_REFERENCES = 8  # messages remembered to drop the copy heard on the second subscription
+# A reference point's arrays: (positions [rad], velocities [rad/s], accelerations [rad/s^2],
+# time_from_start [s]).
+PointArrays = Tuple[Sequence[float], Sequence[float], Sequence[float], float]
 
 
 class Step(NamedTuple):
@@ -189,39 +192,66 @@ class ControllerSupervisor:
                      velocities: Sequence[float], accelerations: Sequence[float],
                      stamp: float, now: float, clock_now: float, has_point: bool = True,
                      time_from_start: float = 0.0) -> bool:
-        """Take a JointTrajectory's first point, for ``stamp`` + ``time_from_start`` [s].
+        """Take a JointTrajectory of one point, for ``stamp`` + ``time_from_start`` [s].
 
-        ``stamp`` 0 means ``clock_now`` [s] (as ros2_control's trajectory controller reads
-        it).  Returns True when the point was accepted.
+        ``has_point`` False: a message without points.  See ``on_reference_points``.
         """
-        key = (stamp, time_from_start, tuple(names), tuple(positions), tuple(velocities),
-               tuple(accelerations))
+        points = [(positions, velocities, accelerations, time_from_start)] if has_point else []
+        return self.on_reference_points(names, points, stamp, now, clock_now)
+
+    def on_reference_points(self, names: Sequence[str], points: Sequence[PointArrays],
+                            stamp: float, now: float, clock_now: float) -> bool:
+        """Take a JointTrajectory's points, each for ``stamp`` + its ``time_from_start`` [s].
+
+        ``points``: (positions [rad], velocities [rad/s], accelerations [rad/s^2],
+        time_from_start [s]) in the message's order, which must be increasing time.  All or
+        nothing: one bad point refuses the message, with its reason.  ``stamp`` 0 means
+        ``clock_now`` [s] (as ros2_control's trajectory controller reads it); ``now`` [s]
+        is the steady clock.  Returns True when the points were accepted.
+        """
+        key = (stamp, tuple(names), tuple((tuple(p), tuple(v), tuple(a), t)
+                                          for p, v, a, t in points))
         if stamp and key in self._recent_refs:
-            return False  # the same point through the other subscription
+            return False  # the same message through the other subscription
         self._recent_refs.append(key)
         try:
             idx = self._ref_joints.index(names)
-            if not has_point:
+            if not points:
                 raise Rejected('reference_empty', 'JointTrajectory without points')
-            if not (math.isfinite(time_from_start) and time_from_start >= 0.0):
-                raise Rejected('reference_time', f'time_from_start {time_from_start} s: a '
-                               'point lies at or after its message stamp')
-            t_point = (stamp if stamp else clock_now) + time_from_start
-            point = ReferencePoint.parse(idx, len(names), positions, velocities,
-                                         accelerations, t_point,
-                                         ahead=arrived_ahead(t_point, clock_now))
-            age = clock_now - point.stamp
+            if len(points) > MAX_POINTS:
+                raise Rejected('reference_size', f'{len(points)} points in one message: at '
+                               f'most {MAX_POINTS}')
+            base = stamp if stamp else clock_now
+            parsed: List[ReferencePoint] = []
+            for positions, velocities, accelerations, time_from_start in points:
+                if not (math.isfinite(time_from_start) and time_from_start >= 0.0):
+                    raise Rejected('reference_time', f'time_from_start {time_from_start} s: '
+                                   'a point lies at or after its message stamp')
+                t_point = base + time_from_start
+                if parsed and t_point <= parsed[-1].stamp:
+                    raise Rejected('reference_time', f'time_from_start {time_from_start} s '
+                                   'does not increase along the points')
+                parsed.append(ReferencePoint.parse(idx, len(names), positions, velocities,
+                                                   accelerations, t_point,
+                                                   ahead=arrived_ahead(t_point, clock_now)))
+            age = clock_now - parsed[0].stamp
             if age > self._settings.reference_timeout:
-                raise Rejected('reference_stale', f'stamp {point.stamp:.3f} s is {age:.3f} s '
-                               f'old (reference_timeout {self._settings.reference_timeout} s)')
-            if ahead_of_clock(point.stamp, clock_now):
-                raise Rejected('reference_future', f'stamp {point.stamp:.3f} s is {-age:.3f} s '
-                               f'ahead of the clock (at most {hardware.MAX_CLOCK_SKEW_S} s)')
-            _plausible_reference(point)
+                raise Rejected('reference_stale', f'stamp {parsed[0].stamp:.3f} s is {age:.3f} '
+                               f's old (reference_timeout {self._settings.reference_timeout} s)')
+            last = parsed[-1].stamp
+            if ahead_of_clock(last, clock_now):
+                raise Rejected('reference_future', f'stamp {last:.3f} s is '
+                               f'{last - clock_now:.3f} s ahead of the clock (at most '
+                               f'{hardware.MAX_CLOCK_SKEW_S} s)')
+            for point in parsed:
+                _plausible_reference(point)
         except Rejected as err:
             self._reject(err, now)
             return False
-        if self.reference.offer(point, clock_now if self.sim_time else now):
+        back = False
+        for point in parsed:
+            back = self.reference.offer(point, clock_now if self.sim_time else now) or back
+        if back:
             self.rejects.note('info', 'reference is back')
         return True
 

@@ -8,7 +8,9 @@ topics and timers and says what it logs.
 The node works at its frontier: the point published at ``now`` is for ``now + lookahead``.
 Profile time t is that point's, valid at clock time t0 + t (t0 = ``start_time``, or the
 first frontier, so the first point is the profile's t = 0); a profile change, a restart or a
-pause takes effect there, after the points already sent.
+pause takes effect there, after the points already sent.  A ``start_time`` that lies before
+the first frontier is not skipped: the first tick also gives the profile's points from
+t0 (or from ``now``, when t0 has passed) up to the frontier, one per period (``lead_in``).
 """
 
 import math
@@ -52,6 +54,7 @@ class TrajectorySupervisor:
         self._joints = JointMap(settings.joints, 'reference_joint_names')
         self._arm_joints = JointMap(ARM_JOINTS)  # the URDF's chain, shoulder then elbow
         self.published = 0
+        self._lead_in: List[Tuple[float, Point]] = []  # (clock time [s], point) before the first
         self._log: List[Log] = []
         # The goal followed: (target [rad] in joints order, clock time [s] its reference
         # arrives, clock times [s] of a trajectory's points), and whether the arm has come
@@ -601,10 +604,34 @@ class TrajectorySupervisor:
                 self.generator.begin_from(t, self._start_point)
                 self._start_point = None
                 self.started_from = StartFrom.REFERENCE
+            else:
+                self._lead_in = self._points_before(now, t)
+                self.published += len(self._lead_in)
         self.published += 1
         if isinstance(self.generator.profile, JogProfile):
             self.generator.profile.advance(t)  # the jog's state, as published
         return self.generator.sample(t)
+
+    def lead_in(self) -> List[Tuple[float, Point]]:
+        """Return, once, the points the first tick gave before its frontier point.
+
+        Each is (clock time [s], point): the profile from ``start_time`` (or from the first
+        tick's ``now``, if later) at ``rate_hz``, up to the frontier, so a profile that
+        starts within the lookahead is followed from its start.  Empty when ``start_time``
+        is not set (t = 0 is the first frontier) or the profile starts from the reference.
+        """
+        out, self._lead_in = self._lead_in, []
+        return out
+
+    def _points_before(self, now: float, t: float) -> List[Tuple[float, Point]]:
+        """Return the profile's points from max(t0, ``now``) to before profile time t."""
+        if self.settings.start_time < 0.0 or isinstance(self.generator.profile, JogProfile):
+            return []
+        period = 1.0 / self.settings.rate_hz
+        first = max(0.0, now - self._t0)
+        count = max(0, math.ceil((t - first) / period - 0.5))
+        taus = [first + k * period for k in range(count)]
+        return [(self._t0 + tau, self.generator.sample(tau)) for tau in taus]
 
     def status(self) -> Tuple[str, str, Dict[str, Any]]:
         """Return (level, message, values) for the node's diagnostics."""
