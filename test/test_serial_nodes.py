@@ -56,6 +56,9 @@ class Recorder(DiagRecorder):
         node.create_subscription(JointState, 'joint_states', self.js.append, deep)
 
 
+HOLD_SAMPLES = 10  # samples a hold may carry no effort (until HOLD_TORQUE: 1 in a fresh-clone run)
+
+
 @pytest.mark.parametrize('config,sway,lead', [
     (os.path.join(CONFIG, 'serial_link.yaml'), False, False),
     (os.path.join(CONFIG, 'serial_link_sway.yaml'), True, False),
@@ -131,11 +134,13 @@ def test_the_whole_chain_closes_the_loop_at_9600_bps(link, config, sway, lead):
     # max_sample_age (skipped, not answered late).
     assert ctrl.rejects.total == ctrl.rejects.counts.get('late_sample', 0) <= 5
     assert drv.decoder.error_total == joined
-    # Applied torque rebuilt in every sample under torque control.  (Before it, the hold after
-    # enable reports none until the board's HOLD_TORQUE: under load that outlasted the
-    # first 10 samples this once skipped.)
-    without = [k for k, m in enumerate(rec.js) if len(m.effort) != len(m.name)]
-    assert not [k for k in without if k >= in_torque], (in_torque, len(rec.js), without)
+    # Applied torque rebuilt in every sample under torque control, but in a hold: the hold
+    # reports none until the board's HOLD_TORQUE.  One comes before torque control (after
+    # enable), and one after a stall of this shared host of more than feedback_timeout (the
+    # controller stops, the servos hold on their command timeout; seen in a fresh-clone run).
+    without = [k for k, m in enumerate(rec.js[in_torque:]) if len(m.effort) != len(m.name)]
+    stalls = ctrl.counters['feedback_timeouts']
+    assert len(without) <= HOLD_SAMPLES * stalls, (in_torque, len(rec.js), without, stalls)
     st, values = rec.values('servo link')
     # OK, or WARN only for a degraded link (this process runs all four nodes on a shared
     # host, so its rate or latency may fall short of the WARN bounds: 90 %, 2 ms p99).
