@@ -52,7 +52,7 @@ def sample(sup, clock, q=(0.0, 0.0), qd=(0.0, 0.0), effort=(), dt=0.001, names=N
 
 
 def reference(sup, clock, p, v=(0.0, 0.0), a=(0.0, 0.0), names=NAMES, stamp=None):
-    return sup.on_reference(names, list(p), list(v), list(a),
+    return sup.on_reference(names, [(list(p), list(v), list(a), 0.0)],
                             clock.stamp if stamp is None else stamp, clock.now, clock.stamp)
 
 
@@ -250,8 +250,7 @@ def test_malformed_references_are_rejected_and_counted(kwargs, reason):
 
 def test_a_trajectory_without_points_is_rejected():
     sup, clock = make(), Clock()
-    assert not sup.on_reference(NAMES, [], [], [], 1.0, clock.now, clock.stamp,
-                                has_point=False)
+    assert not sup.on_reference(NAMES, [], 1.0, clock.now, clock.stamp)
     assert sup.counts()['rejected_reference_empty'] == 1
 
 
@@ -270,8 +269,7 @@ def ramp(times=(0.0, 0.01, 0.02), q0=(0.1, -0.1), v=(1.0, 0.5)):
 def test_a_message_of_several_points_is_followed_through_them():
     # join_from_arm off: the points are taken as they are (no join from the arm's hold).
     sup, clock = make(join_from_arm=False), Clock()
-    assert sup.on_reference_points(NAMES, ramp(), clock.stamp + 0.001,
-                                   clock.now, clock.stamp)
+    assert sup.on_reference(NAMES, ramp(), clock.stamp + 0.001, clock.now, clock.stamp)
     assert sup.reference.point.stamp == pytest.approx(clock.stamp + 0.021)
     steps = [sample(sup, clock) for _ in range(20)]  # samples at +0.001 ... +0.020
     for k, step in enumerate(steps):  # the quintic between points: the ramp itself
@@ -287,8 +285,7 @@ def test_a_message_of_several_points_is_followed_through_them():
 ])
 def test_one_bad_point_refuses_the_whole_message(bad, reason):
     sup, clock = make(join_from_arm=False), Clock()
-    assert not sup.on_reference_points(NAMES, bad(ramp()), clock.stamp, clock.now,
-                                       clock.stamp)
+    assert not sup.on_reference(NAMES, bad(ramp()), clock.stamp, clock.now, clock.stamp)
     assert sup.counts()[f'rejected_{reason}'] == 1
     assert sup.reference.point is None  # nothing of it applied
     step = sample(sup, clock, q=(0.3, -0.2))
@@ -297,8 +294,8 @@ def test_one_bad_point_refuses_the_whole_message(bad, reason):
 
 def test_the_copy_of_a_message_of_several_points_is_applied_once():
     sup, clock = make(join_from_arm=False), Clock()
-    assert sup.on_reference_points(NAMES, ramp(), clock.stamp, clock.now, clock.stamp)
-    assert not sup.on_reference_points(NAMES, ramp(), clock.stamp, clock.now, clock.stamp)
+    assert sup.on_reference(NAMES, ramp(), clock.stamp, clock.now, clock.stamp)
+    assert not sup.on_reference(NAMES, ramp(), clock.stamp, clock.now, clock.stamp)
     assert sup.rejects.total == 0 and sup.reference.point.stamp == pytest.approx(clock.stamp
                                                                                  + 0.02)
 
@@ -683,7 +680,8 @@ def test_under_simulated_time_the_streams_silence_is_judged_on_the_ros_clock():
     for k in range(50):  # a point and a sample every 10 ms of simulated time ...
         t_sim += 0.01
         clock.now += 1.0  # ... each after a second of wall time
-        sup.on_reference(NAMES, [0.3, 0.3], [0.0, 0.0], [0.0, 0.0], t_sim, clock.now, t_sim)
+        sup.on_reference(NAMES, [([0.3, 0.3], [0.0, 0.0], [0.0, 0.0], 0.0)], t_sim, clock.now,
+                         t_sim)
         sup.on_joint_state(NAMES, [0.3, 0.3], [0.0, 0.0], [], t_sim, clock.now, t_sim)
     assert not sup.reference.timed_out and sup.reference.stops == 0
     for k in range(100):  # then 1 s of simulated time with no point

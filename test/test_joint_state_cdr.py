@@ -110,8 +110,8 @@ def test_the_fields_feed_the_controller_as_the_message_did(effort):
         sup = ControllerSupervisor(Settings(defaults(SPECS)))
         sup.set_estop(False, known=True)  # the arm side: no stop, torque acts
         sup.on_servo_modes({'joint1': 'TORQUE', 'joint2': 'TORQUE'}, True)
-        sup.on_reference(['joint1', 'joint2'], [0.5, 0.3], [0.0, 0.0], [0.0, 0.0], 1.0, 0.0,
-                         1.0)
+        sup.on_reference(['joint1', 'joint2'], [([0.5, 0.3], [0.0, 0.0], [0.0, 0.0], 0.0)],
+                         1.0, 0.0, 1.0)
         taus = []
         for k in range(5):
             msg = _message(1, 1000000 * (k + 1), '', ['joint1', 'joint2'],

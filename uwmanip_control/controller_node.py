@@ -158,9 +158,9 @@ class ControllerNode(Node):
                    pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9)
                   for pt in msg.points]
         with self._lock:
-            self.supervisor.on_reference_points(
-                msg.joint_names, points, st.sec + st.nanosec * 1e-9, time.monotonic(),
-                self.get_clock().now().nanoseconds * 1e-9)
+            self.supervisor.on_reference(msg.joint_names, points, st.sec + st.nanosec * 1e-9,
+                                         time.monotonic(),
+                                         self.get_clock().now().nanoseconds * 1e-9)
             self._flush_log()
 
     def _clock_now(self) -> float:

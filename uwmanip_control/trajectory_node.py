@@ -319,7 +319,8 @@ class TrajectoryNode(Node):
         if due is not None:
             self._begin_trajectory(due)
         now = self.get_clock().now()
-        point = self.supervisor.tick(now.nanoseconds * 1e-9, time.monotonic())
+        seconds = now.nanoseconds * 1e-9
+        point = self.supervisor.tick(seconds, time.monotonic())
         if not self.supervisor.waiting:
             self._stop_listening()
         self._say()
@@ -327,7 +328,6 @@ class TrajectoryNode(Node):
         if point is None:
             return
         p, v, a = point
-        seconds = now.nanoseconds * 1e-9
         points = [JointTrajectoryPoint(positions=lp, velocities=lv, accelerations=la,
                                        time_from_start=Duration(
                                            seconds=max(0.0, at - seconds)).to_msg())

@@ -188,19 +188,8 @@ class ControllerSupervisor:
             self.estop_known = self.arm_accepting = True
 
     # ------------------------------------------------------------------ inputs
-    def on_reference(self, names: Sequence[str], positions: Sequence[float],
-                     velocities: Sequence[float], accelerations: Sequence[float],
-                     stamp: float, now: float, clock_now: float, has_point: bool = True,
-                     time_from_start: float = 0.0) -> bool:
-        """Take a JointTrajectory of one point, for ``stamp`` + ``time_from_start`` [s].
-
-        ``has_point`` False: a message without points.  See ``on_reference_points``.
-        """
-        points = [(positions, velocities, accelerations, time_from_start)] if has_point else []
-        return self.on_reference_points(names, points, stamp, now, clock_now)
-
-    def on_reference_points(self, names: Sequence[str], points: Sequence[PointArrays],
-                            stamp: float, now: float, clock_now: float) -> bool:
+    def on_reference(self, names: Sequence[str], points: Sequence[PointArrays],
+                     stamp: float, now: float, clock_now: float) -> bool:
         """Take a JointTrajectory's points, each for ``stamp`` + its ``time_from_start`` [s].
 
         ``points``: (positions [rad], velocities [rad/s], accelerations [rad/s^2],
